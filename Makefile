@@ -1,0 +1,23 @@
+# tandem: `make demo` runs the main job, `make test` the whole suite. Both run `make setup` first.
+CARGO ?= cargo
+export XDG_RUNTIME_DIR ?= /tmp/tandem-runtime
+
+.PHONY: setup build demo test bench clean-runs
+
+setup:
+	@bash scripts/setup.sh
+
+build: setup
+	$(CARGO) build --release --locked
+
+demo: build
+	./target/release/tandem run scenes/demo.toml --out runs/demo
+
+test: setup
+	$(CARGO) test --release --locked --workspace
+
+bench: build
+	./target/release/tandem bench physics
+
+clean-runs:
+	rm -rf runs

@@ -1,0 +1,12 @@
+//! tandem's world: the MuJoCo scene with the F330 and the Scout-mini, the drone's flight
+//! controller and references, the UGV's drive, scenarios and scores.
+pub mod error;
+pub mod rig;
+pub mod run;
+pub mod scenario;
+pub mod score;
+pub mod uav;
+pub mod ugv;
+pub mod world;
+
+pub use error::{Error, Result};

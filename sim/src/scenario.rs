@@ -1,0 +1,621 @@
+//! Scenario files (TOML): the scene, the run's length and rates, the seed, the drone's flight, the
+//! UGV's start and scripted twists, and where the sensor head rides. Unknown keys, wrong types and
+//! out-of-range values are errors naming the file, the key and what was expected.
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Vector2, Vector3, Vector4};
+use serde::Deserialize;
+use tracker::follow::Twist;
+
+use crate::error::{Error, Result};
+use crate::rig::{Aim, Handheld};
+use crate::uav::pilot::{PilotSpec, pilot};
+use crate::uav::replay::{Replay, ReplaySpec};
+use crate::uav::trajectory::{Circle, Figure8, Piecewise, Trajectory};
+use crate::ugv::{DriveLimits, TwistProfile};
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// MJCF scene, relative to the scenario file.
+    pub scene: String,
+    pub duration_s: f64,
+    #[serde(default = "default_physics_hz")]
+    pub physics_hz: f64,
+    pub seed: u64,
+    pub uav: UavConfig,
+    pub ugv: UgvConfig,
+    #[serde(default)]
+    pub rig: RigConfig,
+}
+
+fn default_physics_hz() -> f64 {
+    500.0
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrajectoryKind {
+    Hover,
+    Circle,
+    Figure8,
+    Climb,
+    Waypoints,
+    Pilot,
+    Replay,
+}
+
+impl TrajectoryKind {
+    fn key(self) -> &'static str {
+        match self {
+            TrajectoryKind::Hover => "hover",
+            TrajectoryKind::Circle => "circle",
+            TrajectoryKind::Figure8 => "figure8",
+            TrajectoryKind::Climb => "climb",
+            TrajectoryKind::Waypoints => "waypoints",
+            TrajectoryKind::Pilot => "pilot",
+            TrajectoryKind::Replay => "replay",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UavConfig {
+    pub trajectory: TrajectoryKind,
+    /// Where the drone starts, hovering; default: where its reference starts.
+    pub start: Option<[f64; 3]>,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    pub hover: Option<HoverConfig>,
+    pub circle: Option<CircleConfig>,
+    pub figure8: Option<Figure8Config>,
+    pub climb: Option<ClimbConfig>,
+    pub waypoints: Option<WaypointsConfig>,
+    pub pilot: Option<PilotConfig>,
+    pub replay: Option<ReplayConfig>,
+    #[serde(default)]
+    pub wind: WindConfig,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HoverConfig {
+    pub position: [f64; 3],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CircleConfig {
+    pub center: [f64; 2],
+    pub radius_m: f64,
+    pub speed_mps: f64,
+    pub height_m: f64,
+    #[serde(default)]
+    pub clockwise: bool,
+    #[serde(default)]
+    pub start_angle_deg: f64,
+    #[serde(default = "default_ramp_s")]
+    pub ramp_s: f64,
+}
+
+fn default_ramp_s() -> f64 {
+    2.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Figure8Config {
+    pub center: [f64; 3],
+    pub length_m: f64,
+    pub width_m: f64,
+    pub speed_mps: f64,
+    #[serde(default = "default_ramp_s")]
+    pub ramp_s: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClimbConfig {
+    pub position: [f64; 2],
+    pub low_m: f64,
+    pub high_m: f64,
+    pub speed_mps: f64,
+    #[serde(default = "default_hold_s")]
+    pub hold_s: f64,
+}
+
+fn default_hold_s() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointsConfig {
+    pub points: Vec<[f64; 3]>,
+    pub speed_mps: f64,
+    #[serde(default)]
+    pub hold_s: f64,
+    /// Fly the list again and again until the run ends.
+    #[serde(default, rename = "loop")]
+    pub repeat: bool,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PilotConfig {
+    pub box_min: [f64; 3],
+    pub box_max: [f64; 3],
+    pub max_speed_mps: f64,
+    #[serde(default = "default_yaw_step")]
+    pub max_yaw_step_deg: f64,
+}
+
+fn default_yaw_step() -> f64 {
+    60.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayConfig {
+    /// CSV of x,y,z rows in metres, relative to the scenario file.
+    pub file: String,
+    /// The rate the rows were logged at.
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub offset: [f64; 3],
+    #[serde(default = "default_jump_m")]
+    pub jump_m: f64,
+    #[serde(default = "default_replay_speed")]
+    pub max_speed_mps: f64,
+    #[serde(default = "default_smooth_s")]
+    pub smooth_s: f64,
+    #[serde(default = "default_transfer_speed")]
+    pub transfer_speed_mps: f64,
+    #[serde(default = "default_settle_s")]
+    pub settle_s: f64,
+}
+
+fn default_jump_m() -> f64 {
+    0.5
+}
+fn default_replay_speed() -> f64 {
+    1.5
+}
+fn default_smooth_s() -> f64 {
+    0.2
+}
+fn default_transfer_speed() -> f64 {
+    1.0
+}
+fn default_settle_s() -> f64 {
+    1.0
+}
+
+/// Wind as the airframe's linear drag sees it: a mean and a seeded Ornstein–Uhlenbeck gust.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindConfig {
+    #[serde(default)]
+    pub mean_mps: [f64; 3],
+    #[serde(default)]
+    pub gust_mps: f64,
+    #[serde(default = "default_gust_time")]
+    pub gust_time_s: f64,
+}
+
+fn default_gust_time() -> f64 {
+    2.0
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        WindConfig { mean_mps: [0.0; 3], gust_mps: 0.0, gust_time_s: default_gust_time() }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UgvConfig {
+    /// x, y (m) and heading (degrees).
+    pub start: [f64; 3],
+    #[serde(default)]
+    pub twist: Vec<TwistStep>,
+    #[serde(default = "default_slip_factor")]
+    pub slip_factor: f64,
+    #[serde(default)]
+    pub limits: LimitsConfig,
+}
+
+/// The skid-steer effective-track factor of the drive's feed-forward (see sim/src/ugv.rs).
+fn default_slip_factor() -> f64 {
+    2.0
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwistStep {
+    pub at_s: f64,
+    pub v_mps: f64,
+    pub w_radps: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsConfig {
+    pub max_speed_mps: f64,
+    pub max_yaw_rate_radps: f64,
+    pub max_accel_mps2: f64,
+    pub max_yaw_accel_radps2: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        let d = DriveLimits::default();
+        LimitsConfig {
+            max_speed_mps: d.max_speed_mps,
+            max_yaw_rate_radps: d.max_yaw_rate_radps,
+            max_accel_mps2: d.max_accel_mps2,
+            max_yaw_accel_radps2: d.max_yaw_accel_radps2,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mount {
+    #[default]
+    Ugv,
+    Handheld,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RigConfig {
+    #[serde(default)]
+    pub mount: Mount,
+    pub handheld: Option<HandheldConfig>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum AimKind {
+    Drone,
+    Fixed,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandheldConfig {
+    pub path: Vec<[f64; 3]>,
+    pub speed_mps: f64,
+    #[serde(default)]
+    pub hold_s: f64,
+    pub aim: AimKind,
+    #[serde(default = "default_lag")]
+    pub lag_s: f64,
+    #[serde(default)]
+    pub yaw_deg: f64,
+    #[serde(default)]
+    pub pitch_deg: f64,
+}
+
+fn default_lag() -> f64 {
+    0.3
+}
+
+/// A loaded, validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub file: PathBuf,
+    pub name: String,
+    pub cfg: ScenarioConfig,
+}
+
+/// Parses `KEY=VALUE`; the value is read as a TOML value, or as a string if it is not one.
+fn parse_override(s: &str) -> std::result::Result<(String, toml::Value), String> {
+    let (key, value) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected KEY=VALUE"))?;
+    let key = key.trim();
+    if key.is_empty() || key.split('.').any(str::is_empty) {
+        return Err(format!("`{s}`: expected a dotted key such as uav.circle.radius_m"));
+    }
+    let value = value.trim();
+    let parsed = format!("v = {value}").parse::<toml::Table>().ok().and_then(|mut t| t.remove("v"));
+    Ok((key.to_string(), parsed.unwrap_or_else(|| toml::Value::String(value.to_string()))))
+}
+
+fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> std::result::Result<(), String> {
+    let mut parts: Vec<&str> = key.split('.').collect();
+    let last = parts.pop().expect("non-empty key");
+    let mut t = table;
+    for (i, p) in parts.iter().enumerate() {
+        let entry = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry.as_table_mut().ok_or_else(|| format!("`{}` is not a table", parts[..=i].join(".")))?;
+    }
+    t.insert(last.to_string(), value);
+    Ok(())
+}
+
+impl Scenario {
+    /// Reads a scenario file and applies `KEY=VALUE` overrides (as from `--set`), validating both.
+    pub fn load(file: &Path, overrides: &[String]) -> Result<Scenario> {
+        let text = std::fs::read_to_string(file).map_err(|e| Error::Input {
+            file: file.to_path_buf(),
+            msg: format!("cannot read the scenario ({e}); expected a TOML file"),
+        })?;
+        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Input {
+            file: file.to_path_buf(),
+            msg: format!("not valid TOML: {}", e.to_string().trim_end()),
+        })?;
+        let mut overridden = BTreeSet::new();
+        for o in overrides {
+            let bad = |msg: String| Error::Scenario { file: PathBuf::from("--set"), key: o.clone(), msg };
+            let (key, value) = parse_override(o).map_err(bad)?;
+            set_path(&mut table, &key, value).map_err(bad)?;
+            overridden.insert(key);
+        }
+        let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
+            let key = e.path().to_string();
+            let origin = if overridden.iter().any(|k| key.starts_with(k.as_str())) { PathBuf::from("--set") } else { file.to_path_buf() };
+            Error::Scenario { file: origin, key, msg: e.into_inner().to_string() }
+        })?;
+        let name = file.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
+        let s = Scenario { file: file.to_path_buf(), name, cfg };
+        s.validate()?;
+        Ok(s)
+    }
+
+    fn err(&self, key: &str, msg: impl Into<String>) -> Error {
+        Error::Scenario { file: self.file.clone(), key: key.into(), msg: msg.into() }
+    }
+
+    fn check(&self, ok: bool, key: &str, msg: &str) -> Result<()> {
+        if ok { Ok(()) } else { Err(self.err(key, msg)) }
+    }
+
+    fn check_positive(&self, x: f64, key: &str) -> Result<()> {
+        self.check(x.is_finite() && x > 0.0, key, &format!("expected a positive number, found {x}"))
+    }
+
+    fn check_finite(&self, xs: &[f64], key: &str) -> Result<()> {
+        self.check(xs.iter().all(|x| x.is_finite()), key, "expected finite numbers")
+    }
+
+    /// Resolves a path written in the scenario relative to the scenario file.
+    pub fn resolve(&self, rel: &str) -> PathBuf {
+        self.file.parent().unwrap_or(Path::new(".")).join(rel)
+    }
+
+    pub fn scene_path(&self) -> PathBuf {
+        self.resolve(&self.cfg.scene)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let c = &self.cfg;
+        self.check_positive(c.duration_s, "duration_s")?;
+        self.check(c.duration_s <= 3600.0, "duration_s", "expected at most 3600 s")?;
+        self.check(
+            c.physics_hz.is_finite() && (100.0..=10000.0).contains(&c.physics_hz),
+            "physics_hz",
+            &format!("expected a rate between 100 and 10000 Hz, found {}", c.physics_hz),
+        )?;
+        self.check(self.scene_path().is_file(), "scene", &format!("scene file not found: {}", self.scene_path().display()))?;
+        let u = &c.uav;
+        self.check_finite(&[u.yaw_deg], "uav.yaw_deg")?;
+        if let Some(s) = u.start {
+            self.check_finite(&s, "uav.start")?;
+        }
+        let kind = u.trajectory.key();
+        let need = |present: bool| self.check(present, &format!("uav.{kind}"), &format!("table required by uav.trajectory = \"{kind}\""));
+        match u.trajectory {
+            TrajectoryKind::Hover => {
+                need(u.hover.is_some())?;
+                self.check_finite(&u.hover.as_ref().unwrap().position, "uav.hover.position")?;
+            }
+            TrajectoryKind::Circle => {
+                need(u.circle.is_some())?;
+                let k = u.circle.as_ref().unwrap();
+                self.check_finite(&k.center, "uav.circle.center")?;
+                self.check_positive(k.radius_m, "uav.circle.radius_m")?;
+                self.check_positive(k.speed_mps, "uav.circle.speed_mps")?;
+                self.check_positive(k.height_m, "uav.circle.height_m")?;
+                self.check_positive(k.ramp_s, "uav.circle.ramp_s")?;
+                self.check_finite(&[k.start_angle_deg], "uav.circle.start_angle_deg")?;
+            }
+            TrajectoryKind::Figure8 => {
+                need(u.figure8.is_some())?;
+                let k = u.figure8.as_ref().unwrap();
+                self.check_finite(&k.center, "uav.figure8.center")?;
+                self.check_positive(k.length_m, "uav.figure8.length_m")?;
+                self.check_positive(k.width_m, "uav.figure8.width_m")?;
+                self.check_positive(k.speed_mps, "uav.figure8.speed_mps")?;
+                self.check_positive(k.ramp_s, "uav.figure8.ramp_s")?;
+            }
+            TrajectoryKind::Climb => {
+                need(u.climb.is_some())?;
+                let k = u.climb.as_ref().unwrap();
+                self.check_finite(&k.position, "uav.climb.position")?;
+                self.check_positive(k.low_m, "uav.climb.low_m")?;
+                self.check(k.high_m.is_finite() && k.high_m > k.low_m, "uav.climb.high_m", "expected a height above low_m")?;
+                self.check_positive(k.speed_mps, "uav.climb.speed_mps")?;
+                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.climb.hold_s", "expected a non-negative time")?;
+            }
+            TrajectoryKind::Waypoints => {
+                need(u.waypoints.is_some())?;
+                let k = u.waypoints.as_ref().unwrap();
+                self.check(k.points.len() >= 2, "uav.waypoints.points", "expected at least 2 points [x, y, z]")?;
+                self.check_finite(&k.points.concat(), "uav.waypoints.points")?;
+                self.check_positive(k.speed_mps, "uav.waypoints.speed_mps")?;
+                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.waypoints.hold_s", "expected a non-negative time")?;
+            }
+            TrajectoryKind::Pilot => {
+                need(u.pilot.is_some())?;
+                let k = u.pilot.as_ref().unwrap();
+                self.check_finite(&k.box_min, "uav.pilot.box_min")?;
+                self.check_finite(&k.box_max, "uav.pilot.box_max")?;
+                self.check(
+                    (0..3).all(|i| k.box_max[i] - k.box_min[i] >= 1.0),
+                    "uav.pilot.box_max",
+                    "expected a box at least 1 m larger than box_min on every axis",
+                )?;
+                self.check(k.box_min[2] > 0.0, "uav.pilot.box_min", "expected the box above the ground (z > 0)")?;
+                self.check_positive(k.max_speed_mps, "uav.pilot.max_speed_mps")?;
+                self.check_positive(k.max_yaw_step_deg, "uav.pilot.max_yaw_step_deg")?;
+            }
+            TrajectoryKind::Replay => {
+                need(u.replay.is_some())?;
+                let k = u.replay.as_ref().unwrap();
+                self.check(self.resolve(&k.file).is_file(), "uav.replay.file", &format!("file not found: {}", self.resolve(&k.file).display()))?;
+                self.check_positive(k.rate_hz, "uav.replay.rate_hz")?;
+                self.check_finite(&k.offset, "uav.replay.offset")?;
+                self.check_positive(k.jump_m, "uav.replay.jump_m")?;
+                self.check_positive(k.max_speed_mps, "uav.replay.max_speed_mps")?;
+                self.check(k.smooth_s.is_finite() && k.smooth_s >= 0.0, "uav.replay.smooth_s", "expected a non-negative time")?;
+                self.check_positive(k.transfer_speed_mps, "uav.replay.transfer_speed_mps")?;
+                self.check(k.settle_s.is_finite() && k.settle_s >= 0.0, "uav.replay.settle_s", "expected a non-negative time")?;
+            }
+        }
+        let w = &u.wind;
+        self.check_finite(&w.mean_mps, "uav.wind.mean_mps")?;
+        self.check(w.gust_mps.is_finite() && w.gust_mps >= 0.0, "uav.wind.gust_mps", "expected a non-negative speed")?;
+        self.check_positive(w.gust_time_s, "uav.wind.gust_time_s")?;
+
+        let g = &c.ugv;
+        self.check_finite(&g.start, "ugv.start")?;
+        self.check(g.slip_factor.is_finite() && (1.0..=5.0).contains(&g.slip_factor), "ugv.slip_factor", "expected a factor between 1 and 5")?;
+        for (i, t) in g.twist.iter().enumerate() {
+            let key = format!("ugv.twist[{i}]");
+            self.check(t.at_s.is_finite() && t.at_s >= 0.0, &key, "expected at_s >= 0")?;
+            self.check_finite(&[t.v_mps, t.w_radps], &key)?;
+            if i > 0 {
+                self.check(t.at_s > g.twist[i - 1].at_s, &key, "expected at_s to increase from one step to the next")?;
+            }
+        }
+        let l = &g.limits;
+        self.check_positive(l.max_speed_mps, "ugv.limits.max_speed_mps")?;
+        self.check_positive(l.max_yaw_rate_radps, "ugv.limits.max_yaw_rate_radps")?;
+        self.check_positive(l.max_accel_mps2, "ugv.limits.max_accel_mps2")?;
+        self.check_positive(l.max_yaw_accel_radps2, "ugv.limits.max_yaw_accel_radps2")?;
+
+        if c.rig.mount == Mount::Handheld {
+            self.check(c.rig.handheld.is_some(), "rig.handheld", "table required by rig.mount = \"handheld\"")?;
+            let h = c.rig.handheld.as_ref().unwrap();
+            self.check(!h.path.is_empty(), "rig.handheld.path", "expected at least one point [x, y, z]")?;
+            self.check_finite(&h.path.concat(), "rig.handheld.path")?;
+            self.check_positive(h.speed_mps, "rig.handheld.speed_mps")?;
+            self.check_positive(h.lag_s, "rig.handheld.lag_s")?;
+            self.check_finite(&[h.yaw_deg, h.pitch_deg, h.hold_s], "rig.handheld")?;
+        }
+        Ok(())
+    }
+
+    /// The drone's flight reference.
+    pub fn trajectory(&self) -> Result<Trajectory> {
+        let u = &self.cfg.uav;
+        let yaw = u.yaw_deg.to_radians();
+        let v3 = |a: &[f64; 3]| Vector3::new(a[0], a[1], a[2]);
+        let with_yaw = |p: &[f64; 3]| Vector4::new(p[0], p[1], p[2], yaw);
+        // Repeats a point list until it covers the run.
+        let cycle = |pts: &[Vector4<f64>], speed: f64, hold: f64, repeat: bool| {
+            let mut all = pts.to_vec();
+            let mut path = Piecewise::through_points(&all, speed, hold);
+            while repeat && path.duration() < self.cfg.duration_s {
+                all.extend_from_slice(&pts[1..]);
+                all.push(pts[0]);
+                path = Piecewise::through_points(&all, speed, hold);
+            }
+            path
+        };
+        Ok(match u.trajectory {
+            TrajectoryKind::Hover => Trajectory::Hover { p: v3(&u.hover.as_ref().unwrap().position), yaw },
+            TrajectoryKind::Circle => {
+                let k = u.circle.as_ref().unwrap();
+                Trajectory::Circle(Circle {
+                    center: Vector2::new(k.center[0], k.center[1]),
+                    radius_m: k.radius_m,
+                    speed_mps: k.speed_mps,
+                    height_m: k.height_m,
+                    start_angle: k.start_angle_deg.to_radians(),
+                    direction: if k.clockwise { -1.0 } else { 1.0 },
+                    ramp_s: k.ramp_s,
+                    yaw,
+                })
+            }
+            TrajectoryKind::Figure8 => {
+                let k = u.figure8.as_ref().unwrap();
+                Trajectory::Figure8(Figure8::new(v3(&k.center), k.length_m, k.width_m, k.speed_mps, k.ramp_s, yaw))
+            }
+            TrajectoryKind::Climb => {
+                let k = u.climb.as_ref().unwrap();
+                let (lo, hi) = (with_yaw(&[k.position[0], k.position[1], k.low_m]), with_yaw(&[k.position[0], k.position[1], k.high_m]));
+                Trajectory::Piecewise(cycle(&[lo, hi], k.speed_mps, k.hold_s, true))
+            }
+            TrajectoryKind::Waypoints => {
+                let k = u.waypoints.as_ref().unwrap();
+                let pts: Vec<Vector4<f64>> = k.points.iter().map(with_yaw).collect();
+                Trajectory::Piecewise(cycle(&pts, k.speed_mps, k.hold_s, k.repeat))
+            }
+            TrajectoryKind::Pilot => {
+                let k = u.pilot.as_ref().unwrap();
+                let (lo, hi) = (v3(&k.box_min), v3(&k.box_max));
+                let spec = PilotSpec {
+                    start: u.start.map_or((lo + hi) / 2.0, |s| v3(&s)),
+                    box_min: lo,
+                    box_max: hi,
+                    max_speed_mps: k.max_speed_mps,
+                    max_yaw_step: k.max_yaw_step_deg.to_radians(),
+                    duration_s: self.cfg.duration_s,
+                    seed: self.cfg.seed,
+                };
+                Trajectory::Piecewise(pilot(&spec, yaw))
+            }
+            TrajectoryKind::Replay => {
+                let k = u.replay.as_ref().unwrap();
+                Trajectory::Replay(Replay::load(&ReplaySpec {
+                    file: self.resolve(&k.file),
+                    rate_hz: k.rate_hz,
+                    jump_m: k.jump_m,
+                    max_speed_mps: k.max_speed_mps,
+                    smooth_s: k.smooth_s,
+                    transfer_speed_mps: k.transfer_speed_mps,
+                    settle_s: k.settle_s,
+                    offset: v3(&k.offset),
+                    yaw,
+                })?)
+            }
+        })
+    }
+
+    pub fn twist_profile(&self) -> TwistProfile {
+        TwistProfile {
+            steps: self.cfg.ugv.twist.iter().map(|s| (s.at_s, Twist { v_mps: s.v_mps, w_radps: s.w_radps })).collect(),
+        }
+    }
+
+    pub fn drive_limits(&self) -> DriveLimits {
+        let l = &self.cfg.ugv.limits;
+        DriveLimits {
+            max_speed_mps: l.max_speed_mps,
+            max_yaw_rate_radps: l.max_yaw_rate_radps,
+            max_accel_mps2: l.max_accel_mps2,
+            max_yaw_accel_radps2: l.max_yaw_accel_radps2,
+        }
+    }
+
+    /// The hand-held rig, when the sensor head is not on the UGV.
+    pub fn handheld(&self) -> Option<Handheld> {
+        let h = self.cfg.rig.handheld.as_ref().filter(|_| self.cfg.rig.mount == Mount::Handheld)?;
+        let pts: Vec<Vector4<f64>> = h.path.iter().map(|p| Vector4::new(p[0], p[1], p[2], 0.0)).collect();
+        let path = if pts.len() == 1 {
+            Piecewise::through_points(&[pts[0], pts[0]], 1.0, 0.0)
+        } else {
+            Piecewise::through_points(&pts, h.speed_mps, h.hold_s)
+        };
+        let aim = match h.aim {
+            AimKind::Drone => Aim::Drone { lag_s: h.lag_s },
+            AimKind::Fixed => Aim::Fixed { yaw: h.yaw_deg.to_radians(), pitch: h.pitch_deg.to_radians() },
+        };
+        Some(Handheld::new(path, aim))
+    }
+}

@@ -1,0 +1,62 @@
+//! Scores of a run against the simulator's ground truth. `score.json` holds only numbers that are
+//! a function of the scenario and seed (bit-identical across runs); wall-clock figures are kept
+//! apart in `timing.json`.
+use serde::Serialize;
+
+/// Root-mean-square and maximum of a stream of errors.
+#[derive(Clone, Debug, Default)]
+pub struct ErrorStats {
+    sum_sq: f64,
+    max: f64,
+    n: u64,
+}
+
+impl ErrorStats {
+    pub fn add(&mut self, e: f64) {
+        self.sum_sq += e * e;
+        self.max = self.max.max(e.abs());
+        self.n += 1;
+    }
+    pub fn rmse(&self) -> f64 {
+        if self.n == 0 { 0.0 } else { (self.sum_sq / self.n as f64).sqrt() }
+    }
+    pub fn max(&self) -> f64 {
+        self.max
+    }
+    pub fn count(&self) -> u64 {
+        self.n
+    }
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct UavScore {
+    /// Position error against the flight reference, over the scored part of the run.
+    pub reference_rmse_m: f64,
+    pub max_error_m: f64,
+    pub max_tilt_deg: f64,
+    pub scored_fraction: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct UgvScore {
+    /// Achieved forward speed against the command after the robot's acceleration limits.
+    pub speed_error_rmse_mps: f64,
+    pub yaw_rate_error_rmse_radps: f64,
+    pub distance_m: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Score {
+    pub scenario: String,
+    pub seed: u64,
+    pub sim_seconds: f64,
+    pub uav: UavScore,
+    pub ugv: UgvScore,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Timing {
+    pub wall_seconds: f64,
+    pub realtime_factor: f64,
+    pub physics_steps_per_s: f64,
+}

@@ -1,0 +1,345 @@
+//! Flight references: what the drone is told to fly, as position, velocity, acceleration and yaw
+//! over sim time. Every shape is C2 in position so the controller's feed-forward is smooth.
+use nalgebra::{Vector2, Vector3, Vector4};
+
+use super::replay::Replay;
+
+/// The reference at one instant, world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    pub p: Vector3<f64>,
+    pub v: Vector3<f64>,
+    pub a: Vector3<f64>,
+    pub yaw: f64,
+    pub yaw_rate: f64,
+}
+
+impl Reference {
+    pub fn hold(p: Vector3<f64>, yaw: f64) -> Self {
+        Reference { p, v: Vector3::zeros(), a: Vector3::zeros(), yaw, yaw_rate: 0.0 }
+    }
+}
+
+/// A quintic polynomial in (x, y, z, yaw) over [t0, t0 + duration], fixed by position, velocity
+/// and acceleration at both ends. Rest-to-rest it is the minimum-jerk move.
+#[derive(Clone, Copy, Debug)]
+pub struct Quintic {
+    pub t0: f64,
+    pub duration: f64,
+    c: [Vector4<f64>; 6],
+}
+
+/// A boundary state of a quintic: position+yaw, their rates and accelerations.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Knot {
+    pub p: Vector4<f64>,
+    pub v: Vector4<f64>,
+    pub a: Vector4<f64>,
+}
+
+impl Knot {
+    pub fn rest(p: Vector3<f64>, yaw: f64) -> Self {
+        Knot { p: Vector4::new(p.x, p.y, p.z, yaw), ..Default::default() }
+    }
+}
+
+impl Quintic {
+    pub fn new(t0: f64, duration: f64, k0: &Knot, k1: &Knot) -> Self {
+        let t = duration;
+        let (p0, v0, a0, p1, v1, a1) = (k0.p, k0.v, k0.a, k1.p, k1.v, k1.a);
+        let c3 = (p1 * 20.0 - p0 * 20.0 - (v1 * 8.0 + v0 * 12.0) * t - (a0 * 3.0 - a1) * t * t) / (2.0 * t.powi(3));
+        let c4 = (p0 * 30.0 - p1 * 30.0 + (v1 * 14.0 + v0 * 16.0) * t + (a0 * 3.0 - a1 * 2.0) * t * t) / (2.0 * t.powi(4));
+        let c5 = (p1 * 12.0 - p0 * 12.0 - (v1 * 6.0 + v0 * 6.0) * t - (a0 - a1) * t * t) / (2.0 * t.powi(5));
+        Quintic { t0, duration, c: [p0, v0, a0 * 0.5, c3, c4, c5] }
+    }
+
+    pub fn end(&self) -> f64 {
+        self.t0 + self.duration
+    }
+
+    /// Position, velocity, acceleration at time t (clamped to the segment).
+    pub fn eval(&self, t: f64) -> (Vector4<f64>, Vector4<f64>, Vector4<f64>) {
+        let s = (t - self.t0).clamp(0.0, self.duration);
+        let c = &self.c;
+        let p = c[0] + (c[1] + (c[2] + (c[3] + (c[4] + c[5] * s) * s) * s) * s) * s;
+        let v = c[1] + (c[2] * 2.0 + (c[3] * 3.0 + (c[4] * 4.0 + c[5] * 5.0 * s) * s) * s) * s;
+        let a = c[2] * 2.0 + (c[3] * 6.0 + (c[4] * 12.0 + c[5] * 20.0 * s) * s) * s;
+        (p, v, a)
+    }
+
+    pub fn knot_at(&self, t: f64) -> Knot {
+        let (p, v, a) = self.eval(t);
+        Knot { p, v, a }
+    }
+
+    pub fn reference(&self, t: f64) -> Reference {
+        let (p, v, a) = self.eval(t);
+        Reference { p: p.xyz(), v: v.xyz(), a: a.xyz(), yaw: p.w, yaw_rate: v.w }
+    }
+}
+
+/// Contiguous quintic segments; before the first it holds the start, after the last the end.
+#[derive(Clone, Debug)]
+pub struct Piecewise {
+    segments: Vec<Quintic>,
+}
+
+impl Piecewise {
+    pub fn new(segments: Vec<Quintic>) -> Self {
+        assert!(!segments.is_empty(), "a piecewise reference needs a segment");
+        Piecewise { segments }
+    }
+
+    /// Rest-to-rest minimum-jerk moves through `points` (x, y, z, yaw), each move timed so its
+    /// peak speed is `speed` (the minimum-jerk peak is 1.875 × mean), with `hold_s` at each point.
+    pub fn through_points(points: &[Vector4<f64>], speed: f64, hold_s: f64) -> Self {
+        let mut segs = Vec::new();
+        let mut t = 0.0;
+        for w in points.windows(2) {
+            let k0 = Knot { p: w[0], ..Default::default() };
+            let k1 = Knot { p: w[1], ..Default::default() };
+            if hold_s > 0.0 {
+                segs.push(Quintic::new(t, hold_s, &k0, &k0));
+                t += hold_s;
+            }
+            let d = (w[1].xyz() - w[0].xyz()).norm();
+            let dur = (1.875 * d / speed).max(0.5);
+            segs.push(Quintic::new(t, dur, &k0, &k1));
+            t += dur;
+        }
+        if segs.is_empty() {
+            let k = Knot { p: points[0], ..Default::default() };
+            segs.push(Quintic::new(0.0, 1.0, &k, &k));
+        }
+        Piecewise::new(segs)
+    }
+
+    pub fn duration(&self) -> f64 {
+        self.segments.last().map_or(0.0, Quintic::end)
+    }
+
+    pub fn at(&self, t: f64) -> Reference {
+        let i = self.segments.partition_point(|s| s.end() < t).min(self.segments.len() - 1);
+        self.segments[i].reference(t)
+    }
+}
+
+/// Smooth speed ramp-in: speed rises as 3u² − 2u³ over `ramp_s`, then stays at `speed`.
+/// Returns distance, speed and tangential acceleration along the path.
+fn ramped(t: f64, speed: f64, ramp_s: f64) -> (f64, f64, f64) {
+    if t >= ramp_s {
+        return (speed * (t - ramp_s / 2.0), speed, 0.0);
+    }
+    let u = (t / ramp_s).max(0.0);
+    let s = speed * ramp_s * (u.powi(3) - u.powi(4) / 2.0);
+    (s, speed * (3.0 * u * u - 2.0 * u.powi(3)), speed / ramp_s * (6.0 * u - 6.0 * u * u))
+}
+
+/// A horizontal circle at constant speed after a smooth ramp-in.
+#[derive(Clone, Debug)]
+pub struct Circle {
+    pub center: Vector2<f64>,
+    pub radius_m: f64,
+    pub speed_mps: f64,
+    pub height_m: f64,
+    pub start_angle: f64,
+    /// +1 counter-clockwise seen from above, −1 clockwise.
+    pub direction: f64,
+    pub ramp_s: f64,
+    pub yaw: f64,
+}
+
+impl Circle {
+    pub fn at(&self, t: f64) -> Reference {
+        let (s, sd, sdd) = ramped(t, self.speed_mps, self.ramp_s);
+        let r = self.radius_m;
+        let th = self.start_angle + self.direction * s / r;
+        let thd = self.direction * sd / r;
+        let thdd = self.direction * sdd / r;
+        let u = Vector3::new(th.cos(), th.sin(), 0.0);
+        let du = Vector3::new(-th.sin(), th.cos(), 0.0);
+        Reference {
+            p: Vector3::new(self.center.x, self.center.y, self.height_m) + u * r,
+            v: du * (r * thd),
+            a: du * (r * thdd) - u * (r * thd * thd),
+            yaw: self.yaw,
+            yaw_rate: 0.0,
+        }
+    }
+}
+
+/// A figure-eight (lemniscate of Gerono, x = A sin φ, y = B/2 sin 2φ) flown at constant speed
+/// along its arc after a smooth ramp-in; the arc length is tabulated to invert s(φ).
+#[derive(Clone, Debug)]
+pub struct Figure8 {
+    center: Vector3<f64>,
+    half_length: f64,
+    width: f64,
+    speed_mps: f64,
+    ramp_s: f64,
+    yaw: f64,
+    /// Cumulative arc length at φ = 2π k / (n − 1).
+    arc: Vec<f64>,
+}
+
+impl Figure8 {
+    const SAMPLES: usize = 4097;
+
+    pub fn new(center: Vector3<f64>, length_m: f64, width_m: f64, speed_mps: f64, ramp_s: f64, yaw: f64) -> Self {
+        let mut f = Figure8 { center, half_length: length_m / 2.0, width: width_m, speed_mps, ramp_s, yaw, arc: vec![] };
+        let n = Self::SAMPLES;
+        let h = std::f64::consts::TAU / (n - 1) as f64;
+        let mut arc = vec![0.0; n];
+        for k in 1..n {
+            // Simpson's rule on each step keeps the table accurate to ~1e-9 m.
+            let (a, b) = ((k - 1) as f64 * h, k as f64 * h);
+            let speed = |phi: f64| f.derivs(phi).0.norm();
+            arc[k] = arc[k - 1] + h / 6.0 * (speed(a) + 4.0 * speed((a + b) / 2.0) + speed(b));
+        }
+        f.arc = arc;
+        f
+    }
+
+    /// dp/dφ and d²p/dφ².
+    fn derivs(&self, phi: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let (a, b) = (self.half_length, self.width);
+        (
+            Vector3::new(a * phi.cos(), b * (2.0 * phi).cos(), 0.0),
+            Vector3::new(-a * phi.sin(), -2.0 * b * (2.0 * phi).sin(), 0.0),
+        )
+    }
+
+    fn phi_at(&self, s: f64) -> f64 {
+        let total = *self.arc.last().expect("arc table");
+        let laps = (s / total).floor();
+        let s_lap = s - laps * total;
+        let k = self.arc.partition_point(|&x| x < s_lap).clamp(1, self.arc.len() - 1);
+        let h = std::f64::consts::TAU / (self.arc.len() - 1) as f64;
+        let (s0, s1) = (self.arc[k - 1], self.arc[k]);
+        let mut phi = (k - 1) as f64 * h + h * (s_lap - s0) / (s1 - s0);
+        // One Newton step on the interpolated arc length removes the chord error.
+        let s_phi = s0 + (phi - (k - 1) as f64 * h) * self.derivs(phi).0.norm();
+        phi += (s_lap - s_phi) / self.derivs(phi).0.norm();
+        phi + laps * std::f64::consts::TAU
+    }
+
+    pub fn at(&self, t: f64) -> Reference {
+        let (s, sd, sdd) = ramped(t, self.speed_mps, self.ramp_s);
+        let phi = self.phi_at(s);
+        let (d1, d2) = self.derivs(phi);
+        let n1 = d1.norm();
+        let phid = sd / n1;
+        let phidd = sdd / n1 - sd * phid * d1.dot(&d2) / n1.powi(3);
+        let (a, b) = (self.half_length, self.width);
+        Reference {
+            p: self.center + Vector3::new(a * phi.sin(), b / 2.0 * (2.0 * phi).sin(), 0.0),
+            v: d1 * phid,
+            a: d2 * phid * phid + d1 * phidd,
+            yaw: self.yaw,
+            yaw_rate: 0.0,
+        }
+    }
+}
+
+/// Every flight the scenario can ask for.
+#[derive(Clone, Debug)]
+pub enum Trajectory {
+    Hover { p: Vector3<f64>, yaw: f64 },
+    Circle(Circle),
+    Figure8(Figure8),
+    /// Waypoints, climb/descend and the seeded pilot are all chains of quintic moves.
+    Piecewise(Piecewise),
+    Replay(Replay),
+}
+
+impl Trajectory {
+    pub fn at(&self, t: f64) -> Reference {
+        match self {
+            Trajectory::Hover { p, yaw } => Reference::hold(*p, *yaw),
+            Trajectory::Circle(c) => c.at(t),
+            Trajectory::Figure8(f) => f.at(t),
+            Trajectory::Piecewise(p) => p.at(t),
+            Trajectory::Replay(r) => r.at(t),
+        }
+    }
+
+    /// Whether the error at time t counts in the score (replay excludes its transfers).
+    pub fn scored(&self, t: f64) -> bool {
+        match self {
+            Trajectory::Replay(r) => r.scored(t),
+            _ => true,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn numeric_check(f: impl Fn(f64) -> Reference, t: f64) {
+        let h = 1e-4;
+        let (a, b) = (f(t - h), f(t + h));
+        let r = f(t);
+        assert!(((b.p - a.p) / (2.0 * h) - r.v).norm() < 1e-5, "velocity at t={t}");
+        assert!(((b.v - a.v) / (2.0 * h) - r.a).norm() < 1e-4, "acceleration at t={t}");
+    }
+
+    #[test]
+    fn quintic_meets_its_boundary_conditions() {
+        let k0 = Knot { p: Vector4::new(0.0, 1.0, 2.0, 0.0), v: Vector4::new(1.0, 0.0, 0.0, 0.1), a: Vector4::zeros() };
+        let k1 = Knot { p: Vector4::new(3.0, -1.0, 1.0, 1.0), v: Vector4::zeros(), a: Vector4::new(0.0, 1.0, 0.0, 0.0) };
+        let q = Quintic::new(2.0, 3.0, &k0, &k1);
+        let (s, e) = (q.knot_at(2.0), q.knot_at(5.0));
+        assert!((s.p - k0.p).norm() < 1e-12 && (s.v - k0.v).norm() < 1e-12 && (s.a - k0.a).norm() < 1e-12);
+        assert!((e.p - k1.p).norm() < 1e-9 && (e.v - k1.v).norm() < 1e-9 && (e.a - k1.a).norm() < 1e-9);
+        numeric_check(|t| q.reference(t), 3.3);
+    }
+
+    #[test]
+    fn circle_has_the_commanded_radius_speed_and_derivatives() {
+        let c = Circle {
+            center: Vector2::new(0.5, -0.5),
+            radius_m: 2.0,
+            speed_mps: 1.0,
+            height_m: 1.2,
+            start_angle: 0.0,
+            direction: 1.0,
+            ramp_s: 2.0,
+            yaw: 0.0,
+        };
+        for t in [0.5, 1.9, 4.0, 11.0] {
+            numeric_check(|t| c.at(t), t);
+            let r = c.at(t);
+            assert!(((r.p.xy() - c.center).norm() - 2.0).abs() < 1e-12);
+        }
+        assert!((c.at(5.0).v.norm() - 1.0).abs() < 1e-12);
+        assert!((c.at(5.0).a.norm() - 0.5).abs() < 1e-12, "centripetal v²/r");
+        assert_eq!(c.at(0.0).v.norm(), 0.0);
+    }
+
+    #[test]
+    fn figure8_flies_at_constant_speed_along_its_arc() {
+        let f = Figure8::new(Vector3::new(0.0, 0.0, 1.0), 5.0, 2.5, 2.0, 2.0, 0.0);
+        for k in 0..40 {
+            let t = 3.0 + 0.37 * k as f64;
+            let r = f.at(t);
+            assert!((r.v.norm() - 2.0).abs() < 1e-6, "speed {} at t={t}", r.v.norm());
+            numeric_check(|t| f.at(t), t);
+            assert!(r.p.x.abs() <= 2.5 + 1e-9 && r.p.y.abs() <= 1.25 + 1e-9);
+        }
+    }
+
+    #[test]
+    fn waypoint_moves_respect_the_speed_limit() {
+        let pts = [Vector4::new(0.0, 0.0, 1.0, 0.0), Vector4::new(2.0, 1.0, 1.5, 0.5), Vector4::new(-1.0, 0.0, 0.5, 0.0)];
+        let p = Piecewise::through_points(&pts, 1.2, 0.5);
+        let mut vmax: f64 = 0.0;
+        let mut t = 0.0;
+        while t < p.duration() {
+            vmax = vmax.max(p.at(t).v.norm());
+            t += 0.01;
+        }
+        assert!(vmax <= 1.2 + 1e-9 && vmax > 1.1, "peak speed {vmax}");
+        assert!((p.at(p.duration() + 5.0).p - pts[2].xyz()).norm() < 1e-9);
+    }
+}

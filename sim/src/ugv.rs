@@ -1,0 +1,91 @@
+//! The Scout-mini's base: a twist command (v, ω) through the robot's speed and acceleration limits,
+//! mapped to its four wheels as a skid steer. Skid-steer bases turn by scrubbing their tyres, so
+//! the wheel speed difference a yaw rate needs is that of a wider, "effective" track
+//! (track × `slip_factor`), and how much wider depends on the ground and the speed (2.5–3.5 on
+//! the scenes' floors). The base therefore uses the kinematic mapping as a feed-forward and closes
+//! a PI loop on the measured forward speed and yaw rate (wheel odometry and the gyro).
+use nalgebra::Vector3;
+use tracker::follow::Twist;
+
+use crate::world::{RigidState, UgvParams};
+
+#[derive(Clone, Debug)]
+pub struct DriveLimits {
+    pub max_speed_mps: f64,
+    pub max_yaw_rate_radps: f64,
+    pub max_accel_mps2: f64,
+    pub max_yaw_accel_radps2: f64,
+}
+
+impl Default for DriveLimits {
+    /// AgileX Scout-mini: 3 m/s top speed; accelerations as its base controller ramps.
+    fn default() -> Self {
+        DriveLimits { max_speed_mps: 3.0, max_yaw_rate_radps: 2.5, max_accel_mps2: 1.5, max_yaw_accel_radps2: 4.0 }
+    }
+}
+
+pub struct SkidSteer {
+    params: UgvParams,
+    limits: DriveLimits,
+    slip_factor: f64,
+    /// The command after the limits: what the base is trying to achieve now.
+    current: Twist,
+    /// Integrated speed and yaw-rate errors.
+    integral: Twist,
+}
+
+/// PI gains of the base's twist loop (per second, on m/s and rad/s errors).
+const KP_V: f64 = 0.5;
+const KI_V: f64 = 2.0;
+const KP_W: f64 = 1.0;
+const KI_W: f64 = 4.0;
+
+fn step_toward(x: f64, target: f64, max_step: f64) -> f64 {
+    x + (target - x).clamp(-max_step, max_step)
+}
+
+impl SkidSteer {
+    pub fn new(params: UgvParams, limits: DriveLimits, slip_factor: f64) -> Self {
+        SkidSteer { params, limits, slip_factor, current: Twist::default(), integral: Twist::default() }
+    }
+
+    /// Applies the limits to `cmd` for one step of `dt` and returns the wheel speeds (rad/s; fl,
+    /// fr, rl, rr) together with the limited twist they aim for. `measured` is the twist the
+    /// chassis has now.
+    pub fn command(&mut self, cmd: Twist, measured: Twist, dt: f64) -> ([f64; 4], Twist) {
+        let l = &self.limits;
+        let v = cmd.v_mps.clamp(-l.max_speed_mps, l.max_speed_mps);
+        let w = cmd.w_radps.clamp(-l.max_yaw_rate_radps, l.max_yaw_rate_radps);
+        self.current.v_mps = step_toward(self.current.v_mps, v, l.max_accel_mps2 * dt);
+        self.current.w_radps = step_toward(self.current.w_radps, w, l.max_yaw_accel_radps2 * dt);
+        let (ev, ew) = (self.current.v_mps - measured.v_mps, self.current.w_radps - measured.w_radps);
+        // Anti-windup: the integral may add at most the limits themselves.
+        self.integral.v_mps = (self.integral.v_mps + ev * dt).clamp(-l.max_speed_mps / KI_V, l.max_speed_mps / KI_V);
+        self.integral.w_radps = (self.integral.w_radps + ew * dt).clamp(-l.max_yaw_rate_radps / KI_W, l.max_yaw_rate_radps / KI_W);
+        let v = self.current.v_mps + KP_V * ev + KI_V * self.integral.v_mps;
+        let w = self.current.w_radps + KP_W * ew + KI_W * self.integral.w_radps;
+        let half = self.params.track_m * self.slip_factor / 2.0;
+        let r = self.params.wheel_radius_m;
+        let left = (v - w * half) / r;
+        let right = (v + w * half) / r;
+        ([left, right, left, right], self.current)
+    }
+}
+
+/// The twist the chassis actually has: forward speed along its heading and yaw rate.
+pub fn achieved_twist(s: &RigidState) -> Twist {
+    let heading = s.q_world_body * Vector3::x();
+    Twist { v_mps: s.v_world.dot(&heading), w_radps: (s.q_world_body * s.w_body).z }
+}
+
+/// A scripted twist profile: each entry holds from its time until the next.
+#[derive(Clone, Debug, Default)]
+pub struct TwistProfile {
+    pub steps: Vec<(f64, Twist)>,
+}
+
+impl TwistProfile {
+    pub fn at(&self, t: f64) -> Twist {
+        self.steps.iter().take_while(|(at, _)| *at <= t).last().map_or(Twist::default(), |(_, tw)| *tw)
+    }
+}

@@ -1,0 +1,311 @@
+//! The MuJoCo world: the scene model and data, and typed access to the two vehicles and the
+//! sensor head. Everything the rest of `sim` knows about MJCF names lives here.
+use std::path::{Path, PathBuf};
+
+use mujoco_rs::prelude::*;
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+
+use crate::error::{Error, Result};
+
+/// MJCF names the simulator relies on (see `scenes/models/`).
+pub mod names {
+    pub const UAV_BODY: &str = "f330";
+    pub const UAV_ROTOR_ACTUATORS: [&str; 4] = ["f330_motor_1", "f330_motor_2", "f330_motor_3", "f330_motor_4"];
+    pub const UAV_ROTOR_SITES: [&str; 4] = ["f330_rotor_1", "f330_rotor_2", "f330_rotor_3", "f330_rotor_4"];
+    pub const UAV_DRAG: &str = "f330_linear_drag";
+    pub const UGV_BODY: &str = "scout";
+    pub const UGV_WHEEL_ACTUATORS: [&str; 4] = ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
+    pub const UGV_WHEEL_BODIES: [&str; 4] = ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
+    pub const UGV_SENSOR_MOUNT: &str = "scout_sensor_mount";
+    pub const SENSOR_HEAD: &str = "sensor_head";
+}
+
+/// Position, orientation (body to world) and velocities of a rigid body.
+#[derive(Clone, Copy, Debug)]
+pub struct RigidState {
+    pub p_world: Vector3<f64>,
+    pub q_world_body: UnitQuaternion<f64>,
+    pub v_world: Vector3<f64>,
+    /// Angular velocity in the body frame.
+    pub w_body: Vector3<f64>,
+}
+
+/// What the flight controller needs to know about the airframe, read from the model.
+#[derive(Clone, Debug)]
+pub struct UavParams {
+    pub mass_kg: f64,
+    /// Inertia about the centre of mass, in body axes.
+    pub inertia: Matrix3<f64>,
+    /// Rotor positions relative to the centre of mass, in body axes.
+    pub rotor_pos: [Vector3<f64>; 4],
+    /// Yaw reaction torque per newton of thrust (signed by spin direction).
+    pub rotor_yaw_coeff: [f64; 4],
+    pub rotor_max_thrust_n: f64,
+    pub motor_time_constant_s: f64,
+    /// Linear drag, N per m/s of airspeed along body x, y, z.
+    pub linear_drag: Vector3<f64>,
+}
+
+/// Geometry of the skid-steer base, read from the model.
+#[derive(Clone, Copy, Debug)]
+pub struct UgvParams {
+    pub wheel_radius_m: f64,
+    pub track_m: f64,
+    pub wheelbase_m: f64,
+    pub mass_kg: f64,
+}
+
+#[derive(Clone, Copy)]
+struct FreeBody {
+    body: usize,
+    qpos: usize,
+    qvel: usize,
+}
+
+pub struct World {
+    pub data: MjData<Box<MjModel>>,
+    file: PathBuf,
+    uav: FreeBody,
+    uav_rotors: [usize; 4],
+    ugv: FreeBody,
+    ugv_wheels: [usize; 4],
+    ugv_mount_site: usize,
+    head_mocap: usize,
+}
+
+impl World {
+    /// Loads an MJCF scene holding the F330, the Scout-mini and the sensor head.
+    pub fn load(file: &Path) -> Result<World> {
+        let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
+        if !file.is_file() {
+            return Err(fail("scene file not found (expected an MJCF .xml file)".into()));
+        }
+        let model = MjModel::from_xml(file).map_err(|e| fail(format!("MuJoCo could not load the scene: {e}")))?;
+        let model = Box::new(model);
+        let missing = |kind: &str, name: &str| Error::Model {
+            file: file.to_path_buf(),
+            msg: format!("the scene has no {kind} named `{name}` (include scenes/models/*.xml)"),
+        };
+        let id = |obj: MjtObjBase, kind: &str, name: &str| model.name_to_id(obj, name).ok_or_else(|| missing(kind, name));
+        let free = |name: &str| -> Result<FreeBody> {
+            let body = id(MjtObjBase::mjOBJ_BODY, "body", name)?;
+            let jnt = model.body_jntadr()[body];
+            if jnt < 0 || model.jnt_type()[jnt as usize] != MjtJoint::mjJNT_FREE {
+                return Err(Error::Model { file: file.to_path_buf(), msg: format!("body `{name}` needs a free joint") });
+            }
+            let jnt = jnt as usize;
+            Ok(FreeBody { body, qpos: model.jnt_qposadr()[jnt] as usize, qvel: model.jnt_dofadr()[jnt] as usize })
+        };
+        let uav = free(names::UAV_BODY)?;
+        let ugv = free(names::UGV_BODY)?;
+        let mut uav_rotors = [0; 4];
+        for (slot, name) in uav_rotors.iter_mut().zip(names::UAV_ROTOR_ACTUATORS) {
+            *slot = id(MjtObjBase::mjOBJ_ACTUATOR, "actuator", name)?;
+        }
+        let mut ugv_wheels = [0; 4];
+        for (slot, name) in ugv_wheels.iter_mut().zip(names::UGV_WHEEL_ACTUATORS) {
+            *slot = id(MjtObjBase::mjOBJ_ACTUATOR, "actuator", name)?;
+        }
+        let ugv_mount_site = id(MjtObjBase::mjOBJ_SITE, "site", names::UGV_SENSOR_MOUNT)?;
+        let head = id(MjtObjBase::mjOBJ_BODY, "body", names::SENSOR_HEAD)?;
+        let head_mocap = model.body_mocapid()[head];
+        if head_mocap < 0 {
+            return Err(Error::Model { file: file.to_path_buf(), msg: format!("body `{}` must be mocap", names::SENSOR_HEAD) });
+        }
+        let mut data = MjData::new(model);
+        data.forward();
+        Ok(World {
+            data,
+            file: file.to_path_buf(),
+            uav,
+            uav_rotors,
+            ugv,
+            ugv_wheels,
+            ugv_mount_site,
+            head_mocap: head_mocap as usize,
+        })
+    }
+
+    pub fn file(&self) -> &Path {
+        &self.file
+    }
+
+    pub fn model(&self) -> &MjModel {
+        self.data.model()
+    }
+
+    pub fn time(&self) -> f64 {
+        self.data.time()
+    }
+
+    pub fn timestep(&self) -> f64 {
+        self.data.model_opt().timestep
+    }
+
+    pub fn set_timestep(&mut self, dt: f64) {
+        self.data.model_opt_mut().timestep = dt;
+    }
+
+    /// Steps the physics once and fails if the state is no longer finite.
+    pub fn step(&mut self) -> Result<()> {
+        self.data.step();
+        if self.data.qpos().iter().chain(self.data.qvel()).any(|x| !x.is_finite()) {
+            return Err(Error::Simulation { time_s: self.time(), msg: "the physics state diverged (NaN)".into() });
+        }
+        Ok(())
+    }
+
+    fn free_state(&self, b: FreeBody) -> RigidState {
+        let q = &self.data.qpos()[b.qpos..b.qpos + 7];
+        let v = &self.data.qvel()[b.qvel..b.qvel + 6];
+        RigidState {
+            p_world: Vector3::new(q[0], q[1], q[2]),
+            q_world_body: UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[4], q[5], q[6])),
+            v_world: Vector3::new(v[0], v[1], v[2]),
+            w_body: Vector3::new(v[3], v[4], v[5]),
+        }
+    }
+
+    fn set_free_pose(&mut self, b: FreeBody, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+        let qpos = self.data.qpos_mut();
+        qpos[b.qpos..b.qpos + 3].copy_from_slice(p.as_slice());
+        qpos[b.qpos + 3..b.qpos + 7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
+        self.data.qvel_mut()[b.qvel..b.qvel + 6].fill(0.0);
+    }
+
+    pub fn uav_state(&self) -> RigidState {
+        self.free_state(self.uav)
+    }
+
+    pub fn set_uav_pose(&mut self, p: &Vector3<f64>, yaw: f64) {
+        self.set_free_pose(self.uav, p, &UnitQuaternion::from_euler_angles(0.0, 0.0, yaw));
+    }
+
+    /// Rotor throttle commands in [0, 1]; the motor lag is MuJoCo's filter dynamics.
+    pub fn set_uav_throttle(&mut self, throttle: &[f64; 4]) {
+        let ctrl = self.data.ctrl_mut();
+        for (&a, &u) in self.uav_rotors.iter().zip(throttle) {
+            ctrl[a] = u.clamp(0.0, 1.0);
+        }
+    }
+
+    /// Starts the motors at a given throttle (as if already spun up), so a hover start does not drop.
+    pub fn set_uav_motor_state(&mut self, throttle: f64) {
+        let actadr: Vec<usize> = self.uav_rotors.iter().map(|&a| self.model().actuator_actadr()[a] as usize).collect();
+        let act = self.data.act_mut();
+        for a in actadr {
+            act[a] = throttle;
+        }
+        self.set_uav_throttle(&[throttle; 4]);
+    }
+
+    /// Sets the external force on the drone (world frame, at its centre of mass).
+    pub fn set_uav_external_force(&mut self, f_world: &Vector3<f64>) {
+        let body = self.uav.body;
+        self.data.xfrc_applied_mut()[body] = [f_world.x, f_world.y, f_world.z, 0.0, 0.0, 0.0];
+    }
+
+    pub fn uav_params(&self) -> Result<UavParams> {
+        let m = self.model();
+        let b = self.uav.body;
+        let iq = m.body_iquat()[b];
+        let r_i = UnitQuaternion::from_quaternion(Quaternion::new(iq[0], iq[1], iq[2], iq[3])).to_rotation_matrix();
+        let inertia = r_i.matrix() * Matrix3::from_diagonal(&Vector3::from(m.body_inertia()[b])) * r_i.matrix().transpose();
+        let com = Vector3::from(m.body_ipos()[b]);
+        let mut rotor_pos = [Vector3::zeros(); 4];
+        let mut rotor_yaw_coeff = [0.0; 4];
+        let mut max_thrust = f64::INFINITY;
+        let mut tau = 0.0;
+        for i in 0..4 {
+            let site = m.name_to_id(MjtObjBase::mjOBJ_SITE, names::UAV_ROTOR_SITES[i]).ok_or_else(|| Error::Model {
+                file: self.file.clone(),
+                msg: format!("the scene has no site named `{}`", names::UAV_ROTOR_SITES[i]),
+            })?;
+            rotor_pos[i] = Vector3::from(m.site_pos()[site]) - com;
+            let a = self.uav_rotors[i];
+            let gear = m.actuator_gear()[a];
+            rotor_yaw_coeff[i] = gear[5] / gear[2];
+            max_thrust = max_thrust.min(m.actuator_gainprm()[a][0] * gear[2] * m.actuator_ctrlrange()[a][1]);
+            tau = m.actuator_dynprm()[a][0];
+        }
+        let drag = m.name_to_id(MjtObjBase::mjOBJ_NUMERIC, names::UAV_DRAG).ok_or_else(|| Error::Model {
+            file: self.file.clone(),
+            msg: format!("the scene has no numeric named `{}` (3 drag coefficients)", names::UAV_DRAG),
+        })?;
+        let adr = m.numeric_adr()[drag] as usize;
+        if m.numeric_size()[drag] != 3 {
+            return Err(Error::Model { file: self.file.clone(), msg: format!("numeric `{}` needs 3 values", names::UAV_DRAG) });
+        }
+        let d = &m.numeric_data()[adr..adr + 3];
+        Ok(UavParams {
+            mass_kg: m.body_subtreemass()[b],
+            inertia,
+            rotor_pos,
+            rotor_yaw_coeff,
+            rotor_max_thrust_n: max_thrust,
+            motor_time_constant_s: tau,
+            linear_drag: Vector3::new(d[0], d[1], d[2]),
+        })
+    }
+
+    pub fn ugv_state(&self) -> RigidState {
+        self.free_state(self.ugv)
+    }
+
+    pub fn set_ugv_pose(&mut self, x: f64, y: f64, yaw: f64) {
+        let z = self.model().body_pos()[self.ugv.body][2];
+        self.set_free_pose(self.ugv, &Vector3::new(x, y, z), &UnitQuaternion::from_euler_angles(0.0, 0.0, yaw));
+    }
+
+    /// Wheel speed targets in rad/s, order fl, fr, rl, rr.
+    pub fn set_wheel_speeds(&mut self, w: &[f64; 4]) {
+        let ctrl = self.data.ctrl_mut();
+        for (&a, &u) in self.ugv_wheels.iter().zip(w) {
+            ctrl[a] = u;
+        }
+    }
+
+    pub fn ugv_params(&self) -> Result<UgvParams> {
+        let m = self.model();
+        let mut pos = [Vector3::zeros(); 4];
+        let mut radius = 0.0;
+        for (i, name) in names::UGV_WHEEL_BODIES.iter().enumerate() {
+            let b = m.name_to_id(MjtObjBase::mjOBJ_BODY, name).ok_or_else(|| Error::Model {
+                file: self.file.clone(),
+                msg: format!("the scene has no body named `{name}`"),
+            })?;
+            pos[i] = Vector3::from(m.body_pos()[b]);
+            radius = pos[i].z; // the wheel centre height at rest is its rolling radius
+        }
+        Ok(UgvParams {
+            wheel_radius_m: radius,
+            track_m: (pos[0].y - pos[1].y).abs(),
+            wheelbase_m: (pos[0].x - pos[2].x).abs(),
+            mass_kg: m.body_subtreemass()[self.ugv.body],
+        })
+    }
+
+    /// Pose of the UGV's sensor mount in the world, computed from the current state (not from the
+    /// last `forward`), so that it is exact at any time in the step.
+    pub fn ugv_mount_pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let s = self.ugv_state();
+        let m = self.model();
+        let p_local = Vector3::from(m.site_pos()[self.ugv_mount_site]);
+        let q = m.site_quat()[self.ugv_mount_site];
+        let q_local = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
+        (s.p_world + s.q_world_body * p_local, s.q_world_body * q_local)
+    }
+
+    /// Places the sensor head (mocap body) at a world pose.
+    pub fn set_sensor_head_pose(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+        let i = self.head_mocap;
+        self.data.mocap_pos_mut()[i] = [p.x, p.y, p.z];
+        self.data.mocap_quat_mut()[i] = [q.w, q.i, q.j, q.k];
+    }
+
+    pub fn sensor_head_pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let i = self.head_mocap;
+        let q = self.data.mocap_quat()[i];
+        (Vector3::from(self.data.mocap_pos()[i]), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])))
+    }
+}

@@ -1,0 +1,120 @@
+//! `tandem`: run scenarios headless, score them against ground truth, benchmark the world.
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+mod bench;
+
+#[derive(Parser)]
+#[command(name = "tandem", version, about = "Simulation-in-the-loop testbed for a UGV that finds, tracks and follows a drone \
+    with an RGB-D camera and a solid-state LiDAR (Luo & Wen, Aerospace 2023).")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario headless, print its score and write score.json, timing.json and trace.csv.
+    ///
+    /// Exit status: 0 done, 2 bad input (scenario, scene, recorded path).
+    Run {
+        /// Scenario file (TOML), e.g. scenes/indoor_circle.toml.
+        scenario: PathBuf,
+        /// Override a scenario key, validated like the file: --set uav.circle.radius_m=3
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output folder (default: runs/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Benchmarks, printed as JSON.
+    Bench {
+        #[command(subcommand)]
+        what: bench::Bench,
+    },
+}
+
+fn write_trace(path: &Path, trace: &[sim::run::Sample]) -> anyhow::Result<()> {
+    use std::fmt::Write;
+    let mut s = String::from("t_s,uav_x,uav_y,uav_z,ref_x,ref_y,ref_z,scored,tilt_deg,ugv_x,ugv_y,ugv_yaw,v_cmd,v,w_cmd,w\n");
+    for r in trace {
+        writeln!(
+            s,
+            "{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.3},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4}",
+            r.t, r.uav.x, r.uav.y, r.uav.z, r.reference.x, r.reference.y, r.reference.z, r.scored as u8, r.tilt_deg,
+            r.ugv.x, r.ugv.y, r.ugv_yaw, r.v_cmd, r.v, r.w_cmd, r.w
+        )?;
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
+    let sc = sim::scenario::Scenario::load(scenario, set)?;
+    let result = sim::run::run(&sc)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let score = serde_json::to_string_pretty(&result.score).context("serialising the score")? + "\n";
+    let timing = serde_json::to_string_pretty(&result.timing).context("serialising the timing")? + "\n";
+    std::fs::write(out.join("score.json"), score).context("writing score.json")?;
+    std::fs::write(out.join("timing.json"), timing).context("writing timing.json")?;
+    write_trace(&out.join("trace.csv"), &result.trace)?;
+    let s = &result.score;
+    println!("scenario {} (seed {}), {:.1} s simulated", s.scenario, s.seed, s.sim_seconds);
+    println!("  {:<34} {:>10}", "metric", "value");
+    let rows = [
+        ("uav.reference_rmse_m", s.uav.reference_rmse_m),
+        ("uav.max_error_m", s.uav.max_error_m),
+        ("uav.max_tilt_deg", s.uav.max_tilt_deg),
+        ("uav.scored_fraction", s.uav.scored_fraction),
+        ("ugv.speed_error_rmse_mps", s.ugv.speed_error_rmse_mps),
+        ("ugv.yaw_rate_error_rmse_radps", s.ugv.yaw_rate_error_rmse_radps),
+        ("ugv.distance_m", s.ugv.distance_m),
+        ("realtime_factor", result.timing.realtime_factor),
+        ("wall_seconds", result.timing.wall_seconds),
+    ];
+    for (k, v) in rows {
+        println!("  {k:<34} {v:>10.4}");
+    }
+    println!("wrote {}/{{score.json,timing.json,trace.csv}}", out.display());
+    Ok(())
+}
+
+/// Bad input exits 2, a failed run 1.
+pub(crate) enum CliError {
+    BadInput(anyhow::Error),
+    Failed(anyhow::Error),
+}
+
+impl From<sim::Error> for CliError {
+    fn from(e: sim::Error) -> Self {
+        if e.is_bad_input() { CliError::BadInput(e.into()) } else { CliError::Failed(e.into()) }
+    }
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(e: anyhow::Error) -> Self {
+        CliError::Failed(e)
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run { scenario, set, out } => run(&scenario, &set, out),
+        Command::Bench { what } => bench::run(what),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(CliError::BadInput(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(CliError::Failed(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
