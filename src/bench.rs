@@ -46,7 +46,7 @@ fn physics(mut scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
         world.set_uav_pose(&hover.p, 0.0);
         world.set_uav_motor_state(fc.hover_throttle());
         world.set_ugv_pose(-1.0, 0.0, 0.0);
-        let mut drive = sim::ugv::SkidSteer::new(world.ugv_params()?, sim::ugv::DriveLimits::default(), 2.0);
+        let mut drive = sim::ugv::SkidSteer::new(world.ugv_params()?, sim::ugv::DriveLimits::default(), 3.0);
         let steps = (seconds / dt).round() as u64;
         let (mut t_physics, mut t_loop) = (0.0, 0.0);
         for _ in 0..steps {

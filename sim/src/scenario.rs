@@ -228,9 +228,10 @@ pub struct UgvConfig {
     pub limits: LimitsConfig,
 }
 
-/// The skid-steer effective-track factor of the drive's feed-forward (see sim/src/ugv.rs).
+/// The skid-steer effective-track factor of the drive's feed-forward, identified on the scenes'
+/// ground: 3.0 at (0.5 m/s, 0.5 rad/s), 3.2 turning in place (see sim/src/ugv.rs).
 fn default_slip_factor() -> f64 {
-    2.0
+    3.0
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -357,7 +358,7 @@ impl Scenario {
         }
         let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let key = e.path().to_string();
-            let origin = if overridden.iter().any(|k| key.starts_with(k.as_str())) { PathBuf::from("--set") } else { file.to_path_buf() };
+            let origin = if overridden.iter().any(|k| key.starts_with(k.as_str()) || k.starts_with(key.as_str())) { PathBuf::from("--set") } else { file.to_path_buf() };
             Error::Scenario { file: origin, key, msg: e.into_inner().to_string() }
         })?;
         let name = file.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());

@@ -3,7 +3,9 @@
 //! the wheel speed difference a yaw rate needs is that of a wider, "effective" track
 //! (track × `slip_factor`), and how much wider depends on the ground and the speed (2.5–3.5 on
 //! the scenes' floors). The base therefore uses the kinematic mapping as a feed-forward and closes
-//! a PI loop on the measured forward speed and yaw rate (wheel odometry and the gyro).
+//! a PI loop on the measured forward speed and yaw rate (wheel odometry and the gyro). Scrubbing
+//! tyres stick and slip: the yaw rate chatters by about ±0.05 rad/s around its mean while turning,
+//! with or without the loop, as on a real skid steer.
 use nalgebra::Vector3;
 use tracker::follow::Twist;
 
@@ -35,10 +37,10 @@ pub struct SkidSteer {
 }
 
 /// PI gains of the base's twist loop (per second, on m/s and rad/s errors).
-const KP_V: f64 = 0.5;
+const KP_V: f64 = 0.3;
 const KI_V: f64 = 2.0;
-const KP_W: f64 = 1.0;
-const KI_W: f64 = 4.0;
+const KP_W: f64 = 0.3;
+const KI_W: f64 = 3.0;
 
 fn step_toward(x: f64, target: f64, max_step: f64) -> f64 {
     x + (target - x).clamp(-max_step, max_step)

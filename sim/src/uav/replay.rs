@@ -2,8 +2,8 @@
 //! reference. Recorded logs have outlier rows and jumps where runs were appended, so the rows are
 //! median-filtered and split into segments at jumps. Rows further apart than the speed cap allows
 //! (dropped log entries) are given the time the cap implies instead of one row period; each
-//! segment is then resampled at the row rate, Gaussian-smoothed, and becomes a uniform cubic
-//! B-spline (C2) that starts and ends at rest. Segments are joined by minimum-jerk
+//! segment is then resampled at the row rate, padded with a short hover at both ends,
+//! Gaussian-smoothed, and becomes a uniform cubic B-spline (C2) that starts and ends at rest. Segments are joined by minimum-jerk
 //! transfers, which (plus a settling time) are left out of the score.
 use std::path::{Path, PathBuf};
 
@@ -90,11 +90,13 @@ pub fn read_positions(file: &Path) -> Result<Vec<Vector3<f64>>> {
     Ok(rows)
 }
 
+/// Median of 5 per axis; the window shrinks symmetrically at the ends so they stay put.
 fn median5(rows: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
     let n = rows.len();
     (0..n)
         .map(|i| {
-            let w = &rows[i.saturating_sub(2)..(i + 3).min(n)];
+            let half = 2.min(i).min(n - 1 - i);
+            let w = &rows[i - half..=i + half];
             Vector3::from_fn(|k, _| {
                 let mut v: Vec<f64> = w.iter().map(|p| p[k]).collect();
                 v.sort_by(f64::total_cmp);
@@ -126,6 +128,7 @@ fn retime(rows: &[Vector3<f64>], dt: f64, max_speed: f64) -> Vec<Vector3<f64>> {
         .collect()
 }
 
+/// Gaussian smoothing with the window truncated and renormalised at the ends.
 fn gaussian(rows: &[Vector3<f64>], sigma: f64) -> Vec<Vector3<f64>> {
     if sigma < 0.5 {
         return rows.to_vec();
@@ -175,7 +178,13 @@ impl Replay {
             if seg.len() < 4 {
                 continue; // a few stray rows between two jumps are not a flight
             }
-            let smooth = gaussian(&retime(seg, dt, spec.max_speed_mps), sigma);
+            // A hover of 3σ before and after: the smoothing then eases the drone into and out of
+            // the recorded motion instead of stopping it within one row.
+            let pad = (3.0 * sigma).ceil() as usize;
+            let mut held = vec![seg[0]; pad];
+            held.extend(retime(seg, dt, spec.max_speed_mps));
+            held.extend(vec![seg[seg.len() - 1]; pad]);
+            let smooth = gaussian(&held, sigma);
             let (first, last) = (smooth[0], smooth[smooth.len() - 1]);
             if let Some(prev) = pieces.last() {
                 let from = match prev {
@@ -257,7 +266,8 @@ mod tests {
         let (a, b) = r.excluded()[0];
         assert!(!r.scored((a + b) / 2.0) && r.scored(0.5) && r.scored(r.duration()));
         // Starts at rest at the first row; continuous through the transfer.
-        assert!((r.at(0.0).p - rows[0]).norm() < 0.01 && r.at(0.0).v.norm() < 1e-9);
+        assert!((r.at(0.0).p - rows[0]).norm() < 0.01, "starts at {:?}", r.at(0.0).p);
+        assert!(r.at(0.0).v.norm() < 1e-9);
         let mut t = 0.0;
         while t < r.duration() {
             assert!((r.at(t + 0.01).p - r.at(t).p).norm() < 0.05, "jump in the reference at {t}");
@@ -271,7 +281,9 @@ mod tests {
         let rows: Vec<Vector3<f64>> = (0..60).map(|i| Vector3::new(i as f64 * 0.1, 0.0, 1.0)).collect();
         let r = Replay::from_rows(&rows, &spec());
         assert!((r.at(2.0).v.norm() - 1.5).abs() < 0.05, "speed {}", r.at(2.0).v.norm());
-        assert!((r.duration() - 5.9 / 1.5).abs() < 0.2, "duration {}", r.duration());
+        // The path's time at the cap, plus the 3σ hovers padded at both ends.
+        let pad = 2.0 * (3.0_f64 * 0.15 * 30.0).ceil() / 30.0;
+        assert!((r.duration() - 5.9 / 1.5 - pad).abs() < 0.1, "duration {}", r.duration());
     }
 
     #[test]

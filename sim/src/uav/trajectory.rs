@@ -209,17 +209,25 @@ impl Figure8 {
         )
     }
 
+    /// Arc length from the table node below φ to φ (Simpson's rule on the sub-interval).
+    fn arc_from_node(&self, k: usize, phi: f64) -> f64 {
+        let h = std::f64::consts::TAU / (self.arc.len() - 1) as f64;
+        let a = k as f64 * h;
+        let speed = |x: f64| self.derivs(x).0.norm();
+        self.arc[k] + (phi - a) / 6.0 * (speed(a) + 4.0 * speed((a + phi) / 2.0) + speed(phi))
+    }
+
     fn phi_at(&self, s: f64) -> f64 {
         let total = *self.arc.last().expect("arc table");
         let laps = (s / total).floor();
         let s_lap = s - laps * total;
-        let k = self.arc.partition_point(|&x| x < s_lap).clamp(1, self.arc.len() - 1);
+        let k = self.arc.partition_point(|&x| x < s_lap).clamp(1, self.arc.len() - 1) - 1;
         let h = std::f64::consts::TAU / (self.arc.len() - 1) as f64;
-        let (s0, s1) = (self.arc[k - 1], self.arc[k]);
-        let mut phi = (k - 1) as f64 * h + h * (s_lap - s0) / (s1 - s0);
-        // One Newton step on the interpolated arc length removes the chord error.
-        let s_phi = s0 + (phi - (k - 1) as f64 * h) * self.derivs(phi).0.norm();
-        phi += (s_lap - s_phi) / self.derivs(phi).0.norm();
+        let mut phi = k as f64 * h + h * (s_lap - self.arc[k]) / (self.arc[k + 1] - self.arc[k]);
+        // Newton on s(φ) = s: two steps take the linear guess to machine precision.
+        for _ in 0..2 {
+            phi += (s_lap - self.arc_from_node(k, phi)) / self.derivs(phi).0.norm();
+        }
         phi + laps * std::f64::consts::TAU
     }
 

@@ -1,0 +1,145 @@
+//! The `tandem` program as a user meets it: exit codes, error messages, reproducible scores.
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use common::repo;
+
+fn tandem(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().expect("tandem runs")
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+/// A valid scenario to break one key at a time (scene path relative to the temp dir).
+fn base(scene: &str) -> String {
+    format!(
+        "scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav]\ntrajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n"
+    )
+}
+
+fn assert_bad_input(out: &Output, must_mention: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "expected exit 2, got {:?}; stderr: {err}", out.status.code());
+    for m in must_mention {
+        assert!(err.contains(m), "stderr does not mention `{m}`: {err}");
+    }
+    assert!(!err.contains("panicked"), "panicked: {err}");
+}
+
+#[test]
+fn malformed_scenarios_are_clear_errors_with_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo().join("scenes/indoor_vicon.xml").display().to_string();
+    let ok = write(dir.path(), "ok.toml", &base(&scene));
+    let out = tandem(&["run", &ok, "--out", &dir.path().join("out").display().to_string()]);
+    assert!(out.status.success(), "the base scenario runs: {}", String::from_utf8_lossy(&out.stderr));
+
+    let unknown = write(dir.path(), "unknown.toml", &base(&scene).replace("[ugv]\n", "[ugv]\nwheels = 6\n"));
+    assert_bad_input(&tandem(&["run", &unknown]), &["unknown.toml", "ugv", "unknown field `wheels`"]);
+
+    let wrong_type = write(dir.path(), "type.toml", &base(&scene).replace("duration_s = 1.0", "duration_s = \"long\""));
+    assert_bad_input(&tandem(&["run", &wrong_type]), &["type.toml", "duration_s", "expected f64"]);
+
+    let missing_scene = write(dir.path(), "scene.toml", &base("no_such_scene.xml"));
+    assert_bad_input(&tandem(&["run", &missing_scene]), &["scene.toml", "`scene`", "not found"]);
+
+    let negative = write(dir.path(), "negative.toml", &base(&scene).replace("duration_s = 1.0", "duration_s = -5.0"));
+    assert_bad_input(&tandem(&["run", &negative]), &["negative.toml", "duration_s", "positive"]);
+
+    let missing_table = write(dir.path(), "table.toml", &base(&scene).replace("[uav.hover]\nposition = [0.0, 0.0, 1.0]\n", ""));
+    assert_bad_input(&tandem(&["run", &missing_table]), &["table.toml", "uav.hover", "required"]);
+
+    let bad_kind = write(dir.path(), "kind.toml", &base(&scene).replace("\"hover\"", "\"loop-the-loop\""));
+    assert_bad_input(&tandem(&["run", &bad_kind]), &["kind.toml", "uav.trajectory", "expected one of"]);
+
+    let not_toml = write(dir.path(), "syntax.toml", "scene = \n");
+    assert_bad_input(&tandem(&["run", &not_toml]), &["syntax.toml", "TOML"]);
+
+    assert_bad_input(&tandem(&["run", &dir.path().join("absent.toml").display().to_string()]), &["absent.toml"]);
+}
+
+#[test]
+fn set_overrides_are_validated_like_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo().join("scenes/indoor_vicon.xml").display().to_string();
+    let ok = write(dir.path(), "ok.toml", &base(&scene));
+    assert_bad_input(&tandem(&["run", &ok, "--set", "duration_s=abc"]), &["--set", "duration_s", "expected f64"]);
+    assert_bad_input(&tandem(&["run", &ok, "--set", "uav.hovr.position=[0,0,1]"]), &["--set", "uav", "hovr"]);
+    assert_bad_input(&tandem(&["run", &ok, "--set", "physics_hz=5"]), &["physics_hz", "between 100 and 10000"]);
+    assert_bad_input(&tandem(&["run", &ok, "--set", "novalue"]), &["--set", "KEY=VALUE"]);
+}
+
+#[test]
+fn bad_scene_and_recorded_path_files_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let broken = write(dir.path(), "broken.xml", "<mujoco><worldbody><geom type=\"box\"/></worldbody>");
+    let sc = write(dir.path(), "s.toml", &base(&broken));
+    assert_bad_input(&tandem(&["run", &sc]), &["broken.xml", "MuJoCo could not load"]);
+
+    let bare = write(dir.path(), "bare.xml", "<mujoco><worldbody><geom type=\"plane\" size=\"1 1 1\"/></worldbody></mujoco>");
+    let sc = write(dir.path(), "s2.toml", &base(&bare));
+    assert_bad_input(&tandem(&["run", &sc]), &["bare.xml", "f330"]);
+
+    let scene = repo().join("scenes/indoor_vicon.xml").display().to_string();
+    let csv = write(dir.path(), "path.csv", "0,0,1\n0.1,0,1\n0.2,zero,1\n");
+    let replay = base(&scene).replace(
+        "trajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n",
+        &format!("trajectory = \"replay\"\n[uav.replay]\nfile = \"{csv}\"\nrate_hz = 30.0\n"),
+    );
+    let sc = write(dir.path(), "s3.toml", &replay);
+    assert_bad_input(&tandem(&["run", &sc]), &["path.csv", "line 3", "x,y,z"]);
+}
+
+#[test]
+fn same_scenario_and_seed_give_a_bit_identical_score() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, seed: &str| {
+        let out_dir = dir.path().join(name);
+        let out = tandem(&["run", "scenes/indoor_pilot.toml", "--set", "duration_s=6", "--set", seed, "--set", "uav.wind.gust_mps=0.3", "--out", &out_dir.display().to_string()]);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        std::fs::read(out_dir.join("score.json")).unwrap()
+    };
+    let a = run("a", "seed=5");
+    let b = run("b", "seed=5");
+    let c = run("c", "seed=6");
+    assert_eq!(a, b, "score.json differs between two runs of the same scenario and seed");
+    assert_ne!(a, c, "another seed should change the score");
+    let score: serde_json::Value = serde_json::from_slice(&a).unwrap();
+    for key in ["reference_rmse_m", "max_error_m"] {
+        assert!(score["uav"][key].is_f64(), "score.json lacks uav.{key}");
+    }
+    assert!(score["ugv"]["speed_error_rmse_mps"].is_f64() && score["sim_seconds"].is_f64());
+    let timing: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("a/timing.json")).unwrap()).unwrap();
+    assert!(timing["wall_seconds"].as_f64().unwrap() > 0.0 && timing["realtime_factor"].as_f64().unwrap() > 1.0);
+}
+
+#[test]
+fn every_subcommand_explains_itself() {
+    for args in [&["--help"][..], &["run", "--help"], &["bench", "--help"], &["bench", "physics", "--help"]] {
+        let out = tandem(args);
+        assert!(out.status.success());
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Usage"), "{args:?}: {text}");
+    }
+}
+
+#[test]
+fn every_shipped_scenario_loads() {
+    for entry in std::fs::read_dir(repo().join("scenes")).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") {
+            let overrides = if p.file_stem().is_some_and(|s| s == "indoor_replay") {
+                vec![format!("uav.replay.file={}", common::authors_flight().display())]
+            } else {
+                vec![]
+            };
+            sim::scenario::Scenario::load(&p, &overrides).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+}
