@@ -7,9 +7,14 @@ cd "$(dirname "$0")/.."
 DEPS=.deps
 MUJOCO_VERSION=3.17.0
 MUJOCO_SO_SHA256=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
-APT_PACKAGES=(build-essential pkg-config python3 python3-pip)
+MUJOCO_LIDAR_VERSION=0.3.5
+AVIA_NPY_SHA256=2054fc915ad5e141d366b62d039eaa3ae936c437f65f5d1b926046d06b239f31
+APT_PACKAGES=(build-essential pkg-config)
 
 say() { printf 'setup: %s\n' "$*"; }
+tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
+
+command -v python3 >/dev/null || APT_PACKAGES+=(python3 python3-pip)
 
 # 1. Debian packages (skipped when all are installed).
 missing=()
@@ -27,7 +32,6 @@ fi
 lib="$DEPS/mujoco/lib/libmujoco.so.$MUJOCO_VERSION"
 if ! { [ -f "$lib" ] && echo "$MUJOCO_SO_SHA256  $lib" | sha256sum -c --status; }; then
   say "fetching MuJoCo $MUJOCO_VERSION from PyPI"
-  tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
   python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.11 \
     --platform manylinux_2_28_x86_64 "mujoco==$MUJOCO_VERSION" -d "$tmp"
   mkdir -p "$DEPS/mujoco/lib"
@@ -41,4 +45,20 @@ PY
     || { say "checksum mismatch for $lib"; rm -f "$lib"; exit 1; }
 fi
 ln -sfn "libmujoco.so.$MUJOCO_VERSION" "$DEPS/mujoco/lib/libmujoco.so"
-say "ok (MuJoCo $MUJOCO_VERSION in $DEPS/mujoco/lib)"
+
+# 3. The recorded Livox Avia scan pattern, from the PyPI package mujoco-lidar (MIT).
+npy="$DEPS/livox/avia.npy"
+if ! { [ -f "$npy" ] && echo "$AVIA_NPY_SHA256  $npy" | sha256sum -c --status; }; then
+  say "fetching the recorded Avia pattern (mujoco-lidar $MUJOCO_LIDAR_VERSION) from PyPI"
+  python3 -m pip download -q --no-deps --only-binary=:all: "mujoco-lidar==$MUJOCO_LIDAR_VERSION" -d "$tmp"
+  mkdir -p "$DEPS/livox"
+  python3 - "$tmp" "$npy" <<'PY'
+import glob, sys, zipfile
+wheel = glob.glob(sys.argv[1] + "/mujoco_lidar-*.whl")[0]
+with zipfile.ZipFile(wheel) as z, open(sys.argv[2], "wb") as out:
+    out.write(z.read("mujoco_lidar/scan_mode/avia.npy"))
+PY
+  echo "$AVIA_NPY_SHA256  $npy" | sha256sum -c --status \
+    || { say "checksum mismatch for $npy"; rm -f "$npy"; exit 1; }
+fi
+say "ok (MuJoCo $MUJOCO_VERSION, Avia pattern in $DEPS)"

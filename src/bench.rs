@@ -22,23 +22,82 @@ pub enum Bench {
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
     },
+    /// Sensor speed for each scene: LiDAR rays per second on one core and on all cores.
+    Sensors {
+        #[arg(long = "scene")]
+        scenes: Vec<PathBuf>,
+        /// Rays cast per measurement.
+        #[arg(long, default_value_t = 1_000_000)]
+        rays: u64,
+    },
 }
 
 pub fn run(b: Bench) -> Result<(), CliError> {
     match b {
         Bench::Physics { scenes, seconds } => physics(scenes, seconds),
+        Bench::Sensors { scenes, rays } => sensors(scenes, rays),
     }
 }
 
-fn physics(mut scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
+fn default_scenes(scenes: Vec<PathBuf>) -> Vec<PathBuf> {
+    if scenes.is_empty() {
+        vec![PathBuf::from("scenes/indoor_vicon.xml"), PathBuf::from("scenes/outdoor_field.xml")]
+    } else {
+        scenes
+    }
+}
+
+fn scene_name(scene: &std::path::Path) -> String {
+    scene.file_stem().map_or("scene".into(), |s| s.to_string_lossy().into_owned())
+}
+
+/// LiDAR ray casting against each scene from the UGV's mast, the drone hovering 3 m ahead.
+fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
+    use rayon::prelude::*;
+    use sim::lidar::{RayBackend, RayScene, Rosette, ScanPattern};
+    let mut out = serde_json::Map::new();
+    for scene in default_scenes(scenes) {
+        let mut world = World::load(&scene)?;
+        world.set_ugv_pose(-1.5, 0.0, 0.0);
+        world.set_uav_pose(&Vector3::new(1.5, 0.0, 0.6), 0.0);
+        world.data.forward();
+        let (p, q) = world.ugv_mount_pose();
+        let pattern = ScanPattern::Rosette(Rosette::default());
+        let dirs: Vec<Vector3<f64>> = (0..rays).map(|k| q * pattern.direction(k)).collect();
+        let origin = nalgebra::Point3::from(p);
+        let mut entry = serde_json::Map::new();
+        for backend in [RayBackend::Bvh, RayBackend::Mujoco] {
+            let ray_scene = RayScene::new(&world, backend);
+            let t0 = Instant::now();
+            let hits_one = dirs.iter().filter(|d| ray_scene.cast(&world, &origin, d, 190.0).is_some()).count();
+            let one = rays as f64 / t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let hits_all = dirs.par_iter().filter(|d| ray_scene.cast(&world, &origin, d, 190.0).is_some()).count();
+            let all = rays as f64 / t1.elapsed().as_secs_f64();
+            let name = if backend == RayBackend::Bvh { "bvh" } else { "mujoco" };
+            entry.insert(
+                name.into(),
+                json!({ "rays_per_s_one_core": one, "rays_per_s_all_cores": all, "hit_fraction": hits_one as f64 / rays as f64, "hits_agree": hits_one == hits_all }),
+            );
+            if backend == RayBackend::Bvh {
+                entry.insert("lidar_rays_per_s_one_core".into(), json!(one));
+                entry.insert("lidar_rays_per_s_all_cores".into(), json!(all));
+            }
+        }
+        entry.insert("lidar_backend".into(), json!("bvh"));
+        entry.insert("threads".into(), json!(rayon::current_num_threads()));
+        out.insert(scene_name(&scene), serde_json::Value::Object(entry));
+    }
+    println!("{}", serde_json::to_string_pretty(&out).context("serialising")?);
+    Ok(())
+}
+
+fn physics(scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
     if !(seconds.is_finite() && seconds > 0.0) {
         return Err(CliError::BadInput(anyhow::anyhow!("--seconds: expected a positive number, found {seconds}")));
     }
-    if scenes.is_empty() {
-        scenes = vec![PathBuf::from("scenes/indoor_vicon.xml"), PathBuf::from("scenes/outdoor_field.xml")];
-    }
     let mut out = serde_json::Map::new();
-    for scene in scenes {
+    for scene in default_scenes(scenes) {
         let mut world = World::load(&scene)?;
         let dt = world.timestep();
         let mut fc = sim::uav::FlightController::new(world.uav_params()?, sim::uav::Gains::default());
@@ -51,20 +110,21 @@ fn physics(mut scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
         let (mut t_physics, mut t_loop) = (0.0, 0.0);
         for _ in 0..steps {
             let t0 = Instant::now();
+            world.begin_step();
+            let t_begun = Instant::now();
             let s = world.uav_state();
             world.set_uav_throttle(&fc.update(&s, &hover, dt));
             let measured = sim::ugv::achieved_twist(&world.ugv_state());
             let (wheels, _) = drive.command(tracker::follow::Twist { v_mps: 0.5, w_radps: 0.3 }, measured, dt);
             world.set_wheel_speeds(&wheels);
             let t1 = Instant::now();
-            world.step()?;
+            world.end_step()?;
             let t2 = Instant::now();
             t_loop += (t2 - t0).as_secs_f64();
-            t_physics += (t2 - t1).as_secs_f64();
+            t_physics += (t2 - t1 + (t_begun - t0)).as_secs_f64();
         }
-        let name = scene.file_stem().map_or("scene".into(), |s| s.to_string_lossy().into_owned());
         out.insert(
-            name,
+            scene_name(&scene),
             json!({
                 "timestep_s": dt,
                 "bodies": world.model().ffi().nbody,

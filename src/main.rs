@@ -54,6 +54,9 @@ fn write_trace(path: &Path, trace: &[sim::run::Sample]) -> anyhow::Result<()> {
 fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load(scenario, set)?;
     let result = sim::run::run(&sc)?;
+    for n in &result.notices {
+        eprintln!("{n}");
+    }
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let score = serde_json::to_string_pretty(&result.score).context("serialising the score")? + "\n";
@@ -72,6 +75,8 @@ fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliE
         ("ugv.speed_error_rmse_mps", s.ugv.speed_error_rmse_mps),
         ("ugv.yaw_rate_error_rmse_radps", s.ugv.yaw_rate_error_rmse_radps),
         ("ugv.distance_m", s.ugv.distance_m),
+        ("lidar.points_per_frame", s.lidar.as_ref().map_or(0.0, |l| l.points_per_frame)),
+        ("lidar.drone_points_per_frame", s.lidar.as_ref().map_or(0.0, |l| l.drone_points_per_frame)),
         ("realtime_factor", result.timing.realtime_factor),
         ("wall_seconds", result.timing.wall_seconds),
     ];

@@ -1,6 +1,7 @@
 //! tandem's world: the MuJoCo scene with the F330 and the Scout-mini, the drone's flight
 //! controller and references, the UGV's drive, scenarios and scores.
 pub mod error;
+pub mod lidar;
 pub mod rig;
 pub mod run;
 pub mod scenario;

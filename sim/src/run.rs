@@ -3,14 +3,15 @@
 //! wheels; rig → sensor head; then score against the truth and step MuJoCo.
 use std::time::Instant;
 
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
+use crate::lidar::Avia;
 use crate::scenario::Scenario;
-use crate::score::{ErrorStats, Score, Timing, UavScore, UgvScore};
+use crate::score::{ErrorStats, LidarScore, Score, Timing, UavScore, UgvScore};
 use crate::uav::{FlightController, Gains};
 use crate::ugv::{SkidSteer, achieved_twist};
 use crate::world::World;
@@ -35,6 +36,8 @@ pub struct RunOutput {
     pub score: Score,
     pub timing: Timing,
     pub trace: Vec<Sample>,
+    /// One-line notices for the user (e.g. a fallback that was taken).
+    pub notices: Vec<String>,
 }
 
 /// A wind gust as a seeded Ornstein–Uhlenbeck process per axis.
@@ -83,6 +86,18 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
     // The gust stream is its own, so adding sensors later does not change the flight.
     let mut gust = Gust { rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15), value: Vector3::zeros(), sigma: w.gust_mps, tau: w.gust_time_s };
 
+    let mut notices = Vec::new();
+    let mut lidar = if cfg.lidar.enabled {
+        let (pattern, notice) = sc.scan_pattern()?;
+        notices.extend(notice);
+        Some(Avia::new(&world, sc.lidar_spec(), pattern, cfg.lidar.backend, cfg.seed ^ 0x6C1D_A2A5))
+    } else {
+        None
+    };
+    let drone_body = world.uav_body();
+    let (mut frames, mut points, mut drone_points) = (0u64, 0u64, 0u64);
+    let mut head_prev: Option<(f64, Isometry3<f64>)> = None;
+
     let steps = (cfg.duration_s * cfg.physics_hz).round() as u64;
     let trace_every = ((cfg.physics_hz / 100.0).round() as u64).max(1);
     let (mut pos_err, mut v_err, mut w_err) = (ErrorStats::default(), ErrorStats::default(), ErrorStats::default());
@@ -91,6 +106,7 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
     let mut trace = Vec::with_capacity((steps / trace_every) as usize + 1);
     let wall = Instant::now();
     for step in 0..steps {
+        world.begin_step();
         let t = world.time();
         let s = world.uav_state();
         let reference = trajectory.at(t);
@@ -109,6 +125,16 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
             None => world.ugv_mount_pose(),
         };
         world.set_sensor_head_pose(&p_head, &q_head);
+        let head = Isometry3::from_parts(Translation3::from(p_head), q_head);
+        if let (Some(avia), Some((t_prev, head_then))) = (lidar.as_mut(), head_prev) {
+            // The points of the last step, cast from the sensor as it moved then.
+            for f in avia.scan(&world, t_prev, t, &head_then, &head) {
+                frames += 1;
+                points += f.cloud.points.len() as u64;
+                drone_points += f.hit_geoms.iter().filter(|&&g| world.geom_body(g) == drone_body).count() as u64;
+            }
+        }
+        head_prev = Some((t, head));
 
         let scored = trajectory.scored(t);
         let e = (s.p_world - reference.p).norm();
@@ -136,7 +162,7 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
                 w: achieved.w_radps,
             });
         }
-        world.step()?;
+        world.end_step()?;
     }
     let wall_seconds = wall.elapsed().as_secs_f64();
     let sim_seconds = steps as f64 * dt;
@@ -152,6 +178,12 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
                 scored_fraction: pos_err.count() as f64 / steps.max(1) as f64,
             },
             ugv: UgvScore { speed_error_rmse_mps: v_err.rmse(), yaw_rate_error_rmse_radps: w_err.rmse(), distance_m: distance },
+            lidar: lidar.as_ref().map(|a| LidarScore {
+                pattern: a.pattern().name().into(),
+                frames,
+                points_per_frame: points as f64 / frames.max(1) as f64,
+                drone_points_per_frame: drone_points as f64 / frames.max(1) as f64,
+            }),
         },
         timing: Timing {
             wall_seconds,
@@ -159,5 +191,6 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
             physics_steps_per_s: steps as f64 / wall_seconds.max(1e-9),
         },
         trace,
+        notices,
     })
 }

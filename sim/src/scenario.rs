@@ -9,6 +9,8 @@ use serde::Deserialize;
 use tracker::follow::Twist;
 
 use crate::error::{Error, Result};
+use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
+use crate::lidar::{LidarSpec, RayBackend, Rosette};
 use crate::rig::{Aim, Handheld};
 use crate::uav::pilot::{PilotSpec, pilot};
 use crate::uav::replay::{Replay, ReplaySpec};
@@ -28,6 +30,8 @@ pub struct ScenarioConfig {
     pub ugv: UgvConfig,
     #[serde(default)]
     pub rig: RigConfig,
+    #[serde(default)]
+    pub lidar: LidarConfig,
 }
 
 fn default_physics_hz() -> f64 {
@@ -306,6 +310,54 @@ fn default_lag() -> f64 {
     0.3
 }
 
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PatternKind {
+    /// The recorded pattern when its file is there, else the parametric one (with a notice).
+    #[default]
+    Auto,
+    Recorded,
+    Parametric,
+}
+
+/// The Livox Avia; defaults are its specification and the paper's 50 Hz frames.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LidarConfig {
+    pub enabled: bool,
+    pub frame_hz: f64,
+    pub points_per_s: f64,
+    pub pattern: PatternKind,
+    /// The recorded pattern (.npy), relative to the scenario; default: where `make setup` puts it.
+    pub pattern_file: Option<String>,
+    pub start_offset: u64,
+    pub range_noise_m: f64,
+    pub angular_noise_deg: f64,
+    pub blind_zone_m: f64,
+    pub max_range_m: f64,
+    /// Ray casting: `bvh` (default, faster) or `mujoco` (mj_ray).
+    pub backend: RayBackend,
+}
+
+impl Default for LidarConfig {
+    fn default() -> Self {
+        let d = LidarSpec::default();
+        LidarConfig {
+            enabled: true,
+            frame_hz: d.frame_hz,
+            points_per_s: d.points_per_s,
+            pattern: PatternKind::Auto,
+            pattern_file: None,
+            start_offset: d.start_offset,
+            range_noise_m: d.range_noise_m,
+            angular_noise_deg: d.angular_noise_deg,
+            blind_zone_m: d.blind_zone_m,
+            max_range_m: d.max_range_m,
+            backend: RayBackend::Bvh,
+        }
+    }
+}
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -499,6 +551,18 @@ impl Scenario {
         self.check_positive(l.max_accel_mps2, "ugv.limits.max_accel_mps2")?;
         self.check_positive(l.max_yaw_accel_radps2, "ugv.limits.max_yaw_accel_radps2")?;
 
+        let l = &c.lidar;
+        self.check(l.frame_hz.is_finite() && (1.0..=100.0).contains(&l.frame_hz), "lidar.frame_hz", "expected a frame rate between 1 and 100 Hz")?;
+        self.check_positive(l.points_per_s, "lidar.points_per_s")?;
+        self.check(l.range_noise_m.is_finite() && l.range_noise_m >= 0.0, "lidar.range_noise_m", "expected a non-negative length")?;
+        self.check(l.angular_noise_deg.is_finite() && l.angular_noise_deg >= 0.0, "lidar.angular_noise_deg", "expected a non-negative angle")?;
+        self.check(l.blind_zone_m.is_finite() && l.blind_zone_m >= 0.0, "lidar.blind_zone_m", "expected a non-negative length")?;
+        self.check(l.max_range_m.is_finite() && l.max_range_m > l.blind_zone_m, "lidar.max_range_m", "expected a range beyond the blind zone")?;
+        if l.pattern == PatternKind::Recorded {
+            let f = self.pattern_file();
+            self.check(f.is_file(), "lidar.pattern_file", &format!("recorded pattern not found: {} (run `make setup`)", f.display()))?;
+        }
+
         if c.rig.mount == Mount::Handheld {
             self.check(c.rig.handheld.is_some(), "rig.handheld", "table required by rig.mount = \"handheld\"")?;
             let h = c.rig.handheld.as_ref().unwrap();
@@ -601,6 +665,37 @@ impl Scenario {
             max_yaw_rate_radps: l.max_yaw_rate_radps,
             max_accel_mps2: l.max_accel_mps2,
             max_yaw_accel_radps2: l.max_yaw_accel_radps2,
+        }
+    }
+
+    fn pattern_file(&self) -> PathBuf {
+        self.cfg.lidar.pattern_file.as_ref().map_or_else(default_recorded_file, |f| self.resolve(f))
+    }
+
+    pub fn lidar_spec(&self) -> LidarSpec {
+        let l = &self.cfg.lidar;
+        LidarSpec {
+            points_per_s: l.points_per_s,
+            frame_hz: l.frame_hz,
+            range_noise_m: l.range_noise_m,
+            angular_noise_deg: l.angular_noise_deg,
+            blind_zone_m: l.blind_zone_m,
+            max_range_m: l.max_range_m,
+            start_offset: l.start_offset,
+        }
+    }
+
+    /// The scan pattern, and a notice when `auto` falls back to the parametric one.
+    pub fn scan_pattern(&self) -> Result<(ScanPattern, Option<String>)> {
+        let file = self.pattern_file();
+        match self.cfg.lidar.pattern {
+            PatternKind::Parametric => Ok((ScanPattern::Rosette(Rosette::default()), None)),
+            PatternKind::Recorded => Ok((ScanPattern::Recorded(read_npy_pattern(&file)?), None)),
+            PatternKind::Auto if file.is_file() => Ok((ScanPattern::Recorded(read_npy_pattern(&file)?), None)),
+            PatternKind::Auto => Ok((
+                ScanPattern::Rosette(Rosette::default()),
+                Some(format!("notice: recorded Avia pattern not found at {}; using the parametric rosette", file.display())),
+            )),
         }
     }
 

@@ -46,12 +46,23 @@ pub struct UgvScore {
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct LidarScore {
+    pub pattern: String,
+    pub frames: u64,
+    pub points_per_frame: f64,
+    /// Returns from the drone per frame (ground truth: the geom each ray hit).
+    pub drone_points_per_frame: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Score {
     pub scenario: String,
     pub seed: u64,
     pub sim_seconds: f64,
     pub uav: UavScore,
     pub ugv: UgvScore,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lidar: Option<LidarScore>,
 }
 
 #[derive(Clone, Debug, Serialize)]

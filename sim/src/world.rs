@@ -70,6 +70,7 @@ pub struct World {
     ugv: FreeBody,
     ugv_wheels: [usize; 4],
     ugv_mount_site: usize,
+    head_body: usize,
     head_mocap: usize,
 }
 
@@ -122,6 +123,7 @@ impl World {
             ugv,
             ugv_wheels,
             ugv_mount_site,
+            head_body: head,
             head_mocap: head_mocap as usize,
         })
     }
@@ -146,9 +148,16 @@ impl World {
         self.data.model_opt_mut().timestep = dt;
     }
 
-    /// Steps the physics once and fails if the state is no longer finite.
-    pub fn step(&mut self) -> Result<()> {
-        self.data.step();
+    /// First half of a physics step (MuJoCo's mj_step1): positions and velocities computed for
+    /// the current state, so sensors see the world as it is now. Controls are set after it.
+    pub fn begin_step(&mut self) {
+        self.data.step1();
+    }
+
+    /// Second half of the step (mj_step2): forces from the controls, integration; fails if the
+    /// state is no longer finite.
+    pub fn end_step(&mut self) -> Result<()> {
+        self.data.step2();
         if self.data.qpos().iter().chain(self.data.qvel()).any(|x| !x.is_finite()) {
             return Err(Error::Simulation { time_s: self.time(), msg: "the physics state diverged (NaN)".into() });
         }
@@ -171,6 +180,14 @@ impl World {
         qpos[b.qpos..b.qpos + 3].copy_from_slice(p.as_slice());
         qpos[b.qpos + 3..b.qpos + 7].copy_from_slice(&[q.w, q.i, q.j, q.k]);
         self.data.qvel_mut()[b.qvel..b.qvel + 6].fill(0.0);
+    }
+
+    pub fn uav_body(&self) -> usize {
+        self.uav.body
+    }
+
+    pub fn geom_body(&self, geom: usize) -> usize {
+        self.model().geom_bodyid()[geom] as usize
     }
 
     pub fn uav_state(&self) -> RigidState {
@@ -294,6 +311,21 @@ impl World {
         let q = m.site_quat()[self.ugv_mount_site];
         let q_local = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
         (s.p_world + s.q_world_body * p_local, s.q_world_body * q_local)
+    }
+
+    pub fn sensor_head_body(&self) -> usize {
+        self.head_body
+    }
+
+    /// The mean of a material's texture (1 when it has none), per channel averaged.
+    pub fn material_texture_mean(&self, mat: usize) -> f64 {
+        let m = self.model();
+        let tex = m.mat_texid()[mat].iter().copied().find(|&t| t >= 0);
+        let Some(t) = tex else { return 1.0 };
+        let t = t as usize;
+        let (adr, n) = (m.tex_adr()[t] as usize, (m.tex_width()[t] * m.tex_height()[t] * m.tex_nchannel()[t]) as usize);
+        let data = &m.tex_data()[adr..adr + n];
+        data.iter().map(|&b| b as f64).sum::<f64>() / (n.max(1) as f64 * 255.0)
     }
 
     /// Places the sensor head (mocap body) at a world pose.
