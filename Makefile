@@ -6,6 +6,7 @@ export XDG_RUNTIME_DIR ?= /tmp/tandem-runtime
 
 setup:
 	@bash scripts/setup.sh
+	@mkdir -p -m 700 $(XDG_RUNTIME_DIR)
 
 build: setup
 	$(CARGO) build --release --locked

@@ -9,7 +9,8 @@ MUJOCO_VERSION=3.17.0
 MUJOCO_SO_SHA256=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
 MUJOCO_LIDAR_VERSION=0.3.5
 AVIA_NPY_SHA256=2054fc915ad5e141d366b62d039eaa3ae936c437f65f5d1b926046d06b239f31
-APT_PACKAGES=(build-essential pkg-config)
+# Vulkan on the CPU (Mesa lavapipe) for the camera; a GPU driver, when present, is used instead.
+APT_PACKAGES=(build-essential pkg-config mesa-vulkan-drivers libvulkan1)
 
 say() { printf 'setup: %s\n' "$*"; }
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT

@@ -22,7 +22,8 @@ pub enum Bench {
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
     },
-    /// Sensor speed for each scene: LiDAR rays per second on one core and on all cores.
+    /// Sensor speed for each scene: camera frames per second (640×480 colour + depth with
+    /// readback and the depth error model), LiDAR rays per second on one core and on all cores.
     Sensors {
         #[arg(long = "scene")]
         scenes: Vec<PathBuf>,
@@ -85,6 +86,24 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
             }
         }
         entry.insert("lidar_backend".into(), json!("bvh"));
+        // Camera: render + readback of colour and depth at 640×480; then with the depth model.
+        let spec = sim::camera::CameraSpec::default();
+        let t_cam = world.head_site_pose("d435i_color_optical", &p, &q)?;
+        let mut renderer = sim::camera::Renderer::new(&world, spec.intrinsics)?;
+        renderer.render(&world, &t_cam)?; // warm-up: pipelines and first upload
+        let frames = 60;
+        let t2 = Instant::now();
+        for _ in 0..frames {
+            renderer.render(&world, &t_cam)?;
+        }
+        entry.insert("render_fps".into(), json!(frames as f64 / t2.elapsed().as_secs_f64()));
+        entry.insert("renderer".into(), json!(renderer.adapter));
+        let mut camera = sim::camera::D435i::new(&world, spec, 1)?;
+        let t3 = Instant::now();
+        for _ in 0..frames {
+            camera.capture(&world, 0.0, &t_cam)?;
+        }
+        entry.insert("capture_fps".into(), json!(frames as f64 / t3.elapsed().as_secs_f64()));
         entry.insert("threads".into(), json!(rayon::current_num_threads()));
         out.insert(scene_name(&scene), serde_json::Value::Object(entry));
     }

@@ -6,6 +6,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod snapshot;
 
 #[derive(Parser)]
 #[command(name = "tandem", version, about = "Simulation-in-the-loop testbed for a UGV that finds, tracks and follows a drone \
@@ -29,6 +30,18 @@ enum Command {
         /// Output folder (default: runs/<scenario name>).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// The sensors' view at one instant: color.png, depth.png (16-bit mm), cloud.ply (the last
+    /// complete LiDAR frame, sensor frame) and truth.json (drone box and position, extrinsic).
+    Snapshot {
+        scenario: PathBuf,
+        /// Sim time of the snapshot, seconds.
+        #[arg(long)]
+        time: f64,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Benchmarks, printed as JSON.
     Bench {
@@ -109,6 +122,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { scenario, set, out } => run(&scenario, &set, out),
+        Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
         Command::Bench { what } => bench::run(what),
     };
     match result {

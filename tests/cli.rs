@@ -143,3 +143,24 @@ fn every_shipped_scenario_loads() {
         }
     }
 }
+
+#[test]
+fn snapshot_writes_the_sensors_view_and_rejects_a_bad_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("snap");
+    let res = tandem(&["snapshot", "scenes/indoor_circle.toml", "--time", "0.5", "--set", "ugv.start=[-1.0,0.0,0.0]", "--out", &out.display().to_string()]);
+    assert!(res.status.success(), "{}", String::from_utf8_lossy(&res.stderr));
+    let color = image::open(out.join("color.png")).unwrap();
+    assert_eq!((color.width(), color.height()), (640, 480));
+    let depth = image::open(out.join("depth.png")).unwrap();
+    assert!(matches!(depth, image::DynamicImage::ImageLuma16(_)), "depth.png is 16-bit");
+    let ply = std::fs::read_to_string(out.join("cloud.ply")).unwrap();
+    let n: usize = ply.lines().find_map(|l| l.strip_prefix("element vertex ")).unwrap().parse().unwrap();
+    assert!(n > 2000 && ply.lines().count() > n, "{n} LiDAR points");
+    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("truth.json")).unwrap()).unwrap();
+    let b = truth["drone_box_px"].as_array().expect("the drone is in view");
+    assert!(b[0].as_f64().unwrap() < b[2].as_f64().unwrap());
+    assert!(truth["drone_in_camera_m"][2].as_f64().unwrap() > 2.0);
+    assert!(truth["lidar_frame"]["drone_points"].as_u64().unwrap() > 0);
+    assert_bad_input(&tandem(&["snapshot", "scenes/indoor_circle.toml", "--time", "99", "--out", &out.display().to_string()]), &["--time"]);
+}

@@ -13,6 +13,9 @@ pub enum Error {
     /// The MJCF scene loads but lacks an element the simulator needs.
     #[error("{file}: {msg}")]
     Model { file: PathBuf, msg: String },
+    /// The renderer could not start or draw (no graphics adapter, device lost).
+    #[error("camera rendering failed: {msg}")]
+    Render { msg: String },
     /// The simulation itself failed (diverged physics).
     #[error("simulation failed at t = {time_s:.3} s: {msg}")]
     Simulation { time_s: f64, msg: String },
@@ -21,7 +24,7 @@ pub enum Error {
 impl Error {
     /// True when the error is the user's input, not a failure of the run.
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, Error::Simulation { .. })
+        !matches!(self, Error::Simulation { .. } | Error::Render { .. })
     }
 }
 

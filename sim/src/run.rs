@@ -1,6 +1,7 @@
-//! The loop: one file that steps the world and every controller in it. Each physics step:
-//! reference → flight controller → rotors; drag and wind → drone; scripted twist → skid steer →
-//! wheels; rig → sensor head; then score against the truth and step MuJoCo.
+//! The loop: one file that steps the world and everything in it. Each physics step: kinematics
+//! for the current state → the sensor head placed (UGV mast or hand) → the LiDAR points of the
+//! last step cast → reference → flight controller → rotors; drag and wind → drone; scripted
+//! twist → skid steer → wheels; score against the truth; integrate.
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Translation3, Vector3};
@@ -9,12 +10,13 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
-use crate::lidar::Avia;
+use crate::lidar::{Avia, LidarFrame};
+use crate::rig::Handheld;
 use crate::scenario::Scenario;
 use crate::score::{ErrorStats, LidarScore, Score, Timing, UavScore, UgvScore};
-use crate::uav::{FlightController, Gains};
-use crate::ugv::{SkidSteer, achieved_twist};
-use crate::world::World;
+use crate::uav::{FlightController, Trajectory};
+use crate::ugv::{SkidSteer, TwistProfile, achieved_twist};
+use crate::world::{UavParams, World};
 
 /// One row of the run's trace, written at 100 Hz.
 #[derive(Clone, Debug)]
@@ -60,95 +62,154 @@ impl Gust {
     }
 }
 
-pub fn run(sc: &Scenario) -> Result<RunOutput> {
-    let cfg = &sc.cfg;
-    let mut world = World::load(&sc.scene_path())?;
-    let dt = 1.0 / cfg.physics_hz;
-    world.set_timestep(dt);
+#[derive(Default)]
+struct Stats {
+    pos_err: ErrorStats,
+    v_err: ErrorStats,
+    w_err: ErrorStats,
+    max_tilt: f64,
+    distance: f64,
+    lidar_frames: u64,
+    lidar_points: u64,
+    drone_points: u64,
+}
 
-    let trajectory = sc.trajectory()?;
-    let uav = world.uav_params()?;
-    let drag = uav.linear_drag;
-    let mut fc = FlightController::new(uav, Gains::default());
-    let r0 = trajectory.at(0.0);
-    let start = cfg.uav.start.map_or(r0.p, |s| Vector3::new(s[0], s[1], s[2]));
-    world.set_uav_pose(&start, r0.yaw);
-    world.set_uav_motor_state(fc.hover_throttle());
+/// A scenario being simulated, one physics step at a time.
+pub struct Simulation<'a> {
+    sc: &'a Scenario,
+    pub world: World,
+    dt: f64,
+    steps: u64,
+    trajectory: Trajectory,
+    uav: UavParams,
+    fc: FlightController,
+    drive: SkidSteer,
+    twists: TwistProfile,
+    handheld: Option<Handheld>,
+    gust: Gust,
+    lidar: Option<Avia>,
+    last_lidar: Option<LidarFrame>,
+    /// The sensor head at the start of the current and of the previous step.
+    head: Option<(f64, Isometry3<f64>)>,
+    stats: Stats,
+    trace: Vec<Sample>,
+    notices: Vec<String>,
+}
 
-    let g = &cfg.ugv;
-    world.set_ugv_pose(g.start[0], g.start[1], g.start[2].to_radians());
-    let mut drive = SkidSteer::new(world.ugv_params()?, sc.drive_limits(), g.slip_factor);
-    let twists = sc.twist_profile();
-    let mut handheld = sc.handheld();
-
-    let w = &cfg.uav.wind;
-    let wind_mean = Vector3::from(w.mean_mps);
-    // The gust stream is its own, so adding sensors later does not change the flight.
-    let mut gust = Gust { rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15), value: Vector3::zeros(), sigma: w.gust_mps, tau: w.gust_time_s };
-
-    let mut notices = Vec::new();
-    let mut lidar = if cfg.lidar.enabled {
-        let (pattern, notice) = sc.scan_pattern()?;
-        notices.extend(notice);
-        Some(Avia::new(&world, sc.lidar_spec(), pattern, cfg.lidar.backend, cfg.seed ^ 0x6C1D_A2A5))
-    } else {
-        None
-    };
-    let drone_body = world.uav_body();
-    let (mut frames, mut points, mut drone_points) = (0u64, 0u64, 0u64);
-    let mut head_prev: Option<(f64, Isometry3<f64>)> = None;
-
-    let steps = (cfg.duration_s * cfg.physics_hz).round() as u64;
-    let trace_every = ((cfg.physics_hz / 100.0).round() as u64).max(1);
-    let (mut pos_err, mut v_err, mut w_err) = (ErrorStats::default(), ErrorStats::default(), ErrorStats::default());
-    let mut max_tilt: f64 = 0.0;
-    let mut distance = 0.0;
-    let mut trace = Vec::with_capacity((steps / trace_every) as usize + 1);
-    let wall = Instant::now();
-    for step in 0..steps {
-        world.begin_step();
-        let t = world.time();
-        let s = world.uav_state();
-        let reference = trajectory.at(t);
-        world.set_uav_throttle(&fc.update(&s, &reference, dt));
-        let rot = s.q_world_body.to_rotation_matrix();
-        let air = s.v_world - wind_mean - gust.step(dt);
-        world.set_uav_external_force(&-(rot * drag.component_mul(&(rot.transpose() * air))));
-
-        let ugv = world.ugv_state();
-        let achieved = achieved_twist(&ugv);
-        let (wheels, limited) = drive.command(twists.at(t), achieved, dt);
-        world.set_wheel_speeds(&wheels);
-
-        let (p_head, q_head) = match handheld.as_mut() {
-            Some(h) => h.pose(t, dt, &s.p_world),
-            None => world.ugv_mount_pose(),
+impl<'a> Simulation<'a> {
+    pub fn new(sc: &'a Scenario) -> Result<Simulation<'a>> {
+        let cfg = &sc.cfg;
+        let mut world = World::load(&sc.scene_path())?;
+        let dt = 1.0 / cfg.physics_hz;
+        world.set_timestep(dt);
+        let trajectory = sc.trajectory()?;
+        let uav = world.uav_params()?;
+        let fc = FlightController::new(uav.clone(), Default::default());
+        let r0 = trajectory.at(0.0);
+        let start = cfg.uav.start.map_or(r0.p, |s| Vector3::new(s[0], s[1], s[2]));
+        world.set_uav_pose(&start, r0.yaw);
+        world.set_uav_motor_state(fc.hover_throttle());
+        let g = &cfg.ugv;
+        world.set_ugv_pose(g.start[0], g.start[1], g.start[2].to_radians());
+        world.data.forward();
+        let drive = SkidSteer::new(world.ugv_params()?, sc.drive_limits(), g.slip_factor);
+        let w = &cfg.uav.wind;
+        // Each random source has its own stream, so adding one does not change the others.
+        let gust = Gust { rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15), value: Vector3::zeros(), sigma: w.gust_mps, tau: w.gust_time_s };
+        let mut notices = Vec::new();
+        let lidar = if cfg.lidar.enabled {
+            let (pattern, notice) = sc.scan_pattern()?;
+            notices.extend(notice);
+            Some(Avia::new(&world, sc.lidar_spec(), pattern, cfg.lidar.backend, cfg.seed ^ 0x6C1D_A2A5))
+        } else {
+            None
         };
-        world.set_sensor_head_pose(&p_head, &q_head);
-        let head = Isometry3::from_parts(Translation3::from(p_head), q_head);
-        if let (Some(avia), Some((t_prev, head_then))) = (lidar.as_mut(), head_prev) {
+        Ok(Simulation {
+            sc,
+            world,
+            dt,
+            steps: 0,
+            trajectory,
+            uav,
+            fc,
+            drive,
+            twists: sc.twist_profile(),
+            handheld: sc.handheld(),
+            gust,
+            lidar,
+            last_lidar: None,
+            head: None,
+            stats: Stats::default(),
+            trace: Vec::new(),
+            notices,
+        })
+    }
+
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+
+    /// Computes the kinematics of the current state and places the sensor head for it; returns
+    /// the head's pose. Sensors read the world between this and the end of the step.
+    pub fn sense(&mut self) -> Isometry3<f64> {
+        self.world.begin_step();
+        let t = self.time();
+        let p_drone = self.world.uav_state().p_world;
+        let (p, q) = match self.handheld.as_mut() {
+            Some(h) => h.pose(t, self.dt, &p_drone),
+            None => self.world.ugv_mount_pose(),
+        };
+        self.world.set_sensor_head_pose(&p, &q);
+        Isometry3::from_parts(Translation3::from(p), q)
+    }
+
+    /// The last complete LiDAR frame, with the head pose at its end.
+    pub fn last_lidar(&self) -> Option<&LidarFrame> {
+        self.last_lidar.as_ref()
+    }
+
+    pub fn step(&mut self) -> Result<()> {
+        let head = self.sense();
+        let (t, dt) = (self.time(), self.dt);
+        if let (Some(avia), Some((t_prev, head_then))) = (self.lidar.as_mut(), self.head) {
             // The points of the last step, cast from the sensor as it moved then.
-            for f in avia.scan(&world, t_prev, t, &head_then, &head) {
-                frames += 1;
-                points += f.cloud.points.len() as u64;
-                drone_points += f.hit_geoms.iter().filter(|&&g| world.geom_body(g) == drone_body).count() as u64;
+            for f in avia.scan(&self.world, t_prev, t, &head_then, &head) {
+                let body = self.world.uav_body();
+                self.stats.lidar_frames += 1;
+                self.stats.lidar_points += f.cloud.points.len() as u64;
+                self.stats.drone_points += f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
+                self.last_lidar = Some(f);
             }
         }
-        head_prev = Some((t, head));
+        self.head = Some((t, head));
 
-        let scored = trajectory.scored(t);
-        let e = (s.p_world - reference.p).norm();
+        let s = self.world.uav_state();
+        let reference = self.trajectory.at(t);
+        let throttle = self.fc.update(&s, &reference, dt);
+        self.world.set_uav_throttle(&throttle);
+        let rot = s.q_world_body.to_rotation_matrix();
+        let air = s.v_world - Vector3::from(self.sc.cfg.uav.wind.mean_mps) - self.gust.step(dt);
+        let drag = self.uav.linear_drag;
+        self.world.set_uav_external_force(&-(rot * drag.component_mul(&(rot.transpose() * air))));
+
+        let ugv = self.world.ugv_state();
+        let achieved = achieved_twist(&ugv);
+        let (wheels, limited) = self.drive.command(self.twists.at(t), achieved, dt);
+        self.world.set_wheel_speeds(&wheels);
+
+        let scored = self.trajectory.scored(t);
         if scored {
-            pos_err.add(e);
+            self.stats.pos_err.add((s.p_world - reference.p).norm());
         }
         let tilt = FlightController::tilt_deg(&rot);
-        max_tilt = max_tilt.max(tilt);
-        v_err.add(achieved.v_mps - limited.v_mps);
-        w_err.add(achieved.w_radps - limited.w_radps);
-        distance += ugv.v_world.xy().norm() * dt;
-        if step % trace_every == 0 {
+        self.stats.max_tilt = self.stats.max_tilt.max(tilt);
+        self.stats.v_err.add(achieved.v_mps - limited.v_mps);
+        self.stats.w_err.add(achieved.w_radps - limited.w_radps);
+        self.stats.distance += ugv.v_world.xy().norm() * dt;
+        let trace_every = ((self.sc.cfg.physics_hz / 100.0).round() as u64).max(1);
+        if self.steps % trace_every == 0 {
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
-            trace.push(Sample {
+            self.trace.push(Sample {
                 t,
                 uav: s.p_world,
                 reference: reference.p,
@@ -162,35 +223,53 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
                 w: achieved.w_radps,
             });
         }
-        world.end_step()?;
+        self.world.end_step()?;
+        self.steps += 1;
+        Ok(())
+    }
+
+    fn score(&self) -> Score {
+        let st = &self.stats;
+        let frames = st.lidar_frames.max(1) as f64;
+        Score {
+            scenario: self.sc.name.clone(),
+            seed: self.sc.cfg.seed,
+            sim_seconds: self.time(),
+            uav: UavScore {
+                reference_rmse_m: st.pos_err.rmse(),
+                max_error_m: st.pos_err.max(),
+                max_tilt_deg: st.max_tilt,
+                scored_fraction: st.pos_err.count() as f64 / self.steps.max(1) as f64,
+            },
+            ugv: UgvScore { speed_error_rmse_mps: st.v_err.rmse(), yaw_rate_error_rmse_radps: st.w_err.rmse(), distance_m: st.distance },
+            lidar: self.lidar.as_ref().map(|a| LidarScore {
+                pattern: a.pattern().name().into(),
+                frames: st.lidar_frames,
+                points_per_frame: st.lidar_points as f64 / frames,
+                drone_points_per_frame: st.drone_points as f64 / frames,
+            }),
+        }
+    }
+}
+
+/// Runs a scenario to its end.
+pub fn run(sc: &Scenario) -> Result<RunOutput> {
+    let mut sim = Simulation::new(sc)?;
+    let steps = (sc.cfg.duration_s * sc.cfg.physics_hz).round() as u64;
+    let wall = Instant::now();
+    for _ in 0..steps {
+        sim.step()?;
     }
     let wall_seconds = wall.elapsed().as_secs_f64();
-    let sim_seconds = steps as f64 * dt;
+    let score = sim.score();
     Ok(RunOutput {
-        score: Score {
-            scenario: sc.name.clone(),
-            seed: cfg.seed,
-            sim_seconds,
-            uav: UavScore {
-                reference_rmse_m: pos_err.rmse(),
-                max_error_m: pos_err.max(),
-                max_tilt_deg: max_tilt,
-                scored_fraction: pos_err.count() as f64 / steps.max(1) as f64,
-            },
-            ugv: UgvScore { speed_error_rmse_mps: v_err.rmse(), yaw_rate_error_rmse_radps: w_err.rmse(), distance_m: distance },
-            lidar: lidar.as_ref().map(|a| LidarScore {
-                pattern: a.pattern().name().into(),
-                frames,
-                points_per_frame: points as f64 / frames.max(1) as f64,
-                drone_points_per_frame: drone_points as f64 / frames.max(1) as f64,
-            }),
-        },
         timing: Timing {
             wall_seconds,
-            realtime_factor: sim_seconds / wall_seconds.max(1e-9),
+            realtime_factor: score.sim_seconds / wall_seconds.max(1e-9),
             physics_steps_per_s: steps as f64 / wall_seconds.max(1e-9),
         },
-        trace,
-        notices,
+        score,
+        trace: sim.trace,
+        notices: sim.notices,
     })
 }

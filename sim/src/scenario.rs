@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Vector2, Vector3, Vector4};
 use serde::Deserialize;
 use tracker::follow::Twist;
+use tracker::sensors::CameraIntrinsics;
 
+use crate::camera::{CameraSpec, DepthModel};
 use crate::error::{Error, Result};
 use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
 use crate::lidar::{LidarSpec, RayBackend, Rosette};
@@ -32,6 +34,8 @@ pub struct ScenarioConfig {
     pub rig: RigConfig,
     #[serde(default)]
     pub lidar: LidarConfig,
+    #[serde(default)]
+    pub camera: CameraConfig,
 }
 
 fn default_physics_hz() -> f64 {
@@ -358,6 +362,49 @@ impl Default for LidarConfig {
     }
 }
 
+/// The D435i colour stream and its aligned depth; defaults are the authors' 640×480 intrinsics
+/// and Intel's depth error model.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub rate_hz: f64,
+    pub depth_subpixel: f64,
+    pub depth_baseline_m: f64,
+    pub depth_focal_px: f64,
+    pub depth_min_m: f64,
+    pub depth_max_m: f64,
+    pub depth_edge_jump: f64,
+    pub depth_edge_dropout: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        let (k, d) = (CameraIntrinsics::D435I_640X480, DepthModel::default());
+        CameraConfig {
+            width: k.width,
+            height: k.height,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            rate_hz: 30.0,
+            depth_subpixel: d.subpixel,
+            depth_baseline_m: d.baseline_m,
+            depth_focal_px: d.depth_focal_px,
+            depth_min_m: d.min_range_m,
+            depth_max_m: d.max_range_m,
+            depth_edge_jump: d.edge_jump,
+            depth_edge_dropout: d.edge_dropout,
+        }
+    }
+}
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -563,6 +610,22 @@ impl Scenario {
             self.check(f.is_file(), "lidar.pattern_file", &format!("recorded pattern not found: {} (run `make setup`)", f.display()))?;
         }
 
+        let k = &c.camera;
+        self.check((16..=4096).contains(&k.width), "camera.width", "expected 16 to 4096 pixels")?;
+        self.check((16..=4096).contains(&k.height), "camera.height", "expected 16 to 4096 pixels")?;
+        self.check_positive(k.fx, "camera.fx")?;
+        self.check_positive(k.fy, "camera.fy")?;
+        self.check(k.cx.is_finite() && k.cx >= 0.0 && k.cx < k.width as f64, "camera.cx", "expected a column inside the image")?;
+        self.check(k.cy.is_finite() && k.cy >= 0.0 && k.cy < k.height as f64, "camera.cy", "expected a row inside the image")?;
+        self.check(k.rate_hz.is_finite() && (1.0..=90.0).contains(&k.rate_hz), "camera.rate_hz", "expected 1 to 90 Hz")?;
+        self.check(k.depth_subpixel.is_finite() && k.depth_subpixel >= 0.0, "camera.depth_subpixel", "expected a non-negative number")?;
+        self.check_positive(k.depth_baseline_m, "camera.depth_baseline_m")?;
+        self.check_positive(k.depth_focal_px, "camera.depth_focal_px")?;
+        self.check(k.depth_min_m.is_finite() && k.depth_min_m >= 0.0, "camera.depth_min_m", "expected a non-negative range")?;
+        self.check(k.depth_max_m.is_finite() && k.depth_max_m > k.depth_min_m && k.depth_max_m <= 65.0, "camera.depth_max_m", "expected a range above depth_min_m, at most 65 m (z16 mm)")?;
+        self.check_positive(k.depth_edge_jump, "camera.depth_edge_jump")?;
+        self.check((0.0..=1.0).contains(&k.depth_edge_dropout), "camera.depth_edge_dropout", "expected a probability in [0, 1]")?;
+
         if c.rig.mount == Mount::Handheld {
             self.check(c.rig.handheld.is_some(), "rig.handheld", "table required by rig.mount = \"handheld\"")?;
             let h = c.rig.handheld.as_ref().unwrap();
@@ -696,6 +759,23 @@ impl Scenario {
                 ScanPattern::Rosette(Rosette::default()),
                 Some(format!("notice: recorded Avia pattern not found at {}; using the parametric rosette", file.display())),
             )),
+        }
+    }
+
+    pub fn camera_spec(&self) -> CameraSpec {
+        let k = &self.cfg.camera;
+        CameraSpec {
+            intrinsics: CameraIntrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy },
+            rate_hz: k.rate_hz,
+            depth: DepthModel {
+                subpixel: k.depth_subpixel,
+                baseline_m: k.depth_baseline_m,
+                depth_focal_px: k.depth_focal_px,
+                min_range_m: k.depth_min_m,
+                max_range_m: k.depth_max_m,
+                edge_jump: k.depth_edge_jump,
+                edge_dropout: k.depth_edge_dropout,
+            },
         }
     }
 

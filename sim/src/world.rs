@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use mujoco_rs::prelude::*;
-use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::{Error, Result};
 
@@ -326,6 +326,39 @@ impl World {
         let (adr, n) = (m.tex_adr()[t] as usize, (m.tex_width()[t] * m.tex_height()[t] * m.tex_nchannel()[t]) as usize);
         let data = &m.tex_data()[adr..adr + n];
         data.iter().map(|&b| b as f64).sum::<f64>() / (n.max(1) as f64 * 255.0)
+    }
+
+    /// A geom's colour: its material's when it has one.
+    pub fn geom_color(&self, g: usize) -> [f32; 4] {
+        let m = self.model();
+        match m.geom_matid()[g] {
+            id if id >= 0 => m.mat_rgba()[id as usize],
+            _ => m.geom_rgba()[g],
+        }
+    }
+
+    /// The geoms the sensors see: visible groups 0–2 (collision-only geoms are in 3), not fully
+    /// transparent, and not the sensor head's own.
+    pub fn sensed_geoms(&self) -> Vec<usize> {
+        let m = self.model();
+        (0..m.ffi().ngeom as usize)
+            .filter(|&g| (0..3).contains(&m.geom_group()[g]) && self.geom_color(g)[3] > 0.0 && m.geom_bodyid()[g] as usize != self.head_body)
+            .collect()
+    }
+
+    /// A geom's world position and orientation from the last kinematics pass.
+    pub fn geom_pose(&self, g: usize) -> (Vector3<f64>, Matrix3<f64>) {
+        let x = self.data.geom_xmat()[g];
+        (Vector3::from(self.data.geom_xpos()[g]), Matrix3::new(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]))
+    }
+
+    /// Pose of a site on the sensor head in the world, for a given head pose.
+    pub fn head_site_pose(&self, name: &str, p_head: &Vector3<f64>, q_head: &UnitQuaternion<f64>) -> Result<Isometry3<f64>> {
+        let m = self.model();
+        let id = m.name_to_id(MjtObjBase::mjOBJ_SITE, name).ok_or_else(|| Error::Model { file: self.file.clone(), msg: format!("the scene has no site named `{name}`") })?;
+        let q = m.site_quat()[id];
+        let local = Isometry3::from_parts(Translation3::from(Vector3::from(m.site_pos()[id])), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])));
+        Ok(Isometry3::from_parts(Translation3::from(*p_head), *q_head) * local)
     }
 
     /// Places the sensor head (mocap body) at a world pose.

@@ -76,11 +76,6 @@ pub struct RayScene {
 
 type Best = Option<(usize, f64, Vector3<f64>)>;
 
-fn geom_world(world: &World, g: usize) -> (Vector3<f64>, Matrix3<f64>) {
-    let x = world.data.geom_xmat()[g];
-    (Vector3::from(world.data.geom_xpos()[g]), Matrix3::new(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]))
-}
-
 fn parry_ray(o: &Vector3<f64>, d: &Vector3<f64>) -> Ray {
     Ray::new(Vector::new(o.x as f32, o.y as f32, o.z as f32), Vector::new(d.x as f32, d.y as f32, d.z as f32))
 }
@@ -186,25 +181,15 @@ impl RayScene {
         let m = world.model();
         let ngeom = m.ffi().ngeom as usize;
         let lum = |c: [f32; 4]| (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]) as f64;
-        let rgba = |g: usize| match m.geom_matid()[g] {
-            id if id >= 0 => m.mat_rgba()[id as usize],
-            _ => m.geom_rgba()[g],
-        };
         let reflectivity = (0..ngeom)
             .map(|g| match m.geom_matid()[g] {
-                id if id >= 0 => lum(rgba(g)) * world.material_texture_mean(id as usize),
-                _ => lum(rgba(g)),
+                id if id >= 0 => lum(world.geom_color(g)) * world.material_texture_mean(id as usize),
+                _ => lum(world.geom_color(g)),
             })
             .collect();
         let exclude_body = world.sensor_head_body();
-        let geomgroup = [1, 1, 1, 0, 0, 0];
-        // The geoms mj_ray sees: visible groups, not transparent, not the sensor head.
-        let visible = |g: usize| {
-            let grp = m.geom_group()[g];
-            (0..6).contains(&grp) && geomgroup[grp as usize] == 1 && rgba(g)[3] > 0.0 && m.geom_bodyid()[g] as usize != exclude_body
-        };
         let mut parts = Vec::new();
-        for g in (0..ngeom).filter(|&g| visible(g)) {
+        for g in world.sensed_geoms() {
             let s = m.geom_size()[g];
             let shape = match m.geom_type()[g] {
                 MjtGeomBase::mjGEOM_PLANE => Shape::Plane(s[0], s[1]),
@@ -226,7 +211,7 @@ impl RayScene {
                 }
                 _ => continue, // height fields and SDFs are not used by the scenes
             };
-            let (pos, rot) = geom_world(world, g);
+            let (pos, rot) = world.geom_pose(g);
             parts.push(Part { geom: g, shape, rbound: m.geom_rbound()[g], pos, rot });
         }
         // Static: welded to the world and not mocap; planes are tested on their own.
@@ -246,6 +231,7 @@ impl RayScene {
         }
         let aabbs: Vec<Aabb> = statics.iter().map(|&i| Self::aabb(&parts[i])).collect();
         let static_bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
+        let geomgroup = [1, 1, 1, 0, 0, 0];
         let mut scene = RayScene { backend, geomgroup, exclude_body, reflectivity, parts, statics, static_bvh, planes, moving };
         scene.update(world);
         scene
@@ -282,7 +268,7 @@ impl RayScene {
             let mut hi = Vector3::repeat(f64::MIN);
             for &i in &mv.parts {
                 let g = self.parts[i].geom;
-                let (p, r) = geom_world(world, g);
+                let (p, r) = world.geom_pose(g);
                 (self.parts[i].pos, self.parts[i].rot) = (p, r);
                 let rb = m.geom_rbound()[g];
                 lo = lo.inf(&(p - Vector3::repeat(rb)));

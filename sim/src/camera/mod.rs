@@ -1,0 +1,171 @@
+//! The Intel RealSense D435i: the colour stream rendered with wgpu, and depth aligned to it with
+//! the D435i error model: σ_z = z²·s/(f·B) (subpixel s = 0.08, baseline B = 50 mm, f the depth
+//! imager's focal length), no data nearer than the minimum range or beyond the maximum, the left
+//! invalid band f·B/z pixels wide (the region the right imager does not see; drawn in the aligned
+//! image's columns), and dropouts at depth edges. Noise is seeded; z16 millimetres, 0 = no data.
+pub mod mesh;
+pub mod render;
+
+use nalgebra::{Isometry3, Point3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage};
+
+use crate::error::Result;
+use crate::world::World;
+pub use render::Renderer;
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthModel {
+    pub subpixel: f64,
+    pub baseline_m: f64,
+    pub depth_focal_px: f64,
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    /// A pixel is on a depth edge when a neighbour differs by more than this fraction of its depth.
+    pub edge_jump: f64,
+    /// Probability that an edge pixel has no data.
+    pub edge_dropout: f64,
+}
+
+impl Default for DepthModel {
+    fn default() -> Self {
+        DepthModel { subpixel: 0.08, baseline_m: 0.05, depth_focal_px: 382.7, min_range_m: 0.3, max_range_m: 10.0, edge_jump: 0.05, edge_dropout: 0.5 }
+    }
+}
+
+impl DepthModel {
+    /// Depth RMS error at range z (Intel's formula).
+    pub fn sigma_m(&self, z: f64) -> f64 {
+        z * z * self.subpixel / (self.depth_focal_px * self.baseline_m)
+    }
+
+    /// Width in pixels of the left band without data for a surface at range z.
+    pub fn invalid_band_px(&self, z: f64) -> f64 {
+        self.depth_focal_px * self.baseline_m / z
+    }
+
+    /// Turns true camera z (m, 0 = nothing) into a D435i depth image (mm, 0 = no data).
+    pub fn apply(&self, z_true: &[f32], width: u32, height: u32, rng: &mut ChaCha8Rng) -> Vec<u16> {
+        let (w, h) = (width as usize, height as usize);
+        let mut out = vec![0u16; w * h];
+        for v in 0..h {
+            for u in 0..w {
+                let i = v * w + u;
+                let z = z_true[i] as f64;
+                // Draw the noise for every pixel so the stream does not depend on the scene.
+                let n: f64 = StandardNormal.sample(rng);
+                let drop = rng.random::<f64>() < self.edge_dropout;
+                if z <= 0.0 || z < self.min_range_m || z > self.max_range_m || (u as f64) < self.invalid_band_px(z) {
+                    continue;
+                }
+                let on_edge = [(0isize, -1isize), (0, 1), (-1, 0), (1, 0)].iter().any(|(du, dv)| {
+                    let (nu, nv) = (u as isize + du, v as isize + dv);
+                    if nu < 0 || nv < 0 || nu >= w as isize || nv >= h as isize {
+                        return false;
+                    }
+                    let zn = z_true[nv as usize * w + nu as usize] as f64;
+                    zn <= 0.0 || (zn - z).abs() > self.edge_jump * z
+                });
+                if on_edge && drop {
+                    continue;
+                }
+                out[i] = ((z + self.sigma_m(z) * n) * 1000.0).round().clamp(1.0, 65535.0) as u16;
+            }
+        }
+        out
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraSpec {
+    pub intrinsics: CameraIntrinsics,
+    pub rate_hz: f64,
+    pub depth: DepthModel,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        CameraSpec { intrinsics: CameraIntrinsics::D435I_640X480, rate_hz: 30.0, depth: DepthModel::default() }
+    }
+}
+
+/// One capture: the images the driver publishes, and the noiseless camera z (ground truth).
+pub struct CameraFrame {
+    pub color: ColorImage,
+    pub depth: DepthImage,
+    pub z_true_m: Vec<f32>,
+}
+
+pub struct D435i {
+    pub spec: CameraSpec,
+    renderer: Renderer,
+    rng: ChaCha8Rng,
+}
+
+impl D435i {
+    pub fn new(world: &World, spec: CameraSpec, seed: u64) -> Result<D435i> {
+        let renderer = Renderer::new(world, spec.intrinsics)?;
+        Ok(D435i { spec, renderer, rng: ChaCha8Rng::seed_from_u64(seed) })
+    }
+
+    pub fn adapter(&self) -> &str {
+        &self.renderer.adapter
+    }
+
+    /// Captures the world as it is now from the colour optical frame at `t_world_cam`.
+    pub fn capture(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<CameraFrame> {
+        let frame = self.renderer.render(world, t_world_cam)?;
+        let k = &self.spec.intrinsics;
+        let depth_mm = self.spec.depth.apply(&frame.z_m, k.width, k.height, &mut self.rng);
+        Ok(CameraFrame {
+            color: ColorImage { stamp_s, width: k.width, height: k.height, rgb: frame.rgb },
+            depth: DepthImage { stamp_s, width: k.width, height: k.height, depth_mm },
+            z_true_m: frame.z_m,
+        })
+    }
+}
+
+/// The tight image box (u0, v0, u1, v1) of a body's drawn geometry, clipped to the image; None
+/// when no part of it is in front of the camera and inside the image.
+pub fn body_box(world: &World, body: usize, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<[f64; 4]> {
+    let cam_from_world = t_world_cam.inverse();
+    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+    for g in world.sensed_geoms().into_iter().filter(|&g| world.geom_body(g) == body) {
+        let Some(mesh) = mesh::Mesh::of_geom(world.model(), g) else { continue };
+        let (p, r) = world.geom_pose(g);
+        for v in &mesh.vertices {
+            let local = nalgebra::Vector3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64);
+            let pc = cam_from_world * Point3::from(p + r * local);
+            if let Some(uv) = k.project(&pc) {
+                lo = [lo[0].min(uv.x), lo[1].min(uv.y)];
+                hi = [hi[0].max(uv.x), hi[1].max(uv.y)];
+            }
+        }
+    }
+    let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
+    let b = [lo[0].max(0.0), lo[1].max(0.0), hi[0].min(w), hi[1].min(h)];
+    (b[0] < b[2] && b[1] < b[3]).then_some(b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn depth_noise_follows_intels_formula_and_the_band_its_width() {
+        let m = DepthModel { edge_dropout: 0.0, ..Default::default() };
+        assert!((m.sigma_m(1.0) - 0.00418).abs() < 1e-4 && (m.sigma_m(4.0) - 0.0669).abs() < 1e-3);
+        let (w, h) = (640, 480);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for z in [1.0f32, 2.0, 4.0] {
+            let out = m.apply(&vec![z; w * h], w as u32, h as u32, &mut rng);
+            let band = m.invalid_band_px(z as f64).ceil() as usize;
+            assert!((0..h).all(|v| out[v * w + band - 1] == 0 && out[v * w + band] > 0), "band at {z} m");
+        }
+        let near = m.apply(&vec![0.2; w * h], w as u32, h as u32, &mut rng);
+        let far = m.apply(&vec![12.0; w * h], w as u32, h as u32, &mut rng);
+        assert!(near.iter().chain(&far).all(|&d| d == 0), "out of range gives no data");
+    }
+}

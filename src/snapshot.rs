@@ -1,0 +1,65 @@
+//! `tandem snapshot`: the sensors' view at one instant of a scenario, written as files to look at.
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use nalgebra::Point3;
+use serde_json::json;
+use sim::camera::{D435i, body_box};
+use sim::run::Simulation;
+use sim::scenario::Scenario;
+
+use crate::CliError;
+
+pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Result<(), CliError> {
+    let sc = Scenario::load(scenario, set)?;
+    if !(time_s.is_finite() && time_s >= 0.0 && time_s <= sc.cfg.duration_s) {
+        return Err(CliError::BadInput(anyhow::anyhow!("--time: expected a time within the scenario's 0..{} s, found {time_s}", sc.cfg.duration_s)));
+    }
+    let mut sim = Simulation::new(&sc)?;
+    let steps = (time_s * sc.cfg.physics_hz).round() as u64;
+    for _ in 0..steps {
+        sim.step()?;
+    }
+    let head = sim.sense();
+    let world = &sim.world;
+    let t_world_cam = world.head_site_pose("d435i_color_optical", &head.translation.vector, &head.rotation)?;
+    let t_world_lidar = world.head_site_pose("livox_avia", &head.translation.vector, &head.rotation)?;
+    let spec = sc.camera_spec();
+    let mut camera = D435i::new(world, spec.clone(), sc.cfg.seed ^ 0xD435)?;
+    let frame = camera.capture(world, sim.time(), &t_world_cam)?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let k = spec.intrinsics;
+    image::save_buffer(out.join("color.png"), &frame.color.rgb, k.width, k.height, image::ExtendedColorType::Rgb8).context("writing color.png")?;
+    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(k.width, k.height, frame.depth.depth_mm.clone()).context("depth image size")?;
+    depth.save(out.join("depth.png")).context("writing depth.png")?;
+
+    let mut ply = String::new();
+    let (stamp, points) = sim.last_lidar().map_or((f64::NAN, vec![]), |f| (f.cloud.stamp_s, f.cloud.points.clone()));
+    write!(ply, "ply\nformat ascii 1.0\ncomment tandem LiDAR frame at {stamp:.3} s, Livox Avia sensor frame (x forward, y left, z up)\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar intensity\nproperty float offset_s\nend_header\n", points.len()).ok();
+    for p in &points {
+        writeln!(ply, "{} {} {} {} {}", p.p.x, p.p.y, p.p.z, p.intensity, p.offset_s).ok();
+    }
+    std::fs::write(out.join("cloud.ply"), ply).context("writing cloud.ply")?;
+
+    let uav = world.uav_state().p_world;
+    let p_cam = t_world_cam.inverse() * Point3::from(uav);
+    let p_lidar = t_world_lidar.inverse() * Point3::from(uav);
+    let t_cam_lidar = t_world_cam.inverse() * t_world_lidar;
+    let uv = k.project(&p_cam);
+    let drone_points = sim.last_lidar().map_or(0, |f| f.hit_geoms.iter().filter(|&&g| world.geom_body(g) == world.uav_body()).count());
+    let truth = json!({
+        "time_s": sim.time(),
+        "renderer": camera.adapter(),
+        "intrinsics": k,
+        "drone_box_px": body_box(world, world.uav_body(), &k, &t_world_cam),
+        "drone_center_px": uv.map(|v| [v.x, v.y]),
+        "drone_in_camera_m": [p_cam.x, p_cam.y, p_cam.z],
+        "drone_in_lidar_m": [p_lidar.x, p_lidar.y, p_lidar.z],
+        "T_cam_lidar": { "translation_m": t_cam_lidar.translation.vector.as_slice(), "quaternion_wxyz": [t_cam_lidar.rotation.w, t_cam_lidar.rotation.i, t_cam_lidar.rotation.j, t_cam_lidar.rotation.k] },
+        "lidar_frame": { "stamp_s": stamp, "points": points.len(), "drone_points": drone_points },
+    });
+    std::fs::write(out.join("truth.json"), serde_json::to_string_pretty(&truth).context("serialising")? + "\n").context("writing truth.json")?;
+    println!("wrote {}/{{color.png,depth.png,cloud.ply,truth.json}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})", out.display(), sim.time(), points.len(), camera.adapter());
+    Ok(())
+}
