@@ -19,6 +19,7 @@ test: setup
 
 bench: build
 	./target/release/tandem bench physics
+	./target/release/tandem bench sensors
 
 clean-runs:
 	rm -rf runs

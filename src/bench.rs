@@ -85,6 +85,20 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
                 entry.insert("lidar_rays_per_s_all_cores".into(), json!(all));
             }
         }
+        // MuJoCo's multi_ray: batches of one physics step's rays (480) from one origin.
+        let arr: Vec<[f64; 3]> = dirs.iter().map(|d| [d.x, d.y, d.z]).collect();
+        let head = world.sensor_head_body();
+        let t4 = Instant::now();
+        let mut hits_multi = 0;
+        for batch in arr.chunks(480) {
+            let (ids, _) = world.data.multi_ray(&[p.x, p.y, p.z], batch, Some(&[1, 1, 1, 0, 0, 0]), true, Some(head), 190.0, None);
+            hits_multi += ids.iter().filter(|g| g.is_some()).count();
+        }
+        let multi = rays as f64 / t4.elapsed().as_secs_f64();
+        if let Some(serde_json::Value::Object(mj)) = entry.get_mut("mujoco") {
+            mj.insert("multi_ray_rays_per_s_one_core".into(), json!(multi));
+            mj.insert("multi_ray_hit_fraction".into(), json!(hits_multi as f64 / rays as f64));
+        }
         entry.insert("lidar_backend".into(), json!("bvh"));
         // Camera: render + readback of colour and depth at 640×480; then with the depth model.
         let spec = sim::camera::CameraSpec::default();

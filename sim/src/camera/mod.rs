@@ -10,6 +10,7 @@ use nalgebra::{Isometry3, Point3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage};
 
 use crate::error::Result;
@@ -46,16 +47,19 @@ impl DepthModel {
         self.depth_focal_px * self.baseline_m / z
     }
 
-    /// Turns true camera z (m, 0 = nothing) into a D435i depth image (mm, 0 = no data).
+    /// Turns true camera z (m, 0 = nothing) into a D435i depth image (mm, 0 = no data). Rows are
+    /// processed in parallel, each with its own noise stream seeded from `rng`, so the image
+    /// does not depend on the thread count.
     pub fn apply(&self, z_true: &[f32], width: u32, height: u32, rng: &mut ChaCha8Rng) -> Vec<u16> {
         let (w, h) = (width as usize, height as usize);
+        let frame_seed: u64 = rng.random();
         let mut out = vec![0u16; w * h];
-        for v in 0..h {
-            for u in 0..w {
-                let i = v * w + u;
-                let z = z_true[i] as f64;
+        out.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(frame_seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            for (u, px) in row.iter_mut().enumerate() {
+                let z = z_true[v * w + u] as f64;
                 // Draw the noise for every pixel so the stream does not depend on the scene.
-                let n: f64 = StandardNormal.sample(rng);
+                let n: f64 = StandardNormal.sample(&mut rng);
                 let drop = rng.random::<f64>() < self.edge_dropout;
                 if z <= 0.0 || z < self.min_range_m || z > self.max_range_m || (u as f64) < self.invalid_band_px(z) {
                     continue;
@@ -71,9 +75,9 @@ impl DepthModel {
                 if on_edge && drop {
                     continue;
                 }
-                out[i] = ((z + self.sigma_m(z) * n) * 1000.0).round().clamp(1.0, 65535.0) as u16;
+                *px = ((z + self.sigma_m(z) * n) * 1000.0).round().clamp(1.0, 65535.0) as u16;
             }
-        }
+        });
         out
     }
 }

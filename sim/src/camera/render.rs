@@ -494,10 +494,8 @@ impl Renderer {
             let (c, z) = (map(&self.readback[0])?, map(&self.readback[1])?);
             for y in 0..h {
                 let (cr, zr) = (&c[y * row as usize..][..w * 4], &z[y * row as usize..][..w * 4]);
-                for x in 0..w {
-                    rgb.extend_from_slice(&cr[x * 4..x * 4 + 3]);
-                    z_m.push(f32::from_bits(u32::from_le_bytes([zr[x * 4], zr[x * 4 + 1], zr[x * 4 + 2], zr[x * 4 + 3]])));
-                }
+                rgb.extend(cr.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]));
+                z_m.extend(zr.chunks_exact(4).map(|b| f32::from_bits(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))));
             }
         }
         for buf in &self.readback {

@@ -32,8 +32,10 @@ struct Geom {
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec3<f32>,
-    @location(1) normal: vec3<f32>,
+    // Lighting is per vertex (Gouraud): the lights are directional, so flat faces are exact,
+    // and on a CPU rasteriser per-pixel lighting would cost half the frame.
+    @location(0) diffuse: vec3<f32>,
+    @location(1) specular: vec3<f32>,
     @location(2) uv: vec2<f32>,
     @location(3) z_cam: f32,
     @location(4) @interpolate(flat) geom: u32,
@@ -58,10 +60,28 @@ fn vs_geom(@location(0) pos: vec3<f32>, @location(1) normal: vec3<f32>, @locatio
     let g = geoms[geom];
     let world = (g.model * vec4<f32>(pos, 1.0)).xyz;
     let p_cam = (cam.world_to_cam * vec4<f32>(world, 1.0)).xyz;
+    let eye = cam.cam_to_world[3].xyz;
+    let view = normalize(eye - world);
+    var n = normalize((g.model * vec4<f32>(normal, 0.0)).xyz);
+    if (dot(n, view) < 0.0) {
+        n = -n; // two-sided: planes and thin discs are seen from both sides
+    }
+    var diffuse = cam.ambient.rgb;
+    var specular = vec3<f32>(0.0);
+    for (var i = 0u; i < 4u; i = i + 1u) {
+        let light = cam.lights[i];
+        if (light.dir.w > 0.5) {
+            let l = -normalize(light.dir.xyz);
+            let d = max(dot(n, l), 0.0);
+            let h = normalize(l + view);
+            diffuse = diffuse + light.diffuse.rgb * d;
+            specular = specular + light.specular.rgb * pow(max(dot(n, h), 0.0), max(g.material.y * 128.0, 1.0)) * g.material.x * f32(d > 0.0);
+        }
+    }
     var out: VertexOut;
     out.clip = project(p_cam);
-    out.world = world;
-    out.normal = (g.model * vec4<f32>(normal, 0.0)).xyz;
+    out.diffuse = diffuse;
+    out.specular = specular;
     out.uv = uv * g.uv_scale.xy;
     out.z_cam = p_cam.z;
     out.geom = geom;
@@ -80,23 +100,7 @@ fn fs_geom(in: VertexOut) -> FragOut {
     if (g.material.z > 0.5) {
         base = base * textureSample(tex, tex_sampler, in.uv);
     }
-    let eye = cam.cam_to_world[3].xyz;
-    let view = normalize(eye - in.world);
-    var n = normalize(in.normal);
-    if (dot(n, view) < 0.0) {
-        n = -n; // two-sided: planes and thin discs are seen from both sides
-    }
-    var rgb = base.rgb * cam.ambient.rgb;
-    for (var i = 0u; i < 4u; i = i + 1u) {
-        let light = cam.lights[i];
-        if (light.dir.w > 0.5) {
-            let l = -normalize(light.dir.xyz);
-            let diffuse = max(dot(n, l), 0.0);
-            let h = normalize(l + view);
-            let spec = pow(max(dot(n, h), 0.0), max(g.material.y * 128.0, 1.0)) * g.material.x;
-            rgb = rgb + base.rgb * light.diffuse.rgb * diffuse + light.specular.rgb * spec * f32(diffuse > 0.0);
-        }
-    }
+    let rgb = base.rgb * in.diffuse + in.specular;
     var out: FragOut;
     out.color = vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), base.a);
     out.z = bitcast<u32>(in.z_cam);
