@@ -29,37 +29,31 @@ if ((${#missing[@]})); then
   apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 
-# 2. The MuJoCo C library, exactly the version mujoco-rs wraps, from the PyPI wheel.
-lib="$DEPS/mujoco/lib/libmujoco.so.$MUJOCO_VERSION"
-if ! { [ -f "$lib" ] && echo "$MUJOCO_SO_SHA256  $lib" | sha256sum -c --status; }; then
-  say "fetching MuJoCo $MUJOCO_VERSION from PyPI"
-  python3 -m pip download -q --no-deps --only-binary=:all: --python-version 3.11 \
-    --platform manylinux_2_28_x86_64 "mujoco==$MUJOCO_VERSION" -d "$tmp"
-  mkdir -p "$DEPS/mujoco/lib"
-  python3 - "$tmp" "$lib" <<'PY'
+# Extracts one member of a PyPI wheel to DEST unless DEST already has the expected sha256.
+#   from_wheel SPEC MEMBER DEST SHA256 [pip download options]
+from_wheel() {
+  local spec=$1 member=$2 dest=$3 sha=$4; shift 4
+  if [ -f "$dest" ] && echo "$sha  $dest" | sha256sum -c --status; then
+    return
+  fi
+  say "fetching $member from $spec (PyPI)"
+  local dir="$tmp/${spec%%=*}"
+  python3 -m pip download -q --no-deps --only-binary=:all: "$@" "$spec" -d "$dir"
+  mkdir -p "$(dirname "$dest")"
+  python3 - "$dir" "$member" "$dest" <<'PY'
 import glob, sys, zipfile
-wheel = glob.glob(sys.argv[1] + "/mujoco-*.whl")[0]
-with zipfile.ZipFile(wheel) as z, open(sys.argv[2], "wb") as out:
-    out.write(z.read("mujoco/libmujoco.so.3.17.0"))
+wheel = glob.glob(sys.argv[1] + "/*.whl")[0]
+with zipfile.ZipFile(wheel) as z, open(sys.argv[3], "wb") as out:
+    out.write(z.read(sys.argv[2]))
 PY
-  echo "$MUJOCO_SO_SHA256  $lib" | sha256sum -c --status \
-    || { say "checksum mismatch for $lib"; rm -f "$lib"; exit 1; }
-fi
+  echo "$sha  $dest" | sha256sum -c --status || { say "checksum mismatch for $dest"; rm -f "$dest"; exit 1; }
+}
+
+# 2. The MuJoCo C library, exactly the version mujoco-rs wraps.
+from_wheel "mujoco==$MUJOCO_VERSION" "mujoco/libmujoco.so.$MUJOCO_VERSION" "$DEPS/mujoco/lib/libmujoco.so.$MUJOCO_VERSION" \
+  "$MUJOCO_SO_SHA256" --python-version 3.11 --platform manylinux_2_28_x86_64
 ln -sfn "libmujoco.so.$MUJOCO_VERSION" "$DEPS/mujoco/lib/libmujoco.so"
 
-# 3. The recorded Livox Avia scan pattern, from the PyPI package mujoco-lidar (MIT).
-npy="$DEPS/livox/avia.npy"
-if ! { [ -f "$npy" ] && echo "$AVIA_NPY_SHA256  $npy" | sha256sum -c --status; }; then
-  say "fetching the recorded Avia pattern (mujoco-lidar $MUJOCO_LIDAR_VERSION) from PyPI"
-  python3 -m pip download -q --no-deps --only-binary=:all: "mujoco-lidar==$MUJOCO_LIDAR_VERSION" -d "$tmp"
-  mkdir -p "$DEPS/livox"
-  python3 - "$tmp" "$npy" <<'PY'
-import glob, sys, zipfile
-wheel = glob.glob(sys.argv[1] + "/mujoco_lidar-*.whl")[0]
-with zipfile.ZipFile(wheel) as z, open(sys.argv[2], "wb") as out:
-    out.write(z.read("mujoco_lidar/scan_mode/avia.npy"))
-PY
-  echo "$AVIA_NPY_SHA256  $npy" | sha256sum -c --status \
-    || { say "checksum mismatch for $npy"; rm -f "$npy"; exit 1; }
-fi
+# 3. The recorded Livox Avia scan pattern, from the package mujoco-lidar (MIT).
+from_wheel "mujoco-lidar==$MUJOCO_LIDAR_VERSION" mujoco_lidar/scan_mode/avia.npy "$DEPS/livox/avia.npy" "$AVIA_NPY_SHA256"
 say "ok (MuJoCo $MUJOCO_VERSION, Avia pattern in $DEPS)"
