@@ -7,7 +7,6 @@ pub mod raycast;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
-use rayon::prelude::*;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use tracker::sensors::{LidarPoint, PointCloud};
@@ -73,8 +72,9 @@ impl Avia {
     }
 
     /// Measures every point due in [t0, t1), the sensor moving from `pose0` (at t0) to `pose1`
-    /// (at t1), and returns the frames completed by t1. Rays are cast in parallel; the noise is
-    /// drawn in point order, so the result does not depend on the thread count.
+    /// (at t1), and returns the frames completed by t1. One physics step holds ~480 rays (0.1 ms):
+    /// too little to pay for waking worker threads 500 times a second (measured: 10× real time
+    /// with rayon, 16× without), so they are cast on this thread.
     pub fn scan(&mut self, world: &World, t0: f64, t1: f64, pose0: &Isometry3<f64>, pose1: &Isometry3<f64>) -> Vec<LidarFrame> {
         self.scene.update(world);
         let pps = self.spec.points_per_s;
@@ -89,7 +89,7 @@ impl Avia {
             .collect();
         let max = self.spec.max_range_m;
         let scene = &self.scene;
-        let hits: Vec<Option<Hit>> = rays.par_iter().with_min_len(64).map(|(_, o, d)| scene.cast(world, o, d, max)).collect();
+        let hits: Vec<Option<Hit>> = rays.iter().map(|(_, o, d)| scene.cast(world, o, d, max)).collect();
         self.next = end;
 
         let mut done = Vec::new();
