@@ -1,4 +1,7 @@
-//! Vehicle control: what the follower sends to the UGV's base.
+//! Vehicle control (paper §4.5, the authors' scout_ros): the drone's estimate in the world frame
+//! is the UGV's waypoint, and a PID on (distance, yaw) errors drives it there, keeping a stand-off
+//! distance: stop inside the stop radius, turn in place when the bearing error is large.
+use nalgebra::Vector2;
 
 /// A planar velocity command for a differential or skid-steer base (ROS `cmd_vel`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -7,4 +10,124 @@ pub struct Twist {
     pub v_mps: f64,
     /// Yaw rate, rad/s (counter-clockwise positive).
     pub w_radps: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FollowConfig {
+    pub kp_distance: f64,
+    pub ki_distance: f64,
+    pub kp_yaw: f64,
+    pub ki_yaw: f64,
+    /// Distance kept to the drone (the paper finds 5–7 m best; the authors' code: 0).
+    pub standoff_m: f64,
+    /// No forward motion while the distance error is inside this.
+    pub stop_radius_m: f64,
+    /// Turn in place while the bearing error exceeds this.
+    pub turn_in_place_rad: f64,
+    pub max_speed_mps: f64,
+    pub max_yaw_rate_radps: f64,
+}
+
+impl Default for FollowConfig {
+    /// The authors' scout_ros values.
+    fn default() -> Self {
+        FollowConfig {
+            kp_distance: 0.8,
+            ki_distance: 0.2,
+            kp_yaw: 1.0,
+            ki_yaw: 0.0,
+            standoff_m: 0.0,
+            stop_radius_m: 0.2,
+            turn_in_place_rad: 0.2 * std::f64::consts::PI,
+            max_speed_mps: 0.3,
+            max_yaw_rate_radps: 1.0,
+        }
+    }
+}
+
+/// A planar pose: position and heading (rad) in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose2 {
+    pub p: Vector2<f64>,
+    pub yaw: f64,
+}
+
+pub struct Follower {
+    pub cfg: FollowConfig,
+    integral_distance: f64,
+    integral_yaw: f64,
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+impl Follower {
+    pub fn new(cfg: FollowConfig) -> Self {
+        Follower { cfg, integral_distance: 0.0, integral_yaw: 0.0 }
+    }
+
+    /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call.
+    pub fn command(&mut self, waypoint: &Vector2<f64>, ugv: &Pose2, dt: f64) -> Twist {
+        let c = &self.cfg;
+        let to = waypoint - ugv.p;
+        let e_d = to.norm() - c.standoff_m;
+        let e_yaw = wrap(to.y.atan2(to.x) - ugv.yaw);
+        let drive = e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_rad;
+        // The integrals only run while their term acts, so they do not wind up at a stop.
+        if drive {
+            self.integral_distance = (self.integral_distance + e_d * dt).clamp(-c.max_speed_mps, c.max_speed_mps);
+        } else {
+            self.integral_distance = 0.0;
+        }
+        self.integral_yaw = (self.integral_yaw + e_yaw * dt).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
+        let v = if drive { (c.kp_distance * e_d + c.ki_distance * self.integral_distance).clamp(-c.max_speed_mps, c.max_speed_mps) } else { 0.0 };
+        let w = (c.kp_yaw * e_yaw + c.ki_yaw * self.integral_yaw).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
+        Twist { v_mps: v, w_radps: w }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64, yaw: f64) -> Pose2 {
+        Pose2 { p: Vector2::new(x, y), yaw }
+    }
+
+    #[test]
+    fn drives_at_the_limit_toward_a_far_target_in_front() {
+        let mut f = Follower::new(FollowConfig::default());
+        let t = f.command(&Vector2::new(5.0, 0.1), &at(0.0, 0.0, 0.0), 0.02);
+        assert_eq!(t.v_mps, 0.3);
+        assert!(t.w_radps > 0.0 && t.w_radps < 0.05);
+    }
+
+    #[test]
+    fn turns_in_place_when_the_target_is_behind_and_stops_at_the_standoff() {
+        let mut f = Follower::new(FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() });
+        let t = f.command(&Vector2::new(-4.0, 1.0), &at(0.0, 0.0, 0.0), 0.02);
+        assert_eq!(t.v_mps, 0.0);
+        assert!(t.w_radps.abs() == 1.0, "full yaw rate toward the target: {t:?}");
+        let t = f.command(&Vector2::new(5.1, 0.0), &at(0.0, 0.0, 0.0), 0.02);
+        assert_eq!(t.v_mps, 0.0, "inside the stop radius of the stand-off");
+        let t = f.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
+        assert!(t.v_mps < 0.0, "too close: back off");
+    }
+
+    #[test]
+    fn closes_on_a_target_in_simulation() {
+        // A unicycle following a fixed waypoint ends at the stand-off, facing it.
+        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, max_speed_mps: 1.0, ..Default::default() });
+        let mut ugv = at(0.0, 0.0, 2.5);
+        let goal = Vector2::new(6.0, 3.0);
+        for _ in 0..3000 {
+            let t = f.command(&goal, &ugv, 0.02);
+            ugv.yaw += t.w_radps * 0.02;
+            ugv.p += Vector2::new(ugv.yaw.cos(), ugv.yaw.sin()) * t.v_mps * 0.02;
+        }
+        assert!(((goal - ugv.p).norm() - 2.0).abs() < 0.25, "ended {:.2} m away", (goal - ugv.p).norm());
+        let bearing = wrap((goal - ugv.p).y.atan2((goal - ugv.p).x) - ugv.yaw);
+        assert!(bearing.abs() < 0.05);
+    }
 }

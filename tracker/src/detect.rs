@@ -1,0 +1,86 @@
+//! Perception, 2D: the detector interface every implementation (ground-truth oracle, learned
+//! model) sits behind, and the confidence gate the paper applies to all of them.
+
+/// An axis-aligned image box in pixels (u right, v down), corners inclusive of the object.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BBox {
+    pub u0: f64,
+    pub v0: f64,
+    pub u1: f64,
+    pub v1: f64,
+}
+
+impl BBox {
+    pub fn center(&self) -> (f64, f64) {
+        ((self.u0 + self.u1) / 2.0, (self.v0 + self.v1) / 2.0)
+    }
+    pub fn width(&self) -> f64 {
+        self.u1 - self.u0
+    }
+    pub fn height(&self) -> f64 {
+        self.v1 - self.v0
+    }
+    pub fn area(&self) -> f64 {
+        self.width().max(0.0) * self.height().max(0.0)
+    }
+    pub fn iou(&self, o: &BBox) -> f64 {
+        let inter = BBox { u0: self.u0.max(o.u0), v0: self.v0.max(o.v0), u1: self.u1.min(o.u1), v1: self.v1.min(o.v1) };
+        let i = if inter.u1 > inter.u0 && inter.v1 > inter.v0 { inter.area() } else { 0.0 };
+        let union = self.area() + o.area() - i;
+        if union > 0.0 { i / union } else { 0.0 }
+    }
+}
+
+/// Object classes of the paper's detector.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Class {
+    Uav,
+    Ball,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Detection {
+    pub class: Class,
+    pub confidence: f64,
+    pub bbox: BBox,
+}
+
+/// A detector: an image in, boxes out. Rate and latency are the caller's schedule, in sim time.
+pub trait Detector {
+    fn detect(&mut self, image: &crate::sensors::ColorImage) -> Vec<Detection>;
+}
+
+/// The paper's gate: the most confident UAV box above the threshold (paper 0.9, code 0.93).
+pub fn gate(detections: &[Detection], min_confidence: f64) -> Option<Detection> {
+    detections
+        .iter()
+        .filter(|d| d.class == Class::Uav && d.confidence > min_confidence)
+        .max_by(|a, b| a.confidence.total_cmp(&b.confidence))
+        .copied()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn det(class: Class, confidence: f64, u0: f64) -> Detection {
+        Detection { class, confidence, bbox: BBox { u0, v0: 10.0, u1: u0 + 20.0, v1: 30.0 } }
+    }
+
+    #[test]
+    fn the_gate_keeps_the_most_confident_uav_above_the_threshold() {
+        let d = [det(Class::Uav, 0.95, 0.0), det(Class::Ball, 0.99, 50.0), det(Class::Uav, 0.97, 100.0), det(Class::Uav, 0.5, 200.0)];
+        assert_eq!(gate(&d, 0.93).unwrap().bbox.u0, 100.0);
+        assert!(gate(&d, 0.98).is_none(), "the ball does not count");
+        assert!(gate(&[], 0.9).is_none());
+    }
+
+    #[test]
+    fn iou_of_boxes() {
+        let a = BBox { u0: 0.0, v0: 0.0, u1: 10.0, v1: 10.0 };
+        let b = BBox { u0: 5.0, v0: 0.0, u1: 15.0, v1: 10.0 };
+        assert!((a.iou(&b) - 50.0 / 150.0).abs() < 1e-12);
+        assert_eq!(a.iou(&BBox { u0: 20.0, v0: 20.0, u1: 30.0, v1: 30.0 }), 0.0);
+    }
+}

@@ -1,0 +1,167 @@
+//! 3D position estimation from a box (paper §4.3): the region of interest is the box scaled by τ
+//! about its centre; its depth comes from the LiDAR points projected into it with the extrinsic
+//! (preferred) or from the aligned depth image, each with outliers rejected before averaging; the
+//! ROI centre back-projected at that depth is the measurement, in the camera frame.
+use nalgebra::{Point3, Vector3};
+
+use crate::detect::BBox;
+use crate::sensors::{CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
+
+/// Where a measurement's depth came from (or how a track step was made).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Source {
+    /// LiDAR points inside the ROI.
+    Lidar,
+    /// The aligned depth image inside the ROI.
+    DepthImage,
+    /// A LiDAR cluster found near the predicted track (no fresh box).
+    Cluster,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Measurement {
+    pub p_cam: Point3<f64>,
+    pub source: Source,
+    /// Samples behind the depth (points or pixels).
+    pub samples: usize,
+}
+
+/// Settings of the ROI measurement.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RoiConfig {
+    /// ROI = box scaled by τ about its centre (paper 0.25, authors' code 0.30).
+    pub tau: f64,
+    /// Fewer LiDAR points than this in the ROI: use the depth image.
+    pub min_lidar_points: usize,
+    /// Samples further than this many scaled MADs from the median are outliers.
+    pub outlier_mads: f64,
+    /// Pushes the measurement this far along the viewing ray: LiDAR and depth see the airframe's
+    /// near surface, not its centre (paper-notes; 0 = the paper's plain mean).
+    pub surface_offset_m: f64,
+}
+
+impl Default for RoiConfig {
+    fn default() -> Self {
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, surface_offset_m: 0.0 }
+    }
+}
+
+/// The ROI: the box scaled by τ about its centre.
+pub fn roi(b: &BBox, tau: f64) -> BBox {
+    let (cu, cv) = b.center();
+    let (hw, hh) = (b.width() * tau / 2.0, b.height() * tau / 2.0);
+    BBox { u0: cu - hw, v0: cv - hh, u1: cu + hw, v1: cv + hh }
+}
+
+/// Mean of the samples within `mads` scaled median absolute deviations of the median (a floor
+/// of 1 cm keeps identical samples).
+pub fn robust_mean(samples: &mut [f64], mads: f64) -> Option<(f64, usize)> {
+    if samples.is_empty() {
+        return None;
+    }
+    samples.sort_by(f64::total_cmp);
+    let med = samples[samples.len() / 2];
+    let mut dev: Vec<f64> = samples.iter().map(|x| (x - med).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    let limit = (1.4826 * dev[dev.len() / 2] * mads).max(0.01);
+    let kept: Vec<f64> = samples.iter().copied().filter(|x| (x - med).abs() <= limit).collect();
+    (!kept.is_empty()).then(|| (kept.iter().sum::<f64>() / kept.len() as f64, kept.len()))
+}
+
+/// Depth in the ROI from the aligned depth image (0 = no data is dropped).
+pub fn depth_from_image(depth: &DepthImage, r: &BBox, mads: f64) -> Option<(f64, usize)> {
+    let (u0, v0) = (r.u0.ceil().max(0.0) as u32, r.v0.ceil().max(0.0) as u32);
+    let (u1, v1) = ((r.u1.floor() as u32).min(depth.width - 1), (r.v1.floor() as u32).min(depth.height - 1));
+    if r.u1 < 0.0 || r.v1 < 0.0 || u0 > u1 || v0 > v1 {
+        return None;
+    }
+    let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).collect();
+    robust_mean(&mut z, mads)
+}
+
+/// The cloud's points in the camera frame.
+pub fn to_camera(cloud: &PointCloud, t_cam_lidar: &RigidTransform) -> Vec<Point3<f64>> {
+    cloud.points.iter().map(|p| t_cam_lidar * Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64)).collect()
+}
+
+/// Depth (camera z) in the ROI from LiDAR points already in the camera frame.
+pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, mads: f64) -> Option<(f64, usize)> {
+    let mut z: Vec<f64> = points_cam
+        .iter()
+        .filter_map(|p| k.project(p).filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1).map(|_| p.z))
+        .collect();
+    robust_mean(&mut z, mads)
+}
+
+/// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
+pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Option<&[Point3<f64>]>, depth: Option<&DepthImage>) -> Option<Measurement> {
+    let r = roi(b, cfg.tau);
+    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg.outlier_mads)).filter(|(_, n)| *n >= cfg.min_lidar_points);
+    let (z, samples, source) = match lidar {
+        Some((z, n)) => (z, n, Source::Lidar),
+        None => {
+            let (z, n) = depth_from_image(depth?, &r, cfg.outlier_mads)?;
+            (z, n, Source::DepthImage)
+        }
+    };
+    let (cu, cv) = r.center();
+    let p = k.back_project(cu, cv, z);
+    let ray: Vector3<f64> = p.coords.normalize();
+    Some(Measurement { p_cam: p + ray * cfg.surface_offset_m, source, samples })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k() -> CameraIntrinsics {
+        CameraIntrinsics::D435I_640X480
+    }
+
+    #[test]
+    fn roi_is_the_box_scaled_about_its_centre() {
+        let r = roi(&BBox { u0: 100.0, v0: 50.0, u1: 140.0, v1: 70.0 }, 0.25);
+        assert_eq!((r.u0, r.v0, r.u1, r.v1), (115.0, 57.5, 125.0, 62.5));
+    }
+
+    #[test]
+    fn image_depth_drops_invalid_pixels_and_outliers() {
+        let mut d = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![0; 640 * 480] };
+        for v in 200..220 {
+            for u in 300..320 {
+                d.depth_mm[v * 640 + u] = match (u + v) % 10 {
+                    0 => 0,     // no data
+                    1 => 9000,  // the wall behind, seen past the airframe
+                    _ => 3000 + ((u * 7 + v) % 5) as u16,
+                };
+            }
+        }
+        let (z, n) = depth_from_image(&d, &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 }, 3.0).unwrap();
+        assert!((z - 3.002).abs() < 0.002, "{z}");
+        assert_eq!(n, 320, "zeros and the 9 m outliers are dropped");
+    }
+
+    #[test]
+    fn lidar_first_then_the_depth_image_and_back_projection_of_the_roi_centre() {
+        let k = k();
+        let b = BBox { u0: 300.0, v0: 220.0, u1: 340.0, v1: 260.0 };
+        let (cu, cv) = roi(&b, 0.25).center();
+        let target = k.back_project(cu, cv, 2.0);
+        let near: Vec<Point3<f64>> = (0..5).map(|i| target + Vector3::new(0.002 * i as f64, 0.0, 0.01 * i as f64)).collect();
+        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![2500; 640 * 480] };
+        let cfg = RoiConfig::default();
+        let m = measure(&b, &cfg, &k, Some(&near), Some(&depth)).unwrap();
+        let from_lidar = m;
+        assert_eq!(m.source, Source::Lidar);
+        assert!((m.p_cam.z - 2.02).abs() < 1e-9 && m.samples == 5);
+        assert!((k.project(&m.p_cam).unwrap() - nalgebra::Vector2::new(cu, cv)).norm() < 1e-9, "on the ROI centre's ray");
+        let m = measure(&b, &cfg, &k, Some(&near[..1]), Some(&depth)).unwrap();
+        assert_eq!(m.source, Source::DepthImage, "one LiDAR point is too few");
+        assert!((m.p_cam.z - 2.5).abs() < 1e-9);
+        let pushed = measure(&b, &RoiConfig { surface_offset_m: 0.1, ..cfg.clone() }, &k, Some(&near), None).unwrap();
+        assert!(((pushed.p_cam - from_lidar.p_cam).norm() - 0.1).abs() < 1e-9, "pushed 0.1 m along the ray");
+        assert!((pushed.p_cam.coords.normalize() - from_lidar.p_cam.coords.normalize()).norm() < 1e-12);
+        assert!(measure(&b, &cfg, &k, Some(&[]), None).is_none());
+    }
+}
