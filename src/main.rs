@@ -96,8 +96,47 @@ fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliE
     for (k, v) in rows {
         println!("  {k:<34} {v:>10.4}");
     }
+    if let Some(t) = &s.tracker {
+        let rows = [
+            ("tracker.rmse_3d_m", t.rmse_3d_m),
+            ("tracker.output_rate_hz", t.output_rate_hz),
+            ("tracker.detection_rate_hz", t.detection_rate_hz),
+            ("tracker.locked_fraction", t.locked_fraction),
+            ("tracker.time_to_lock_s", t.time_to_lock_s.unwrap_or(f64::NAN)),
+            ("tracker.reinit_count", t.reinit_count as f64),
+        ];
+        for (k, v) in rows {
+            println!("  {k:<34} {v:>10.4}");
+        }
+    }
+    if let Some(f) = &s.follow {
+        println!("  {:<34} {:>10.4}\n  {:<34} {:>10.4}", "follow.distance_error_rmse_m", f.distance_error_rmse_m, "follow.in_fov_fraction", f.in_fov_fraction);
+    }
     println!("wrote {}/{{score.json,timing.json,trace.csv}}", out.display());
-    Ok(())
+    check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?)
+}
+
+/// The scenario's `[expect]` thresholds against the score: exit 1 when one fails.
+fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value) -> Result<(), CliError> {
+    let mut failed = Vec::new();
+    for (key, rule) in &sc.cfg.expect {
+        let (op, limit) = sim::scenario::parse_expectation(rule).expect("validated when loading");
+        let value = key.split('.').try_fold(score, |v, k| v.get(k)).and_then(serde_json::Value::as_f64);
+        let Some(value) = value else {
+            return Err(CliError::BadInput(anyhow::anyhow!("{}: key `expect.{key}`: no such number in score.json", sc.file.display())));
+        };
+        let ok = match op {
+            "<=" => value <= limit,
+            ">=" => value >= limit,
+            "<" => value < limit,
+            _ => value > limit,
+        };
+        println!("  expect {key} {rule}: {value:.4} {}", if ok { "ok" } else { "FAILED" });
+        if !ok {
+            failed.push(key.clone());
+        }
+    }
+    if failed.is_empty() { Ok(()) } else { Err(CliError::Failed(anyhow::anyhow!("expectations not met: {}", failed.join(", ")))) }
 }
 
 /// Bad input exits 2, a failed run 1.

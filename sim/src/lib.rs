@@ -3,6 +3,9 @@
 pub mod camera;
 pub mod error;
 pub mod lidar;
+pub mod oracle;
+pub mod perception;
+pub mod pose;
 pub mod rig;
 pub mod run;
 pub mod scenario;

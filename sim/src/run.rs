@@ -11,6 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
+use crate::perception::Perception;
 use crate::rig::Handheld;
 use crate::scenario::Scenario;
 use crate::score::{ErrorStats, LidarScore, Score, Timing, UavScore, UgvScore};
@@ -91,6 +92,7 @@ pub struct Simulation<'a> {
     last_lidar: Option<LidarFrame>,
     /// The sensor head at the start of the current and of the previous step.
     head: Option<(f64, Isometry3<f64>)>,
+    perception: Option<Perception>,
     stats: Stats,
     trace: Vec<Sample>,
     notices: Vec<String>,
@@ -124,6 +126,7 @@ impl<'a> Simulation<'a> {
         } else {
             None
         };
+        let perception = if cfg.tracker.enabled { Some(Perception::new(sc, &world)?) } else { None };
         Ok(Simulation {
             sc,
             world,
@@ -139,6 +142,7 @@ impl<'a> Simulation<'a> {
             lidar,
             last_lidar: None,
             head: None,
+            perception,
             stats: Stats::default(),
             trace: Vec::new(),
             notices,
@@ -171,6 +175,10 @@ impl<'a> Simulation<'a> {
     pub fn step(&mut self) -> Result<()> {
         let head = self.sense();
         let (t, dt) = (self.time(), self.dt);
+        let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
+        if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
+            p.sense(&self.world, t, &cam)?;
+        }
         if let (Some(avia), Some((t_prev, head_then))) = (self.lidar.as_mut(), self.head) {
             // The points of the last step, cast from the sensor as it moved then.
             for f in avia.scan(&self.world, t_prev, t, &head_then, &head) {
@@ -178,6 +186,9 @@ impl<'a> Simulation<'a> {
                 self.stats.lidar_frames += 1;
                 self.stats.lidar_points += f.cloud.points.len() as u64;
                 self.stats.drone_points += f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
+                if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
+                    p.on_lidar(&self.world, t, &f, &cam);
+                }
                 self.last_lidar = Some(f);
             }
         }
@@ -194,7 +205,8 @@ impl<'a> Simulation<'a> {
 
         let ugv = self.world.ugv_state();
         let achieved = achieved_twist(&ugv);
-        let (wheels, limited) = self.drive.command(self.twists.at(t), achieved, dt);
+        let command = self.perception.as_ref().and_then(Perception::twist).unwrap_or_else(|| self.twists.at(t));
+        let (wheels, limited) = self.drive.command(command, achieved, dt);
         self.world.set_wheel_speeds(&wheels);
 
         let scored = self.trajectory.scored(t);
@@ -248,7 +260,17 @@ impl<'a> Simulation<'a> {
                 points_per_frame: st.lidar_points as f64 / frames,
                 drone_points_per_frame: st.drone_points as f64 / frames,
             }),
+            tracker: self.perception.as_ref().map(|p| p.tracker_score(mode_name(self.sc.cfg.mode), self.time())),
+            follow: self.perception.as_ref().and_then(Perception::follow_score),
         }
+    }
+}
+
+fn mode_name(m: tracker::fusion::Mode) -> &'static str {
+    match m {
+        tracker::fusion::Mode::Fusion => "fusion",
+        tracker::fusion::Mode::CameraOnly => "camera-only",
+        tracker::fusion::Mode::LidarOnly => "lidar-only",
     }
 }
 
@@ -262,11 +284,14 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
     }
     let wall_seconds = wall.elapsed().as_secs_f64();
     let score = sim.score();
+    let update_us = sim.perception.as_ref().map(Perception::update_us);
     Ok(RunOutput {
         timing: Timing {
             wall_seconds,
             realtime_factor: score.sim_seconds / wall_seconds.max(1e-9),
             physics_steps_per_s: steps as f64 / wall_seconds.max(1e-9),
+            tracker_update_us_p50: update_us.map(|u| u.0),
+            tracker_update_us_p99: update_us.map(|u| u.1),
         },
         score,
         trace: sim.trace,

@@ -6,11 +6,16 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Vector2, Vector3, Vector4};
 use serde::Deserialize;
-use tracker::follow::Twist;
+use tracker::follow::{FollowConfig, Twist};
+use tracker::fusion::{FusionConfig, Mode};
+use tracker::kalman::ProcessNoise;
+use tracker::roi::RoiConfig;
 use tracker::sensors::CameraIntrinsics;
 
 use crate::camera::{CameraSpec, DepthModel};
 use crate::error::{Error, Result};
+use crate::oracle::OracleSpec;
+use crate::pose::PoseSourceSpec;
 use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
 use crate::lidar::{LidarSpec, RayBackend, Rosette};
 use crate::rig::{Aim, Handheld};
@@ -36,6 +41,18 @@ pub struct ScenarioConfig {
     pub lidar: LidarConfig,
     #[serde(default)]
     pub camera: CameraConfig,
+    /// Which measurements the tracker uses: `fusion` (the paper), `camera-only`, `lidar-only`.
+    #[serde(default)]
+    pub mode: Mode,
+    #[serde(default)]
+    pub detector: DetectorConfig,
+    #[serde(default)]
+    pub tracker: TrackerConfig,
+    #[serde(default)]
+    pub follow: FollowConfigToml,
+    /// Thresholds on score keys, e.g. `"tracker.rmse_3d_m" = "<= 0.03"`; they set the exit code.
+    #[serde(default)]
+    pub expect: std::collections::BTreeMap<String, String>,
 }
 
 fn default_physics_hz() -> f64 {
@@ -405,6 +422,157 @@ impl Default for CameraConfig {
     }
 }
 
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorKind {
+    #[default]
+    Oracle,
+}
+
+/// The 2D detector's schedule in sim time and, for the oracle, its error model.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    pub kind: DetectorKind,
+    pub rate_hz: f64,
+    /// From the detector's tick to its boxes reaching the tracker.
+    pub latency_s: f64,
+    /// Boxes at or below this confidence are dropped (paper 0.9, authors' code 0.93).
+    pub confidence_gate: f64,
+    pub pixel_noise_px: f64,
+    pub miss_probability: f64,
+    pub false_positives_per_image: f64,
+    pub confidence: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        let o = OracleSpec::default();
+        DetectorConfig {
+            kind: DetectorKind::Oracle,
+            rate_hz: 16.0,
+            latency_s: 0.06,
+            confidence_gate: 0.9,
+            pixel_noise_px: o.pixel_noise_px,
+            miss_probability: o.miss_probability,
+            false_positives_per_image: o.false_positives_per_image,
+            confidence: o.confidence,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum NoiseKind {
+    /// The authors' code: Q fixed per step.
+    #[default]
+    Paper,
+    WhiteAcceleration,
+}
+
+/// The tracker (Algorithm 1). Defaults: the paper's values, the authors' code where it is silent.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerConfig {
+    pub enabled: bool,
+    pub tau: f64,
+    pub min_lidar_points: usize,
+    pub surface_offset_m: f64,
+    pub process_noise: NoiseKind,
+    pub q_pos: f64,
+    pub q_vel: f64,
+    pub sigma_a: f64,
+    pub r: f64,
+    pub search_radius_m: f64,
+    pub cluster_tolerance_m: f64,
+    pub cluster_min_points: usize,
+    pub cluster_max_points: usize,
+    pub gate_m2: f64,
+    pub max_failures: u32,
+    pub latency_aware: bool,
+    /// Error added to the true camera–LiDAR extrinsic the tracker is given (roll, pitch, yaw).
+    pub extrinsic_rotation_error_deg: [f64; 3],
+    pub extrinsic_translation_error_m: [f64; 3],
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        let f = FusionConfig::default();
+        TrackerConfig {
+            enabled: false,
+            tau: f.roi.tau,
+            min_lidar_points: f.roi.min_lidar_points,
+            surface_offset_m: f.roi.surface_offset_m,
+            process_noise: NoiseKind::Paper,
+            q_pos: 0.01,
+            q_vel: 5.0,
+            sigma_a: 3.0,
+            r: f.r,
+            search_radius_m: f.search_radius_m,
+            cluster_tolerance_m: f.cluster_tolerance_m,
+            cluster_min_points: f.cluster_min_points,
+            cluster_max_points: f.cluster_max_points,
+            gate_m2: f.gate_m2,
+            max_failures: f.max_failures,
+            latency_aware: false,
+            extrinsic_rotation_error_deg: [0.0; 3],
+            extrinsic_translation_error_m: [0.0; 3],
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseKind {
+    #[default]
+    Vicon,
+    Lio,
+}
+
+/// Following: the UGV drives after the estimate instead of the scripted twists.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FollowConfigToml {
+    pub enabled: bool,
+    pub kp_distance: f64,
+    pub ki_distance: f64,
+    pub kp_yaw: f64,
+    pub ki_yaw: f64,
+    pub standoff_m: f64,
+    pub stop_radius_m: f64,
+    pub turn_in_place_deg: f64,
+    pub max_speed_mps: f64,
+    pub max_yaw_rate_radps: f64,
+    pub pose_source: PoseKind,
+    pub vicon_noise_m: f64,
+    pub vicon_noise_deg: f64,
+    pub lio_drift_per_m: f64,
+    pub lio_drift_deg_per_rad: f64,
+}
+
+impl Default for FollowConfigToml {
+    fn default() -> Self {
+        let f = FollowConfig::default();
+        FollowConfigToml {
+            enabled: false,
+            kp_distance: f.kp_distance,
+            ki_distance: f.ki_distance,
+            kp_yaw: f.kp_yaw,
+            ki_yaw: f.ki_yaw,
+            standoff_m: f.standoff_m,
+            stop_radius_m: f.stop_radius_m,
+            turn_in_place_deg: f.turn_in_place_rad.to_degrees(),
+            max_speed_mps: f.max_speed_mps,
+            max_yaw_rate_radps: f.max_yaw_rate_radps,
+            pose_source: PoseKind::Vicon,
+            vicon_noise_m: 0.001,
+            vicon_noise_deg: 0.1,
+            lio_drift_per_m: 0.01,
+            lio_drift_deg_per_rad: 0.5,
+        }
+    }
+}
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -626,6 +794,37 @@ impl Scenario {
         self.check_positive(k.depth_edge_jump, "camera.depth_edge_jump")?;
         self.check((0.0..=1.0).contains(&k.depth_edge_dropout), "camera.depth_edge_dropout", "expected a probability in [0, 1]")?;
 
+        let d = &c.detector;
+        self.check(d.rate_hz.is_finite() && d.rate_hz > 0.0 && d.rate_hz <= 90.0, "detector.rate_hz", "expected 0 to 90 Hz")?;
+        self.check(d.latency_s.is_finite() && (0.0..=2.0).contains(&d.latency_s), "detector.latency_s", "expected 0 to 2 s")?;
+        self.check((0.0..1.0).contains(&d.confidence_gate), "detector.confidence_gate", "expected a confidence in [0, 1)")?;
+        self.check(d.pixel_noise_px.is_finite() && d.pixel_noise_px >= 0.0, "detector.pixel_noise_px", "expected a non-negative number")?;
+        self.check((0.0..=1.0).contains(&d.miss_probability), "detector.miss_probability", "expected a probability in [0, 1]")?;
+        self.check(d.false_positives_per_image.is_finite() && (0.0..=20.0).contains(&d.false_positives_per_image), "detector.false_positives_per_image", "expected 0 to 20")?;
+        self.check((0.0..=1.0).contains(&d.confidence), "detector.confidence", "expected a confidence in [0, 1]")?;
+        let t = &c.tracker;
+        self.check(t.tau.is_finite() && t.tau > 0.0 && t.tau <= 1.0, "tracker.tau", "expected a scale in (0, 1]")?;
+        self.check(t.surface_offset_m.is_finite() && t.surface_offset_m.abs() <= 0.5, "tracker.surface_offset_m", "expected at most 0.5 m")?;
+        for (v, key) in [(t.q_pos, "tracker.q_pos"), (t.q_vel, "tracker.q_vel"), (t.sigma_a, "tracker.sigma_a"), (t.r, "tracker.r"), (t.search_radius_m, "tracker.search_radius_m"), (t.cluster_tolerance_m, "tracker.cluster_tolerance_m"), (t.gate_m2, "tracker.gate_m2")] {
+            self.check_positive(v, key)?;
+        }
+        self.check(t.cluster_min_points >= 1 && t.cluster_max_points >= t.cluster_min_points, "tracker.cluster_max_points", "expected at least cluster_min_points (≥ 1)")?;
+        self.check_finite(&t.extrinsic_rotation_error_deg, "tracker.extrinsic_rotation_error_deg")?;
+        self.check_finite(&t.extrinsic_translation_error_m, "tracker.extrinsic_translation_error_m")?;
+        let f = &c.follow;
+        for (v, key) in [(f.max_speed_mps, "follow.max_speed_mps"), (f.max_yaw_rate_radps, "follow.max_yaw_rate_radps"), (f.stop_radius_m, "follow.stop_radius_m"), (f.turn_in_place_deg, "follow.turn_in_place_deg")] {
+            self.check_positive(v, key)?;
+        }
+        for (v, key) in [(f.kp_distance, "follow.kp_distance"), (f.ki_distance, "follow.ki_distance"), (f.kp_yaw, "follow.kp_yaw"), (f.ki_yaw, "follow.ki_yaw"), (f.standoff_m, "follow.standoff_m"), (f.vicon_noise_m, "follow.vicon_noise_m"), (f.vicon_noise_deg, "follow.vicon_noise_deg"), (f.lio_drift_per_m, "follow.lio_drift_per_m"), (f.lio_drift_deg_per_rad, "follow.lio_drift_deg_per_rad")] {
+            self.check(v.is_finite() && v >= 0.0, key, "expected a non-negative number")?;
+        }
+        self.check(!f.enabled || t.enabled, "follow.enabled", "following needs tracker.enabled = true")?;
+        self.check(!t.enabled || c.lidar.enabled, "tracker.enabled", "the tracker steps on LiDAR frames: it needs lidar.enabled = true")?;
+        for (key, rule) in &c.expect {
+            let ok = parse_expectation(rule).is_some();
+            self.check(ok, &format!("expect.{key}"), &format!("expected \"<= N\", \">= N\", \"< N\" or \"> N\", found \"{rule}\""))?;
+        }
+
         if c.rig.mount == Mount::Handheld {
             self.check(c.rig.handheld.is_some(), "rig.handheld", "table required by rig.mount = \"handheld\"")?;
             let h = c.rig.handheld.as_ref().unwrap();
@@ -779,6 +978,61 @@ impl Scenario {
         }
     }
 
+    pub fn fusion_config(&self) -> FusionConfig {
+        let t = &self.cfg.tracker;
+        FusionConfig {
+            mode: self.cfg.mode,
+            roi: RoiConfig { tau: t.tau, min_lidar_points: t.min_lidar_points, surface_offset_m: t.surface_offset_m, ..Default::default() },
+            noise: match t.process_noise {
+                NoiseKind::Paper => ProcessNoise::Paper { q_pos: t.q_pos, q_vel: t.q_vel },
+                NoiseKind::WhiteAcceleration => ProcessNoise::WhiteAcceleration { sigma_a: t.sigma_a },
+            },
+            r: t.r,
+            search_radius_m: t.search_radius_m,
+            cluster_tolerance_m: t.cluster_tolerance_m,
+            cluster_min_points: t.cluster_min_points,
+            cluster_max_points: t.cluster_max_points,
+            gate_m2: t.gate_m2,
+            max_failures: t.max_failures,
+            latency_aware: t.latency_aware,
+            ..Default::default()
+        }
+    }
+
+    pub fn oracle_spec(&self) -> OracleSpec {
+        let d = &self.cfg.detector;
+        OracleSpec {
+            pixel_noise_px: d.pixel_noise_px,
+            miss_probability: d.miss_probability,
+            false_positives_per_image: d.false_positives_per_image,
+            confidence: d.confidence,
+            ..Default::default()
+        }
+    }
+
+    pub fn follow_config(&self) -> FollowConfig {
+        let f = &self.cfg.follow;
+        FollowConfig {
+            kp_distance: f.kp_distance,
+            ki_distance: f.ki_distance,
+            kp_yaw: f.kp_yaw,
+            ki_yaw: f.ki_yaw,
+            standoff_m: f.standoff_m,
+            stop_radius_m: f.stop_radius_m,
+            turn_in_place_rad: f.turn_in_place_deg.to_radians(),
+            max_speed_mps: f.max_speed_mps,
+            max_yaw_rate_radps: f.max_yaw_rate_radps,
+        }
+    }
+
+    pub fn pose_source(&self) -> PoseSourceSpec {
+        let f = &self.cfg.follow;
+        match f.pose_source {
+            PoseKind::Vicon => PoseSourceSpec::Vicon { noise_m: f.vicon_noise_m, noise_deg: f.vicon_noise_deg },
+            PoseKind::Lio => PoseSourceSpec::Lio { drift_per_m: f.lio_drift_per_m, drift_deg_per_rad: f.lio_drift_deg_per_rad },
+        }
+    }
+
     /// The hand-held rig, when the sensor head is not on the UGV.
     pub fn handheld(&self) -> Option<Handheld> {
         let h = self.cfg.rig.handheld.as_ref().filter(|_| self.cfg.rig.mount == Mount::Handheld)?;
@@ -794,4 +1048,11 @@ impl Scenario {
         };
         Some(Handheld::new(path, aim))
     }
+}
+
+/// `"<= 0.03"` → (operator, threshold).
+pub fn parse_expectation(rule: &str) -> Option<(&'static str, f64)> {
+    let rule = rule.trim();
+    let (op, rest) = ["<=", ">=", "<", ">"].iter().find_map(|op| rule.strip_prefix(op).map(|r| (*op, r)))?;
+    rest.trim().parse::<f64>().ok().filter(|x| x.is_finite()).map(|x| (op, x))
 }

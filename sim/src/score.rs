@@ -54,6 +54,34 @@ pub struct LidarScore {
     pub drone_points_per_frame: f64,
 }
 
+/// The tracker against the truth, over the frames after its first lock.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct TrackerScore {
+    pub mode: String,
+    pub rmse_3d_m: f64,
+    /// Camera optical frame (x right, y down, z forward).
+    pub rmse_xyz_m: [f64; 3],
+    pub median_abs_xyz_m: [f64; 3],
+    pub world_rmse_xyz_m: [f64; 3],
+    pub world_median_abs_xyz_m: [f64; 3],
+    pub output_rate_hz: f64,
+    pub lidar_rate_hz: f64,
+    pub detection_rate_hz: f64,
+    pub time_to_lock_s: Option<f64>,
+    pub locked_fraction: f64,
+    pub reinit_count: u32,
+    /// Share of updates by measurement source: lidar (ROI), depth image (ROI), LiDAR cluster.
+    pub source_fraction: [f64; 3],
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct FollowScore {
+    /// Horizontal UGV–drone distance against the stand-off.
+    pub distance_error_rmse_m: f64,
+    /// Frames with the drone's centre inside the camera image.
+    pub in_fov_fraction: f64,
+}
+
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Score {
     pub scenario: String,
@@ -63,6 +91,20 @@ pub struct Score {
     pub ugv: UgvScore,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lidar: Option<LidarScore>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<TrackerScore>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub follow: Option<FollowScore>,
+}
+
+/// The p-th percentile (0–100) of unsorted samples; 0 when there are none.
+pub fn percentile(samples: &[f64], p: f64) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let mut s = samples.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[(((s.len() - 1) as f64) * p / 100.0).round() as usize]
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -70,4 +112,9 @@ pub struct Timing {
     pub wall_seconds: f64,
     pub realtime_factor: f64,
     pub physics_steps_per_s: f64,
+    /// Wall time of one tracker step (one LiDAR frame), microseconds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracker_update_us_p50: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracker_update_us_p99: Option<f64>,
 }

@@ -2,9 +2,15 @@
 //! than the tolerance join one cluster; clusters outside the size limits are dropped.
 use nalgebra::Point3;
 
-/// Clusters as lists of indices into `points`, in order of their first point.
+/// Clusters as lists of indices into `points`, in order of their first point. Neighbours are
+/// found through a hash grid of tolerance-sized cells, so the cost grows linearly with the points.
 pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize, max_size: usize) -> Vec<Vec<usize>> {
     let tol2 = tolerance * tolerance;
+    let cell = |p: &Point3<f64>| ((p.x / tolerance).floor() as i64, (p.y / tolerance).floor() as i64, (p.z / tolerance).floor() as i64);
+    let mut grid: std::collections::HashMap<(i64, i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        grid.entry(cell(p)).or_default().push(i);
+    }
     let mut seen = vec![false; points.len()];
     let mut clusters = Vec::new();
     for start in 0..points.len() {
@@ -16,10 +22,17 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
         let mut k = 0;
         while k < members.len() {
             let p = points[members[k]];
-            for (j, q) in points.iter().enumerate() {
-                if !seen[j] && (q - p).norm_squared() <= tol2 {
-                    seen[j] = true;
-                    members.push(j);
+            let (cx, cy, cz) = cell(&p);
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        for &j in grid.get(&(cx + dx, cy + dy, cz + dz)).map_or(&[][..], Vec::as_slice) {
+                            if !seen[j] && (points[j] - p).norm_squared() <= tol2 {
+                                seen[j] = true;
+                                members.push(j);
+                            }
+                        }
+                    }
                 }
             }
             k += 1;

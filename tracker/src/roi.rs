@@ -2,6 +2,9 @@
 //! about its centre; its depth comes from the LiDAR points projected into it with the extrinsic
 //! (preferred) or from the aligned depth image, each with outliers rejected before averaging; the
 //! ROI centre back-projected at that depth is the measurement, in the camera frame.
+//! Outliers: a small airframe lets the background through its gaps, so samples behind it can
+//! outnumber those on it. The depth is the mean of the nearest compact group of samples (the
+//! object in front), after dropping samples far from that group's median.
 use nalgebra::{Point3, Vector3};
 
 use crate::detect::BBox;
@@ -36,6 +39,8 @@ pub struct RoiConfig {
     pub min_lidar_points: usize,
     /// Samples further than this many scaled MADs from the median are outliers.
     pub outlier_mads: f64,
+    /// Sorted depths more than this apart start a new group (foreground vs background).
+    pub depth_gap_m: f64,
     /// Pushes the measurement this far along the viewing ray: LiDAR and depth see the airframe's
     /// near surface, not its centre (paper-notes; 0 = the paper's plain mean).
     pub surface_offset_m: f64,
@@ -43,7 +48,7 @@ pub struct RoiConfig {
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, surface_offset_m: 0.0 }
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, surface_offset_m: 0.0 }
     }
 }
 
@@ -69,15 +74,33 @@ pub fn robust_mean(samples: &mut [f64], mads: f64) -> Option<(f64, usize)> {
     (!kept.is_empty()).then(|| (kept.iter().sum::<f64>() / kept.len() as f64, kept.len()))
 }
 
+/// The nearest group of at least `min_count` depths (consecutive sorted depths closer than `gap`),
+/// then its robust mean.
+pub fn foreground_mean(samples: &mut [f64], gap: f64, min_count: usize, mads: f64) -> Option<(f64, usize)> {
+    samples.sort_by(f64::total_cmp);
+    let mut start = 0;
+    for i in 1..=samples.len() {
+        if i == samples.len() || samples[i] - samples[i - 1] > gap {
+            if i - start >= min_count.max(1) {
+                return robust_mean(&mut samples[start..i], mads);
+            }
+            start = i;
+        }
+    }
+    None
+}
+
 /// Depth in the ROI from the aligned depth image (0 = no data is dropped).
-pub fn depth_from_image(depth: &DepthImage, r: &BBox, mads: f64) -> Option<(f64, usize)> {
+pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig) -> Option<(f64, usize)> {
     let (u0, v0) = (r.u0.ceil().max(0.0) as u32, r.v0.ceil().max(0.0) as u32);
     let (u1, v1) = ((r.u1.floor() as u32).min(depth.width - 1), (r.v1.floor() as u32).min(depth.height - 1));
     if r.u1 < 0.0 || r.v1 < 0.0 || u0 > u1 || v0 > v1 {
         return None;
     }
     let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).collect();
-    robust_mean(&mut z, mads)
+    // Depth noise grows as z², so a foreground group needs a few pixels, not a fixed count.
+    let min = (z.len() / 10).max(3);
+    foreground_mean(&mut z, cfg.depth_gap_m, min, cfg.outlier_mads)
 }
 
 /// The cloud's points in the camera frame.
@@ -86,22 +109,22 @@ pub fn to_camera(cloud: &PointCloud, t_cam_lidar: &RigidTransform) -> Vec<Point3
 }
 
 /// Depth (camera z) in the ROI from LiDAR points already in the camera frame.
-pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, mads: f64) -> Option<(f64, usize)> {
+pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, cfg: &RoiConfig) -> Option<(f64, usize)> {
     let mut z: Vec<f64> = points_cam
         .iter()
         .filter_map(|p| k.project(p).filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1).map(|_| p.z))
         .collect();
-    robust_mean(&mut z, mads)
+    foreground_mean(&mut z, cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
 }
 
 /// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
 pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Option<&[Point3<f64>]>, depth: Option<&DepthImage>) -> Option<Measurement> {
     let r = roi(b, cfg.tau);
-    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg.outlier_mads)).filter(|(_, n)| *n >= cfg.min_lidar_points);
+    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg)).filter(|(_, n)| *n >= cfg.min_lidar_points);
     let (z, samples, source) = match lidar {
         Some((z, n)) => (z, n, Source::Lidar),
         None => {
-            let (z, n) = depth_from_image(depth?, &r, cfg.outlier_mads)?;
+            let (z, n) = depth_from_image(depth?, &r, cfg)?;
             (z, n, Source::DepthImage)
         }
     };
@@ -137,9 +160,19 @@ mod tests {
                 };
             }
         }
-        let (z, n) = depth_from_image(&d, &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 }, 3.0).unwrap();
+        let (z, n) = depth_from_image(&d, &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 }, &RoiConfig::default()).unwrap();
         assert!((z - 3.002).abs() < 0.002, "{z}");
         assert_eq!(n, 320, "zeros and the 9 m outliers are dropped");
+    }
+
+    #[test]
+    fn the_foreground_wins_even_when_the_background_outnumbers_it() {
+        // 4 returns on the airframe at ~3 m, 10 on the wall 0.3 m behind it.
+        let mut z = vec![3.00, 3.01, 3.02, 2.99, 3.30, 3.31, 3.29, 3.30, 3.32, 3.28, 3.30, 3.31, 3.29, 3.30];
+        let (d, n) = foreground_mean(&mut z, 0.15, 2, 3.0).unwrap();
+        assert!((d - 3.005).abs() < 1e-9 && n == 4, "{d} from {n}");
+        let mut lone = vec![2.0, 3.3, 3.31, 3.29];
+        assert!((foreground_mean(&mut lone, 0.15, 2, 3.0).unwrap().0 - 3.3).abs() < 0.01, "one stray point is not a foreground");
     }
 
     #[test]

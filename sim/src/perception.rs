@@ -1,0 +1,243 @@
+//! The tracker in the loop: the D435i renders the frames the detector will consume, the detector
+//! runs at its rate with its latency in sim time, and the tracker steps on every LiDAR frame; its
+//! estimate, moved to the world with the UGV's pose source, drives the follower. Scored against
+//! the truth on every LiDAR frame.
+use std::collections::VecDeque;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use tracker::detect::{BBox, Detector, gate};
+use tracker::follow::{Follower, Pose2, Twist};
+use tracker::fusion::{Estimate, Fusion, Step};
+use tracker::roi::Source;
+use tracker::sensors::{CameraIntrinsics, DepthImage};
+
+use crate::camera::{D435i, body_box};
+use crate::error::Result;
+use crate::lidar::LidarFrame;
+use crate::oracle::OracleDetector;
+use crate::pose::PoseSource;
+use crate::scenario::Scenario;
+use crate::score::{FollowScore, TrackerScore, percentile};
+use crate::world::World;
+
+struct Captured {
+    stamp_s: f64,
+    depth: DepthImage,
+    color: tracker::sensors::ColorImage,
+    truth_box: Option<BBox>,
+}
+
+struct Delivery {
+    at_s: f64,
+    image_stamp_s: f64,
+    bbox: BBox,
+    depth: DepthImage,
+}
+
+#[derive(Default)]
+struct Stats {
+    err_cam: Vec<[f64; 3]>,
+    err_world: Vec<[f64; 3]>,
+    frames_after_lock: u64,
+    outputs: u64,
+    lidar_frames: u64,
+    detections: u64,
+    first_lock_s: Option<f64>,
+    sources: [u64; 3],
+    update_us: Vec<f64>,
+    distance_err: Vec<f64>,
+    in_fov: u64,
+}
+
+pub struct Perception {
+    /// The colour optical frame in the sensor head's frame.
+    t_head_cam: Isometry3<f64>,
+    camera: D435i,
+    k: CameraIntrinsics,
+    camera_rate: f64,
+    next_frame: u64,
+    detector: OracleDetector,
+    detector_rate: f64,
+    latency_s: f64,
+    confidence_gate: f64,
+    next_tick: u64,
+    latest: Option<Captured>,
+    queue: VecDeque<Delivery>,
+    fusion: Fusion,
+    follower: Option<(Follower, PoseSource, f64)>,
+    twist: Twist,
+    stats: Stats,
+}
+
+fn rotation_error(deg: &[f64; 3]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_euler_angles(deg[0].to_radians(), deg[1].to_radians(), deg[2].to_radians())
+}
+
+impl Perception {
+    pub fn new(sc: &Scenario, world: &World) -> Result<Perception> {
+        let cfg = &sc.cfg;
+        let spec = sc.camera_spec();
+        let k = spec.intrinsics;
+        let (p0, q0) = (Vector3::zeros(), UnitQuaternion::identity());
+        let t_head_cam = world.head_site_pose("d435i_color_optical", &p0, &q0)?;
+        let t_cam_lidar = t_head_cam.inverse() * world.head_site_pose("livox_avia", &p0, &q0)?;
+        // The extrinsic the tracker is given: the true one, perturbed as the scenario asks.
+        let t = &cfg.tracker;
+        let perturb = Isometry3::from_parts(Translation3::from(Vector3::from(t.extrinsic_translation_error_m)), rotation_error(&t.extrinsic_rotation_error_deg));
+        let fusion = Fusion::new(sc.fusion_config(), k, perturb * t_cam_lidar);
+        let follower = cfg.follow.enabled.then(|| (Follower::new(sc.follow_config()), PoseSource::new(sc.pose_source(), cfg.seed ^ 0x9051), cfg.follow.standoff_m));
+        Ok(Perception {
+            t_head_cam,
+            camera: D435i::new(world, spec.clone(), cfg.seed ^ 0xD435)?,
+            k,
+            camera_rate: spec.rate_hz,
+            next_frame: 0,
+            detector: OracleDetector::new(sc.oracle_spec(), cfg.seed ^ 0x0AC1E),
+            detector_rate: cfg.detector.rate_hz,
+            latency_s: cfg.detector.latency_s,
+            confidence_gate: cfg.detector.confidence_gate,
+            next_tick: 0,
+            latest: None,
+            queue: VecDeque::new(),
+            fusion,
+            follower,
+            twist: Twist::default(),
+            stats: Stats::default(),
+        })
+    }
+
+    /// The camera's world pose for a sensor-head pose.
+    pub fn camera_pose(&self, head: &Isometry3<f64>) -> Isometry3<f64> {
+        head * self.t_head_cam
+    }
+
+    /// The follower's twist, when following.
+    pub fn twist(&self) -> Option<Twist> {
+        self.follower.as_ref().map(|_| self.twist)
+    }
+
+    /// Camera and detector work due at time t (the world is at t), given the camera pose.
+    pub fn sense(&mut self, world: &World, t: f64, t_world_cam: &Isometry3<f64>) -> Result<()> {
+        let frame_t = |i: u64| i as f64 / self.camera_rate;
+        let tick_t = |i: u64| i as f64 / self.detector_rate;
+        if t + 1e-9 >= frame_t(self.next_frame) {
+            // Render this frame only if the detector's next tick falls before the next frame.
+            let next_tick_t = tick_t(self.next_tick);
+            if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
+                let f = self.camera.capture(world, t, t_world_cam)?;
+                let truth_box = body_box(world, world.uav_body(), &self.k, t_world_cam).map(|b| BBox { u0: b[0], v0: b[1], u1: b[2], v1: b[3] });
+                self.latest = Some(Captured { stamp_s: t, depth: f.depth, color: f.color, truth_box });
+            }
+            self.next_frame += 1;
+        }
+        if t + 1e-9 >= tick_t(self.next_tick) {
+            self.next_tick += 1;
+            if let Some(img) = &self.latest {
+                self.detector.truth = img.truth_box;
+                if let Some(d) = gate(&self.detector.detect(&img.color), self.confidence_gate) {
+                    self.queue.push_back(Delivery { at_s: t + self.latency_s, image_stamp_s: img.stamp_s, bbox: d.bbox, depth: img.depth.clone() });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A finished LiDAR frame at time t: deliver due boxes, step the tracker, score, follow.
+    pub fn on_lidar(&mut self, world: &World, t: f64, frame: &LidarFrame, t_world_cam: &Isometry3<f64>) {
+        while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
+            let d = self.queue.pop_front().expect("front exists");
+            self.fusion.on_box(d.bbox, d.image_stamp_s, Some(&d.depth));
+            self.stats.detections += 1;
+        }
+        let wall = Instant::now();
+        let est = self.fusion.on_lidar(&frame.cloud);
+        self.stats.update_us.push(wall.elapsed().as_secs_f64() * 1e6);
+        self.stats.lidar_frames += 1;
+        let drone = world.uav_state().p_world;
+        let truth_cam = t_world_cam.inverse() * Point3::from(drone);
+        self.score(t, &est, &truth_cam, t_world_cam, &drone);
+        if let Some((follower, pose_source, standoff)) = self.follower.as_mut() {
+            let ugv = world.ugv_state();
+            let (_, _, yaw) = ugv.q_world_body.euler_angles();
+            let truth_pose = Pose2 { p: ugv.p_world.xy(), yaw };
+            let believed = pose_source.observe(&truth_pose);
+            // The camera as the UGV believes it is: its true mounting on the believed pose.
+            let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
+            let t_ugv_cam = t_world_ugv.inverse() * t_world_cam;
+            let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
+            self.twist = match est.p_cam {
+                Some(p) => {
+                    let w = believed_ugv * t_ugv_cam * p;
+                    follower.command(&Vector2::new(w.x, w.y), &believed, 1.0 / 50.0)
+                }
+                None => Twist::default(), // searching: stand still and wait for a box
+            };
+            self.stats.distance_err.push((drone.xy() - ugv.p_world.xy()).norm() - *standoff);
+        }
+        let in_view = self.k.project(&truth_cam).is_some_and(|uv| truth_cam.z > 0.3 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.k.width as f64 && uv.y < self.k.height as f64);
+        self.stats.in_fov += in_view as u64;
+    }
+
+    fn score(&mut self, t: f64, est: &Estimate, truth_cam: &Point3<f64>, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) {
+        let s = &mut self.stats;
+        if matches!(est.step, Step::Initialised(_)) && s.first_lock_s.is_none() {
+            s.first_lock_s = Some(t);
+        }
+        if let Step::Updated(src) | Step::Initialised(src) = est.step {
+            s.sources[match src {
+                Source::Lidar => 0,
+                Source::DepthImage => 1,
+                Source::Cluster => 2,
+            }] += 1;
+        }
+        if s.first_lock_s.is_none() {
+            return;
+        }
+        s.frames_after_lock += 1;
+        if let Some(p) = est.p_cam {
+            s.outputs += 1;
+            let e = p - truth_cam;
+            s.err_cam.push([e.x, e.y, e.z]);
+            let w = t_world_cam * p - Point3::from(*drone);
+            s.err_world.push([w.x, w.y, w.z]);
+        }
+    }
+
+    pub fn tracker_score(&self, mode: &str, sim_seconds: f64) -> TrackerScore {
+        let s = &self.stats;
+        let rmse = |e: &[[f64; 3]], k: usize| (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len().max(1) as f64).sqrt();
+        let median_abs = |e: &[[f64; 3]], k: usize| percentile(&e.iter().map(|x| x[k].abs()).collect::<Vec<_>>(), 50.0);
+        let tracked_s = s.first_lock_s.map_or(0.0, |t0| (sim_seconds - t0).max(1e-9));
+        let updates = s.sources.iter().sum::<u64>().max(1) as f64;
+        let rx = [rmse(&s.err_cam, 0), rmse(&s.err_cam, 1), rmse(&s.err_cam, 2)];
+        TrackerScore {
+            mode: mode.into(),
+            rmse_3d_m: (rx[0] * rx[0] + rx[1] * rx[1] + rx[2] * rx[2]).sqrt(),
+            rmse_xyz_m: rx,
+            median_abs_xyz_m: [median_abs(&s.err_cam, 0), median_abs(&s.err_cam, 1), median_abs(&s.err_cam, 2)],
+            world_rmse_xyz_m: [rmse(&s.err_world, 0), rmse(&s.err_world, 1), rmse(&s.err_world, 2)],
+            world_median_abs_xyz_m: [median_abs(&s.err_world, 0), median_abs(&s.err_world, 1), median_abs(&s.err_world, 2)],
+            output_rate_hz: if tracked_s > 0.0 { s.outputs as f64 / tracked_s } else { 0.0 },
+            lidar_rate_hz: s.lidar_frames as f64 / sim_seconds.max(1e-9),
+            detection_rate_hz: s.detections as f64 / sim_seconds.max(1e-9),
+            time_to_lock_s: s.first_lock_s,
+            locked_fraction: s.outputs as f64 / s.frames_after_lock.max(1) as f64,
+            reinit_count: self.fusion.reinit_count,
+            source_fraction: s.sources.map(|n| n as f64 / updates),
+        }
+    }
+
+    pub fn follow_score(&self) -> Option<FollowScore> {
+        let s = &self.stats;
+        self.follower.as_ref().map(|_| FollowScore {
+            distance_error_rmse_m: (s.distance_err.iter().map(|e| e * e).sum::<f64>() / s.distance_err.len().max(1) as f64).sqrt(),
+            in_fov_fraction: s.in_fov as f64 / s.lidar_frames.max(1) as f64,
+        })
+    }
+
+    /// Wall time per tracker step: p50 and p99, microseconds.
+    pub fn update_us(&self) -> (f64, f64) {
+        (percentile(&self.stats.update_us, 50.0), percentile(&self.stats.update_us, 99.0))
+    }
+}

@@ -1,0 +1,70 @@
+//! The closed loop: the tracker fed by the simulated sensors, scored against the truth.
+mod common;
+
+use std::process::Command;
+
+use common::{fly, repo};
+
+#[test]
+fn indoor_fusion_tracks_at_the_lidar_rate() {
+    let out = fly("indoor_tracking.toml", &["duration_s=12"]);
+    let t = out.score.tracker.expect("tracker score");
+    assert!(t.rmse_3d_m <= 0.07, "3D RMSE {:.4} m", t.rmse_3d_m);
+    assert!(t.output_rate_hz >= 49.0, "output {:.1} Hz", t.output_rate_hz);
+    assert!((t.detection_rate_hz - 16.0).abs() < 0.5 && (t.lidar_rate_hz - 50.0).abs() < 0.5);
+    assert!(t.locked_fraction >= 0.99 && t.reinit_count == 0);
+    assert!(t.time_to_lock_s.is_some_and(|s| s < 0.5));
+    // Most updates between boxes come from LiDAR clusters, as in Algorithm 1.
+    assert!(t.source_fraction[2] > 0.5, "sources {:?}", t.source_fraction);
+    let timing = out.timing;
+    assert!(timing.tracker_update_us_p50.is_some_and(|us| us > 0.0));
+}
+
+#[test]
+fn camera_only_is_worse_along_the_optical_axis() {
+    let fusion = fly("indoor_tracking.toml", &["duration_s=12"]).score.tracker.unwrap();
+    let camera = fly("indoor_tracking.toml", &["duration_s=12", "mode=camera-only"]).score.tracker.unwrap();
+    assert_eq!(camera.mode, "camera-only");
+    assert_eq!(camera.source_fraction[0] + camera.source_fraction[2], 0.0, "camera-only uses the depth image only");
+    // Depth-image noise grows as z²: 67 mm σ at 4 m.
+    assert!(camera.rmse_xyz_m[2] > 1.2 * fusion.rmse_xyz_m[2], "z RMSE camera-only {:.4} vs fusion {:.4}", camera.rmse_xyz_m[2], fusion.rmse_xyz_m[2]);
+}
+
+#[test]
+fn an_extrinsic_error_shows_in_the_score() {
+    let good = fly("indoor_tracking.toml", &["duration_s=8"]).score.tracker.unwrap();
+    let bad = fly("indoor_tracking.toml", &["duration_s=8", "tracker.extrinsic_translation_error_m=[0.0,0.0,0.15]"]).score.tracker.unwrap();
+    assert!(bad.rmse_3d_m > good.rmse_3d_m + 0.05, "a 15 cm extrinsic error: {:.4} vs {:.4}", bad.rmse_3d_m, good.rmse_3d_m);
+}
+
+#[test]
+fn outdoor_following_keeps_the_drone_in_view() {
+    let out = fly("outdoor_follow.toml", &["duration_s=20"]);
+    let f = out.score.follow.expect("follow score");
+    assert!(f.in_fov_fraction >= 0.95, "in view {:.3}", f.in_fov_fraction);
+    assert!(f.distance_error_rmse_m < 1.5, "stand-off error {:.2} m", f.distance_error_rmse_m);
+    assert!(out.score.ugv.distance_m > 5.0, "the UGV followed: {:.1} m", out.score.ugv.distance_m);
+}
+
+#[test]
+fn expectations_set_the_exit_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = std::fs::read_to_string(repo().join("scenes/indoor_tracking.toml")).unwrap();
+    let base = base.split("[expect]").next().unwrap().replace("scene = \"indoor_vicon.xml\"", &format!("scene = \"{}\"", repo().join("scenes/indoor_vicon.xml").display())).replace("duration_s = 20.0", "duration_s = 2.0");
+    let run = |expect: &str| {
+        let f = dir.path().join("s.toml");
+        std::fs::write(&f, format!("{base}\n[expect]\n{expect}\n")).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_tandem")).args(["run", &f.display().to_string(), "--out", &dir.path().join("o").display().to_string()]).output().unwrap();
+        (out.status.code(), String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr))
+    };
+    let (code, text) = run("\"tracker.output_rate_hz\" = \">= 40\"");
+    assert_eq!(code, Some(0), "{text}");
+    let (code, text) = run("\"tracker.rmse_3d_m\" = \"< 0.0001\"");
+    assert_eq!(code, Some(1), "{text}");
+    assert!(text.contains("FAILED"));
+    let (code, text) = run("\"tracker.no_such_key\" = \"< 1\"");
+    assert_eq!(code, Some(2), "{text}");
+    assert!(text.contains("expect.tracker.no_such_key"));
+    let (code, text) = run("\"tracker.rmse_3d_m\" = \"about 1\"");
+    assert_eq!(code, Some(2), "{text}");
+}
