@@ -12,7 +12,7 @@ build: setup
 	$(CARGO) build --release --locked
 
 demo: build
-	./target/release/tandem run scenes/outdoor_drive.toml --out runs/demo
+	./target/release/tandem run scenes/outdoor_follow.toml --out runs/demo
 
 test: setup
 	$(CARGO) test --release --locked --workspace
