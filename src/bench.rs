@@ -100,22 +100,26 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
             mj.insert("multi_ray_hit_fraction".into(), json!(hits_multi as f64 / rays as f64));
         }
         entry.insert("lidar_backend".into(), json!("bvh"));
-        // Camera: render + readback of colour and depth at 640×480; then with the depth model.
+        // Camera: render + readback of colour and depth at 640×480, then with the depth model,
+        // from a camera panning 0.6°/frame (a fixed view would flatter the renderer's caches).
         let spec = sim::camera::CameraSpec::default();
-        let t_cam = world.head_site_pose("d435i_color_optical", &p, &q)?;
+        let pan = |i: u32| -> anyhow::Result<nalgebra::Isometry3<f64>> {
+            let turn = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, (i as f64 * 0.6).to_radians().sin() * 0.5);
+            Ok(world.head_site_pose("d435i_color_optical", &p, &(q * turn))?)
+        };
         let mut renderer = sim::camera::Renderer::new(&world, spec.intrinsics)?;
-        renderer.render(&world, &t_cam)?; // warm-up: pipelines and first upload
-        let frames = 60;
+        renderer.render(&world, &pan(0)?)?; // warm-up: pipelines and first upload
+        let frames = 120;
         let t2 = Instant::now();
-        for _ in 0..frames {
-            renderer.render(&world, &t_cam)?;
+        for i in 0..frames {
+            renderer.render(&world, &pan(i)?)?;
         }
         entry.insert("render_fps".into(), json!(frames as f64 / t2.elapsed().as_secs_f64()));
         entry.insert("renderer".into(), json!(renderer.adapter));
         let mut camera = sim::camera::D435i::new(&world, spec, 1)?;
         let t3 = Instant::now();
-        for _ in 0..frames {
-            camera.capture(&world, 0.0, &t_cam)?;
+        for i in 0..frames {
+            camera.capture(&world, 0.0, &pan(i)?)?;
         }
         entry.insert("capture_fps".into(), json!(frames as f64 / t3.elapsed().as_secs_f64()));
         entry.insert("threads".into(), json!(rayon::current_num_threads()));

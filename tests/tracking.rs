@@ -38,6 +38,16 @@ fn an_extrinsic_error_shows_in_the_score() {
 }
 
 #[test]
+fn the_authors_real_path_is_tracked_better_than_their_log() {
+    let file = common::authors_flight();
+    let out = fly("indoor_replay.toml", &[&format!("uav.replay.file={}", file.display()), "duration_s=30"]);
+    let t = out.score.tracker.unwrap();
+    // The authors' own logged run on this path: 0.147 m 3D RMSE after lock.
+    assert!(t.rmse_3d_m < 0.147, "3D RMSE {:.4} m", t.rmse_3d_m);
+    assert!(t.output_rate_hz >= 49.0 && t.locked_fraction > 0.99);
+}
+
+#[test]
 fn outdoor_following_keeps_the_drone_in_view() {
     let out = fly("outdoor_follow.toml", &["duration_s=20"]);
     let f = out.score.follow.expect("follow score");
