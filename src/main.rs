@@ -18,7 +18,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a scenario headless, print its score and write score.json, timing.json and trace.csv.
+    /// Run a scenario headless, print its score and write score.json, timing.json, trace.csv
+    /// (and tracker.csv: estimate and truth per LiDAR frame, camera frame, when the tracker runs).
     ///
     /// Exit status: 0 done, 2 bad input (scenario, scene, recorded path).
     Run {
@@ -64,6 +65,17 @@ fn write_trace(path: &Path, trace: &[sim::run::Sample]) -> anyhow::Result<()> {
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
+fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) -> anyhow::Result<()> {
+    use std::fmt::Write;
+    let mut s = String::from("t_s,step,est_x,est_y,est_z,truth_x,truth_y,truth_z\n");
+    for r in samples {
+        let step = r.step.label();
+        let (ex, ey, ez) = r.estimate.map_or((String::new(), String::new(), String::new()), |p| (format!("{:.5}", p.x), format!("{:.5}", p.y), format!("{:.5}", p.z)));
+        writeln!(s, "{:.3},{step},{ex},{ey},{ez},{:.5},{:.5},{:.5}", r.t, r.truth.x, r.truth.y, r.truth.z)?;
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
 fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load(scenario, set)?;
     let result = sim::run::run(&sc)?;
@@ -77,6 +89,9 @@ fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliE
     std::fs::write(out.join("score.json"), score).context("writing score.json")?;
     std::fs::write(out.join("timing.json"), timing).context("writing timing.json")?;
     write_trace(&out.join("trace.csv"), &result.trace)?;
+    if !result.tracker_trace.is_empty() {
+        write_tracker_trace(&out.join("tracker.csv"), &result.tracker_trace)?;
+    }
     let s = &result.score;
     println!("scenario {} (seed {}), {:.1} s simulated", s.scenario, s.seed, s.sim_seconds);
     println!("  {:<34} {:>10}", "metric", "value");

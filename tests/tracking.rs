@@ -69,6 +69,9 @@ fn expectations_set_the_exit_code() {
     };
     let (code, text) = run("\"tracker.output_rate_hz\" = \">= 40\"");
     assert_eq!(code, Some(0), "{text}");
+    let csv = std::fs::read_to_string(dir.path().join("o/tracker.csv")).unwrap();
+    assert!(csv.starts_with("t_s,step,est_x") && csv.lines().count() > 90, "tracker.csv: one row per LiDAR frame");
+    assert!(csv.lines().any(|l| l.contains(",initialised-lidar,")) && csv.lines().any(|l| l.contains(",updated-cluster,")));
     let (code, text) = run("\"tracker.rmse_3d_m\" = \"< 0.0001\"");
     assert_eq!(code, Some(1), "{text}");
     assert!(text.contains("FAILED"));

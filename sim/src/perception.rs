@@ -35,6 +35,16 @@ struct Delivery {
     depth: DepthImage,
 }
 
+/// One LiDAR frame of the tracker, for `tracker.csv`.
+#[derive(Clone, Debug)]
+pub struct TrackSample {
+    pub t: f64,
+    pub step: Step,
+    /// Estimate and truth in the camera frame; the estimate is None while searching.
+    pub estimate: Option<Point3<f64>>,
+    pub truth: Point3<f64>,
+}
+
 #[derive(Default)]
 struct Stats {
     err_cam: Vec<[f64; 3]>,
@@ -48,6 +58,7 @@ struct Stats {
     update_us: Vec<f64>,
     distance_err: Vec<f64>,
     in_fov: u64,
+    samples: Vec<TrackSample>,
 }
 
 pub struct Perception {
@@ -181,6 +192,7 @@ impl Perception {
 
     fn score(&mut self, t: f64, est: &Estimate, truth_cam: &Point3<f64>, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) {
         let s = &mut self.stats;
+        s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: *truth_cam });
         if matches!(est.step, Step::Initialised(_)) && s.first_lock_s.is_none() {
             s.first_lock_s = Some(t);
         }
@@ -234,6 +246,10 @@ impl Perception {
             distance_error_rmse_m: (s.distance_err.iter().map(|e| e * e).sum::<f64>() / s.distance_err.len().max(1) as f64).sqrt(),
             in_fov_fraction: s.in_fov as f64 / s.lidar_frames.max(1) as f64,
         })
+    }
+
+    pub fn samples(&self) -> &[TrackSample] {
+        &self.stats.samples
     }
 
     /// Wall time per tracker step: p50 and p99, microseconds.

@@ -11,7 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
-use crate::perception::Perception;
+use crate::perception::{Perception, TrackSample};
 use crate::rig::Handheld;
 use crate::scenario::Scenario;
 use crate::score::{ErrorStats, LidarScore, Score, Timing, UavScore, UgvScore};
@@ -39,6 +39,8 @@ pub struct RunOutput {
     pub score: Score,
     pub timing: Timing,
     pub trace: Vec<Sample>,
+    /// The tracker's estimate and the truth on every LiDAR frame, when the tracker runs.
+    pub tracker_trace: Vec<TrackSample>,
     /// One-line notices for the user (e.g. a fallback that was taken).
     pub notices: Vec<String>,
 }
@@ -294,6 +296,7 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
             tracker_update_us_p99: update_us.map(|u| u.1),
         },
         score,
+        tracker_trace: sim.perception.as_ref().map_or(vec![], |p| p.samples().to_vec()),
         trace: sim.trace,
         notices: sim.notices,
     })

@@ -87,6 +87,24 @@ pub enum Step {
     Lost,
 }
 
+impl Step {
+    /// A short label: `searching`, `initialised-lidar`, `updated-cluster`, `predicted`, `lost`.
+    pub fn label(&self) -> String {
+        let src = |s: &Source| match s {
+            Source::Lidar => "lidar",
+            Source::DepthImage => "depth-image",
+            Source::Cluster => "cluster",
+        };
+        match self {
+            Step::Searching => "searching".into(),
+            Step::Initialised(s) => format!("initialised-{}", src(s)),
+            Step::Updated(s) => format!("updated-{}", src(s)),
+            Step::Predicted => "predicted".into(),
+            Step::Lost => "lost".into(),
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Estimate {
     pub stamp_s: f64,
