@@ -125,8 +125,9 @@ struct PendingBox {
 struct Record {
     stamp_s: f64,
     points_cam: Vec<Point3<f64>>,
-    /// The filter before this frame's step.
-    before: Option<KalmanFilter>,
+    /// The filter before this frame's step, and the time it is at (the previous frame's stamp,
+    /// or a late box's image time after a replay).
+    before: Option<(f64, KalmanFilter)>,
     measurement: Option<Measurement>,
 }
 
@@ -234,7 +235,7 @@ impl Fusion {
         let stamp = cloud.stamp_s + cloud.duration_s;
         let points_cam = to_camera(cloud, &self.t_cam_lidar);
         let fresh = self.pending.take();
-        let before = self.kf.clone();
+        let before = self.kf.clone().map(|k| (self.last_stamp, k));
         let (step, measurement) = self.advance(stamp, &points_cam, fresh.as_ref());
         self.last_stamp = stamp;
         if self.cfg.latency_aware {
@@ -267,16 +268,15 @@ impl Fusion {
         };
         let nearest = self.history.iter().min_by(|x, y| (x.stamp_s - t).abs().total_cmp(&(y.stamp_s - t).abs())).expect("history is not empty");
         let Some(m) = self.box_measurement(&b, &nearest.points_cam) else { return };
-        let Some(mut kf) = self.history[first_after].before.clone() else { return };
-        let before_stamp = if first_after > 0 { self.history[first_after - 1].stamp_s } else { t };
-        kf.predict((t - before_stamp).max(0.0));
+        let Some((t_before, mut kf)) = self.history[first_after].before.clone() else { return };
+        kf.predict((t - t_before).max(0.0));
         if !self.gated(&kf, &m) {
             return;
         }
         kf.update(&m.p_cam.coords);
         let mut last = t;
         for r in self.history.iter_mut().skip(first_after) {
-            r.before = Some(kf.clone());
+            r.before = Some((last, kf.clone()));
             kf.predict(r.stamp_s - last);
             if let Some(rm) = &r.measurement {
                 kf.update(&rm.p_cam.coords);
@@ -370,6 +370,35 @@ mod tests {
         c.on_box(box_around(&k, &target), 0.0, Some(&depth));
         assert_eq!(c.on_lidar(&frame(0.0, Some(target), 8)).step, Step::Initialised(Source::DepthImage));
         assert_eq!(c.on_lidar(&frame(0.02, Some(target), 8)).step, Step::Predicted);
+    }
+
+    #[test]
+    fn two_late_boxes_between_the_same_frames_propagate_the_filter_once() {
+        // A target moving at 1 m/s; two boxes per LiDAR frame interval, each applied at its
+        // image time. Propagating the filter twice over the same interval would push the
+        // estimate ahead of the target.
+        let k = CameraIntrinsics::D435I_640X480;
+        let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
+        let cfg = FusionConfig { latency_aware: true, noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, r: 0.0004, ..Default::default() };
+        let mut f = Fusion::new(cfg, k, t_cam_lidar());
+        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
+        f.on_box(box_around(&k, &at(0.0)), 0.0, None);
+        let mut worst: f64 = 0.0;
+        for step in 0..40 {
+            let t = 0.02 * step as f64;
+            if step > 3 {
+                f.on_box(box_around(&k, &at(t - 0.045)), t - 0.045, Some(&depth));
+                f.on_box(box_around(&k, &at(t - 0.035)), t - 0.035, Some(&depth));
+            }
+            // No LiDAR on the target after the first frame: only the late boxes (with the depth
+            // image) inform the track.
+            let e = f.on_lidar(&frame(t, (step == 0).then(|| at(t)), 8));
+            if step > 20 {
+                // The estimate is for the frame's end, 20 ms after its start.
+                worst = worst.max((e.p_cam.unwrap() - at(t + 0.02)).norm());
+            }
+        }
+        assert!(worst < 0.002, "estimate off the moving target by {worst:.4} m");
     }
 
     #[test]
