@@ -31,7 +31,7 @@ fn lidar(c: &mut Criterion) {
 fn camera(c: &mut Criterion) {
     let w = world();
     let (p, q) = w.ugv_mount_pose();
-    let t_cam = w.head_site_pose("d435i_color_optical", &p, &q).expect("camera site");
+    let t_cam = nalgebra::Isometry3::from_parts(p.into(), q) * w.sensor_mounts().expect("camera site").head_cam;
     let mut cam = D435i::new(&w, CameraSpec::default(), 1).expect("renderer");
     c.bench_function("camera_capture_640x480", |b| b.iter(|| cam.capture(&w, 0.0, &t_cam).expect("capture")));
 }

@@ -103,9 +103,10 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
         // Camera: render + readback of colour and depth at 640×480, then with the depth model,
         // from a camera panning 0.6°/frame (a fixed view would flatter the renderer's caches).
         let spec = sim::camera::CameraSpec::default();
+        let head_cam = world.sensor_mounts()?.head_cam;
         let pan = |i: u32| -> anyhow::Result<nalgebra::Isometry3<f64>> {
             let turn = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, (i as f64 * 0.6).to_radians().sin() * 0.5);
-            Ok(world.head_site_pose("d435i_color_optical", &p, &(q * turn))?)
+            Ok(nalgebra::Isometry3::from_parts(p.into(), q * turn) * head_cam)
         };
         let mut renderer = sim::camera::Renderer::new(&world, spec.intrinsics)?;
         renderer.render(&world, &pan(0)?)?; // warm-up: pipelines and first upload

@@ -23,8 +23,8 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     }
     let head = sim.sense();
     let world = &sim.world;
-    let t_world_cam = world.head_site_pose("d435i_color_optical", &head.translation.vector, &head.rotation)?;
-    let t_world_lidar = world.head_site_pose("livox_avia", &head.translation.vector, &head.rotation)?;
+    let mounts = world.sensor_mounts()?;
+    let (t_world_cam, t_world_lidar) = (head * mounts.head_cam, head * mounts.head_lidar);
     let spec = sc.camera_spec();
     let mut camera = D435i::new(world, spec.clone(), sc.cfg.seed ^ 0xD435)?;
     let frame = camera.capture(world, sim.time(), &t_world_cam)?;
@@ -45,7 +45,7 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     let uav = world.uav_state().p_world;
     let p_cam = t_world_cam.inverse() * Point3::from(uav);
     let p_lidar = t_world_lidar.inverse() * Point3::from(uav);
-    let t_cam_lidar = t_world_cam.inverse() * t_world_lidar;
+    let t_cam_lidar = mounts.cam_lidar();
     let uv = k.project(&p_cam);
     let drone_points = sim.last_lidar().map_or(0, |f| f.hit_geoms.iter().filter(|&&g| world.geom_body(g) == world.uav_body()).count());
     let truth = json!({

@@ -29,7 +29,7 @@ fn scene(dir: &std::path::Path, extra: &str) -> World {
 
 fn camera_pose(w: &World) -> Isometry3<f64> {
     let (p, q) = w.sensor_head_pose();
-    w.head_site_pose("d435i_color_optical", &p, &q).unwrap()
+    Isometry3::from_parts(p.into(), q) * w.sensor_mounts().unwrap().head_cam
 }
 
 #[test]

@@ -90,9 +90,8 @@ impl Perception {
         let cfg = &sc.cfg;
         let spec = sc.camera_spec();
         let k = spec.intrinsics;
-        let (p0, q0) = (Vector3::zeros(), UnitQuaternion::identity());
-        let t_head_cam = world.head_site_pose("d435i_color_optical", &p0, &q0)?;
-        let t_cam_lidar = t_head_cam.inverse() * world.head_site_pose("livox_avia", &p0, &q0)?;
+        let mounts = world.sensor_mounts()?;
+        let (t_head_cam, t_cam_lidar) = (mounts.head_cam, mounts.cam_lidar());
         // The extrinsic the tracker is given: the true one, perturbed as the scenario asks.
         let t = &cfg.tracker;
         let perturb = Isometry3::from_parts(Translation3::from(Vector3::from(t.extrinsic_translation_error_m)), rotation_error(&t.extrinsic_rotation_error_deg));

@@ -18,6 +18,10 @@ pub mod names {
     pub const UGV_WHEEL_BODIES: [&str; 4] = ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
     pub const UGV_SENSOR_MOUNT: &str = "scout_sensor_mount";
     pub const SENSOR_HEAD: &str = "sensor_head";
+    /// The D435i colour optical frame (OpenCV: x right, y down, z forward) on the sensor head.
+    pub const CAMERA_SITE: &str = "d435i_color_optical";
+    /// The Livox Avia frame (x forward, y left, z up) on the sensor head.
+    pub const LIDAR_SITE: &str = "livox_avia";
 }
 
 /// Position, orientation (body to world) and velocities of a rigid body.
@@ -53,6 +57,20 @@ pub struct UgvParams {
     pub track_m: f64,
     pub wheelbase_m: f64,
     pub mass_kg: f64,
+}
+
+/// The camera's and the LiDAR's frames in the sensor head's frame (T_head_cam, T_head_lidar).
+#[derive(Clone, Copy, Debug)]
+pub struct SensorMounts {
+    pub head_cam: Isometry3<f64>,
+    pub head_lidar: Isometry3<f64>,
+}
+
+impl SensorMounts {
+    /// The true extrinsic T_cam_lidar: LiDAR points into the camera's optical frame.
+    pub fn cam_lidar(&self) -> Isometry3<f64> {
+        self.head_cam.inverse() * self.head_lidar
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -352,13 +370,15 @@ impl World {
         (Vector3::from(self.data.geom_xpos()[g]), Matrix3::new(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]))
     }
 
-    /// Pose of a site on the sensor head in the world, for a given head pose.
-    pub fn head_site_pose(&self, name: &str, p_head: &Vector3<f64>, q_head: &UnitQuaternion<f64>) -> Result<Isometry3<f64>> {
+    /// Where the camera and the LiDAR sit on the sensor head.
+    pub fn sensor_mounts(&self) -> Result<SensorMounts> {
         let m = self.model();
-        let id = m.name_to_id(MjtObjBase::mjOBJ_SITE, name).ok_or_else(|| Error::Model { file: self.file.clone(), msg: format!("the scene has no site named `{name}`") })?;
-        let q = m.site_quat()[id];
-        let local = Isometry3::from_parts(Translation3::from(Vector3::from(m.site_pos()[id])), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])));
-        Ok(Isometry3::from_parts(Translation3::from(*p_head), *q_head) * local)
+        let local = |name: &str| {
+            let id = m.name_to_id(MjtObjBase::mjOBJ_SITE, name).ok_or_else(|| Error::Model { file: self.file.clone(), msg: format!("the scene has no site named `{name}`") })?;
+            let q = m.site_quat()[id];
+            Ok(Isometry3::from_parts(Translation3::from(Vector3::from(m.site_pos()[id])), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))))
+        };
+        Ok(SensorMounts { head_cam: local(names::CAMERA_SITE)?, head_lidar: local(names::LIDAR_SITE)? })
     }
 
     /// Places the sensor head (mocap body) at a world pose.
