@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::Context;
 use nalgebra::Point3;
 use serde_json::json;
-use sim::camera::{D435i, body_box};
+use sim::camera::{BodyOutline, D435i};
 use sim::run::Simulation;
 use sim::scenario::Scenario;
 
@@ -52,7 +52,7 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
         "time_s": sim.time(),
         "renderer": camera.adapter(),
         "intrinsics": k,
-        "drone_box_px": body_box(world, world.uav_body(), &k, &t_world_cam),
+        "drone_box_px": BodyOutline::new(world, world.uav_body()).image_box(world, &k, &t_world_cam).map(|b| [b.u0, b.v0, b.u1, b.v1]),
         "drone_center_px": uv.map(|v| [v.x, v.y]),
         "drone_in_camera_m": [p_cam.x, p_cam.y, p_cam.z],
         "drone_in_lidar_m": [p_lidar.x, p_lidar.y, p_lidar.z],

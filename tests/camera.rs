@@ -3,7 +3,7 @@ mod common;
 
 use common::repo;
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
-use sim::camera::{CameraSpec, D435i, DepthModel, body_box};
+use sim::camera::{BodyOutline, CameraSpec, D435i, DepthModel};
 use sim::world::World;
 use tracker::sensors::CameraIntrinsics;
 
@@ -107,7 +107,8 @@ fn same_seed_gives_bit_identical_images_and_the_drone_box_is_tight() {
     // The drone's pixels (translucent propellers included: those that change when it is gone)
     // lie inside its projected box, which they fill.
     let k = spec.intrinsics;
-    let bx = body_box(&w, w.uav_body(), &k, &t_cam).expect("drone in view");
+    let b = BodyOutline::new(&w, w.uav_body()).image_box(&w, &k, &t_cam).expect("drone in view");
+    let bx = [b.u0, b.v0, b.u1, b.v1];
     let mut gone = scene(dir.path(), r#"<geom type="box" size="0.05 20 20" pos="6 0 1" rgba="0.6 0.6 0.6 1"/>"#);
     gone.set_uav_pose(&Vector3::new(-6.0, 2.0, 1.0), 0.0);
     gone.data.forward();

@@ -12,7 +12,7 @@ use tracker::fusion::{Estimate, Fusion, Step};
 use tracker::roi::Source;
 use tracker::sensors::{CameraIntrinsics, DepthImage};
 
-use crate::camera::{D435i, body_box};
+use crate::camera::{BodyOutline, D435i};
 use crate::error::Result;
 use crate::lidar::LidarFrame;
 use crate::oracle::OracleDetector;
@@ -65,6 +65,7 @@ pub struct Perception {
     /// The colour optical frame in the sensor head's frame.
     t_head_cam: Isometry3<f64>,
     camera: D435i,
+    drone_outline: BodyOutline,
     k: CameraIntrinsics,
     camera_rate: f64,
     next_frame: u64,
@@ -100,6 +101,7 @@ impl Perception {
         Ok(Perception {
             t_head_cam,
             camera: D435i::new(world, spec.clone(), cfg.seed ^ 0xD435)?,
+            drone_outline: BodyOutline::new(world, world.uav_body()),
             k,
             camera_rate: spec.rate_hz,
             next_frame: 0,
@@ -136,7 +138,7 @@ impl Perception {
             let next_tick_t = tick_t(self.next_tick);
             if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
                 let f = self.camera.capture(world, t, t_world_cam)?;
-                let truth_box = body_box(world, world.uav_body(), &self.k, t_world_cam).map(|b| BBox { u0: b[0], v0: b[1], u1: b[2], v1: b[3] });
+                let truth_box = self.drone_outline.image_box(world, &self.k, t_world_cam);
                 self.latest = Some(Captured { stamp_s: t, depth: f.depth, color: f.color, truth_box });
             }
             self.next_frame += 1;

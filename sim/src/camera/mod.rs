@@ -6,11 +6,12 @@
 pub mod mesh;
 pub mod render;
 
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
+use tracker::detect::BBox;
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage};
 
 use crate::error::Result;
@@ -131,26 +132,42 @@ impl D435i {
     }
 }
 
-/// The tight image box (u0, v0, u1, v1) of a body's drawn geometry, clipped to the image; None
-/// when no part of it is in front of the camera and inside the image.
-pub fn body_box(world: &World, body: usize, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<[f64; 4]> {
-    let cam_from_world = t_world_cam.inverse();
-    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-    for g in world.sensed_geoms().into_iter().filter(|&g| world.geom_body(g) == body) {
-        let Some(mesh) = mesh::Mesh::of_geom(world.model(), g) else { continue };
-        let (p, r) = world.geom_pose(g);
-        for v in &mesh.vertices {
-            let local = nalgebra::Vector3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64);
-            let pc = cam_from_world * Point3::from(p + r * local);
-            if let Some(uv) = k.project(&pc) {
-                lo = [lo[0].min(uv.x), lo[1].min(uv.y)];
-                hi = [hi[0].max(uv.x), hi[1].max(uv.y)];
+/// A body's drawn geometry, tessellated once, to project its exact image box (the detector's
+/// label) frame after frame.
+pub struct BodyOutline {
+    /// Each geom of the body with its mesh vertices in the geom's frame.
+    parts: Vec<(usize, Vec<Vector3<f64>>)>,
+}
+
+impl BodyOutline {
+    pub fn new(world: &World, body: usize) -> Self {
+        let parts = world
+            .sensed_geoms()
+            .into_iter()
+            .filter(|&g| world.geom_body(g) == body)
+            .filter_map(|g| mesh::Mesh::of_geom(world.model(), g).map(|m| (g, m.vertices.iter().map(|v| Vector3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64)).collect())))
+            .collect();
+        BodyOutline { parts }
+    }
+
+    /// The tight box around the body as drawn now, clipped to the image; None when no part of it
+    /// is in front of the camera and inside the image.
+    pub fn image_box(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<BBox> {
+        let cam_from_world = t_world_cam.inverse();
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        for (g, vertices) in &self.parts {
+            let (p, r) = world.geom_pose(*g);
+            for v in vertices {
+                if let Some(uv) = k.project(&(cam_from_world * Point3::from(p + r * v))) {
+                    lo = [lo[0].min(uv.x), lo[1].min(uv.y)];
+                    hi = [hi[0].max(uv.x), hi[1].max(uv.y)];
+                }
             }
         }
+        let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
+        let b = BBox { u0: lo[0].max(0.0), v0: lo[1].max(0.0), u1: hi[0].min(w), v1: hi[1].min(h) };
+        (b.u0 < b.u1 && b.v0 < b.v1).then_some(b)
     }
-    let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
-    let b = [lo[0].max(0.0), lo[1].max(0.0), hi[0].min(w), hi[1].min(h)];
-    (b[0] < b[2] && b[1] < b[3]).then_some(b)
 }
 
 #[cfg(test)]
