@@ -159,7 +159,7 @@ impl Perception {
     pub fn on_lidar(&mut self, world: &World, t: f64, frame: &LidarFrame, t_world_cam: &Isometry3<f64>) {
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
-            self.fusion.on_box(d.bbox, d.image_stamp_s, Some(&d.depth));
+            self.fusion.on_box(d.bbox, d.image_stamp_s, Some(d.depth));
             self.stats.detections += 1;
         }
         let wall = Instant::now();

@@ -156,8 +156,8 @@ impl Fusion {
     }
 
     /// A gated box for the image taken at `image_stamp_s`, with the depth image aligned to it.
-    pub fn on_box(&mut self, bbox: BBox, image_stamp_s: f64, depth: Option<&DepthImage>) {
-        let depth = if self.cfg.mode == Mode::LidarOnly { None } else { depth.cloned() };
+    pub fn on_box(&mut self, bbox: BBox, image_stamp_s: f64, depth: Option<DepthImage>) {
+        let depth = depth.filter(|_| self.cfg.mode != Mode::LidarOnly);
         let pending = PendingBox { image_stamp_s, bbox, depth };
         if self.cfg.latency_aware && self.kf.is_some() && !self.history.is_empty() {
             self.apply_late(pending);
@@ -363,11 +363,11 @@ mod tests {
         // Points 2 m away are not searched; the track is only predicted.
         assert_eq!(f.on_lidar(&frame(0.02, Some(Point3::new(2.0, 0.0, 3.0)), 8)).step, Step::Predicted);
         let depth = DepthImage { stamp_s: 0.03, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
-        f.on_box(box_around(&k, &target), 0.03, Some(&depth));
+        f.on_box(box_around(&k, &target), 0.03, Some(depth.clone()));
         assert_eq!(f.on_lidar(&frame(0.04, None, 0)).step, Step::Updated(Source::DepthImage));
         // Camera-only never initialises from LiDAR and never clusters.
         let mut c = Fusion::new(FusionConfig { mode: Mode::CameraOnly, ..Default::default() }, k, t_cam_lidar());
-        c.on_box(box_around(&k, &target), 0.0, Some(&depth));
+        c.on_box(box_around(&k, &target), 0.0, Some(depth.clone()));
         assert_eq!(c.on_lidar(&frame(0.0, Some(target), 8)).step, Step::Initialised(Source::DepthImage));
         assert_eq!(c.on_lidar(&frame(0.02, Some(target), 8)).step, Step::Predicted);
     }
@@ -387,8 +387,8 @@ mod tests {
         for step in 0..40 {
             let t = 0.02 * step as f64;
             if step > 3 {
-                f.on_box(box_around(&k, &at(t - 0.045)), t - 0.045, Some(&depth));
-                f.on_box(box_around(&k, &at(t - 0.035)), t - 0.035, Some(&depth));
+                f.on_box(box_around(&k, &at(t - 0.045)), t - 0.045, Some(depth.clone()));
+                f.on_box(box_around(&k, &at(t - 0.035)), t - 0.035, Some(depth.clone()));
             }
             // No LiDAR on the target after the first frame: only the late boxes (with the depth
             // image) inform the track.

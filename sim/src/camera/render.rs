@@ -77,6 +77,8 @@ pub struct Renderer {
     geom_data: Vec<GeomGpu>,
     color: wgpu::Texture,
     z: wgpu::Texture,
+    color_view: wgpu::TextureView,
+    z_view: wgpu::TextureView,
     depth: wgpu::TextureView,
     readback: [wgpu::Buffer; 2],
     ambient: [f32; 4],
@@ -376,6 +378,8 @@ impl Renderer {
             indices: ibuf,
             draws,
             geom_data,
+            color_view: color.create_view(&Default::default()),
+            z_view: z.create_view(&Default::default()),
             color,
             z,
             depth,
@@ -434,14 +438,12 @@ impl Renderer {
         self.queue.write_buffer(&self.camera_buf, 0, bytemuck::bytes_of(&cam));
         self.queue.write_buffer(&self.geom_buf, 0, bytemuck::cast_slice(&self.geom_data));
 
-        let color_view = self.color.create_view(&Default::default());
-        let z_view = self.z.create_view(&Default::default());
         let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
             let attach = |view| Some(wgpu::RenderPassColorAttachment { view, depth_slice: None, resolve_target: None, ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store } });
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("frame"),
-                color_attachments: &[attach(&color_view), attach(&z_view)],
+                color_attachments: &[attach(&self.color_view), attach(&self.z_view)],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &self.depth,
                     depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
