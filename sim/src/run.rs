@@ -116,7 +116,7 @@ impl<'a> Simulation<'a> {
         let g = &cfg.ugv;
         world.set_ugv_pose(g.start[0], g.start[1], g.start[2].to_radians());
         world.data.forward();
-        let drive = SkidSteer::new(world.ugv_params()?, sc.drive_limits(), g.slip_factor);
+        let drive = SkidSteer::new(world.ugv_params()?, g.limits.clone(), g.slip_factor);
         let w = &cfg.uav.wind;
         // Each random source has its own stream, so adding one does not change the others.
         let gust = Gust { rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15), value: Vector3::zeros(), sigma: w.gust_mps, tau: w.gust_time_s };

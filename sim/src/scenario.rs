@@ -250,7 +250,7 @@ pub struct UgvConfig {
     #[serde(default = "default_slip_factor")]
     pub slip_factor: f64,
     #[serde(default)]
-    pub limits: LimitsConfig,
+    pub limits: DriveLimits,
 }
 
 /// The skid-steer effective-track factor of the drive's feed-forward, identified on the scenes'
@@ -265,27 +265,6 @@ pub struct TwistStep {
     pub at_s: f64,
     pub v_mps: f64,
     pub w_radps: f64,
-}
-
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LimitsConfig {
-    pub max_speed_mps: f64,
-    pub max_yaw_rate_radps: f64,
-    pub max_accel_mps2: f64,
-    pub max_yaw_accel_radps2: f64,
-}
-
-impl Default for LimitsConfig {
-    fn default() -> Self {
-        let d = DriveLimits::default();
-        LimitsConfig {
-            max_speed_mps: d.max_speed_mps,
-            max_yaw_rate_radps: d.max_yaw_rate_radps,
-            max_accel_mps2: d.max_accel_mps2,
-            max_yaw_accel_radps2: d.max_yaw_accel_radps2,
-        }
-    }
 }
 
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
@@ -920,15 +899,6 @@ impl Scenario {
         }
     }
 
-    pub fn drive_limits(&self) -> DriveLimits {
-        let l = &self.cfg.ugv.limits;
-        DriveLimits {
-            max_speed_mps: l.max_speed_mps,
-            max_yaw_rate_radps: l.max_yaw_rate_radps,
-            max_accel_mps2: l.max_accel_mps2,
-            max_yaw_accel_radps2: l.max_yaw_accel_radps2,
-        }
-    }
 
     fn pattern_file(&self) -> PathBuf {
         self.cfg.lidar.pattern_file.as_ref().map_or_else(default_recorded_file, |f| self.resolve(f))

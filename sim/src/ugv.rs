@@ -11,7 +11,9 @@ use tracker::follow::Twist;
 
 use crate::world::{RigidState, UgvParams};
 
-#[derive(Clone, Debug)]
+/// Also the scenario's `[ugv.limits]` table (all four keys together).
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DriveLimits {
     pub max_speed_mps: f64,
     pub max_yaw_rate_radps: f64,
