@@ -10,7 +10,8 @@ MUJOCO_SO_SHA256=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523a
 MUJOCO_LIDAR_VERSION=0.3.5
 AVIA_NPY_SHA256=2054fc915ad5e141d366b62d039eaa3ae936c437f65f5d1b926046d06b239f31
 # Vulkan on the CPU (Mesa lavapipe) for the camera; a GPU driver, when present, is used instead.
-APT_PACKAGES=(build-essential pkg-config mesa-vulkan-drivers libvulkan1)
+# Fontconfig and a font for the labels of the PNG plots.
+APT_PACKAGES=(build-essential pkg-config mesa-vulkan-drivers libvulkan1 libfontconfig1 fonts-dejavu-core)
 
 say() { printf 'setup: %s\n' "$*"; }
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT

@@ -6,6 +6,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod calibrate;
+mod plots;
 mod snapshot;
 
 #[derive(Parser)]
@@ -19,7 +21,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run a scenario headless, print its score and write score.json, timing.json, trace.csv
-    /// (and tracker.csv: estimate and truth per LiDAR frame, camera frame, when the tracker runs).
+    /// (and, when the tracker runs, tracker.csv: estimate and truth per LiDAR frame, camera frame, and
+    /// the plots errors.png, error_box.png, estimate.png after the paper's Figures 14–16).
     ///
     /// Exit status: 0 done, 2 bad input (scenario, scene, recorded path).
     Run {
@@ -43,6 +46,20 @@ enum Command {
         set: Vec<String>,
         #[arg(long)]
         out: PathBuf,
+    },
+    /// Calibrate the camera–LiDAR extrinsic from a board scenario (e.g. scenes/calibrate.toml):
+    /// prints JSON (rotation_error_deg, translation_error_m, reprojection_rmse_px, poses_used, each
+    /// pose's residual or why it was rejected) and writes the extrinsic file that `tracker.extrinsic`
+    /// reads.
+    ///
+    /// Exit status: 0 done, 1 too few usable poses, 2 bad input.
+    Calibrate {
+        scenario: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Extrinsic file to write (default: runs/<scenario name>/extrinsic.toml).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Benchmarks, printed as JSON.
     Bench {
@@ -89,8 +106,12 @@ fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliE
     std::fs::write(out.join("score.json"), score).context("writing score.json")?;
     std::fs::write(out.join("timing.json"), timing).context("writing timing.json")?;
     write_trace(&out.join("trace.csv"), &result.trace)?;
+    let mut written = vec!["score.json", "timing.json", "trace.csv"];
     if !result.tracker_trace.is_empty() {
         write_tracker_trace(&out.join("tracker.csv"), &result.tracker_trace)?;
+        let plots = plots::write(&out, &result.tracker_trace)?;
+        written.push("tracker.csv");
+        written.extend(plots);
     }
     let s = &result.score;
     println!("scenario {} (seed {}), {:.1} s simulated", s.scenario, s.seed, s.sim_seconds);
@@ -127,7 +148,7 @@ fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliE
     if let Some(f) = &s.follow {
         println!("  {:<34} {:>10.4}\n  {:<34} {:>10.4}", "follow.distance_error_rmse_m", f.distance_error_rmse_m, "follow.in_fov_fraction", f.in_fov_fraction);
     }
-    println!("wrote {}/{{score.json,timing.json,trace.csv}}", out.display());
+    println!("wrote {}/{{{}}}", out.display(), written.join(","));
     check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?)
 }
 
@@ -177,6 +198,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run { scenario, set, out } => run(&scenario, &set, out),
         Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
+        Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),
         Command::Bench { what } => bench::run(what),
     };
     match result {
