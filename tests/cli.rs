@@ -121,7 +121,7 @@ fn same_scenario_and_seed_give_a_bit_identical_score() {
 
 #[test]
 fn every_subcommand_explains_itself() {
-    for args in [&["--help"][..], &["run", "--help"], &["bench", "--help"], &["bench", "physics", "--help"]] {
+    for args in [&["--help"][..], &["run", "--help"], &["calibrate", "--help"], &["bench", "--help"], &["bench", "physics", "--help"]] {
         let out = tandem(args);
         assert!(out.status.success());
         let text = String::from_utf8_lossy(&out.stdout);
@@ -163,4 +163,14 @@ fn snapshot_writes_the_sensors_view_and_rejects_a_bad_time() {
     assert!(truth["drone_in_camera_m"][2].as_f64().unwrap() > 2.0);
     assert!(truth["lidar_frame"]["drone_points"].as_u64().unwrap() > 0);
     assert_bad_input(&tandem(&["snapshot", "scenes/indoor_circle.toml", "--time", "99", "--out", &out.display().to_string()]), &["--time"]);
+}
+
+#[test]
+fn a_missing_or_malformed_extrinsic_file_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = format!("tracker.extrinsic={}", dir.path().join("none.toml").display());
+    assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &missing]), &["tracker.extrinsic", "none.toml", "cannot read"]);
+    let bad = write(dir.path(), "bad.toml", "rotation_wxyz = [0.5, 0.0, 0.0, 0.0]\ntranslation_m = [0.0, 0.0, 0.0]\n");
+    assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &format!("tracker.extrinsic={bad}")]), &["tracker.extrinsic", "bad.toml", "unit quaternion"]);
+    assert_bad_input(&tandem(&["calibrate", "scenes/indoor_tracking.toml"]), &["indoor_tracking.toml", "`calibration`", "required"]);
 }

@@ -60,7 +60,8 @@ fn outdoor_following_keeps_the_drone_in_view() {
 fn expectations_set_the_exit_code() {
     let dir = tempfile::tempdir().unwrap();
     let base = std::fs::read_to_string(repo().join("scenes/indoor_tracking.toml")).unwrap();
-    let base = base.split("[expect]").next().unwrap().replace("scene = \"indoor_vicon.xml\"", &format!("scene = \"{}\"", repo().join("scenes/indoor_vicon.xml").display())).replace("duration_s = 20.0", "duration_s = 2.0");
+    let base = base.split("[expect]").next().unwrap().replace("scene = \"indoor_vicon.xml\"", &format!("scene = \"{}\"", repo().join("scenes/indoor_vicon.xml").display())).replace("duration_s = 20.0", "duration_s = 2.0")
+        .replace("\"calibration/extrinsic.toml\"", &format!("\"{}\"", repo().join("scenes/calibration/extrinsic.toml").display()));
     let run = |expect: &str| {
         let f = dir.path().join("s.toml");
         std::fs::write(&f, format!("{base}\n[expect]\n{expect}\n")).unwrap();
@@ -72,6 +73,13 @@ fn expectations_set_the_exit_code() {
     let csv = std::fs::read_to_string(dir.path().join("o/tracker.csv")).unwrap();
     assert!(csv.starts_with("t_s,step,est_x") && csv.lines().count() > 90, "tracker.csv: one row per LiDAR frame");
     assert!(csv.lines().any(|l| l.contains(",initialised-lidar,")) && csv.lines().any(|l| l.contains(",updated-cluster,")));
+    // The paper's Figures 14–16: error per axis, its box plot, estimate against truth.
+    for png in ["errors.png", "error_box.png", "estimate.png"] {
+        let img = image::open(dir.path().join("o").join(png)).unwrap_or_else(|e| panic!("{png}: {e}")).to_rgb8();
+        assert!(img.width() >= 1000 && img.height() >= 700, "{png}");
+        let coloured = img.pixels().filter(|p| p[0].abs_diff(p[1]) > 60 || p[1].abs_diff(p[2]) > 60).count();
+        assert!(coloured > 2000, "{png}: the series are drawn ({coloured} coloured pixels)");
+    }
     let (code, text) = run("\"tracker.rmse_3d_m\" = \"< 0.0001\"");
     assert_eq!(code, Some(1), "{text}");
     assert!(text.contains("FAILED"));

@@ -1,5 +1,6 @@
 //! tandem's world: the MuJoCo scene with the F330 and the Scout-mini, the drone's flight
 //! controller and references, the UGV's drive, scenarios and scores.
+pub mod calibration;
 pub mod camera;
 pub mod error;
 pub mod lidar;

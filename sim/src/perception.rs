@@ -92,9 +92,14 @@ impl Perception {
         let spec = sc.camera_spec();
         let k = spec.intrinsics;
         let mounts = world.sensor_mounts()?;
-        let (t_head_cam, t_cam_lidar) = (mounts.head_cam, mounts.cam_lidar());
-        // The extrinsic the tracker is given: the true one, perturbed as the scenario asks.
         let t = &cfg.tracker;
+        // The extrinsic the tracker is given: from the file (validated when loading), else the
+        // true one; perturbed as the scenario asks.
+        let t_cam_lidar = match sc.extrinsic_file() {
+            Some(f) => tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|msg| crate::Error::Scenario { file: sc.file.clone(), key: "tracker.extrinsic".into(), msg })?,
+            None => mounts.cam_lidar(),
+        };
+        let t_head_cam = mounts.head_cam;
         let perturb = Isometry3::from_parts(Translation3::from(Vector3::from(t.extrinsic_translation_error_m)), rotation_error(&t.extrinsic_rotation_error_deg));
         let fusion = Fusion::new(sc.fusion_config(), k, perturb * t_cam_lidar);
         let follower = cfg.follow.enabled.then(|| (Follower::new(sc.follow_config()), PoseSource::new(sc.pose_source(), cfg.seed ^ 0x9051), cfg.follow.standoff_m));

@@ -12,6 +12,7 @@ use tracker::kalman::ProcessNoise;
 use tracker::roi::RoiConfig;
 use tracker::sensors::CameraIntrinsics;
 
+use crate::calibration::CalibrationConfig;
 use crate::camera::{CameraSpec, DepthModel};
 use crate::error::{Error, Result};
 use crate::oracle::OracleSpec;
@@ -50,6 +51,8 @@ pub struct ScenarioConfig {
     pub tracker: TrackerConfig,
     #[serde(default)]
     pub follow: FollowConfigToml,
+    /// The board poses of a calibration run (`tandem calibrate`).
+    pub calibration: Option<CalibrationConfig>,
     /// Thresholds on score keys, e.g. `"tracker.rmse_3d_m" = "<= 0.03"`; they set the exit code.
     #[serde(default)]
     pub expect: std::collections::BTreeMap<String, String>,
@@ -469,7 +472,10 @@ pub struct TrackerConfig {
     pub gate_m2: f64,
     pub max_failures: u32,
     pub latency_aware: bool,
-    /// Error added to the true camera–LiDAR extrinsic the tracker is given (roll, pitch, yaw).
+    /// The camera–LiDAR extrinsic file (`tandem calibrate` writes one), relative to the scenario;
+    /// without it, or with "truth", the tracker is given the simulator's true extrinsic.
+    pub extrinsic: Option<String>,
+    /// Error added to the extrinsic the tracker is given (roll, pitch, yaw).
     pub extrinsic_rotation_error_deg: [f64; 3],
     pub extrinsic_translation_error_m: [f64; 3],
 }
@@ -494,6 +500,7 @@ impl Default for TrackerConfig {
             gate_m2: f.gate_m2,
             max_failures: f.max_failures,
             latency_aware: false,
+            extrinsic: None,
             extrinsic_rotation_error_deg: [0.0; 3],
             extrinsic_translation_error_m: [0.0; 3],
         }
@@ -632,6 +639,11 @@ impl Scenario {
     /// Resolves a path written in the scenario relative to the scenario file.
     pub fn resolve(&self, rel: &str) -> PathBuf {
         self.file.parent().unwrap_or(Path::new(".")).join(rel)
+    }
+
+    /// The extrinsic file the tracker reads; None for the true extrinsic.
+    pub fn extrinsic_file(&self) -> Option<PathBuf> {
+        self.cfg.tracker.extrinsic.as_deref().filter(|e| *e != "truth").map(|e| self.resolve(e))
     }
 
     pub fn scene_path(&self) -> PathBuf {
@@ -790,6 +802,22 @@ impl Scenario {
         self.check(t.cluster_min_points >= 1 && t.cluster_max_points >= t.cluster_min_points, "tracker.cluster_max_points", "expected at least cluster_min_points (≥ 1)")?;
         self.check_finite(&t.extrinsic_rotation_error_deg, "tracker.extrinsic_rotation_error_deg")?;
         self.check_finite(&t.extrinsic_translation_error_m, "tracker.extrinsic_translation_error_m")?;
+        if let Some(path) = self.extrinsic_file() {
+            tracker::extrinsic::ExtrinsicFile::load(&path).map_err(|msg| self.err("tracker.extrinsic", msg))?;
+        }
+        if let Some(cal) = &c.calibration {
+            self.check(cal.board_size_m.iter().all(|v| v.is_finite() && (0.1..=3.0).contains(v)), "calibration.board_size_m", "expected [width, height] of 0.1 to 3 m")?;
+            self.check(cal.settle_s.is_finite() && cal.settle_s >= 0.0, "calibration.settle_s", "expected a non-negative time")?;
+            self.check(cal.hold_s.is_finite() && cal.hold_s >= 2.0 / c.lidar.frame_hz, "calibration.hold_s", "expected at least two LiDAR frames' time")?;
+            self.check(cal.poses.len() >= 2, "calibration.poses", "expected at least two board poses")?;
+            for (i, p) in cal.poses.iter().enumerate() {
+                self.check_finite(&[p.at, p.rpy_deg].concat(), &format!("calibration.poses[{i}]"))?;
+                self.check(p.at[0] > 0.0, &format!("calibration.poses[{i}].at"), "expected the board in front of the sensor (x > 0)")?;
+            }
+            self.check_finite(&[cal.guess_rotation_error_deg, cal.guess_translation_error_m].concat(), "calibration.guess_rotation_error_deg")?;
+            self.check(c.duration_s >= cal.schedule_s(), "duration_s", &format!("expected at least the board schedule, {:.2} s (poses × (settle_s + hold_s))", cal.schedule_s()))?;
+            self.check(c.lidar.enabled, "lidar.enabled", "calibration needs the LiDAR")?;
+        }
         let f = &c.follow;
         for (v, key) in [(f.max_speed_mps, "follow.max_speed_mps"), (f.max_yaw_rate_radps, "follow.max_yaw_rate_radps"), (f.stop_radius_m, "follow.stop_radius_m"), (f.turn_in_place_deg, "follow.turn_in_place_deg")] {
             self.check_positive(v, key)?;

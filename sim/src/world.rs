@@ -22,6 +22,8 @@ pub mod names {
     pub const CAMERA_SITE: &str = "d435i_color_optical";
     /// The Livox Avia frame (x forward, y left, z up) on the sensor head.
     pub const LIDAR_SITE: &str = "livox_avia";
+    /// The calibration board of scenes/calibration_room.xml: a mocap body, its one box geom the panel.
+    pub const CALIBRATION_BOARD: &str = "calib_board";
 }
 
 /// Position, orientation (body to world) and velocities of a rigid body.
@@ -383,9 +385,19 @@ impl World {
 
     /// Places the sensor head (mocap body) at a world pose.
     pub fn set_sensor_head_pose(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
-        let i = self.head_mocap;
-        self.data.mocap_pos_mut()[i] = [p.x, p.y, p.z];
-        self.data.mocap_quat_mut()[i] = [q.w, q.i, q.j, q.k];
+        self.set_mocap_pose(self.head_mocap, p, q);
+    }
+
+    /// The mocap index of a body the simulator moves itself (e.g. the calibration board).
+    pub fn mocap(&self, body: &str) -> Result<usize> {
+        let fail = |msg: String| Error::Model { file: self.file.clone(), msg };
+        let b = self.model().name_to_id(MjtObjBase::mjOBJ_BODY, body).ok_or_else(|| fail(format!("the scene has no body named `{body}`")))?;
+        usize::try_from(self.model().body_mocapid()[b]).map_err(|_| fail(format!("body `{body}` must be mocap (mocap=\"true\")")))
+    }
+
+    pub fn set_mocap_pose(&mut self, mocap: usize, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+        self.data.mocap_pos_mut()[mocap] = [p.x, p.y, p.z];
+        self.data.mocap_quat_mut()[mocap] = [q.w, q.i, q.j, q.k];
     }
 
     pub fn sensor_head_pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {

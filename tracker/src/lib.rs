@@ -1,7 +1,9 @@
 //! The method of Luo & Wen (2023), free of any simulator: it takes sensor frames and poses and
 //! returns estimates and commands, so the same code can run on the robot.
+pub mod calibration;
 pub mod cluster;
 pub mod detect;
+pub mod extrinsic;
 pub mod follow;
 pub mod fusion;
 pub mod kalman;

@@ -1,0 +1,36 @@
+//! `tandem calibrate`: the camera–LiDAR extrinsic from a board scenario, printed as JSON with its
+//! error against the truth, and written as the extrinsic file the tracker reads.
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use sim::scenario::Scenario;
+use tracker::extrinsic::ExtrinsicFile;
+
+use crate::CliError;
+
+pub fn calibrate(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
+    let sc = Scenario::load(scenario, set)?;
+    let report = sim::calibration::calibrate(&sc)?;
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml"));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let comment = format!(
+        "Camera–LiDAR extrinsic T_cam_lidar (p_cam = R·p_lidar + t), from `tandem calibrate {}`\n(seed {}): {} of {} board poses, reprojection RMSE {:.3} px; against the simulator's truth\n{:.3}° and {:.4} m.",
+        scenario.display(),
+        sc.cfg.seed,
+        report.poses_used,
+        report.poses.len(),
+        report.reprojection_rmse_px,
+        report.rotation_error_deg,
+        report.translation_error_m
+    );
+    std::fs::write(&out, ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment)).with_context(|| format!("writing {}", out.display()))?;
+    for p in report.poses.iter().filter(|p| !p.used) {
+        eprintln!("pose {} rejected: {}", p.index, p.rejected.as_deref().unwrap_or("unknown"));
+    }
+    let mut json = serde_json::to_value(&report).context("serialising the report")?;
+    json["extrinsic_file"] = out.display().to_string().into();
+    println!("{}", serde_json::to_string_pretty(&json).context("serialising the report")?);
+    Ok(())
+}
