@@ -20,6 +20,8 @@ test: setup
 bench: build
 	./target/release/tandem bench physics
 	./target/release/tandem bench sensors
+	./target/release/tandem bench loop
+	./target/release/tandem bench tracker
 
 clean-runs:
 	rm -rf runs

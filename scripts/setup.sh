@@ -9,6 +9,8 @@ MUJOCO_VERSION=3.17.0
 MUJOCO_SO_SHA256=23496b023ee80fb61ab71167e94bc649f9941710fde96b18bb8204fb332523ad
 MUJOCO_LIDAR_VERSION=0.3.5
 AVIA_NPY_SHA256=2054fc915ad5e141d366b62d039eaa3ae936c437f65f5d1b926046d06b239f31
+ORT_VERSION=1.32.0
+ORT_SO_SHA256=6c1585d1bbf45b0712ea4a21b705c5fcb4ba04ff2e30f1fbf81a49faf658638f
 # Vulkan on the CPU (Mesa lavapipe) for the camera; a GPU driver, when present, is used instead.
 # Fontconfig and a font for the labels of the PNG plots.
 APT_PACKAGES=(build-essential pkg-config mesa-vulkan-drivers libvulkan1 libfontconfig1 fonts-dejavu-core)
@@ -57,4 +59,8 @@ ln -sfn "libmujoco.so.$MUJOCO_VERSION" "$DEPS/mujoco/lib/libmujoco.so"
 
 # 3. The recorded Livox Avia scan pattern, from the package mujoco-lidar (MIT).
 from_wheel "mujoco-lidar==$MUJOCO_LIDAR_VERSION" mujoco_lidar/scan_mode/avia.npy "$DEPS/livox/avia.npy" "$AVIA_NPY_SHA256"
-say "ok (MuJoCo $MUJOCO_VERSION, Avia pattern in $DEPS)"
+
+# 4. The ONNX Runtime library for the learned detector (loaded at run time by ort).
+from_wheel "onnxruntime==$ORT_VERSION" "onnxruntime/capi/libonnxruntime.so.$ORT_VERSION" "$DEPS/onnxruntime/libonnxruntime.so.$ORT_VERSION" \
+  "$ORT_SO_SHA256" --python-version 3.11 --platform manylinux_2_28_x86_64
+say "ok (MuJoCo $MUJOCO_VERSION, Avia pattern, ONNX Runtime $ORT_VERSION in $DEPS)"

@@ -31,13 +31,140 @@ pub enum Bench {
         #[arg(long, default_value_t = 1_000_000)]
         rays: u64,
     },
+    /// The closed loop with every sensor at its paper rate: real-time factor and the share of wall
+    /// time per stage (physics, render, ray casting, detector, tracker, logging).
+    Loop {
+        #[arg(long, default_value = "scenes/outdoor_follow.toml")]
+        scenario: PathBuf,
+        /// Simulated seconds.
+        #[arg(long, default_value_t = 20.0)]
+        seconds: f64,
+    },
+    /// The tracker alone: the boxes, depth images and LiDAR frames of a closed-loop run are taped,
+    /// then replayed through a fresh tracker several times; per-update time p50/p99/max.
+    Tracker {
+        #[arg(long, default_value = "scenes/indoor_tracking.toml")]
+        scenario: PathBuf,
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
 }
 
 pub fn run(b: Bench) -> Result<(), CliError> {
     match b {
         Bench::Physics { scenes, seconds } => physics(scenes, seconds),
         Bench::Sensors { scenes, rays } => sensors(scenes, rays),
+        Bench::Loop { scenario, seconds } => closed_loop(&scenario, seconds),
+        Bench::Tracker { scenario, seconds, repeats } => tracker_alone(&scenario, seconds, repeats),
     }
+}
+
+fn seconds_set(seconds: f64) -> Result<Vec<String>, CliError> {
+    if !(seconds.is_finite() && seconds > 0.0) {
+        return Err(CliError::BadInput(anyhow::anyhow!("--seconds: expected a positive number, found {seconds}")));
+    }
+    Ok(vec![format!("duration_s={seconds}")])
+}
+
+fn closed_loop(scenario: &std::path::Path, seconds: f64) -> Result<(), CliError> {
+    let sc = sim::scenario::Scenario::load(scenario, &seconds_set(seconds)?)?;
+    let out = sim::run::run(&sc)?;
+    let t = &out.timing;
+    let report = json!({
+        "scenario": scenario.display().to_string(),
+        "sim_seconds": out.score.sim_seconds,
+        "wall_seconds": t.wall_seconds,
+        "realtime_factor": t.realtime_factor,
+        "detector": format!("{:?}", sc.cfg.detector.kind).to_lowercase(),
+        "camera_hz": sc.camera_spec().rate_hz,
+        "detector_hz": sc.cfg.detector.rate_hz,
+        "lidar_hz": sc.cfg.lidar.frame_hz,
+        "stage_share": t.stage_share,
+        "tracker_update_us_p50": t.tracker_update_us_p50,
+        "tracker_update_us_p99": t.tracker_update_us_p99,
+    });
+    println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
+    Ok(())
+}
+
+/// What the tracker was fed, in order.
+enum Input {
+    Box { bbox: tracker::detect::BBox, image_stamp_s: f64, depth: tracker::sensors::DepthImage },
+    Lidar(tracker::sensors::PointCloud),
+}
+
+/// A recorder that keeps the tracker's inputs (and the extrinsic it used).
+#[derive(Default)]
+struct Tape {
+    inputs: std::rc::Rc<std::cell::RefCell<(Vec<Input>, Option<nalgebra::Isometry3<f64>>)>>,
+    depth: Vec<tracker::sensors::DepthImage>,
+}
+
+impl sim::record::Recorder for Tape {
+    fn poses(&mut self, _: f64, _: &sim::record::Poses) {}
+    fn camera(&mut self, _: f64, _: &tracker::sensors::ColorImage, depth: &tracker::sensors::DepthImage, _: &nalgebra::Isometry3<f64>) {
+        self.depth.retain(|d| d.stamp_s > depth.stamp_s - 1.0);
+        self.depth.push(depth.clone());
+    }
+    fn detection(&mut self, _: f64, image_stamp_s: f64, bbox: &tracker::detect::BBox, _: &tracker::detect::BBox) {
+        if let Some(depth) = self.depth.iter().find(|d| d.stamp_s == image_stamp_s) {
+            self.inputs.borrow_mut().0.push(Input::Box { bbox: *bbox, image_stamp_s, depth: depth.clone() });
+        }
+    }
+    fn lidar(&mut self, _: f64, v: &sim::record::TrackerView) {
+        let mut tape = self.inputs.borrow_mut();
+        tape.0.push(Input::Lidar(v.cloud.clone()));
+        tape.1 = Some(v.t_world_cam.inverse() * v.t_world_lidar);
+    }
+    fn command(&mut self, _: f64, _: Option<nalgebra::Vector2<f64>>, _: &tracker::follow::Twist) {}
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Result<(), CliError> {
+    let sc = sim::scenario::Scenario::load(scenario, &seconds_set(seconds)?)?;
+    if !sc.cfg.tracker.enabled {
+        return Err(CliError::BadInput(anyhow::anyhow!("{}: the tracker is off (tracker.enabled = false)", scenario.display())));
+    }
+    let tape = Tape::default();
+    let inputs = tape.inputs.clone();
+    let mut sim = sim::run::Simulation::new(&sc)?;
+    sim.set_recorder(Box::new(tape));
+    sim::run::run_with(sim)?;
+    let (inputs, extrinsic) = std::mem::take(&mut *inputs.borrow_mut());
+    let extrinsic = extrinsic.context("the run produced no LiDAR frame")?;
+    let mut us = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let mut fusion = tracker::fusion::Fusion::new(sc.fusion_config(), sc.camera_spec().intrinsics, extrinsic);
+        for input in &inputs {
+            match input {
+                Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),
+                Input::Lidar(cloud) => {
+                    let start = Instant::now();
+                    std::hint::black_box(fusion.on_lidar(cloud));
+                    us.push(start.elapsed().as_secs_f64() * 1e6);
+                }
+            }
+        }
+    }
+    let pct = |p: f64| sim::score::percentile(&us, p);
+    let frames = inputs.iter().filter(|i| matches!(i, Input::Lidar(_))).count();
+    let points = inputs.iter().map(|i| if let Input::Lidar(c) = i { c.points.len() } else { 0 }).sum::<usize>() as f64 / frames.max(1) as f64;
+    let report = json!({
+        "scenario": scenario.display().to_string(),
+        "lidar_frames": frames,
+        "boxes": inputs.len() - frames,
+        "points_per_frame": points,
+        "repeats": repeats.max(1),
+        "update_us_p50": pct(50.0),
+        "update_us_p99": pct(99.0),
+        "update_us_max": us.iter().copied().fold(0.0, f64::max),
+    });
+    println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
+    Ok(())
 }
 
 fn default_scenes(scenes: Vec<PathBuf>) -> Vec<PathBuf> {

@@ -7,8 +7,12 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod calibrate;
+mod dataset;
+mod eval_detector;
 mod plots;
+mod recording;
 mod snapshot;
+mod tune;
 
 #[derive(Parser)]
 #[command(name = "tandem", version, about = "Simulation-in-the-loop testbed for a UGV that finds, tracks and follows a drone \
@@ -31,9 +35,18 @@ enum Command {
         /// Override a scenario key, validated like the file: --set uav.circle.radius_m=3
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
+        /// Overlay TOML applied key by key before --set (e.g. best.toml from `tandem tune`).
+        #[arg(long = "config", value_name = "FILE")]
+        config: Vec<PathBuf>,
         /// Output folder (default: runs/<scenario name>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Record the run for Rerun's viewer (`pip install rerun-sdk==0.36.3 && rerun FILE.rrd`).
+        #[arg(long, value_name = "FILE.rrd")]
+        rerun: Option<PathBuf>,
+        /// Stream the run to a Rerun viewer spawned for it (needs `rerun` on PATH).
+        #[arg(long, conflicts_with = "rerun")]
+        spawn: bool,
     },
     /// The sensors' view at one instant: color.png, depth.png (16-bit mm), cloud.ply (the last
     /// complete LiDAR frame, sensor frame) and truth.json (drone box and position, extrinsic).
@@ -60,6 +73,79 @@ enum Command {
         /// Extrinsic file to write (default: runs/<scenario name>/extrinsic.toml).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Search scenario keys (Kalman Q/R, PID gains, any --set key) for the lowest weighted cost over
+    /// scenarios × seeds: a seeded Latin hypercube, parallel, with a progress bar. Writes
+    /// OUT/trials.csv (every trial) and OUT/best.toml (an overlay for `tandem run --config`), and
+    /// prints JSON with the baseline's and the best's cost, on the held-out seeds too.
+    ///
+    /// Example: tandem tune --scenarios 'scenes/indoor_tracking.toml' --param tracker.q_pos=log:1e-4..1
+    /// --param tracker.r=log:0.01..1 --trials 50 --seeds 1,2,3 --holdout-seeds 11,12,13
+    Tune {
+        /// Scenario files (a glob, e.g. 'scenes/ci/*.toml'); repeatable.
+        #[arg(long = "scenarios", required = true)]
+        scenarios: Vec<String>,
+        /// KEY=LO..HI (linear), KEY=log:LO..HI or KEY=int:LO..HI; repeatable.
+        #[arg(long = "param", required = true)]
+        params: Vec<String>,
+        #[arg(long, default_value_t = 50)]
+        trials: usize,
+        /// Runs in parallel.
+        #[arg(long, default_value_t = 2)]
+        jobs: usize,
+        /// Scenario seeds each trial is scored on.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+        seeds: Vec<u64>,
+        /// Seeds the baseline and the best are scored on afterwards.
+        #[arg(long = "holdout-seeds", value_delimiter = ',')]
+        holdout_seeds: Vec<u64>,
+        /// SCORE_KEY=WEIGHT terms of the cost (default tracker.rmse_3d_m=1); repeatable.
+        #[arg(long = "weight")]
+        weights: Vec<String>,
+        /// Override applied to every run, e.g. --set duration_s=8.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Seed of the search itself.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value = "runs/tune")]
+        out: PathBuf,
+    },
+    /// Render a labelled detector dataset (YOLO layout: images/, labels/, data.yaml, meta.csv): the
+    /// drone at random poses 1–10 m away in both scenes, and background-only images.
+    Dataset {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 6000)]
+        n: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Scenes to render (default: scenes/indoor_vicon.xml and scenes/outdoor_field.xml); repeatable.
+        #[arg(long = "scene")]
+        scenes: Vec<PathBuf>,
+        #[arg(long = "background-fraction", default_value_t = 0.4)]
+        background_fraction: f64,
+        #[arg(long = "min-distance", default_value_t = 1.0)]
+        min_distance_m: f64,
+        #[arg(long = "max-distance", default_value_t = 10.0)]
+        max_distance_m: f64,
+    },
+    /// Score the learned detector on a labelled folder (from `tandem dataset`): JSON, one object per
+    /// input size with input_size, ap50, precision, recall (at the gate), fps, and AP50 per distance band.
+    EvalDetector {
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value = "models/uav_detector.onnx")]
+        model: PathBuf,
+        #[arg(long, value_delimiter = ',', default_value = "320,416,512,608")]
+        sizes: Vec<u32>,
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// The confidence gate for precision and recall (paper 0.9).
+        #[arg(long, default_value_t = 0.9)]
+        gate: f64,
+        #[arg(long, default_value = "val")]
+        split: String,
     },
     /// Benchmarks, printed as JSON.
     Bench {
@@ -93,9 +179,19 @@ fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) ->
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
-fn run(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
-    let sc = sim::scenario::Scenario::load(scenario, set)?;
-    let result = sim::run::run(&sc)?;
+/// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
+fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>) -> Result<(), CliError> {
+    let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
+    let mut sim = sim::run::Simulation::new(&sc)?;
+    if let Some(file) = &recording {
+        let recorder = recording::RerunRecorder::create(file.as_deref(), &sim.world, sc.camera_spec().intrinsics)?;
+        sim.set_recorder(Box::new(recorder));
+    }
+    let result = sim::run::run_with(sim)?;
+    if let Some(Some(file)) = &recording {
+        let (chunks, entities) = recording::read_back(file)?;
+        println!("wrote the Rerun recording {} ({chunks} chunks, {entities} entities; open it with: rerun {})", file.display(), file.display());
+    }
     for n in &result.notices {
         eprintln!("{n}");
     }
@@ -157,7 +253,8 @@ fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value) -
     let mut failed = Vec::new();
     for (key, rule) in &sc.cfg.expect {
         let (op, limit) = sim::scenario::parse_expectation(rule).expect("validated when loading");
-        let value = key.split('.').try_fold(score, |v, k| v.get(k)).and_then(serde_json::Value::as_f64);
+        // Booleans compare as 0 (false) and 1 (true).
+        let value = key.split('.').try_fold(score, |v, k| v.get(k)).and_then(|v| v.as_f64().or_else(|| v.as_bool().map(|b| b as u8 as f64)));
         let Some(value) = value else {
             return Err(CliError::BadInput(anyhow::anyhow!("{}: key `expect.{key}`: no such number in score.json", sc.file.display())));
         };
@@ -196,9 +293,16 @@ impl From<anyhow::Error> for CliError {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { scenario, set, out } => run(&scenario, &set, out),
+        Command::Run { scenario, set, config, out, rerun, spawn } => run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun)),
+        Command::Tune { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out } => {
+            tune::tune(tune::TuneArgs { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out })
+        }
         Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
         Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),
+        Command::Dataset { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m } => {
+            dataset::dataset(dataset::DatasetArgs { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m })
+        }
+        Command::EvalDetector { data, model, sizes, threads, gate, split } => eval_detector::eval_detector(&data, &model, &sizes, threads, gate, &split),
         Command::Bench { what } => bench::run(what),
     };
     match result {

@@ -16,6 +16,9 @@ pub enum Error {
     /// The renderer could not start or draw (no graphics adapter, device lost).
     #[error("camera rendering failed: {msg}")]
     Render { msg: String },
+    /// The run's recording could not be written.
+    #[error("recording: {msg}")]
+    Record { msg: String },
     /// The simulation itself failed (diverged physics).
     #[error("simulation failed at t = {time_s:.3} s: {msg}")]
     Simulation { time_s: f64, msg: String },
@@ -24,7 +27,7 @@ pub enum Error {
 impl Error {
     /// True when the error is the user's input, not a failure of the run.
     pub fn is_bad_input(&self) -> bool {
-        !matches!(self, Error::Simulation { .. } | Error::Render { .. })
+        !matches!(self, Error::Simulation { .. } | Error::Render { .. } | Error::Record { .. })
     }
 }
 

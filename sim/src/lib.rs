@@ -2,11 +2,14 @@
 //! controller and references, the UGV's drive, scenarios and scores.
 pub mod calibration;
 pub mod camera;
+pub mod dataset;
+pub mod detector;
 pub mod error;
 pub mod lidar;
 pub mod oracle;
 pub mod perception;
 pub mod pose;
+pub mod record;
 pub mod rig;
 pub mod run;
 pub mod scenario;

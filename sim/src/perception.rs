@@ -5,8 +5,8 @@
 use std::collections::VecDeque;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
-use tracker::detect::{BBox, Detector, gate};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use tracker::detect::{BBox, gate};
 use tracker::follow::{Follower, Pose2, Twist};
 use tracker::fusion::{Estimate, Fusion, Step};
 use tracker::roi::Source;
@@ -15,9 +15,10 @@ use tracker::sensors::{CameraIntrinsics, DepthImage};
 use crate::camera::{BodyOutline, D435i};
 use crate::error::Result;
 use crate::lidar::LidarFrame;
-use crate::oracle::OracleDetector;
+use crate::detector::SimDetector;
 use crate::pose::PoseSource;
-use crate::scenario::Scenario;
+use crate::record::{Recorder, Stages, TrackerView};
+use crate::scenario::{Scenario, Sensor};
 use crate::score::{FollowScore, TrackerScore, percentile};
 use crate::world::World;
 
@@ -54,6 +55,10 @@ struct Stats {
     lidar_frames: u64,
     detections: u64,
     first_lock_s: Option<f64>,
+    /// Time of the last output, and the longest gap between outputs so far.
+    last_output_s: Option<f64>,
+    longest_outage_s: f64,
+    locked_now: bool,
     sources: [u64; 3],
     update_us: Vec<f64>,
     distance_err: Vec<f64>,
@@ -69,17 +74,20 @@ pub struct Perception {
     k: CameraIntrinsics,
     camera_rate: f64,
     next_frame: u64,
-    detector: OracleDetector,
+    detector: SimDetector,
     detector_rate: f64,
     latency_s: f64,
     confidence_gate: f64,
     next_tick: u64,
     latest: Option<Captured>,
+    /// Intervals [from, to) in which the camera publishes nothing.
+    camera_silent: Vec<(f64, f64)>,
     queue: VecDeque<Delivery>,
     fusion: Fusion,
     follower: Option<(Follower, PoseSource, f64)>,
     twist: Twist,
     stats: Stats,
+    pub stages: Stages,
 }
 
 fn rotation_error(deg: &[f64; 3]) -> UnitQuaternion<f64> {
@@ -110,17 +118,19 @@ impl Perception {
             k,
             camera_rate: spec.rate_hz,
             next_frame: 0,
-            detector: OracleDetector::new(sc.oracle_spec(), cfg.seed ^ 0x0AC1E),
+            detector: SimDetector::new(sc)?,
             detector_rate: cfg.detector.rate_hz,
             latency_s: cfg.detector.latency_s,
             confidence_gate: cfg.detector.confidence_gate,
             next_tick: 0,
             latest: None,
+            camera_silent: cfg.dropout.iter().filter(|d| d.sensor == Sensor::Camera).map(|d| (d.from_s, d.to_s)).collect(),
             queue: VecDeque::new(),
             fusion,
             follower,
             twist: Twist::default(),
             stats: Stats::default(),
+            stages: Stages::default(),
         })
     }
 
@@ -135,15 +145,20 @@ impl Perception {
     }
 
     /// Camera and detector work due at time t (the world is at t), given the camera pose.
-    pub fn sense(&mut self, world: &World, t: f64, t_world_cam: &Isometry3<f64>) -> Result<()> {
+    pub fn sense(&mut self, world: &World, t: f64, t_world_cam: &Isometry3<f64>, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
         let frame_t = |i: u64| i as f64 / self.camera_rate;
         let tick_t = |i: u64| i as f64 / self.detector_rate;
         if t + 1e-9 >= frame_t(self.next_frame) {
             // Render this frame only if the detector's next tick falls before the next frame.
             let next_tick_t = tick_t(self.next_tick);
-            if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
-                let f = self.camera.capture(world, t, t_world_cam)?;
-                let truth_box = self.drone_outline.image_box(world, &self.k, t_world_cam);
+            if self.camera_silent.iter().any(|&(from, to)| from <= t && t < to) {
+                self.latest = None; // nothing published: the detector has no image
+            } else if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
+                let (camera, outline, k) = (&mut self.camera, &self.drone_outline, &self.k);
+                let (f, truth_box) = self.stages.time(|s| &mut s.render, || camera.capture(world, t, t_world_cam).map(|f| (f, outline.image_box(world, k, t_world_cam))))?;
+                if let Some(r) = rec.as_deref_mut() {
+                    self.stages.time(|s| &mut s.logging, || r.camera(t, &f.color, &f.depth, t_world_cam));
+                }
                 self.latest = Some(Captured { stamp_s: t, depth: f.depth, color: f.color, truth_box });
             }
             self.next_frame += 1;
@@ -151,8 +166,8 @@ impl Perception {
         if t + 1e-9 >= tick_t(self.next_tick) {
             self.next_tick += 1;
             if let Some(img) = &self.latest {
-                self.detector.truth = img.truth_box;
-                if let Some(d) = gate(&self.detector.detect(&img.color), self.confidence_gate) {
+                let (detector, gate_at) = (&mut self.detector, self.confidence_gate);
+                if let Some(d) = self.stages.time(|s| &mut s.detector, || gate(&detector.detect(&img.color, img.truth_box), gate_at)) {
                     self.queue.push_back(Delivery { at_s: t + self.latency_s, image_stamp_s: img.stamp_s, bbox: d.bbox, depth: img.depth.clone() });
                 }
             }
@@ -161,19 +176,37 @@ impl Perception {
     }
 
     /// A finished LiDAR frame at time t: deliver due boxes, step the tracker, score, follow.
-    pub fn on_lidar(&mut self, world: &World, t: f64, frame: &LidarFrame, t_world_cam: &Isometry3<f64>) {
+    pub fn on_lidar(&mut self, world: &World, t: f64, frame: &LidarFrame, t_world_cam: &Isometry3<f64>, mut rec: Option<&mut (dyn Recorder + '_)>) {
+        let mut rois = Vec::new();
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
-            self.fusion.on_box(d.bbox, d.image_stamp_s, Some(d.depth));
+            let roi = tracker::roi::roi(&d.bbox, self.fusion.cfg.roi.tau);
+            if let Some(r) = rec.as_deref_mut() {
+                self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &d.bbox, &roi));
+            }
+            rois.push(roi);
+            let fusion = &mut self.fusion;
+            self.stages.time(|s| &mut s.tracker, || fusion.on_box(d.bbox, d.image_stamp_s, Some(d.depth)));
             self.stats.detections += 1;
         }
         let wall = Instant::now();
         let est = self.fusion.on_lidar(&frame.cloud);
-        self.stats.update_us.push(wall.elapsed().as_secs_f64() * 1e6);
+        let took = wall.elapsed();
+        self.stages.tracker += took;
+        self.stats.update_us.push(took.as_secs_f64() * 1e6);
         self.stats.lidar_frames += 1;
+        let logging = Instant::now();
         let drone = world.uav_state().p_world;
         let truth_cam = t_world_cam.inverse() * Point3::from(drone);
         self.score(t, &est, &truth_cam, t_world_cam, &drone);
+        if let Some(r) = rec.as_deref_mut() {
+            let t_cam_lidar = self.fusion.extrinsic();
+            let points_cam = tracker::roi::to_camera(&frame.cloud, &t_cam_lidar);
+            let roi_points = rois.iter().flat_map(|roi| tracker::roi::points_in_roi(&points_cam, &self.k, roi).collect::<Vec<_>>()).collect();
+            let view = TrackerView { cloud: &frame.cloud, t_world_lidar: t_world_cam * t_cam_lidar, t_world_cam: *t_world_cam, roi_points, cluster_points: self.fusion.cluster_points(), estimate: &est, truth_cam };
+            r.lidar(t, &view);
+        }
+        self.stages.logging += logging.elapsed();
         if let Some((follower, pose_source, standoff)) = self.follower.as_mut() {
             let ugv = world.ugv_state();
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
@@ -183,13 +216,14 @@ impl Perception {
             let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
             let t_ugv_cam = t_world_ugv.inverse() * t_world_cam;
             let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
-            self.twist = match est.p_cam {
-                Some(p) => {
-                    let w = believed_ugv * t_ugv_cam * p;
-                    follower.command(&Vector2::new(w.x, w.y), &believed, 1.0 / 50.0)
-                }
+            let waypoint = est.p_cam.map(|p| (believed_ugv * t_ugv_cam * p).xy().coords);
+            self.twist = match waypoint {
+                Some(w) => follower.command(&w, &believed, 1.0 / 50.0),
                 None => Twist::default(), // searching: stand still and wait for a box
             };
+            if let Some(r) = rec.as_deref_mut() {
+                r.command(t, waypoint, &self.twist);
+            }
             self.stats.distance_err.push((drone.xy() - ugv.p_world.xy()).norm() - *standoff);
         }
         let in_view = self.k.project(&truth_cam).is_some_and(|uv| truth_cam.z > 0.3 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.k.width as f64 && uv.y < self.k.height as f64);
@@ -213,7 +247,11 @@ impl Perception {
             return;
         }
         s.frames_after_lock += 1;
+        s.locked_now = est.p_cam.is_some();
         if let Some(p) = est.p_cam {
+            let since = s.last_output_s.unwrap_or(t);
+            s.longest_outage_s = s.longest_outage_s.max(t - since);
+            s.last_output_s = Some(t);
             s.outputs += 1;
             let e = p - truth_cam;
             s.err_cam.push([e.x, e.y, e.z]);
@@ -242,6 +280,9 @@ impl Perception {
             time_to_lock_s: s.first_lock_s,
             locked_fraction: s.outputs as f64 / s.frames_after_lock.max(1) as f64,
             reinit_count: self.fusion.reinit_count,
+            // A gap still open at the end counts too.
+            longest_outage_s: s.longest_outage_s.max(s.last_output_s.map_or(0.0, |t| sim_seconds - t)),
+            locked_at_end: s.locked_now,
             source_fraction: s.sources.map(|n| n as f64 / updates),
         }
     }

@@ -2,7 +2,7 @@
 //! for the current state → the sensor head placed (UGV mast or hand) → the LiDAR points of the
 //! last step cast → reference → flight controller → rotors; drag and wind → drone; scripted
 //! twist → skid steer → wheels; score against the truth; integrate.
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::SeedableRng;
@@ -12,8 +12,9 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
 use crate::perception::{Perception, TrackSample};
+use crate::record::{Poses, Recorder, Stages};
 use crate::rig::Handheld;
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, Sensor};
 use crate::score::{ErrorStats, LidarScore, Score, Timing, UavScore, UgvScore};
 use crate::uav::{FlightController, Trajectory};
 use crate::ugv::{SkidSteer, TwistProfile, achieved_twist};
@@ -95,6 +96,8 @@ pub struct Simulation<'a> {
     /// The sensor head at the start of the current and of the previous step.
     head: Option<(f64, Isometry3<f64>)>,
     perception: Option<Perception>,
+    recorder: Option<Box<dyn Recorder + 'a>>,
+    stages: Stages,
     stats: Stats,
     trace: Vec<Sample>,
     notices: Vec<String>,
@@ -145,6 +148,8 @@ impl<'a> Simulation<'a> {
             last_lidar: None,
             head: None,
             perception,
+            recorder: None,
+            stages: Stages::default(),
             stats: Stats::default(),
             trace: Vec::new(),
             notices,
@@ -174,22 +179,49 @@ impl<'a> Simulation<'a> {
         self.last_lidar.as_ref()
     }
 
+    /// Sends the run's events to `recorder` from now on.
+    pub fn set_recorder(&mut self, recorder: Box<dyn Recorder + 'a>) {
+        self.recorder = Some(recorder);
+    }
+
+    /// Wall time per stage so far.
+    pub fn stages(&self) -> Stages {
+        let mut s = self.stages;
+        if let Some(p) = &self.perception {
+            let q = p.stages;
+            (s.render, s.detector, s.tracker, s.logging) = (q.render, q.detector, q.tracker + s.tracker, q.logging + s.logging);
+        }
+        s
+    }
+
     pub fn step(&mut self) -> Result<()> {
+        let (started, before) = (Instant::now(), self.stages);
         let head = self.sense();
         let (t, dt) = (self.time(), self.dt);
         let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
+        let mut sensing = Duration::ZERO;
         if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
-            p.sense(&self.world, t, &cam)?;
+            let from = Instant::now();
+            p.sense(&self.world, t, &cam, self.recorder.as_deref_mut())?;
+            sensing += from.elapsed();
         }
         if let (Some(avia), Some((t_prev, head_then))) = (self.lidar.as_mut(), self.head) {
             // The points of the last step, cast from the sensor as it moved then.
-            for f in avia.scan(&self.world, t_prev, t, &head_then, &head) {
+            let world = &self.world;
+            let frames = self.stages.time(|s| &mut s.ray_casting, || avia.scan(world, t_prev, t, &head_then, &head));
+            for f in frames {
+                // A silent LiDAR still turns (its pattern keeps its phase) but publishes nothing.
+                if self.sc.silent(Sensor::Lidar, f.cloud.stamp_s + f.cloud.duration_s) {
+                    continue;
+                }
                 let body = self.world.uav_body();
                 self.stats.lidar_frames += 1;
                 self.stats.lidar_points += f.cloud.points.len() as u64;
                 self.stats.drone_points += f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
                 if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
-                    p.on_lidar(&self.world, t, &f, &cam);
+                    let from = Instant::now();
+                    p.on_lidar(&self.world, t, &f, &cam, self.recorder.as_deref_mut());
+                    sensing += from.elapsed();
                 }
                 self.last_lidar = Some(f);
             }
@@ -220,8 +252,13 @@ impl<'a> Simulation<'a> {
         self.stats.v_err.add(achieved.v_mps - limited.v_mps);
         self.stats.w_err.add(achieved.w_radps - limited.w_radps);
         self.stats.distance += ugv.v_world.xy().norm() * dt;
+        let logging = Instant::now();
         let trace_every = ((self.sc.cfg.physics_hz / 100.0).round() as u64).max(1);
         if self.steps % trace_every == 0 {
+            if let Some(r) = self.recorder.as_deref_mut() {
+                let pose = |st: &crate::world::RigidState| Isometry3::from_parts(Translation3::from(st.p_world), st.q_world_body);
+                r.poses(t, &Poses { uav: pose(&s), ugv: pose(&ugv), head, reference: reference.p });
+            }
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
             self.trace.push(Sample {
                 t,
@@ -237,8 +274,12 @@ impl<'a> Simulation<'a> {
                 w: achieved.w_radps,
             });
         }
+        self.stages.logging += logging.elapsed();
         self.world.end_step()?;
         self.steps += 1;
+        // Physics: what the sensors, the tracker and the logging did not take of this step.
+        let others = (self.stages.ray_casting - before.ray_casting) + (self.stages.logging - before.logging) + sensing;
+        self.stages.physics += started.elapsed().saturating_sub(others);
         Ok(())
     }
 
@@ -278,13 +319,21 @@ fn mode_name(m: tracker::fusion::Mode) -> &'static str {
 
 /// Runs a scenario to its end.
 pub fn run(sc: &Scenario) -> Result<RunOutput> {
-    let mut sim = Simulation::new(sc)?;
+    run_with(Simulation::new(sc)?)
+}
+
+/// Runs a prepared simulation (e.g. with a recorder set) to its scenario's end.
+pub fn run_with(mut sim: Simulation) -> Result<RunOutput> {
+    let sc = sim.sc;
     let steps = (sc.cfg.duration_s * sc.cfg.physics_hz).round() as u64;
     let wall = Instant::now();
     for _ in 0..steps {
         sim.step()?;
     }
     let wall_seconds = wall.elapsed().as_secs_f64();
+    if let Some(r) = sim.recorder.as_deref_mut() {
+        r.finish().map_err(|msg| crate::Error::Record { msg })?;
+    }
     let score = sim.score();
     let update_us = sim.perception.as_ref().map(Perception::update_us);
     Ok(RunOutput {
@@ -294,6 +343,7 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
             physics_steps_per_s: steps as f64 / wall_seconds.max(1e-9),
             tracker_update_us_p50: update_us.map(|u| u.0),
             tracker_update_us_p99: update_us.map(|u| u.1),
+            stage_share: sim.stages().shares().iter().map(|(k, v)| (k.to_string(), *v)).collect(),
         },
         score,
         tracker_trace: sim.perception.as_ref().map_or(vec![], |p| p.samples().to_vec()),

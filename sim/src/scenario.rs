@@ -1,7 +1,6 @@
 //! Scenario files (TOML): the scene, the run's length and rates, the seed, the drone's flight, the
 //! UGV's start and scripted twists, and where the sensor head rides. Unknown keys, wrong types and
 //! out-of-range values are errors naming the file, the key and what was expected.
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Vector2, Vector3, Vector4};
@@ -51,11 +50,30 @@ pub struct ScenarioConfig {
     pub tracker: TrackerConfig,
     #[serde(default)]
     pub follow: FollowConfigToml,
+    /// Sensors that fall silent for a while (`[[dropout]] sensor = "lidar", from_s, to_s`).
+    #[serde(default)]
+    pub dropout: Vec<Dropout>,
     /// The board poses of a calibration run (`tandem calibrate`).
     pub calibration: Option<CalibrationConfig>,
     /// Thresholds on score keys, e.g. `"tracker.rmse_3d_m" = "<= 0.03"`; they set the exit code.
     #[serde(default)]
     pub expect: std::collections::BTreeMap<String, String>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sensor {
+    Lidar,
+    Camera,
+}
+
+/// A sensor publishing nothing in [from_s, to_s): a cable pulled, a driver restarting.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Dropout {
+    pub sensor: Sensor,
+    pub from_s: f64,
+    pub to_s: f64,
 }
 
 fn default_physics_hz() -> f64 {
@@ -407,8 +425,11 @@ impl Default for CameraConfig {
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "kebab-case")]
 pub enum DetectorKind {
+    /// The drone's true projected box, with the errors set below.
     #[default]
     Oracle,
+    /// The trained ONNX model (`model`), run through ONNX Runtime.
+    Learned,
 }
 
 /// The 2D detector's schedule in sim time and, for the oracle, its error model.
@@ -425,6 +446,11 @@ pub struct DetectorConfig {
     pub miss_probability: f64,
     pub false_positives_per_image: f64,
     pub confidence: f64,
+    /// The learned detector's ONNX file, relative to the scenario.
+    pub model: Option<String>,
+    /// Its square input side (a multiple of 32) and inference threads.
+    pub input_size: u32,
+    pub threads: usize,
 }
 
 impl Default for DetectorConfig {
@@ -439,6 +465,9 @@ impl Default for DetectorConfig {
             miss_probability: o.miss_probability,
             false_positives_per_image: o.false_positives_per_image,
             confidence: o.confidence,
+            model: None,
+            input_size: 416,
+            threads: 2,
         }
     }
 }
@@ -579,7 +608,19 @@ fn parse_override(s: &str) -> std::result::Result<(String, toml::Value), String>
     Ok((key.to_string(), parsed.unwrap_or_else(|| toml::Value::String(value.to_string()))))
 }
 
-fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> std::result::Result<(), String> {
+/// The leaves of a TOML table as dotted keys (arrays are leaves).
+fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                flatten(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out);
+            }
+        }
+        leaf => out.push((prefix.to_string(), leaf.clone())),
+    }
+}
+
+pub fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> std::result::Result<(), String> {
     let mut parts: Vec<&str> = key.split('.').collect();
     let last = parts.pop().expect("non-empty key");
     let mut t = table;
@@ -594,24 +635,36 @@ fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> std::resu
 impl Scenario {
     /// Reads a scenario file and applies `KEY=VALUE` overrides (as from `--set`), validating both.
     pub fn load(file: &Path, overrides: &[String]) -> Result<Scenario> {
-        let text = std::fs::read_to_string(file).map_err(|e| Error::Input {
-            file: file.to_path_buf(),
-            msg: format!("cannot read the scenario ({e}); expected a TOML file"),
-        })?;
-        let mut table: toml::Table = text.parse().map_err(|e: toml::de::Error| Error::Input {
-            file: file.to_path_buf(),
-            msg: format!("not valid TOML: {}", e.to_string().trim_end()),
-        })?;
-        let mut overridden = BTreeSet::new();
+        Scenario::load_with(file, &[], overrides)
+    }
+
+    /// As `load`, with overlay files (e.g. the tuned gains from `tandem tune`) applied first, key by
+    /// key, then the overrides.
+    pub fn load_with(file: &Path, overlays: &[PathBuf], overrides: &[String]) -> Result<Scenario> {
+        let read = |f: &Path, what: &str| -> Result<toml::Table> {
+            let text = std::fs::read_to_string(f).map_err(|e| Error::Input { file: f.to_path_buf(), msg: format!("cannot read the {what} ({e}); expected a TOML file") })?;
+            text.parse().map_err(|e: toml::de::Error| Error::Input { file: f.to_path_buf(), msg: format!("not valid TOML: {}", e.to_string().trim_end()) })
+        };
+        let mut table = read(file, "scenario")?;
+        // Where each overridden key came from, for the error messages.
+        let mut overridden: Vec<(String, PathBuf)> = Vec::new();
+        for o in overlays {
+            let mut leaves = Vec::new();
+            flatten("", &toml::Value::Table(read(o, "overlay")?), &mut leaves);
+            for (key, value) in leaves {
+                set_path(&mut table, &key, value).map_err(|msg| Error::Scenario { file: o.clone(), key: key.clone(), msg })?;
+                overridden.push((key, o.clone()));
+            }
+        }
         for o in overrides {
             let bad = |msg: String| Error::Scenario { file: PathBuf::from("--set"), key: o.clone(), msg };
             let (key, value) = parse_override(o).map_err(bad)?;
             set_path(&mut table, &key, value).map_err(bad)?;
-            overridden.insert(key);
+            overridden.push((key, PathBuf::from("--set")));
         }
         let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let key = e.path().to_string();
-            let origin = if overridden.iter().any(|k| key.starts_with(k.as_str()) || k.starts_with(key.as_str())) { PathBuf::from("--set") } else { file.to_path_buf() };
+            let origin = overridden.iter().rev().find(|(k, _)| key.starts_with(k.as_str()) || k.starts_with(key.as_str())).map_or_else(|| file.to_path_buf(), |(_, f)| f.clone());
             Error::Scenario { file: origin, key, msg: e.into_inner().to_string() }
         })?;
         let name = file.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
@@ -639,6 +692,16 @@ impl Scenario {
     /// Resolves a path written in the scenario relative to the scenario file.
     pub fn resolve(&self, rel: &str) -> PathBuf {
         self.file.parent().unwrap_or(Path::new(".")).join(rel)
+    }
+
+    /// The learned detector's model file, resolved against the scenario.
+    pub fn detector_model(&self) -> Option<PathBuf> {
+        self.cfg.detector.model.as_deref().map(|m| self.resolve(m))
+    }
+
+    /// Whether a sensor is silent at time t.
+    pub fn silent(&self, sensor: Sensor, t: f64) -> bool {
+        self.cfg.dropout.iter().any(|d| d.sensor == sensor && d.from_s <= t && t < d.to_s)
     }
 
     /// The extrinsic file the tracker reads; None for the true extrinsic.
@@ -793,6 +856,14 @@ impl Scenario {
         self.check((0.0..=1.0).contains(&d.miss_probability), "detector.miss_probability", "expected a probability in [0, 1]")?;
         self.check(d.false_positives_per_image.is_finite() && (0.0..=20.0).contains(&d.false_positives_per_image), "detector.false_positives_per_image", "expected 0 to 20")?;
         self.check((0.0..=1.0).contains(&d.confidence), "detector.confidence", "expected a confidence in [0, 1]")?;
+        if d.kind == DetectorKind::Learned {
+            let Some(model) = self.detector_model() else {
+                return Err(self.err("detector.model", "required by detector.kind = \"learned\": the .onnx file (e.g. \"../models/uav_detector.onnx\")"));
+            };
+            self.check(model.is_file(), "detector.model", &format!("model file not found: {}", model.display()))?;
+            self.check(d.input_size >= 32 && d.input_size <= 1280 && d.input_size % 32 == 0, "detector.input_size", &format!("expected a multiple of 32 from 32 to 1280, found {}", d.input_size))?;
+            self.check((1..=64).contains(&d.threads), "detector.threads", "expected 1 to 64 threads")?;
+        }
         let t = &c.tracker;
         self.check(t.tau.is_finite() && t.tau > 0.0 && t.tau <= 1.0, "tracker.tau", "expected a scale in (0, 1]")?;
         self.check(t.surface_offset_m.is_finite() && t.surface_offset_m.abs() <= 0.5, "tracker.surface_offset_m", "expected at most 0.5 m")?;
@@ -804,6 +875,9 @@ impl Scenario {
         self.check_finite(&t.extrinsic_translation_error_m, "tracker.extrinsic_translation_error_m")?;
         if let Some(path) = self.extrinsic_file() {
             tracker::extrinsic::ExtrinsicFile::load(&path).map_err(|msg| self.err("tracker.extrinsic", msg))?;
+        }
+        for (i, d) in c.dropout.iter().enumerate() {
+            self.check(d.from_s.is_finite() && d.to_s.is_finite() && 0.0 <= d.from_s && d.from_s < d.to_s, &format!("dropout[{i}]"), &format!("expected 0 <= from_s < to_s, found from_s = {}, to_s = {}", d.from_s, d.to_s))?;
         }
         if let Some(cal) = &c.calibration {
             self.check(cal.board_size_m.iter().all(|v| v.is_finite() && (0.1..=3.0).contains(v)), "calibration.board_size_m", "expected [width, height] of 0.1 to 3 m")?;

@@ -70,6 +70,10 @@ pub struct TrackerScore {
     pub time_to_lock_s: Option<f64>,
     pub locked_fraction: f64,
     pub reinit_count: u32,
+    /// Longest time after the first lock without an estimate (lost, or no LiDAR frames).
+    pub longest_outage_s: f64,
+    /// Whether the run ended with an estimate (re-locked after a dropout).
+    pub locked_at_end: bool,
     /// Share of updates by measurement source: lidar (ROI), depth image (ROI), LiDAR cluster.
     pub source_fraction: [f64; 3],
 }
@@ -117,4 +121,7 @@ pub struct Timing {
     pub tracker_update_us_p50: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tracker_update_us_p99: Option<f64>,
+    /// Share of the loop's wall time per stage (physics, render, ray_casting, detector, tracker,
+    /// logging).
+    pub stage_share: std::collections::BTreeMap<String, f64>,
 }

@@ -210,8 +210,36 @@ impl World {
         self.model().geom_bodyid()[geom] as usize
     }
 
+    pub fn ugv_body(&self) -> usize {
+        self.ugv.body
+    }
+
+    /// The body at the top of `body`'s kinematic tree (below the world).
+    pub fn root_body(&self, body: usize) -> usize {
+        self.model().body_rootid()[body] as usize
+    }
+
+    /// Welded to the world and not moved by mocap.
+    pub fn is_static_body(&self, body: usize) -> bool {
+        let m = self.model();
+        m.body_weldid()[body] == 0 && m.body_mocapid()[self.root_body(body)] < 0
+    }
+
     pub fn uav_state(&self) -> RigidState {
         self.free_state(self.uav)
+    }
+
+    /// Places the drone at any attitude (kinematics follow on the next forward pass or step).
+    pub fn set_uav_attitude(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+        self.set_free_pose(self.uav, p, q);
+    }
+
+    /// Half sizes of the plane geom named `floor`, when it is bounded.
+    pub fn floor_half_size(&self) -> Option<(f64, f64)> {
+        let m = self.model();
+        let g = m.name_to_id(MjtObjBase::mjOBJ_GEOM, "floor")?;
+        let s = m.geom_size()[g];
+        (m.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE && s[0] > 0.0 && s[1] > 0.0).then_some((s[0], s[1]))
     }
 
     pub fn set_uav_pose(&mut self, p: &Vector3<f64>, yaw: f64) {

@@ -113,6 +113,8 @@ pub struct Estimate {
     pub v_cam: Option<Vector3<f64>>,
     pub covariance: Option<Matrix3<f64>>,
     pub step: Step,
+    /// The measurement the filter took this frame, if any.
+    pub measurement: Option<Measurement>,
 }
 
 struct PendingBox {
@@ -141,6 +143,7 @@ pub struct Fusion {
     pub reinit_count: u32,
     pending: Option<PendingBox>,
     history: VecDeque<Record>,
+    last_cluster: Vec<usize>,
 }
 
 /// How long LiDAR frames are kept for a late box.
@@ -148,7 +151,12 @@ const HISTORY_S: f64 = 0.5;
 
 impl Fusion {
     pub fn new(cfg: FusionConfig, k: CameraIntrinsics, t_cam_lidar: RigidTransform) -> Self {
-        Fusion { cfg, k, t_cam_lidar, kf: None, last_stamp: f64::NEG_INFINITY, failures: 0, reinit_count: 0, pending: None, history: VecDeque::new() }
+        Fusion { cfg, k, t_cam_lidar, kf: None, last_stamp: f64::NEG_INFINITY, failures: 0, reinit_count: 0, pending: None, history: VecDeque::new(), last_cluster: Vec::new() }
+    }
+
+    /// The camera–LiDAR extrinsic the tracker was given.
+    pub fn extrinsic(&self) -> RigidTransform {
+        self.t_cam_lidar
     }
 
     pub fn tracking(&self) -> bool {
@@ -180,13 +188,21 @@ impl Fusion {
         }
     }
 
-    fn cluster_measurement(&self, kf: &KalmanFilter, points_cam: &[Point3<f64>]) -> Option<Measurement> {
+    /// The LiDAR cluster nearest the prediction; its points' indices go to `last_cluster`.
+    fn cluster_measurement(&mut self, kf: &KalmanFilter, points_cam: &[Point3<f64>]) -> Option<Measurement> {
         let pred = Point3::from(kf.position());
-        let near: Vec<Point3<f64>> = points_cam.iter().copied().filter(|p| (p - pred).norm() <= self.cfg.search_radius_m).collect();
+        let index: Vec<usize> = (0..points_cam.len()).filter(|&i| (points_cam[i] - pred).norm() <= self.cfg.search_radius_m).collect();
+        let near: Vec<Point3<f64>> = index.iter().map(|&i| points_cam[i]).collect();
         let clusters = euclidean_clusters(&near, self.cfg.cluster_tolerance_m, self.cfg.cluster_min_points, self.cfg.cluster_max_points);
-        let best = clusters.iter().map(|c| centroid(&near, c)).min_by(|a, b| (a - pred).norm().total_cmp(&(b - pred).norm()))?;
+        let (members, best) = clusters.iter().map(|c| (c, centroid(&near, c))).min_by(|a, b| (a.1 - pred).norm().total_cmp(&(b.1 - pred).norm()))?;
+        self.last_cluster = members.iter().map(|&j| index[j]).collect();
         let ray: Vector3<f64> = best.coords.normalize();
         Some(Measurement { p_cam: best + ray * self.cfg.roi.surface_offset_m, source: Source::Cluster, samples: near.len() })
+    }
+
+    /// Indices into the last LiDAR frame of the cluster the filter took, if it took one.
+    pub fn cluster_points(&self) -> &[usize] {
+        &self.last_cluster
     }
 
     fn gated(&self, kf: &KalmanFilter, m: &Measurement) -> bool {
@@ -196,6 +212,7 @@ impl Fusion {
     /// One step of the filter at `stamp_s`; returns what it did.
     fn advance(&mut self, stamp_s: f64, points_cam: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Measurement>) {
         let from_box = fresh.and_then(|b| self.box_measurement(b, points_cam));
+        self.last_cluster.clear();
         let Some(mut kf) = self.kf.take() else {
             return match from_box.filter(|m| self.strict(m)) {
                 Some(m) => {
@@ -207,9 +224,13 @@ impl Fusion {
             };
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
-        let m = from_box.filter(|m| self.gated(&kf, m)).or_else(|| {
-            (self.cfg.mode != Mode::CameraOnly).then(|| self.cluster_measurement(&kf, points_cam)).flatten().filter(|m| self.gated(&kf, m))
-        });
+        let mut m = from_box.filter(|m| self.gated(&kf, m));
+        if m.is_none() && self.cfg.mode != Mode::CameraOnly {
+            m = self.cluster_measurement(&kf, points_cam).filter(|c| self.gated(&kf, c));
+            if m.is_none() {
+                self.last_cluster.clear();
+            }
+        }
         let step = match m {
             Some(m) => {
                 kf.update(&m.p_cam.coords);
@@ -244,16 +265,17 @@ impl Fusion {
                 self.history.pop_front();
             }
         }
-        self.estimate(stamp, step)
+        self.estimate(stamp, step, measurement)
     }
 
-    fn estimate(&self, stamp_s: f64, step: Step) -> Estimate {
+    fn estimate(&self, stamp_s: f64, step: Step, measurement: Option<Measurement>) -> Estimate {
         Estimate {
             stamp_s,
             p_cam: self.kf.as_ref().map(|k| Point3::from(k.position())),
             v_cam: self.kf.as_ref().map(KalmanFilter::velocity),
             covariance: self.kf.as_ref().map(KalmanFilter::position_covariance),
             step,
+            measurement,
         }
     }
 

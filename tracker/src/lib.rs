@@ -9,3 +9,4 @@ pub mod fusion;
 pub mod kalman;
 pub mod roi;
 pub mod sensors;
+pub mod yolo;

@@ -108,12 +108,14 @@ pub fn to_camera(cloud: &PointCloud, t_cam_lidar: &RigidTransform) -> Vec<Point3
     cloud.points.iter().map(|p| t_cam_lidar * Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64)).collect()
 }
 
+/// Indices of the points (camera frame) that project into the ROI.
+pub fn points_in_roi<'a>(points_cam: &'a [Point3<f64>], k: &'a CameraIntrinsics, r: &'a BBox) -> impl Iterator<Item = usize> + 'a {
+    points_cam.iter().enumerate().filter_map(|(i, p)| k.project(p).filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1).map(|_| i))
+}
+
 /// Depth (camera z) in the ROI from LiDAR points already in the camera frame.
 pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, cfg: &RoiConfig) -> Option<(f64, usize)> {
-    let mut z: Vec<f64> = points_cam
-        .iter()
-        .filter_map(|p| k.project(p).filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1).map(|_| p.z))
-        .collect();
+    let mut z: Vec<f64> = points_in_roi(points_cam, k, r).map(|i| points_cam[i].z).collect();
     foreground_mean(&mut z, cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
 }
 

@@ -168,6 +168,38 @@ impl BodyOutline {
         let b = BBox { u0: lo[0].max(0.0), v0: lo[1].max(0.0), u1: hi[0].min(w), v1: hi[1].min(h) };
         (b.u0 < b.u1 && b.v0 < b.v1).then_some(b)
     }
+
+    /// The box of the vertices nothing nearer hides, given the frame's true camera z per pixel
+    /// (transparent parts such as the propeller discs do not write z, so they count as seen when
+    /// what lies behind them is farther); None when every vertex is hidden or outside the image.
+    pub fn visible_box(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>, z_true: &[f32]) -> Option<BBox> {
+        let cam_from_world = t_world_cam.inverse();
+        let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+        let mut seen = false;
+        for (g, vertices) in &self.parts {
+            let (p, r) = world.geom_pose(*g);
+            for v in vertices {
+                let pc = cam_from_world * Point3::from(p + r * v);
+                let Some(uv) = k.project(&pc) else { continue };
+                let (u, vv) = (uv.x.round(), uv.y.round());
+                // Beyond the border nothing is known: the part there reaches the border.
+                let outside = u < 0.0 || vv < 0.0 || u >= k.width as f64 || vv >= k.height as f64;
+                let z = if outside { 0.0 } else { z_true[vv as usize * k.width as usize + u as usize] as f64 };
+                // 3 cm of slack: the vertex may sit on the surface that wrote the pixel.
+                seen |= !outside && (z <= 0.0 || z >= pc.z - 0.03);
+                if outside || z <= 0.0 || z >= pc.z - 0.03 {
+                    lo = [lo[0].min(uv.x), lo[1].min(uv.y)];
+                    hi = [hi[0].max(uv.x), hi[1].max(uv.y)];
+                }
+            }
+        }
+        if !seen {
+            return None; // hidden, or only outside the image
+        }
+        let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
+        let b = BBox { u0: lo[0].max(0.0), v0: lo[1].max(0.0), u1: hi[0].min(w), v1: hi[1].min(h) };
+        (b.u0 < b.u1 && b.v0 < b.v1).then_some(b)
+    }
 }
 
 #[cfg(test)]

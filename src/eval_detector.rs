@@ -1,0 +1,180 @@
+//! `tandem eval-detector`: the learned detector on a labelled folder (as `tandem dataset` writes
+//! it), per input size: VOC-style AP50 (all-point interpolation, IoU 0.5), precision and recall at
+//! the confidence gate, inference fps (letterbox, ONNX Runtime, decoding, NMS), and AP50 per
+//! distance band of the drone. The analogues of the paper's Tables 1–3.
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use serde_json::json;
+use tracker::detect::BBox;
+use tracker::sensors::ColorImage;
+use tracker::yolo::{YoloConfig, YoloDetector};
+
+use crate::CliError;
+
+struct Item {
+    image: ColorImage,
+    truth: Vec<BBox>,
+    distance_m: Option<f64>,
+}
+
+fn bad(msg: String) -> CliError {
+    CliError::BadInput(anyhow::anyhow!(msg))
+}
+
+/// A YOLO label file: `class cx cy w h` lines, normalised, into pixel-centre boxes.
+fn read_labels(path: &Path, w: f64, h: f64) -> Result<Vec<BBox>, CliError> {
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("{}: cannot read the label file: {e}", path.display())))?;
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let v: Vec<f64> = line.split_whitespace().map(str::parse).collect::<Result<_, _>>().map_err(|_| bad(format!("{}:{}: expected `class cx cy w h` numbers, found `{line}`", path.display(), n + 1)))?;
+        if v.len() != 5 || v[1..].iter().any(|x| !(0.0..=1.0).contains(x)) {
+            return Err(bad(format!("{}:{}: expected `class cx cy w h` with coordinates in [0, 1], found `{line}`", path.display(), n + 1)));
+        }
+        let (cx, cy, bw, bh) = (v[1] * w, v[2] * h, v[3] * w, v[4] * h);
+        out.push(BBox { u0: cx - bw / 2.0 - 0.5, v0: cy - bh / 2.0 - 0.5, u1: cx + bw / 2.0 - 0.5, v1: cy + bh / 2.0 - 0.5 });
+    }
+    Ok(out)
+}
+
+fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
+    let dir = data.join("images").join(split);
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir).map_err(|e| bad(format!("{}: cannot read the image folder: {e} (expected a `tandem dataset` folder)", dir.display())))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
+    names.sort();
+    if names.is_empty() {
+        return Err(bad(format!("{}: no .png images", dir.display())));
+    }
+    // Distances from meta.csv when present (file,split,scene,distance_m,...).
+    let mut distance = std::collections::HashMap::new();
+    if let Ok(meta) = std::fs::read_to_string(data.join("meta.csv")) {
+        for line in meta.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            if let (Some(file), Some(d)) = (f.first(), f.get(3).and_then(|d| d.parse::<f64>().ok())) {
+                distance.insert(file.to_string(), d);
+            }
+        }
+    }
+    names
+        .iter()
+        .map(|p| {
+            let img = image::open(p).map_err(|e| bad(format!("{}: not a readable image: {e}", p.display())))?.to_rgb8();
+            let (w, h) = img.dimensions();
+            let label = data.join("labels").join(split).join(p.with_extension("txt").file_name().expect("a file name"));
+            let truth = read_labels(&label, w as f64, h as f64)?;
+            let key = format!("{split}/{}", p.file_name().expect("a file name").to_string_lossy());
+            Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m: distance.get(&key).copied() })
+        })
+        .collect()
+}
+
+/// VOC all-point AP at IoU 0.5 over (score, is true positive) pairs and the number of true boxes.
+fn average_precision(mut scored: Vec<(f64, bool)>, positives: usize) -> f64 {
+    if positives == 0 {
+        return f64::NAN;
+    }
+    scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let (mut tp, mut fp) = (0.0, 0.0);
+    let mut curve: Vec<(f64, f64)> = Vec::new();
+    for (_, hit) in &scored {
+        if *hit { tp += 1.0 } else { fp += 1.0 }
+        curve.push((tp / positives as f64, tp / (tp + fp)));
+    }
+    // Precision made monotone from the right, integrated over recall.
+    let mut ap = 0.0;
+    let mut best = 0.0f64;
+    let mut prev_recall = curve.last().map_or(0.0, |c| c.0);
+    for (recall, precision) in curve.iter().rev() {
+        ap += (prev_recall - recall) * best;
+        best = best.max(*precision);
+        prev_recall = *recall;
+    }
+    ap + prev_recall * best
+}
+
+/// Matches detections to true boxes greedily by score: (score, true positive) per detection.
+fn match_image(dets: &[(f64, BBox)], truth: &[BBox]) -> Vec<(f64, bool)> {
+    let mut used = vec![false; truth.len()];
+    let mut order: Vec<usize> = (0..dets.len()).collect();
+    order.sort_by(|&a, &b| dets[b].0.total_cmp(&dets[a].0));
+    order
+        .into_iter()
+        .map(|i| {
+            let best = (0..truth.len()).filter(|&j| !used[j]).map(|j| (j, dets[i].1.iou(&truth[j]))).max_by(|a, b| a.1.total_cmp(&b.1));
+            match best {
+                Some((j, iou)) if iou >= 0.5 => {
+                    used[j] = true;
+                    (dets[i].0, true)
+                }
+                _ => (dets[i].0, false),
+            }
+        })
+        .collect()
+}
+
+pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, gate: f64, split: &str) -> Result<(), CliError> {
+    if !(0.0..1.0).contains(&gate) {
+        return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
+    }
+    let items = load(data, split)?;
+    let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.5)];
+    let mut results = Vec::new();
+    for &size in sizes {
+        let mut det = YoloDetector::load(model, &sim::detector::ort_library(), YoloConfig { input_size: size, threads, ..Default::default() }).map_err(bad)?;
+        det.try_detect(&items[0].image).map_err(bad)?; // warm-up, not timed
+        let started = Instant::now();
+        let mut per_image = Vec::with_capacity(items.len());
+        for it in &items {
+            let d = det.try_detect(&it.image).map_err(bad)?;
+            per_image.push(d.iter().map(|d| (d.confidence, d.bbox)).collect::<Vec<_>>());
+        }
+        let fps = items.len() as f64 / started.elapsed().as_secs_f64();
+        let positives: usize = items.iter().map(|i| i.truth.len()).sum();
+        let all: Vec<(f64, bool)> = items.iter().zip(&per_image).flat_map(|(it, d)| match_image(d, &it.truth)).collect();
+        let tp = all.iter().filter(|(s, hit)| *s > gate && *hit).count() as f64;
+        let fp = all.iter().filter(|(s, hit)| *s > gate && !*hit).count() as f64;
+        let by_band: serde_json::Map<String, serde_json::Value> = bands
+            .iter()
+            .map(|&(lo, hi)| {
+                let inside: Vec<usize> = (0..items.len()).filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi)).collect();
+                let pos: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
+                let scored: Vec<(f64, bool)> = inside.iter().flat_map(|&i| match_image(&per_image[i], &items[i].truth)).collect();
+                let ap = average_precision(scored, pos);
+                (format!("{lo:.0}-{hi:.0}m"), json!({ "images": inside.len(), "boxes": pos, "ap50": if ap.is_nan() { serde_json::Value::Null } else { json!(ap) } }))
+            })
+            .collect();
+        results.push(json!({
+            "input_size": size,
+            "ap50": average_precision(all, positives),
+            "precision": if tp + fp > 0.0 { tp / (tp + fp) } else { 0.0 },
+            "recall": tp / positives.max(1) as f64,
+            "fps": fps,
+            "gate": gate,
+            "images": items.len(),
+            "boxes": positives,
+            "ap50_by_distance": by_band,
+        }));
+    }
+    println!("{}", serde_json::to_string_pretty(&results).context("serialising")?);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn average_precision_of_known_rankings() {
+        assert!((average_precision(vec![(0.9, true), (0.8, true)], 2) - 1.0).abs() < 1e-12);
+        // One hit, then a miss, then a hit: precision 1 up to recall 0.5, 2/3 up to 1.
+        assert!((average_precision(vec![(0.9, true), (0.8, false), (0.7, true)], 2) - (0.5 + 0.5 * 2.0 / 3.0)).abs() < 1e-12);
+        assert!((average_precision(vec![(0.9, true)], 2) - 0.5).abs() < 1e-12, "a missed box caps recall");
+    }
+
+    #[test]
+    fn a_box_matches_once() {
+        let t = BBox { u0: 0.0, v0: 0.0, u1: 10.0, v1: 10.0 };
+        let m = match_image(&[(0.9, t), (0.8, t)], &[t]);
+        assert_eq!(m, vec![(0.9, true), (0.8, false)]);
+    }
+}

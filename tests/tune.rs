@@ -1,0 +1,56 @@
+//! `tandem tune`: a seeded search that writes every trial, an overlay `tandem run --config` takes,
+//! and the baseline's and best's held-out costs.
+mod common;
+
+use std::process::{Command, Output};
+
+use common::repo;
+
+fn tandem(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().unwrap()
+}
+
+#[test]
+fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    let tune = |out: &str| {
+        tandem(&[
+            "tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=log:0.02..0.5", "--param", "tracker.q_vel=1..20",
+            "--trials", "3", "--seeds", "1", "--holdout-seeds", "2", "--jobs", "2", "--set", "duration_s=1.5", "--out", out,
+        ])
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let out = tune(&a.display().to_string());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["best_cost"].as_f64().unwrap() <= summary["baseline_cost"].as_f64().unwrap());
+    assert!(summary["holdout_baseline_cost"].is_f64() && summary["holdout_best_cost"].is_f64(), "{summary}");
+    let csv = std::fs::read_to_string(a.join("trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "header, baseline and three trials: {csv}");
+    assert!(csv.starts_with("trial,tracker.r,tracker.q_vel,cost,indoor_handheld@seed1"));
+    assert!(tune(&b.display().to_string()).status.success());
+    assert_eq!(csv, std::fs::read_to_string(b.join("trials.csv")).unwrap(), "same seed, same trials");
+    // The overlay is what `tandem run --config` applies.
+    let overlay = a.join("best.toml").display().to_string();
+    let run = tandem(&["run", "scenes/ci/indoor_handheld.toml", "--config", &overlay, "--set", "duration_s=1.0", "--out", &dir.path().join("run").display().to_string()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+}
+
+#[test]
+fn bad_tune_arguments_are_clear_errors() {
+    let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=0.5..0.1", "--trials", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("LO < HI"));
+    let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.tau=0..3", "--trials", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tracker.tau"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = tandem(&["tune", "--scenarios", "scenes/nothing/*.toml", "--param", "tracker.r=0.1..0.2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario file matches"));
+    let bad = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(bad.path(), "[tracker]\nr = \"high\"\n").unwrap();
+    let out = tandem(&["run", "scenes/ci/indoor_handheld.toml", "--config", &bad.path().display().to_string()]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&bad.path().display().to_string()) && err.contains("tracker.r"), "{err}");
+}

@@ -1,0 +1,169 @@
+//! The learned detector: a YOLO-style ONNX model (trained by models/train.py) run through ONNX
+//! Runtime. The image is letterboxed to the input size as in training (scaled to fit, centred on
+//! grey 114), the graph returns decoded rows (score, cx, cy, w, h) in input pixels, and the rows
+//! above a score floor go through non-maximum suppression; the confidence gate is the caller's.
+use std::path::Path;
+use std::sync::OnceLock;
+
+use ort::session::Session;
+use ort::value::TensorRef;
+
+use crate::detect::{BBox, Class, Detection, Detector};
+use crate::sensors::ColorImage;
+
+#[derive(Clone, Debug)]
+pub struct YoloConfig {
+    /// Square input side, a multiple of 32 (the paper's Tables 1–3: 320, 416, 512, 608).
+    pub input_size: u32,
+    pub threads: usize,
+    /// Rows below this score are dropped before NMS.
+    pub score_floor: f64,
+    /// Boxes overlapping a better one by more than this IoU are suppressed.
+    pub nms_iou: f64,
+}
+
+impl Default for YoloConfig {
+    fn default() -> Self {
+        YoloConfig { input_size: 416, threads: 2, score_floor: 0.05, nms_iou: 0.45 }
+    }
+}
+
+pub struct YoloDetector {
+    session: Session,
+    pub cfg: YoloConfig,
+}
+
+static ENVIRONMENT: OnceLock<Result<ort::environment::Environment, String>> = OnceLock::new();
+
+/// Loads ONNX Runtime from `library` once per process.
+fn environment(library: &Path) -> Result<&'static ort::environment::Environment, String> {
+    ENVIRONMENT
+        .get_or_init(|| {
+            if !library.is_file() {
+                return Err(format!("{}: the ONNX Runtime library is missing (run `make setup`, or set ORT_DYLIB_PATH)", library.display()));
+            }
+            ort::init_from(library).map_err(|e| format!("{}: cannot load ONNX Runtime: {e}", library.display()))?.with_name("tandem").build().map_err(|e| format!("starting ONNX Runtime: {e}"))
+        })
+        .as_ref()
+        .map_err(Clone::clone)
+}
+
+/// The letterboxed input as CHW floats in [0, 1], with the scale and padding used.
+pub fn letterbox(img: &ColorImage, size: u32) -> (Vec<f32>, f64, (u32, u32)) {
+    let s = size as f64 / img.width.max(img.height) as f64;
+    let (nw, nh) = (((img.width as f64) * s).round() as u32, ((img.height as f64) * s).round() as u32);
+    let src = image::RgbImage::from_raw(img.width, img.height, img.rgb.clone()).expect("a colour image holds width × height × 3 bytes");
+    let resized = image::imageops::resize(&src, nw, nh, image::imageops::FilterType::Triangle);
+    let (px, py) = ((size - nw) / 2, (size - nh) / 2);
+    let plane = (size * size) as usize;
+    let mut chw = vec![114.0 / 255.0; 3 * plane];
+    for (x, y, p) in resized.enumerate_pixels() {
+        let i = ((y + py) * size + x + px) as usize;
+        for c in 0..3 {
+            chw[c * plane + i] = p[c] as f32 / 255.0;
+        }
+    }
+    (chw, s, (px, py))
+}
+
+/// Greedy non-maximum suppression, best score first.
+pub fn nms(mut dets: Vec<Detection>, iou: f64) -> Vec<Detection> {
+    dets.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+    let mut kept: Vec<Detection> = Vec::new();
+    for d in dets {
+        if kept.iter().all(|k| k.bbox.iou(&d.bbox) <= iou) {
+            kept.push(d);
+        }
+    }
+    kept
+}
+
+impl YoloDetector {
+    /// Opens the model; a missing or malformed file is an error naming it.
+    pub fn load(model: &Path, library: &Path, cfg: YoloConfig) -> Result<YoloDetector, String> {
+        if cfg.input_size == 0 || cfg.input_size % 32 != 0 {
+            return Err(format!("input size {}: expected a multiple of 32", cfg.input_size));
+        }
+        if !model.is_file() {
+            return Err(format!("{}: detector model not found (an .onnx file from models/train.py)", model.display()));
+        }
+        let env = environment(library)?;
+        let session = Session::builder(env)
+            .and_then(|b| b.with_intra_threads(cfg.threads.max(1)).map_err(Into::into))
+            .and_then(|mut b| b.commit_from_file(model))
+            .map_err(|e| format!("{}: not a usable ONNX detector: {e}", model.display()))?;
+        Ok(YoloDetector { session, cfg })
+    }
+
+    /// The graph's rows (score, cx, cy, w, h) for a CHW input of side `size`.
+    pub fn raw(&mut self, chw: &[f32], size: u32) -> Result<Vec<[f32; 5]>, String> {
+        let shape = [1usize, 3, size as usize, size as usize];
+        let input = TensorRef::from_array_view((shape, chw)).map_err(|e| format!("input tensor: {e}"))?;
+        let outputs = self.session.run(ort::inputs![input]).map_err(|e| format!("running the detector: {e}"))?;
+        let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(|e| format!("detector output: {e}"))?;
+        if shape.len() != 3 || shape[2] != 5 {
+            return Err(format!("detector output shape {shape:?}: expected [1, N, 5]"));
+        }
+        Ok(data.chunks_exact(5).map(|r| [r[0], r[1], r[2], r[3], r[4]]).collect())
+    }
+
+    /// Boxes in the original image (pixel-centre coordinates) after NMS, all scores above the floor.
+    pub fn try_detect(&mut self, img: &ColorImage) -> Result<Vec<Detection>, String> {
+        let size = self.cfg.input_size;
+        let (chw, s, (px, py)) = letterbox(img, size);
+        let rows = self.raw(&chw, size)?;
+        let (w, h) = (img.width as f64 - 1.0, img.height as f64 - 1.0);
+        let dets = rows
+            .iter()
+            .filter(|r| r[0] as f64 >= self.cfg.score_floor)
+            .filter_map(|r| {
+                let (cx, cy, bw, bh) = ((r[1] as f64 - px as f64) / s, (r[2] as f64 - py as f64) / s, r[3] as f64 / s, r[4] as f64 / s);
+                // Pixel edges to pixel centres: shift by half a pixel.
+                let b = BBox { u0: (cx - bw / 2.0 - 0.5).max(0.0), v0: (cy - bh / 2.0 - 0.5).max(0.0), u1: (cx + bw / 2.0 - 0.5).min(w), v1: (cy + bh / 2.0 - 0.5).min(h) };
+                (b.u1 > b.u0 && b.v1 > b.v0).then_some(Detection { class: Class::Uav, confidence: r[0] as f64, bbox: b })
+            })
+            .collect();
+        Ok(nms(dets, self.cfg.nms_iou))
+    }
+}
+
+impl Detector for YoloDetector {
+    fn detect(&mut self, image: &ColorImage) -> Vec<Detection> {
+        // A model that loaded and ran once does not fail later short of the runtime breaking;
+        // then no box is the honest answer for this frame.
+        self.try_detect(image).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn det(confidence: f64, u0: f64) -> Detection {
+        Detection { class: Class::Uav, confidence, bbox: BBox { u0, v0: 0.0, u1: u0 + 10.0, v1: 10.0 } }
+    }
+
+    #[test]
+    fn nms_keeps_the_best_of_overlapping_boxes() {
+        let kept = nms(vec![det(0.5, 0.0), det(0.9, 1.0), det(0.8, 30.0), det(0.7, 2.0)], 0.45);
+        assert_eq!(kept.len(), 2);
+        assert_eq!((kept[0].confidence, kept[1].confidence), (0.9, 0.8));
+    }
+
+    #[test]
+    fn letterbox_centres_the_image_on_grey() {
+        let img = ColorImage { stamp_s: 0.0, width: 640, height: 480, rgb: vec![255; 640 * 480 * 3] };
+        let (chw, s, (px, py)) = letterbox(&img, 416);
+        assert_eq!((s, px, py), (0.65, 0, 52));
+        let at = |c: usize, x: u32, y: u32| chw[c * 416 * 416 + (y * 416 + x) as usize];
+        assert!((at(0, 200, 10) - 114.0 / 255.0).abs() < 1e-6, "padding above");
+        assert!((at(1, 200, 200) - 1.0).abs() < 1e-6, "image in the middle");
+    }
+
+    #[test]
+    fn a_missing_model_is_an_error_not_a_panic() {
+        let e = YoloDetector::load(Path::new("/nonexistent/model.onnx"), Path::new("/nonexistent/lib.so"), YoloConfig::default()).err().unwrap();
+        assert!(e.contains("model.onnx") && e.contains("not found"), "{e}");
+        assert!(YoloDetector::load(Path::new("x.onnx"), Path::new("y.so"), YoloConfig { input_size: 100, ..Default::default() }).err().unwrap().contains("multiple of 32"));
+    }
+}
