@@ -38,7 +38,13 @@ fn read_labels(path: &Path, w: f64, h: f64) -> Result<Vec<BBox>, CliError> {
     Ok(out)
 }
 
+/// The images of one split, or of both with `all` (a held-out set is wholly for evaluation).
 fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
+    if split == "all" {
+        let mut items = load(data, "train")?;
+        items.extend(load(data, "val")?);
+        return Ok(items);
+    }
     let dir = data.join("images").join(split);
     let mut names: Vec<PathBuf> = std::fs::read_dir(&dir).map_err(|e| bad(format!("{}: cannot read the image folder: {e} (expected a `tandem dataset` folder)", dir.display())))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
     names.sort();

@@ -144,6 +144,7 @@ enum Command {
         /// The confidence gate for precision and recall (paper 0.9).
         #[arg(long, default_value_t = 0.9)]
         gate: f64,
+        /// Which images: train, val, or all (a held-out set).
         #[arg(long, default_value = "val")]
         split: String,
     },

@@ -61,7 +61,8 @@ fn expectations_set_the_exit_code() {
     let dir = tempfile::tempdir().unwrap();
     let base = std::fs::read_to_string(repo().join("scenes/indoor_tracking.toml")).unwrap();
     let base = base.split("[expect]").next().unwrap().replace("scene = \"indoor_vicon.xml\"", &format!("scene = \"{}\"", repo().join("scenes/indoor_vicon.xml").display())).replace("duration_s = 20.0", "duration_s = 2.0")
-        .replace("\"calibration/extrinsic.toml\"", &format!("\"{}\"", repo().join("scenes/calibration/extrinsic.toml").display()));
+        .replace("\"calibration/extrinsic.toml\"", &format!("\"{}\"", repo().join("scenes/calibration/extrinsic.toml").display()))
+        .replace("\"../models/uav_detector.onnx\"", &format!("\"{}\"", repo().join("models/uav_detector.onnx").display()));
     let run = |expect: &str| {
         let f = dir.path().join("s.toml");
         std::fs::write(&f, format!("{base}\n[expect]\n{expect}\n")).unwrap();

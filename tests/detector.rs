@@ -1,0 +1,108 @@
+//! The learned detector: labels from the drone's geometry, ONNX Runtime against PyTorch, the
+//! evaluation command, and the model in the loop.
+mod common;
+
+use std::process::Command;
+
+use common::repo;
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use sim::camera::{BodyOutline, CameraSpec, D435i};
+use sim::world::World;
+use tracker::yolo::{YoloConfig, YoloDetector};
+
+fn model() -> std::path::PathBuf {
+    repo().join("models/uav_detector.onnx")
+}
+
+/// The camera at the room's west side looking +x (optical z forward, x right, y down).
+fn camera() -> Isometry3<f64> {
+    let optical = Rotation3::from_matrix_unchecked(Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0));
+    Isometry3::from_parts(Translation3::new(-2.0, 0.0, 1.2), UnitQuaternion::from_rotation_matrix(&optical))
+}
+
+#[test]
+fn a_drone_at_a_known_pose_gets_the_box_its_projection_implies() {
+    let mut w = World::load(&repo().join("scenes/indoor_vicon.xml")).unwrap();
+    let k = CameraSpec::default().intrinsics;
+    let mut cam = D435i::new(&w, CameraSpec::default(), 1).unwrap();
+    let outline = BodyOutline::new(&w, w.uav_body());
+    // 3 m ahead, level, 0.2 m left of the axis: the box spans the airframe's projected extent.
+    w.set_uav_attitude(&Vector3::new(1.0, 0.2, 1.2), &UnitQuaternion::identity());
+    w.data.forward();
+    let t = camera();
+    let f = cam.capture(&w, 0.0, &t).unwrap();
+    let visible = outline.visible_box(&w, &k, &t, &f.z_true_m).expect("in plain view");
+    let projected = outline.image_box(&w, &k, &t).unwrap();
+    for (a, b) in [(visible.u0, projected.u0), (visible.v0, projected.v0), (visible.u1, projected.u1), (visible.v1, projected.v1)] {
+        assert!((a - b).abs() < 1.0, "visible {visible:?} vs projected {projected:?}");
+    }
+    // The F330's 0.33 m motor diagonal plus 0.2 m propellers at 3 m: about 0.45 m across, ≈ 90 px.
+    assert!((70.0..110.0).contains(&(visible.u1 - visible.u0)), "{visible:?}");
+    let centre = k.project(&(t.inverse() * Point3::new(1.0, 0.2, 1.2))).unwrap();
+    assert!((visible.center().0 - centre.x).abs() < 3.0 && (visible.center().1 - centre.y).abs() < 6.0);
+    // Behind the east wall: hidden, so no label.
+    w.set_uav_attitude(&Vector3::new(4.5, 0.0, 1.2), &UnitQuaternion::identity());
+    w.data.forward();
+    let f = cam.capture(&w, 0.0, &t).unwrap();
+    assert!(outline.visible_box(&w, &k, &t, &f.z_true_m).is_none());
+}
+
+#[test]
+fn onnx_runtime_matches_pytorch_on_the_reference_input() {
+    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(repo().join("models/uav_detector.json")).unwrap()).unwrap();
+    let probe = &meta["probe"];
+    let size = probe["size"].as_u64().unwrap() as u32;
+    // The pattern train.py fed PyTorch: ((7x + 13y + 29c) mod 255) / 255.
+    let n = size as usize;
+    let chw: Vec<f32> = (0..3 * n * n).map(|i| ((7 * (i % n) + 13 * ((i / n) % n) + 29 * (i / (n * n))) % 255) as f32 / 255.0).collect();
+    let mut det = YoloDetector::load(&model(), &sim::detector::ort_library(), YoloConfig { input_size: size, threads: 1, ..Default::default() }).unwrap();
+    let rows = det.raw(&chw, size).unwrap();
+    for (cell, want) in probe["cells"].as_array().unwrap().iter().zip(probe["rows"].as_array().unwrap()) {
+        let got = rows[cell.as_u64().unwrap() as usize];
+        for (g, w) in got.iter().zip(want.as_array().unwrap()) {
+            let w = w.as_f64().unwrap();
+            assert!((*g as f64 - w).abs() <= 1e-4 * w.abs().max(1.0), "cell {cell}: ort {got:?} vs PyTorch {want}");
+        }
+    }
+    let sum: f64 = rows.iter().flatten().map(|&v| v as f64).sum();
+    let want = probe["checksum"].as_f64().unwrap();
+    assert!((sum - want).abs() <= 1e-4 * want.abs(), "checksum {sum} vs {want}");
+}
+
+#[test]
+fn eval_detector_reports_each_input_size_and_rejects_bad_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("ds");
+    let tandem = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().unwrap();
+    let out = tandem(&["dataset", "--out", &data.display().to_string(), "--n", "10", "--seed", "5"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(std::fs::read_to_string(data.join("data.yaml")).unwrap().contains("nc: 1"));
+    let labels = std::fs::read_dir(data.join("labels/train")).unwrap().count() + std::fs::read_dir(data.join("labels/val")).unwrap().count();
+    assert_eq!(labels, 10);
+    let out = tandem(&["eval-detector", "--data", &data.display().to_string(), "--split", "train", "--sizes", "320,416"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r.as_array().unwrap().len(), 2);
+    for (o, size) in r.as_array().unwrap().iter().zip([320, 416]) {
+        assert_eq!(o["input_size"], size);
+        for key in ["ap50", "precision", "recall", "fps"] {
+            assert!(o[key].is_number(), "{key} in {o}");
+        }
+    }
+    let first = std::fs::read_dir(data.join("labels/train")).unwrap().next().unwrap().unwrap().path();
+    std::fs::write(&first, "0 0.5 0.5 wide 0.1\n").unwrap();
+    let out = tandem(&["eval-detector", "--data", &data.display().to_string(), "--split", "train", "--sizes", "320"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&first.file_name().unwrap().to_string_lossy().to_string()));
+    let out = tandem(&["eval-detector", "--data", &data.display().to_string(), "--model", "no/such.onnx", "--sizes", "320"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such.onnx"));
+}
+
+#[test]
+fn the_learned_detector_closes_the_loop() {
+    let out = common::fly("indoor_tracking.toml", &["duration_s=6"]);
+    let t = out.score.tracker.unwrap();
+    assert!(t.detection_rate_hz > 10.0, "the model sees the drone: {} boxes/s", t.detection_rate_hz);
+    assert!(t.locked_fraction > 0.95 && t.rmse_3d_m < 0.1, "{t:?}");
+}
