@@ -136,7 +136,9 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
         }
         let fps = items.len() as f64 / started.elapsed().as_secs_f64();
         let positives: usize = items.iter().map(|i| i.truth.len()).sum();
-        let all: Vec<(f64, bool)> = items.iter().zip(&per_image).flat_map(|(it, d)| match_image(d, &it.truth)).collect();
+        // Each image's detections matched once; the bands reuse the matches.
+        let matched: Vec<Vec<(f64, bool)>> = items.iter().zip(&per_image).map(|(it, d)| match_image(d, &it.truth)).collect();
+        let all: Vec<(f64, bool)> = matched.iter().flatten().copied().collect();
         let tp = all.iter().filter(|(s, hit)| *s > gate && *hit).count() as f64;
         let fp = all.iter().filter(|(s, hit)| *s > gate && !*hit).count() as f64;
         let by_band: serde_json::Map<String, serde_json::Value> = bands
@@ -144,7 +146,7 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
             .map(|&(lo, hi)| {
                 let inside: Vec<usize> = (0..items.len()).filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi)).collect();
                 let pos: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
-                let scored: Vec<(f64, bool)> = inside.iter().flat_map(|&i| match_image(&per_image[i], &items[i].truth)).collect();
+                let scored: Vec<(f64, bool)> = inside.iter().flat_map(|&i| matched[i].iter().copied()).collect();
                 let ap = average_precision(scored, pos);
                 (format!("{lo:.0}-{hi:.0}m"), json!({ "images": inside.len(), "boxes": pos, "ap50": if ap.is_nan() { serde_json::Value::Null } else { json!(ap) } }))
             })

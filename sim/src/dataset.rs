@@ -65,10 +65,6 @@ impl Generator {
         Ok(Generator { world, camera, outline, rays, k, spec, rng: ChaCha8Rng::seed_from_u64(seed), area })
     }
 
-    pub fn intrinsics(&self) -> CameraIntrinsics {
-        self.k
-    }
-
     fn place_drone(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
         self.world.set_uav_attitude(p, q);
         self.world.data.forward();
@@ -118,17 +114,12 @@ impl Generator {
             }
         }
         let frame = self.camera.capture(&self.world, 0.0, &t_world_cam)?;
-        let label = distance.and_then(|_| self.visible_box(&frame.z_true_m, &t_world_cam));
+        let label = distance.and_then(|_| self.outline.visible_box(&self.world, &self.k, &t_world_cam, &frame.z_true_m));
         let gain = self.rng.random_range(self.spec.exposure.0..self.spec.exposure.1);
         let mut color = frame.color;
         for c in &mut color.rgb {
             *c = (*c as f64 * gain).round().clamp(0.0, 255.0) as u8;
         }
         Ok(Sample { color, label, distance_m: distance })
-    }
-
-    /// The box of the drone's geometry that nothing nearer hides.
-    fn visible_box(&self, z_true: &[f32], t_world_cam: &Isometry3<f64>) -> Option<BBox> {
-        self.outline.visible_box(&self.world, &self.k, t_world_cam, z_true)
     }
 }
