@@ -1,5 +1,12 @@
 //! The detector the loop runs: the ground-truth oracle or the learned model, behind one call.
+//! The learned model runs on a thread of its own: an image handed over at a detector tick is
+//! processed while the loop renders, casts rays and steps the physics, and its boxes are taken
+//! when the modelled latency has passed, in the order the images went in. The loop waits when the
+//! boxes are not ready yet, so what it gets never depends on the thread's timing.
+use std::collections::VecDeque;
 use std::path::PathBuf;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 
 use tracker::detect::{BBox, Detection, Detector};
 use tracker::sensors::ColorImage;
@@ -14,32 +21,87 @@ pub fn ort_library() -> PathBuf {
     std::env::var_os("ORT_DYLIB_PATH").map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.deps/onnxruntime/libonnxruntime.so.1.32.0")), PathBuf::from)
 }
 
-pub enum SimDetector {
+/// The learned detector's thread: images in, their boxes out, first in first out.
+struct DetectorThread {
+    images: Option<mpsc::Sender<ColorImage>>,
+    boxes: mpsc::Receiver<Vec<Detection>>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl DetectorThread {
+    fn spawn(mut model: YoloDetector) -> std::io::Result<DetectorThread> {
+        let (images, inbox) = mpsc::channel::<ColorImage>();
+        let (outbox, boxes) = mpsc::channel();
+        let worker = std::thread::Builder::new().name("detector".into()).spawn(move || {
+            for image in inbox {
+                if outbox.send(model.detect(&image)).is_err() {
+                    break;
+                }
+            }
+        })?;
+        Ok(DetectorThread { images: Some(images), boxes, worker: Some(worker) })
+    }
+}
+
+impl Drop for DetectorThread {
+    fn drop(&mut self) {
+        self.images = None; // closes the inbox: the worker finishes what it holds and ends
+        if let Some(w) = self.worker.take() {
+            w.join().ok();
+        }
+    }
+}
+
+pub struct SimDetector {
+    kind: Kind,
+    /// Oracle boxes not yet taken (the learned ones wait in the thread's outbox).
+    ready: VecDeque<Vec<Detection>>,
+}
+
+enum Kind {
     Oracle(OracleDetector),
-    Learned(YoloDetector),
+    Learned(DetectorThread),
 }
 
 impl SimDetector {
     pub fn new(sc: &Scenario) -> Result<SimDetector> {
         let d = &sc.cfg.detector;
-        Ok(match d.kind {
-            DetectorKind::Oracle => SimDetector::Oracle(OracleDetector::new(sc.oracle_spec(), sc.cfg.seed ^ 0x0AC1E)),
+        let kind = match d.kind {
+            DetectorKind::Oracle => Kind::Oracle(OracleDetector::new(sc.oracle_spec(), sc.cfg.seed ^ 0x0AC1E)),
             DetectorKind::Learned => {
                 let model = sc.detector_model().expect("validated: a learned detector has a model");
                 let cfg = YoloConfig { input_size: d.input_size, threads: d.threads, ..Default::default() };
-                SimDetector::Learned(YoloDetector::load(&model, &ort_library(), cfg).map_err(|msg| Error::Scenario { file: sc.file.clone(), key: "detector.model".into(), msg })?)
+                let yolo = YoloDetector::load(&model, &ort_library(), cfg).map_err(|msg| Error::Scenario { file: sc.file.clone(), key: "detector.model".into(), msg })?;
+                Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| Error::Scenario { file: sc.file.clone(), key: "detector".into(), msg: format!("cannot start the detector's thread: {e}") })?)
             }
-        })
+        };
+        Ok(SimDetector { kind, ready: VecDeque::new() })
     }
 
-    /// Boxes for an image; the oracle is told the drone's true box in it.
-    pub fn detect(&mut self, image: &ColorImage, truth: Option<BBox>) -> Vec<Detection> {
-        match self {
-            SimDetector::Oracle(o) => {
+    /// Hands an image over; the oracle is told the drone's true box in it. Its boxes come back
+    /// from `take`, in the order the images were submitted.
+    pub fn submit(&mut self, image: &ColorImage, truth: Option<BBox>) {
+        match &mut self.kind {
+            Kind::Oracle(o) => {
                 o.truth = truth;
-                o.detect(image)
+                self.ready.push_back(o.detect(image));
             }
-            SimDetector::Learned(y) => y.detect(image),
+            Kind::Learned(t) => {
+                if let Some(tx) = &t.images {
+                    // A worker that has ended leaves its images unanswered: `take` reports no boxes.
+                    tx.send(image.clone()).ok();
+                }
+            }
+        }
+    }
+
+    /// The boxes of the oldest image not yet taken, waiting for the thread if it is still at it.
+    pub fn take(&mut self) -> Vec<Detection> {
+        match &self.kind {
+            Kind::Oracle(_) => self.ready.pop_front().unwrap_or_default(),
+            // The worker only stops on a runtime failure, which YoloDetector::detect already
+            // answers with no boxes; a closed channel means the same.
+            Kind::Learned(t) => t.boxes.recv().unwrap_or_default(),
         }
     }
 }

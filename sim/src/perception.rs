@@ -29,10 +29,10 @@ struct Captured {
     truth_box: Option<BBox>,
 }
 
+/// An image handed to the detector, due to deliver its box at `at_s`.
 struct Delivery {
     at_s: f64,
     image_stamp_s: f64,
-    bbox: BBox,
     depth: DepthImage,
 }
 
@@ -166,10 +166,9 @@ impl Perception {
         if t + 1e-9 >= tick_t(self.next_tick) {
             self.next_tick += 1;
             if let Some(img) = &self.latest {
-                let (detector, gate_at) = (&mut self.detector, self.confidence_gate);
-                if let Some(d) = self.stages.time(|s| &mut s.detector, || gate(&detector.detect(&img.color, img.truth_box), gate_at)) {
-                    self.queue.push_back(Delivery { at_s: t + self.latency_s, image_stamp_s: img.stamp_s, bbox: d.bbox, depth: img.depth.clone() });
-                }
+                let detector = &mut self.detector;
+                self.stages.time(|s| &mut s.detector, || detector.submit(&img.color, img.truth_box));
+                self.queue.push_back(Delivery { at_s: t + self.latency_s, image_stamp_s: img.stamp_s, depth: img.depth.clone() });
             }
         }
         Ok(())
@@ -180,13 +179,15 @@ impl Perception {
         let mut rois = Vec::new();
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
-            let roi = tracker::roi::roi(&d.bbox, self.fusion.cfg.roi.tau);
+            let (detector, gate_at) = (&mut self.detector, self.confidence_gate);
+            let Some(detection) = self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at)) else { continue };
+            let roi = tracker::roi::roi(&detection.bbox, self.fusion.cfg.roi.tau);
             if let Some(r) = rec.as_deref_mut() {
-                self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &d.bbox, &roi));
+                self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection.bbox, &roi));
             }
             rois.push(roi);
             let fusion = &mut self.fusion;
-            self.stages.time(|s| &mut s.tracker, || fusion.on_box(d.bbox, d.image_stamp_s, Some(d.depth)));
+            self.stages.time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, Some(d.depth)));
             self.stats.detections += 1;
         }
         let wall = Instant::now();
