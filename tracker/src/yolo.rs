@@ -48,16 +48,59 @@ fn environment(library: &Path) -> Result<&'static ort::environment::Environment,
         .map_err(Clone::clone)
 }
 
+/// Triangle-filter taps per output index (first source index, normalised weights), for a resize
+/// from `src` to `dst` samples; the filter widens with the scale so a reduction averages.
+fn triangle_taps(src: u32, dst: u32) -> Vec<(usize, Vec<f32>)> {
+    let ratio = src as f32 / dst as f32;
+    let widen = ratio.max(1.0);
+    (0..dst)
+        .map(|o| {
+            let centre = (o as f32 + 0.5) * ratio;
+            let left = ((centre - widen).floor() as i64).clamp(0, src as i64 - 1);
+            let right = ((centre + widen).ceil() as i64).clamp(left + 1, src as i64);
+            let mut w: Vec<f32> = (left..right).map(|i| (1.0 - ((i as f32 - (centre - 0.5)) / widen).abs()).max(0.0)).collect();
+            let sum = w.iter().fold(0.0f32, |s, x| s + x);
+            w.iter_mut().for_each(|x| *x /= sum);
+            (left as usize, w)
+        })
+        .collect()
+}
+
+/// An RGB image resized with the triangle filter: the numbers of the `image` crate's
+/// `resize(.., FilterType::Triangle)` (columns first in f32, then rows, rounded), which the
+/// model's evaluation used, without its per-pixel generic calls (it was a sixth of the loop's CPU).
+fn resize_rgb(rgb: &[u8], w: u32, h: u32, nw: u32, nh: u32) -> Vec<u8> {
+    let (w, nw_, nh_) = (w as usize, nw as usize, nh as usize);
+    let mut tmp = vec![0f32; w * nh_ * 3];
+    for (row, (left, ws)) in tmp.chunks_exact_mut(w * 3).zip(triangle_taps(h, nh)) {
+        for (i, wt) in ws.iter().enumerate() {
+            let src = &rgb[(left + i) * w * 3..(left + i + 1) * w * 3];
+            row.iter_mut().zip(src).for_each(|(t, &p)| *t += p as f32 * wt);
+        }
+    }
+    let taps = triangle_taps(w as u32, nw);
+    let mut out = vec![0u8; nw_ * nh_ * 3];
+    for (dst, src) in out.chunks_exact_mut(nw_ * 3).zip(tmp.chunks_exact(w * 3)) {
+        for (px, (left, ws)) in dst.chunks_exact_mut(3).zip(&taps) {
+            for c in 0..3 {
+                let t = ws.iter().enumerate().fold(0.0f32, |t, (i, wt)| t + src[(left + i) * 3 + c] * wt);
+                px[c] = t.clamp(0.0, 255.0).round() as u8;
+            }
+        }
+    }
+    out
+}
+
 /// The letterboxed input as CHW floats in [0, 1], with the scale and padding used.
 pub fn letterbox(img: &ColorImage, size: u32) -> (Vec<f32>, f64, (u32, u32)) {
     let s = size as f64 / img.width.max(img.height) as f64;
     let (nw, nh) = (((img.width as f64) * s).round() as u32, ((img.height as f64) * s).round() as u32);
-    let src = image::RgbImage::from_raw(img.width, img.height, img.rgb.clone()).expect("a colour image holds width × height × 3 bytes");
-    let resized = image::imageops::resize(&src, nw, nh, image::imageops::FilterType::Triangle);
+    let resized = if (nw, nh) == (img.width, img.height) { img.rgb.clone() } else { resize_rgb(&img.rgb, img.width, img.height, nw, nh) };
     let (px, py) = ((size - nw) / 2, (size - nh) / 2);
     let plane = (size * size) as usize;
     let mut chw = vec![114.0 / 255.0; 3 * plane];
-    for (x, y, p) in resized.enumerate_pixels() {
+    for (j, p) in resized.chunks_exact(3).enumerate() {
+        let (x, y) = (j as u32 % nw, j as u32 / nw);
         let i = ((y + py) * size + x + px) as usize;
         for c in 0..3 {
             chw[c * plane + i] = p[c] as f32 / 255.0;
@@ -90,6 +133,8 @@ impl YoloDetector {
         let env = environment(library)?;
         let session = Session::builder(env)
             .and_then(|b| b.with_intra_threads(cfg.threads.max(1)).map_err(Into::into))
+            // Idle workers spinning between frames would take the cores the renderer needs.
+            .and_then(|b| b.with_intra_op_spinning(false).map_err(Into::into))
             .and_then(|mut b| b.commit_from_file(model))
             .map_err(|e| format!("{}: not a usable ONNX detector: {e}", model.display()))?;
         Ok(YoloDetector { session, cfg })
@@ -141,6 +186,21 @@ mod tests {
 
     fn det(confidence: f64, u0: f64) -> Detection {
         Detection { class: Class::Uav, confidence, bbox: BBox { u0, v0: 0.0, u1: u0 + 10.0, v1: 10.0 } }
+    }
+
+    #[test]
+    fn resize_matches_the_image_crates_triangle_filter_bit_for_bit() {
+        let mut state = 7u32;
+        for (w, h, nw, nh) in [(640, 480, 416, 312), (640, 480, 320, 240), (97, 61, 50, 31), (30, 20, 45, 33)] {
+            let rgb: Vec<u8> = (0..w * h * 3)
+                .map(|_| {
+                    state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    (state >> 24) as u8
+                })
+                .collect();
+            let theirs = image::imageops::resize(&image::RgbImage::from_raw(w, h, rgb.clone()).unwrap(), nw, nh, image::imageops::FilterType::Triangle);
+            assert!(resize_rgb(&rgb, w, h, nw, nh) == theirs.into_raw(), "{w}x{h} to {nw}x{nh}");
+        }
     }
 
     #[test]
