@@ -82,9 +82,12 @@ fn resize_rgb(rgb: &[u8], w: u32, h: u32, nw: u32, nh: u32) -> Vec<u8> {
     let mut out = vec![0u8; nw_ * nh_ * 3];
     for (dst, src) in out.chunks_exact_mut(nw_ * 3).zip(tmp.chunks_exact(w * 3)) {
         for (px, (left, ws)) in dst.chunks_exact_mut(3).zip(&taps) {
-            for c in 0..3 {
-                let t = ws.iter().enumerate().fold(0.0f32, |t, (i, wt)| t + src[(left + i) * 3 + c] * wt);
-                px[c] = t.clamp(0.0, 255.0).round() as u8;
+            let mut t = [0f32; 3];
+            for (p, wt) in src[left * 3..].chunks_exact(3).zip(ws) {
+                t = [t[0] + p[0] * wt, t[1] + p[1] * wt, t[2] + p[2] * wt];
+            }
+            for (o, v) in px.iter_mut().zip(t) {
+                *o = v.clamp(0.0, 255.0).round() as u8;
             }
         }
     }
