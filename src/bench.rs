@@ -82,6 +82,7 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64) -> Result<(), CliError>
         "detector_hz": sc.cfg.detector.rate_hz,
         "lidar_hz": sc.cfg.lidar.frame_hz,
         "stage_share": t.stage_share,
+        "detector_busy_fraction": t.detector_busy_fraction,
         "tracker_update_us_p50": t.tracker_update_us_p50,
         "tracker_update_us_p99": t.tracker_update_us_p99,
     });

@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::sync::mpsc;
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use tracker::detect::{BBox, Detection, Detector};
 use tracker::sensors::ColorImage;
@@ -24,7 +25,7 @@ pub fn ort_library() -> PathBuf {
 /// The learned detector's thread: images in, their boxes out, first in first out.
 struct DetectorThread {
     images: Option<mpsc::Sender<ColorImage>>,
-    boxes: mpsc::Receiver<Vec<Detection>>,
+    boxes: mpsc::Receiver<(Vec<Detection>, Duration)>,
     worker: Option<JoinHandle<()>>,
 }
 
@@ -34,7 +35,9 @@ impl DetectorThread {
         let (outbox, boxes) = mpsc::channel();
         let worker = std::thread::Builder::new().name("detector".into()).spawn(move || {
             for image in inbox {
-                if outbox.send(model.detect(&image)).is_err() {
+                let start = Instant::now();
+                let boxes = model.detect(&image);
+                if outbox.send((boxes, start.elapsed())).is_err() {
                     break;
                 }
             }
@@ -56,6 +59,8 @@ pub struct SimDetector {
     kind: Kind,
     /// Oracle boxes not yet taken (the learned ones wait in the thread's outbox).
     ready: VecDeque<Vec<Detection>>,
+    /// Wall time the detector spent on the images taken so far (on its thread, for the model).
+    pub busy: Duration,
 }
 
 enum Kind {
@@ -75,7 +80,7 @@ impl SimDetector {
                 Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| Error::Scenario { file: sc.file.clone(), key: "detector".into(), msg: format!("cannot start the detector's thread: {e}") })?)
             }
         };
-        Ok(SimDetector { kind, ready: VecDeque::new() })
+        Ok(SimDetector { kind, ready: VecDeque::new(), busy: Duration::ZERO })
     }
 
     /// Hands an image over; the oracle is told the drone's true box in it. Its boxes come back
@@ -84,7 +89,9 @@ impl SimDetector {
         match &mut self.kind {
             Kind::Oracle(o) => {
                 o.truth = truth;
+                let start = Instant::now();
                 self.ready.push_back(o.detect(image));
+                self.busy += start.elapsed();
             }
             Kind::Learned(t) => {
                 if let Some(tx) = &t.images {
@@ -101,7 +108,11 @@ impl SimDetector {
             Kind::Oracle(_) => self.ready.pop_front().unwrap_or_default(),
             // The worker only stops on a runtime failure, which YoloDetector::detect already
             // answers with no boxes; a closed channel means the same.
-            Kind::Learned(t) => t.boxes.recv().unwrap_or_default(),
+            Kind::Learned(t) => {
+                let (boxes, took) = t.boxes.recv().unwrap_or_default();
+                self.busy += took;
+                boxes
+            }
         }
     }
 }

@@ -344,6 +344,7 @@ pub fn run_with(mut sim: Simulation) -> Result<RunOutput> {
             tracker_update_us_p50: update_us.map(|u| u.0),
             tracker_update_us_p99: update_us.map(|u| u.1),
             stage_share: sim.stages().shares().iter().map(|(k, v)| (k.to_string(), *v)).collect(),
+            detector_busy_fraction: sim.perception.as_ref().map(|p| p.detector_busy().as_secs_f64() / wall_seconds.max(1e-9)),
         },
         score,
         tracker_trace: sim.perception.as_ref().map_or(vec![], |p| p.samples().to_vec()),

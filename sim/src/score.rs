@@ -122,6 +122,10 @@ pub struct Timing {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tracker_update_us_p99: Option<f64>,
     /// Share of the loop's wall time per stage (physics, render, ray_casting, detector, tracker,
-    /// logging).
+    /// logging). The learned detector runs on its own thread: its stage is the loop's wait for it.
     pub stage_share: std::collections::BTreeMap<String, f64>,
+    /// The detector's own working time over the run's wall time (beside the loop, for the
+    /// learned model).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detector_busy_fraction: Option<f64>,
 }
