@@ -48,6 +48,15 @@ enum Command {
         #[arg(long, conflicts_with = "rerun")]
         spawn: bool,
     },
+    /// Runs a scenario headless and prints its score (what `run` writes to score.json) on stdout,
+    /// writing no files: for scripts and optimisers. `tandem tune` runs each trial's runs so.
+    Score {
+        scenario: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        #[arg(long = "config", value_name = "FILE")]
+        config: Vec<PathBuf>,
+    },
     /// The sensors' view at one instant: color.png, depth.png (16-bit mm), cloud.ply (the last
     /// complete LiDAR frame, sensor frame) and truth.json (drone box and position, extrinsic).
     Snapshot {
@@ -181,6 +190,13 @@ fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) ->
 }
 
 /// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
+fn score(scenario: &Path, config: &[PathBuf], set: &[String]) -> Result<(), CliError> {
+    let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
+    let result = sim::run::run(&sc)?;
+    println!("{}", serde_json::to_string_pretty(&result.score).context("serialising the score")?);
+    Ok(())
+}
+
 fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     let mut sim = sim::run::Simulation::new(&sc)?;
@@ -298,6 +314,7 @@ fn main() -> ExitCode {
         Command::Tune { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out } => {
             tune::tune(tune::TuneArgs { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out })
         }
+        Command::Score { scenario, set, config } => score(&scenario, &config, &set),
         Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
         Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),
         Command::Dataset { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m } => {

@@ -130,10 +130,21 @@ fn expand(globs: &[String]) -> Result<Vec<PathBuf>, String> {
 }
 
 /// One run's weighted cost terms; a weighted key a scenario's score lacks contributes nothing.
+/// The run is `tandem score` in a process of its own: one that crashes (lavapipe has faulted with
+/// two renderers JIT-compiling in one process) fails its trial, not the whole search.
 fn run_cost(file: &Path, sets: &[String], weights: &[(String, f64)]) -> Result<(f64, usize), CliError> {
-    let sc = Scenario::load(file, sets)?;
-    let out = sim::run::run(&sc)?;
-    let score = serde_json::to_value(&out.score).map_err(|e| CliError::Failed(e.into()))?;
+    let exe = std::env::current_exe().context("finding the tandem executable")?;
+    let out = std::process::Command::new(exe).arg("score").arg(file).args(sets.iter().flat_map(|s| ["--set", s])).output().context("starting a run")?;
+    if !out.status.success() {
+        let what = format!("{} {}", file.display(), sets.join(" "));
+        let err = String::from_utf8_lossy(&out.stderr);
+        let err = err.trim().trim_start_matches("error: ");
+        return Err(match out.status.code() {
+            Some(2) => CliError::BadInput(anyhow!("{what}: {err}")),
+            _ => CliError::Failed(anyhow!("{what}: {} {err}", out.status)),
+        });
+    }
+    let score: serde_json::Value = serde_json::from_slice(&out.stdout).with_context(|| format!("reading the score of {}", file.display()))?;
     let mut cost = 0.0;
     let mut found = 0;
     for (k, w) in weights {

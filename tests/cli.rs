@@ -110,6 +110,10 @@ fn same_scenario_and_seed_give_a_bit_identical_score() {
     let c = run("c", "seed=6");
     assert_eq!(a, b, "score.json differs between two runs of the same scenario and seed");
     assert_ne!(a, c, "another seed should change the score");
+    // `tandem score` prints the same file's content and writes nothing.
+    let printed = tandem(&["score", "scenes/indoor_pilot.toml", "--set", "duration_s=6", "--set", "seed=5", "--set", "uav.wind.gust_mps=0.3"]);
+    assert!(printed.status.success(), "{}", String::from_utf8_lossy(&printed.stderr));
+    assert_eq!(printed.stdout, a, "tandem score prints what tandem run writes to score.json");
     let score: serde_json::Value = serde_json::from_slice(&a).unwrap();
     for key in ["reference_rmse_m", "max_error_m"] {
         assert!(score["uav"][key].is_f64(), "score.json lacks uav.{key}");
