@@ -146,6 +146,13 @@ fn every_shipped_scenario_loads() {
             sim::scenario::Scenario::load(&p, &overrides).unwrap_or_else(|e| panic!("{e}"));
         }
     }
+    // The shipped overlays apply to the scenarios they were tuned on.
+    for entry in std::fs::read_dir(repo().join("scenes/tuned")).unwrap() {
+        let overlay = entry.unwrap().path();
+        for sc in ["scenes/ci/outdoor_follow.toml", "scenes/ci/indoor_handheld.toml"] {
+            sim::scenario::Scenario::load_with(&repo().join(sc), std::slice::from_ref(&overlay), &[]).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
 }
 
 #[test]

@@ -54,3 +54,19 @@ fn bad_tune_arguments_are_clear_errors() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(&bad.path().display().to_string()) && err.contains("tracker.r"), "{err}");
 }
+
+#[test]
+fn the_shipped_tuned_gains_beat_the_defaults_on_an_unseen_seed() {
+    let score = |extra: &[&str]| {
+        let mut args = vec!["score", "scenes/ci/outdoor_follow.toml", "--set", "seed=31", "--set", "duration_s=10"];
+        args.extend_from_slice(extra);
+        let out = tandem(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (s["follow"]["distance_error_rmse_m"].as_f64().unwrap(), s["tracker"]["rmse_3d_m"].as_f64().unwrap())
+    };
+    let (follow, track) = score(&[]);
+    let (follow_tuned, track_tuned) = score(&["--config", "scenes/tuned/ci_follow.toml"]);
+    assert!(follow_tuned < 0.7 * follow, "stand-off error {follow_tuned} tuned vs {follow} default");
+    assert!(track_tuned < track, "tracking RMSE {track_tuned} tuned vs {track} default");
+}
