@@ -189,7 +189,6 @@ fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) ->
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
-/// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
 fn score(scenario: &Path, config: &[PathBuf], set: &[String]) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     let result = sim::run::run(&sc)?;
@@ -197,6 +196,7 @@ fn score(scenario: &Path, config: &[PathBuf], set: &[String]) -> Result<(), CliE
     Ok(())
 }
 
+/// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
 fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     let mut sim = sim::run::Simulation::new(&sc)?;

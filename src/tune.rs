@@ -130,8 +130,8 @@ fn expand(globs: &[String]) -> Result<Vec<PathBuf>, String> {
 }
 
 /// One run's weighted cost terms; a weighted key a scenario's score lacks contributes nothing.
-/// The run is `tandem score` in a process of its own: one that crashes (lavapipe has faulted with
-/// two renderers JIT-compiling in one process) fails its trial, not the whole search.
+/// The run is `tandem score` in a process of its own: one that crashes (lavapipe has faulted in its
+/// JIT-compiled code with two renderers in one process) fails its trial, not the whole search.
 fn run_cost(file: &Path, sets: &[String], weights: &[(String, f64)]) -> Result<(f64, usize), CliError> {
     let exe = std::env::current_exe().context("finding the tandem executable")?;
     let out = std::process::Command::new(exe).arg("score").arg(file).args(sets.iter().flat_map(|s| ["--set", s])).output().context("starting a run")?;

@@ -300,12 +300,12 @@ impl Perception {
         &self.stats.samples
     }
 
-    /// Wall time per tracker step: p50 and p99, microseconds.
     /// Wall time the detector worked on the images delivered so far.
     pub fn detector_busy(&self) -> std::time::Duration {
         self.detector.busy
     }
 
+    /// Wall time per tracker step: p50 and p99, microseconds.
     pub fn update_us(&self) -> (f64, f64) {
         (percentile(&self.stats.update_us, 50.0), percentile(&self.stats.update_us, 99.0))
     }

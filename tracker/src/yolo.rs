@@ -67,7 +67,7 @@ fn triangle_taps(src: u32, dst: u32) -> Vec<(usize, Vec<f32>)> {
 }
 
 /// An RGB image resized with the triangle filter: the numbers of the `image` crate's
-/// `resize(.., FilterType::Triangle)` (columns first in f32, then rows, rounded), which the
+/// `resize(.., FilterType::Triangle)` (down the columns first in f32, then along the rows, rounded), which the
 /// model's evaluation used, without its per-pixel generic calls (it was a sixth of the loop's CPU).
 fn resize_rgb(rgb: &[u8], w: u32, h: u32, nw: u32, nh: u32) -> Vec<u8> {
     let (w, nw_, nh_) = (w as usize, nw as usize, nh as usize);
