@@ -2,15 +2,13 @@
 //! true extrinsic, and the tracker fed the calibrated extrinsic.
 mod common;
 
-use std::process::Command;
-
-use common::{fly, repo};
+use common::{fly, repo, tandem};
 
 #[test]
 fn calibrate_recovers_the_extrinsic_and_says_which_poses_it_rejected() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("extrinsic.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_tandem")).args(["calibrate", "scenes/calibrate.toml", "--out", &file.display().to_string()]).current_dir(repo()).output().unwrap();
+    let out = tandem(&["calibrate", "scenes/calibrate.toml", "--out", &file.display().to_string()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

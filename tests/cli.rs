@@ -2,13 +2,9 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
-use common::repo;
-
-fn tandem(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().expect("tandem runs")
-}
+use common::{repo, tandem};
 
 fn write(dir: &Path, name: &str, text: &str) -> String {
     let p = dir.join(name);

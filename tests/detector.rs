@@ -2,9 +2,7 @@
 //! evaluation command, and the model in the loop.
 mod common;
 
-use std::process::Command;
-
-use common::repo;
+use common::{repo, tandem};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use sim::camera::{BodyOutline, CameraSpec, D435i};
 use sim::world::World;
@@ -73,7 +71,6 @@ fn onnx_runtime_matches_pytorch_on_the_reference_input() {
 fn eval_detector_reports_each_input_size_and_rejects_bad_labels() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("ds");
-    let tandem = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().unwrap();
     let out = tandem(&["dataset", "--out", &data.display().to_string(), "--n", "10", "--seed", "5"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(std::fs::read_to_string(data.join("data.yaml")).unwrap().contains("nc: 1"));

@@ -2,13 +2,7 @@
 //! and the baseline's and best's held-out costs.
 mod common;
 
-use std::process::{Command, Output};
-
-use common::repo;
-
-fn tandem(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().unwrap()
-}
+use common::tandem;
 
 #[test]
 fn tune_writes_trials_and_an_overlay_and_is_deterministic() {

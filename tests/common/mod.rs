@@ -10,6 +10,11 @@ pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The `tandem` program run from the repository root, as a user runs it.
+pub fn tandem(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().expect("tandem runs")
+}
+
 pub fn scenario(name: &str, overrides: &[&str]) -> Scenario {
     let file = repo().join("scenes").join(name);
     let sets: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
