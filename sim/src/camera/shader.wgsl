@@ -25,7 +25,10 @@ struct Geom {
     uv_scale: vec4<f32>,    // texrepeat u, v
 };
 
-@group(0) @binding(0) var<uniform> cam: Camera;
+// The camera is a storage buffer, not a uniform one: lavapipe compiles a variant of a shader for
+// every new set of uniform-buffer values it finds in branches and stores (Mesa's inline-uniforms
+// pass), so a pose in a uniform buffer meant one JIT compile per frame on any new view.
+@group(0) @binding(0) var<storage, read> cam: Camera;
 @group(0) @binding(1) var<storage, read> geoms: array<Geom>;
 @group(1) @binding(0) var tex: texture_2d<f32>;
 @group(1) @binding(1) var tex_sampler: sampler;
