@@ -10,11 +10,8 @@ use crate::CliError;
 
 pub fn calibrate(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
     let sc = Scenario::load(scenario, set)?;
+    let file = crate::output::OutFile::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml")), "--out")?;
     let report = sim::calibration::calibrate(&sc)?;
-    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml"));
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let comment = format!(
         "Camera–LiDAR extrinsic T_cam_lidar (p_cam = R·p_lidar + t), from `tandem calibrate {}`\n(seed {}): {} of {} board poses, reprojection RMSE {:.3} px; against the simulator's truth\n{:.3}° and {:.4} m.",
         scenario.display(),
@@ -25,7 +22,9 @@ pub fn calibrate(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Resul
         report.rotation_error_deg,
         report.translation_error_m
     );
-    std::fs::write(&out, ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment)).with_context(|| format!("writing {}", out.display()))?;
+    std::fs::write(file.partial(), ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment)).with_context(|| format!("writing {}", file.partial().display()))?;
+    let out = file.path().to_path_buf();
+    file.commit()?;
     for p in report.poses.iter().filter(|p| !p.used) {
         eprintln!("pose {} rejected: {}", p.index, p.rejected.as_deref().unwrap_or("unknown"));
     }

@@ -32,6 +32,9 @@ fn read_labels(path: &Path, w: f64, h: f64) -> Result<Vec<BBox>, CliError> {
         if v.len() != 5 || v[1..].iter().any(|x| !(0.0..=1.0).contains(x)) {
             return Err(bad(format!("{}:{}: expected `class cx cy w h` with coordinates in [0, 1], found `{line}`", path.display(), n + 1)));
         }
+        if v[0] != 0.0 {
+            return Err(bad(format!("{}:{}: class {}: the detector has one class, 0 (the drone)", path.display(), n + 1, v[0])));
+        }
         let (cx, cy, bw, bh) = (v[1] * w, v[2] * h, v[3] * w, v[4] * h);
         out.push(BBox { u0: cx - bw / 2.0 - 0.5, v0: cy - bh / 2.0 - 0.5, u1: cx + bw / 2.0 - 0.5, v1: cy + bh / 2.0 - 0.5 });
     }
@@ -51,15 +54,17 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
     if names.is_empty() {
         return Err(bad(format!("{}: no .png images", dir.display())));
     }
-    // Distances from meta.csv when present (file,split,scene,distance_m,...).
+    // Each image's drone distance, for the bands: meta.csv (file,split,scene,distance_m,...).
+    let meta_file = data.join("meta.csv");
+    let meta = std::fs::read_to_string(&meta_file).map_err(|e| bad(format!("{}: cannot read it ({e}); expected the `tandem dataset` metadata (file,split,scene,distance_m,...), which the distance bands need", meta_file.display())))?;
     let mut distance = std::collections::HashMap::new();
-    if let Ok(meta) = std::fs::read_to_string(data.join("meta.csv")) {
-        for line in meta.lines().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            if let (Some(file), Some(d)) = (f.first(), f.get(3).and_then(|d| d.parse::<f64>().ok())) {
-                distance.insert(file.to_string(), d);
-            }
-        }
+    for (n, line) in meta.lines().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
+        let f: Vec<&str> = line.split(',').collect();
+        let d = f.get(3).and_then(|d| if d.is_empty() { Some(None) } else { d.parse::<f64>().ok().map(Some) });
+        let (Some(file), Some(d)) = (f.first(), d) else {
+            return Err(bad(format!("{}:{}: expected `file,split,scene,distance_m,...` with a distance in metres (empty for a background), found `{line}`", meta_file.display(), n + 1)));
+        };
+        distance.insert(file.to_string(), d);
     }
     names
         .iter()
@@ -69,7 +74,8 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
             let label = data.join("labels").join(split).join(p.with_extension("txt").file_name().expect("a file name"));
             let truth = read_labels(&label, w as f64, h as f64)?;
             let key = format!("{split}/{}", p.file_name().expect("a file name").to_string_lossy());
-            Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m: distance.get(&key).copied() })
+            let distance_m = *distance.get(&key).ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
+            Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m })
         })
         .collect()
 }

@@ -9,6 +9,7 @@ mod bench;
 mod calibrate;
 mod dataset;
 mod eval_detector;
+mod output;
 mod plots;
 mod recording;
 mod snapshot;
@@ -50,12 +51,17 @@ enum Command {
     },
     /// Runs a scenario headless and prints its score (what `run` writes to score.json) on stdout,
     /// writing no files: for scripts and optimisers. `tandem tune` runs each trial's runs so.
+    ///
+    /// Exit status as `run`: the `[expect]` thresholds are checked (their lines on stderr).
     Score {
         scenario: PathBuf,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         #[arg(long = "config", value_name = "FILE")]
         config: Vec<PathBuf>,
+        /// Do not check the scenario's `[expect]` thresholds (exit 0 whatever the score).
+        #[arg(long)]
+        no_expect: bool,
     },
     /// The sensors' view at one instant: color.png, depth.png (16-bit mm), cloud.ply (the last
     /// complete LiDAR frame, sensor frame) and truth.json (drone box and position, extrinsic).
@@ -154,7 +160,7 @@ enum Command {
         #[arg(long, default_value_t = 0.9)]
         gate: f64,
         /// Which images: train, val, or all (a held-out set).
-        #[arg(long, default_value = "val")]
+        #[arg(long, default_value = "val", value_parser = ["train", "val", "all"])]
         split: String,
     },
     /// Benchmarks, printed as JSON.
@@ -189,43 +195,58 @@ fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) ->
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
-fn score(scenario: &Path, config: &[PathBuf], set: &[String]) -> Result<(), CliError> {
+/// The score on stdout (nothing else there); the `[expect]` lines on stderr, unless `no_expect`.
+fn score(scenario: &Path, config: &[PathBuf], set: &[String], no_expect: bool) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     let result = sim::run::run(&sc)?;
     println!("{}", serde_json::to_string_pretty(&result.score).context("serialising the score")?);
-    Ok(())
+    if no_expect {
+        return Ok(());
+    }
+    check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?, |l| eprintln!("{l}"))
 }
+
+/// What `run` may write into its folder; an earlier run's files under these names are removed.
+const RUN_FILES: [&str; 7] = ["score.json", "timing.json", "trace.csv", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
 
 /// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
 fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
+    let out = output::OutDir::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name)), "--out")?;
+    let rrd = match &recording {
+        Some(Some(file)) => Some(output::OutFile::prepare(file, "--rerun")?),
+        _ => None,
+    };
     let mut sim = sim::run::Simulation::new(&sc)?;
-    if let Some(file) = &recording {
-        let recorder = recording::RerunRecorder::create(file.as_deref(), &sim.world, sc.camera_spec().intrinsics)?;
+    if recording.is_some() {
+        let recorder = recording::RerunRecorder::create(rrd.as_ref().map(output::OutFile::partial), &sim.world, sc.camera_spec().intrinsics)?;
         sim.set_recorder(Box::new(recorder));
     }
     let result = sim::run::run_with(sim)?;
-    if let Some(Some(file)) = &recording {
-        let (chunks, entities) = recording::read_back(file)?;
-        println!("wrote the Rerun recording {} ({chunks} chunks, {entities} entities; open it with: rerun {})", file.display(), file.display());
+    if let Some(rrd) = rrd {
+        let (chunks, entities) = recording::read_back(rrd.partial())?;
+        let file = rrd.path().display().to_string();
+        rrd.commit()?;
+        println!("wrote the Rerun recording {file} ({chunks} chunks, {entities} entities; open it with: rerun {file})");
     }
     for n in &result.notices {
         eprintln!("{n}");
     }
-    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let staged = out.staging();
     let score = serde_json::to_string_pretty(&result.score).context("serialising the score")? + "\n";
     let timing = serde_json::to_string_pretty(&result.timing).context("serialising the timing")? + "\n";
-    std::fs::write(out.join("score.json"), score).context("writing score.json")?;
-    std::fs::write(out.join("timing.json"), timing).context("writing timing.json")?;
-    write_trace(&out.join("trace.csv"), &result.trace)?;
+    std::fs::write(staged.join("score.json"), score).context("writing score.json")?;
+    std::fs::write(staged.join("timing.json"), timing).context("writing timing.json")?;
+    write_trace(&staged.join("trace.csv"), &result.trace)?;
     let mut written = vec!["score.json", "timing.json", "trace.csv"];
     if !result.tracker_trace.is_empty() {
-        write_tracker_trace(&out.join("tracker.csv"), &result.tracker_trace)?;
-        let plots = plots::write(&out, &result.tracker_trace)?;
+        write_tracker_trace(&staged.join("tracker.csv"), &result.tracker_trace)?;
+        let plots = plots::write(staged, &result.tracker_trace)?;
         written.push("tracker.csv");
         written.extend(plots);
     }
+    let out_dir = out.dir().to_path_buf();
+    out.commit(&written, &RUN_FILES)?;
     let s = &result.score;
     println!("scenario {} (seed {}), {:.1} s simulated", s.scenario, s.seed, s.sim_seconds);
     println!("  {:<34} {:>10}", "metric", "value");
@@ -261,27 +282,33 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
     if let Some(f) = &s.follow {
         println!("  {:<34} {:>10.4}\n  {:<34} {:>10.4}", "follow.distance_error_rmse_m", f.distance_error_rmse_m, "follow.in_fov_fraction", f.in_fov_fraction);
     }
-    println!("wrote {}/{{{}}}", out.display(), written.join(","));
-    check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?)
+    println!("wrote {}/{{{}}}", out_dir.display(), written.join(","));
+    check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?, |l| println!("{l}"))
 }
 
-/// The scenario's `[expect]` thresholds against the score: exit 1 when one fails.
-fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value) -> Result<(), CliError> {
+/// The scenario's `[expect]` thresholds against the score, each line to `say`: exit 1 when one
+/// fails. The keys were checked against the score's when the scenario was loaded; a value the run
+/// could not give (null: no lock) fails its threshold, one of a section the run does not score
+/// (the tracker turned off) is skipped with a line that says so.
+fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value, say: fn(&str)) -> Result<(), CliError> {
     let mut failed = Vec::new();
     for (key, rule) in &sc.cfg.expect {
         let (op, limit) = sim::scenario::parse_expectation(rule).expect("validated when loading");
         // Booleans compare as 0 (false) and 1 (true).
+        let section = key.split('.').next().unwrap_or_default();
+        if key.contains('.') && score.get(section).is_none() {
+            say(&format!("  expect {key} {rule}: skipped, this run has no `{section}` score"));
+            continue;
+        }
         let value = key.split('.').try_fold(score, |v, k| v.get(k)).and_then(|v| v.as_f64().or_else(|| v.as_bool().map(|b| b as u8 as f64)));
-        let Some(value) = value else {
-            return Err(CliError::BadInput(anyhow::anyhow!("{}: key `expect.{key}`: no such number in score.json", sc.file.display())));
-        };
-        let ok = match op {
+        let ok = value.is_some_and(|value| match op {
             "<=" => value <= limit,
             ">=" => value >= limit,
             "<" => value < limit,
             _ => value > limit,
-        };
-        println!("  expect {key} {rule}: {value:.4} {}", if ok { "ok" } else { "FAILED" });
+        });
+        let shown = value.map_or_else(|| "none".to_string(), |v| format!("{v:.4}"));
+        say(&format!("  expect {key} {rule}: {shown} {}", if ok { "ok" } else { "FAILED" }));
         if !ok {
             failed.push(key.clone());
         }
@@ -307,14 +334,33 @@ impl From<anyhow::Error> for CliError {
     }
 }
 
+/// The Vulkan and EGL platform libraries print `error: XDG_RUNTIME_DIR is invalid or not set` at
+/// every renderer start when the variable is unset (containers, CI, ssh): point it at a private
+/// folder of ours first. A valid one the user has is kept.
+fn ensure_runtime_dir() {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt};
+    let valid = |d: &Path| std::fs::metadata(d).is_ok_and(|m| m.is_dir() && m.mode() & 0o077 == 0);
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| valid(Path::new(&d))) {
+        return;
+    }
+    let uid = std::fs::metadata("/proc/self").map_or(0, |m| m.uid());
+    let dir = std::env::temp_dir().join(format!("tandem-runtime-{uid}"));
+    let _ = std::fs::DirBuilder::new().mode(0o700).create(&dir);
+    if valid(&dir) {
+        // SAFETY: called first thing in main, before any other thread exists.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+    }
+}
+
 fn main() -> ExitCode {
+    ensure_runtime_dir();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { scenario, set, config, out, rerun, spawn } => run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun)),
         Command::Tune { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out } => {
             tune::tune(tune::TuneArgs { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out })
         }
-        Command::Score { scenario, set, config } => score(&scenario, &config, &set),
+        Command::Score { scenario, set, config, no_expect } => score(&scenario, &config, &set, no_expect),
         Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
         Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),
         Command::Dataset { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m } => {

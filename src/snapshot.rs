@@ -16,6 +16,8 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     if !(time_s.is_finite() && time_s >= 0.0 && time_s <= sc.cfg.duration_s) {
         return Err(CliError::BadInput(anyhow::anyhow!("--time: expected a time within the scenario's 0..{} s, found {time_s}", sc.cfg.duration_s)));
     }
+    let out_dir = crate::output::OutDir::prepare(out, "--out")?;
+    let out = out_dir.staging();
     let mut sim = Simulation::new(&sc)?;
     let steps = (time_s * sc.cfg.physics_hz).round() as u64;
     for _ in 0..steps {
@@ -28,7 +30,6 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     let spec = sc.camera_spec();
     let mut camera = D435i::new(world, spec.clone(), sc.cfg.seed ^ 0xD435)?;
     let frame = camera.capture(world, sim.time(), &t_world_cam)?;
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let k = spec.intrinsics;
     image::save_buffer(out.join("color.png"), &frame.color.rgb, k.width, k.height, image::ExtendedColorType::Rgb8).context("writing color.png")?;
     let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(k.width, k.height, frame.depth.depth_mm.clone()).context("depth image size")?;
@@ -60,6 +61,9 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
         "lidar_frame": { "stamp_s": stamp, "points": points.len(), "drone_points": drone_points },
     });
     std::fs::write(out.join("truth.json"), serde_json::to_string_pretty(&truth).context("serialising")? + "\n").context("writing truth.json")?;
-    println!("wrote {}/{{color.png,depth.png,cloud.ply,truth.json}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})", out.display(), sim.time(), points.len(), camera.adapter());
+    const FILES: [&str; 4] = ["color.png", "depth.png", "cloud.ply", "truth.json"];
+    let dir = out_dir.dir().display().to_string();
+    out_dir.commit(&FILES, &FILES)?;
+    println!("wrote {dir}/{{{}}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})", FILES.join(","), sim.time(), points.len(), camera.adapter());
     Ok(())
 }

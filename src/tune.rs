@@ -27,6 +27,7 @@ enum Scale {
 #[derive(Clone, Debug)]
 struct Param {
     key: String,
+    path: sim::scenario::KeyPath,
     lo: f64,
     hi: f64,
     scale: Scale,
@@ -51,7 +52,11 @@ impl Param {
         if matches!(scale, Scale::Log) && lo <= 0.0 {
             return Err(format!("--param `{s}`: a log range needs LO > 0"));
         }
-        Ok(Param { key: key.trim().to_string(), lo, hi, scale })
+        if matches!(scale, Scale::Integer) && (lo.fract() != 0.0 || hi.fract() != 0.0) {
+            return Err(format!("--param `{s}`: an int range needs whole-number bounds, e.g. int:2..5"));
+        }
+        let path = sim::scenario::parse_key(key.trim()).map_err(|e| format!("--param {e}"))?;
+        Ok(Param { key: key.trim().to_string(), path, lo, hi, scale })
     }
 
     /// The value at a fraction u ∈ [0, 1) of the range.
@@ -134,7 +139,7 @@ fn expand(globs: &[String]) -> Result<Vec<PathBuf>, String> {
 /// JIT-compiled code with two renderers in one process) fails its trial, not the whole search.
 fn run_cost(file: &Path, sets: &[String], weights: &[(String, f64)]) -> Result<(f64, usize), CliError> {
     let exe = std::env::current_exe().context("finding the tandem executable")?;
-    let out = std::process::Command::new(exe).arg("score").arg(file).args(sets.iter().flat_map(|s| ["--set", s])).output().context("starting a run")?;
+    let out = std::process::Command::new(exe).arg("score").arg("--no-expect").arg(file).args(sets.iter().flat_map(|s| ["--set", s])).output().context("starting a run")?;
     if !out.status.success() {
         let what = format!("{} {}", file.display(), sets.join(" "));
         let err = String::from_utf8_lossy(&out.stderr);
@@ -255,7 +260,7 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
                 Scale::Integer => toml::Value::Integer(*v as i64),
                 _ => toml::Value::Float(*v),
             };
-            sim::scenario::set_path(&mut overlay, &p.key, value).map_err(|e| bad(format!("--param {}: {e}", p.key)))?;
+            sim::scenario::set_path(&mut overlay, &p.path, value).map_err(|e| bad(format!("--param {}: {e}", p.key)))?;
         }
     }
     let header = format!(
@@ -304,6 +309,9 @@ mod tests {
         let i = Param::parse("tracker.max_failures=int:10..20").unwrap();
         assert_eq!((i.at(0.0), i.at(0.9999)), (10.0, 20.0));
         assert!(Param::parse("tracker.r=1..0").is_err() && Param::parse("tracker.r=log:0..1").is_err() && Param::parse("tracker.r").is_err());
+        let e = Param::parse("tracker.max_failures=int:1.5..3").unwrap_err();
+        assert!(e.contains("whole-number"), "{e}");
+        assert!(Param::parse("tracker..r=0..1").is_err());
     }
 
     #[test]

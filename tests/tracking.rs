@@ -86,7 +86,7 @@ fn expectations_set_the_exit_code() {
     assert!(text.contains("FAILED"));
     let (code, text) = run("\"tracker.no_such_key\" = \"< 1\"");
     assert_eq!(code, Some(2), "{text}");
-    assert!(text.contains("expect.tracker.no_such_key"));
+    assert!(text.contains("expect.\"tracker.no_such_key\""), "{text}");
     let (code, text) = run("\"tracker.rmse_3d_m\" = \"about 1\"");
     assert_eq!(code, Some(2), "{text}");
 }

@@ -118,7 +118,7 @@ pub fn errors(t: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f64) {
 }
 
 pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
-    let cfg = sc.cfg.calibration.as_ref().ok_or_else(|| Error::Scenario { file: sc.file.clone(), key: "calibration".into(), msg: "table required by `tandem calibrate`".into() })?;
+    let cfg = sc.cfg.calibration.as_ref().ok_or_else(|| sc.err("calibration", "table required by `tandem calibrate`"))?;
     let mut sim = Simulation::new(sc)?;
     let board = sim.world.mocap(names::CALIBRATION_BOARD)?;
     let mounts = sim.world.sensor_mounts()?;

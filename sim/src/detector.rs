@@ -13,7 +13,7 @@ use tracker::detect::{BBox, Detection, Detector};
 use tracker::sensors::ColorImage;
 use tracker::yolo::{YoloConfig, YoloDetector};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::oracle::OracleDetector;
 use crate::scenario::{DetectorKind, Scenario};
 
@@ -76,8 +76,8 @@ impl SimDetector {
             DetectorKind::Learned => {
                 let model = sc.detector_model().expect("validated: a learned detector has a model");
                 let cfg = YoloConfig { input_size: d.input_size, threads: d.threads, ..Default::default() };
-                let yolo = YoloDetector::load(&model, &ort_library(), cfg).map_err(|msg| Error::Scenario { file: sc.file.clone(), key: "detector.model".into(), msg })?;
-                Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| Error::Scenario { file: sc.file.clone(), key: "detector".into(), msg: format!("cannot start the detector's thread: {e}") })?)
+                let yolo = YoloDetector::load(&model, &ort_library(), cfg).map_err(|msg| sc.err("detector.model", msg))?;
+                Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| sc.err("detector", format!("cannot start the detector's thread: {e}")))?)
             }
         };
         Ok(SimDetector { kind, ready: VecDeque::new(), busy: Duration::ZERO })

@@ -18,7 +18,7 @@ use crate::lidar::LidarFrame;
 use crate::detector::SimDetector;
 use crate::pose::PoseSource;
 use crate::record::{Recorder, Stages, TrackerView};
-use crate::scenario::{Scenario, Sensor};
+use crate::scenario::{Dropout, Scenario, Sensor};
 use crate::score::{FollowScore, TrackerScore, percentile};
 use crate::world::World;
 
@@ -80,8 +80,10 @@ pub struct Perception {
     confidence_gate: f64,
     next_tick: u64,
     latest: Option<Captured>,
-    /// Intervals [from, to) in which the camera publishes nothing.
-    camera_silent: Vec<(f64, f64)>,
+    /// The scenario's sensor dropouts (the camera's are applied here, the LiDAR's by the run).
+    dropouts: Vec<Dropout>,
+    /// The follower is stepped on each LiDAR frame: its PI terms integrate over the frame period.
+    lidar_period_s: f64,
     queue: VecDeque<Delivery>,
     fusion: Fusion,
     follower: Option<(Follower, PoseSource, f64)>,
@@ -104,7 +106,7 @@ impl Perception {
         // The extrinsic the tracker is given: from the file (validated when loading), else the
         // true one; perturbed as the scenario asks.
         let t_cam_lidar = match sc.extrinsic_file() {
-            Some(f) => tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|msg| crate::Error::Scenario { file: sc.file.clone(), key: "tracker.extrinsic".into(), msg })?,
+            Some(f) => tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|msg| sc.err("tracker.extrinsic", msg))?,
             None => mounts.cam_lidar(),
         };
         let t_head_cam = mounts.head_cam;
@@ -124,7 +126,8 @@ impl Perception {
             confidence_gate: cfg.detector.confidence_gate,
             next_tick: 0,
             latest: None,
-            camera_silent: cfg.dropout.iter().filter(|d| d.sensor == Sensor::Camera).map(|d| (d.from_s, d.to_s)).collect(),
+            dropouts: cfg.dropout.clone(),
+            lidar_period_s: 1.0 / cfg.lidar.frame_hz,
             queue: VecDeque::new(),
             fusion,
             follower,
@@ -151,7 +154,7 @@ impl Perception {
         if t + 1e-9 >= frame_t(self.next_frame) {
             // Render this frame only if the detector's next tick falls before the next frame.
             let next_tick_t = tick_t(self.next_tick);
-            if self.camera_silent.iter().any(|&(from, to)| from <= t && t < to) {
+            if self.dropouts.iter().any(|d| d.covers(Sensor::Camera, t)) {
                 self.latest = None; // nothing published: the detector has no image
             } else if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
                 let (camera, outline, k) = (&mut self.camera, &self.drone_outline, &self.k);
@@ -219,7 +222,7 @@ impl Perception {
             let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
             let waypoint = est.p_cam.map(|p| (believed_ugv * t_ugv_cam * p).xy().coords);
             self.twist = match waypoint {
-                Some(w) => follower.command(&w, &believed, 1.0 / 50.0),
+                Some(w) => follower.command(&w, &believed, self.lidar_period_s),
                 None => Twist::default(), // searching: stand still and wait for a box
             };
             if let Some(r) = rec.as_deref_mut() {
@@ -298,6 +301,10 @@ impl Perception {
 
     pub fn samples(&self) -> &[TrackSample] {
         &self.stats.samples
+    }
+
+    pub fn samples_capacity(&self) -> usize {
+        self.stats.samples.capacity()
     }
 
     /// Wall time the detector worked on the images delivered so far.

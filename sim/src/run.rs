@@ -114,6 +114,7 @@ impl<'a> Simulation<'a> {
         let fc = FlightController::new(uav.clone(), Default::default());
         let r0 = trajectory.at(0.0);
         let start = cfg.uav.start.map_or(r0.p, |s| Vector3::new(s[0], s[1], s[2]));
+        crate::placement::check(sc, &mut world, &trajectory, &start)?;
         world.set_uav_pose(&start, r0.yaw);
         world.set_uav_motor_state(fc.hover_throttle());
         let g = &cfg.ugv;
@@ -154,6 +155,13 @@ impl<'a> Simulation<'a> {
             trace: Vec::new(),
             notices,
         })
+    }
+
+    /// Memory held by what the run keeps for its outputs (the 100 Hz trace and the tracker's
+    /// samples), which grows with the run by design: a soak tells it apart from a leak.
+    pub fn trace_bytes(&self) -> usize {
+        self.trace.capacity() * std::mem::size_of::<Sample>()
+            + self.perception.as_ref().map_or(0, |p| p.samples_capacity() * std::mem::size_of::<crate::perception::TrackSample>())
     }
 
     pub fn time(&self) -> f64 {
@@ -324,13 +332,19 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
 
 /// Runs a prepared simulation (e.g. with a recorder set) to its scenario's end.
 pub fn run_with(mut sim: Simulation) -> Result<RunOutput> {
-    let sc = sim.sc;
-    let steps = (sc.cfg.duration_s * sc.cfg.physics_hz).round() as u64;
+    let steps = (sim.sc.cfg.duration_s * sim.sc.cfg.physics_hz).round() as u64;
     let wall = Instant::now();
     for _ in 0..steps {
         sim.step()?;
     }
     let wall_seconds = wall.elapsed().as_secs_f64();
+    finish(sim, wall_seconds)
+}
+
+/// Ends a simulation stepped to its scenario's end in `wall_seconds`: the recorder is finished,
+/// the run scored and timed.
+pub fn finish(mut sim: Simulation, wall_seconds: f64) -> Result<RunOutput> {
+    let steps = (sim.sc.cfg.duration_s * sim.sc.cfg.physics_hz).round() as u64;
     if let Some(r) = sim.recorder.as_deref_mut() {
         r.finish().map_err(|msg| crate::Error::Record { msg })?;
     }

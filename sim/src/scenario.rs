@@ -76,6 +76,13 @@ pub struct Dropout {
     pub to_s: f64,
 }
 
+impl Dropout {
+    /// Whether this dropout silences `sensor` at time t.
+    pub fn covers(&self, sensor: Sensor, t: f64) -> bool {
+        self.sensor == sensor && self.from_s <= t && t < self.to_s
+    }
+}
+
 fn default_physics_hz() -> f64 {
     500.0
 }
@@ -93,7 +100,7 @@ pub enum TrajectoryKind {
 }
 
 impl TrajectoryKind {
-    fn key(self) -> &'static str {
+    pub fn key(self) -> &'static str {
         match self {
             TrajectoryKind::Hover => "hover",
             TrajectoryKind::Circle => "circle",
@@ -588,48 +595,87 @@ impl Default for FollowConfigToml {
     }
 }
 
+/// The F330's top speed, about 15 m/s: no flight, transfer or wind beyond it.
+pub const MAX_UAV_SPEED_MPS: f64 = 15.0;
+
 /// A loaded, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
     pub file: PathBuf,
     pub name: String,
     pub cfg: ScenarioConfig,
+    /// The keys set by overlays and `--set`, in order, with where they came from.
+    origins: Vec<(String, PathBuf)>,
+}
+
+/// A key as its segments: `uav.circle.radius_m`, or `expect."uav.max_error_m"` with a quoted
+/// segment that holds dots.
+pub type KeyPath = Vec<String>;
+
+/// Reads a key written as in TOML (dotted, segments quoted where they hold dots) by TOML's rules.
+pub fn parse_key(key: &str) -> std::result::Result<KeyPath, String> {
+    let bad = || format!("`{key}`: expected a dotted key such as uav.circle.radius_m");
+    let table: toml::Table = format!("{key} = 0").parse().map_err(|_| bad())?;
+    let (mut path, mut t) = (Vec::new(), &table);
+    loop {
+        let mut entries = t.iter();
+        let (Some((k, v)), None) = (entries.next(), entries.next()) else { return Err(bad()) };
+        path.push(k.clone());
+        match v {
+            toml::Value::Table(inner) => t = inner,
+            toml::Value::Integer(0) => return Ok(path),
+            _ => return Err(bad()),
+        }
+    }
+}
+
+/// A key path as it is written in TOML (segments that are not bare keys quoted).
+pub fn key_string(path: &[String]) -> String {
+    let bare = |k: &str| !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    path.iter().map(|k| if bare(k) { k.clone() } else { format!("{k:?}") }).collect::<Vec<_>>().join(".")
 }
 
 /// Parses `KEY=VALUE`; the value is read as a TOML value, or as a string if it is not one.
-fn parse_override(s: &str) -> std::result::Result<(String, toml::Value), String> {
+fn parse_override(s: &str) -> std::result::Result<(KeyPath, toml::Value), String> {
     let (key, value) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected KEY=VALUE"))?;
-    let key = key.trim();
-    if key.is_empty() || key.split('.').any(str::is_empty) {
-        return Err(format!("`{s}`: expected a dotted key such as uav.circle.radius_m"));
-    }
+    let path = parse_key(key.trim())?;
     let value = value.trim();
     let parsed = format!("v = {value}").parse::<toml::Table>().ok().and_then(|mut t| t.remove("v"));
-    Ok((key.to_string(), parsed.unwrap_or_else(|| toml::Value::String(value.to_string()))))
+    Ok((path, parsed.unwrap_or_else(|| toml::Value::String(value.to_string()))))
 }
 
-/// The leaves of a TOML table as dotted keys (arrays are leaves).
-fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
+/// The leaves of a TOML table as key paths (arrays are leaves).
+fn leaves(prefix: &[String], v: &toml::Value, out: &mut Vec<(KeyPath, toml::Value)>) {
     match v {
         toml::Value::Table(t) => {
             for (k, v) in t {
-                flatten(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out);
+                leaves(&[prefix, std::slice::from_ref(k)].concat(), v, out);
             }
         }
-        leaf => out.push((prefix.to_string(), leaf.clone())),
+        leaf => out.push((prefix.to_vec(), leaf.clone())),
     }
 }
 
-pub fn set_path(table: &mut toml::Table, key: &str, value: toml::Value) -> std::result::Result<(), String> {
-    let mut parts: Vec<&str> = key.split('.').collect();
-    let last = parts.pop().expect("non-empty key");
+/// Sets the value at a key path, making the tables on the way.
+pub fn set_path(table: &mut toml::Table, path: &[String], value: toml::Value) -> std::result::Result<(), String> {
+    let (last, parents) = path.split_last().ok_or("empty key")?;
     let mut t = table;
-    for (i, p) in parts.iter().enumerate() {
-        let entry = t.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        t = entry.as_table_mut().ok_or_else(|| format!("`{}` is not a table", parts[..=i].join(".")))?;
+    for (i, p) in parents.iter().enumerate() {
+        let entry = t.entry(p.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry.as_table_mut().ok_or_else(|| format!("`{}` is not a table", key_string(&parents[..=i])))?;
     }
-    t.insert(last.to_string(), value);
+    t.insert(last.clone(), value);
     Ok(())
+}
+
+/// The overlay or `--set` that last set `key` (or a table holding it, or a key inside it).
+fn origin<'a>(origins: &'a [(String, PathBuf)], key: &str) -> Option<&'a Path> {
+    origins.iter().rev().find(|(k, _)| key_covers(k, key) || key_covers(key, k)).map(|(_, f)| f.as_path())
+}
+
+/// Whether key `a` is `b` or holds it (`tracker` holds `tracker.r`, not `tracker.roi`).
+fn key_covers(a: &str, b: &str) -> bool {
+    b.strip_prefix(a).is_some_and(|rest| rest.is_empty() || rest.starts_with('.') || rest.starts_with('['))
 }
 
 impl Scenario {
@@ -647,34 +693,36 @@ impl Scenario {
         };
         let mut table = read(file, "scenario")?;
         // Where each overridden key came from, for the error messages.
-        let mut overridden: Vec<(String, PathBuf)> = Vec::new();
+        let mut origins: Vec<(String, PathBuf)> = Vec::new();
         for o in overlays {
-            let mut leaves = Vec::new();
-            flatten("", &toml::Value::Table(read(o, "overlay")?), &mut leaves);
-            for (key, value) in leaves {
-                set_path(&mut table, &key, value).map_err(|msg| Error::Scenario { file: o.clone(), key: key.clone(), msg })?;
-                overridden.push((key, o.clone()));
+            let mut found = Vec::new();
+            leaves(&[], &toml::Value::Table(read(o, "overlay")?), &mut found);
+            for (path, value) in found {
+                let key = key_string(&path);
+                set_path(&mut table, &path, value).map_err(|msg| Error::Scenario { file: o.clone(), key: key.clone(), msg })?;
+                origins.push((key, o.clone()));
             }
         }
         for o in overrides {
             let bad = |msg: String| Error::Scenario { file: PathBuf::from("--set"), key: o.clone(), msg };
-            let (key, value) = parse_override(o).map_err(bad)?;
-            set_path(&mut table, &key, value).map_err(bad)?;
-            overridden.push((key, PathBuf::from("--set")));
+            let (path, value) = parse_override(o).map_err(bad)?;
+            set_path(&mut table, &path, value).map_err(bad)?;
+            origins.push((key_string(&path), PathBuf::from("--set")));
         }
+        let origin_of = |key: &str| origin(&origins, key).unwrap_or(file).to_path_buf();
         let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let key = e.path().to_string();
-            let origin = overridden.iter().rev().find(|(k, _)| key.starts_with(k.as_str()) || k.starts_with(key.as_str())).map_or_else(|| file.to_path_buf(), |(_, f)| f.clone());
-            Error::Scenario { file: origin, key, msg: e.into_inner().to_string() }
+            Error::Scenario { file: origin_of(&key), key, msg: e.into_inner().to_string() }
         })?;
         let name = file.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
-        let s = Scenario { file: file.to_path_buf(), name, cfg };
+        let s = Scenario { file: file.to_path_buf(), name, cfg, origins };
         s.validate()?;
         Ok(s)
     }
 
-    fn err(&self, key: &str, msg: impl Into<String>) -> Error {
-        Error::Scenario { file: self.file.clone(), key: key.into(), msg: msg.into() }
+    /// An error at `key`, blamed on where its value came from: the file, an overlay or `--set`.
+    pub fn err(&self, key: &str, msg: impl Into<String>) -> Error {
+        Error::Scenario { file: origin(&self.origins, key).unwrap_or(&self.file).to_path_buf(), key: key.into(), msg: msg.into() }
     }
 
     fn check(&self, ok: bool, key: &str, msg: &str) -> Result<()> {
@@ -685,13 +733,38 @@ impl Scenario {
         self.check(x.is_finite() && x > 0.0, key, &format!("expected a positive number, found {x}"))
     }
 
+    /// A speed of the drone's flight: positive, and no faster than the F330 flies.
+    fn check_uav_speed(&self, v: f64, key: &str) -> Result<()> {
+        self.check(v.is_finite() && v > 0.0 && v <= MAX_UAV_SPEED_MPS, key, &format!("expected a speed above 0 and at most {MAX_UAV_SPEED_MPS} m/s (the F330's top speed), found {v}"))
+    }
+
     fn check_finite(&self, xs: &[f64], key: &str) -> Result<()> {
         self.check(xs.iter().all(|x| x.is_finite()), key, "expected finite numbers")
     }
 
-    /// Resolves a path written in the scenario relative to the scenario file.
+    /// Resolves a path written in the scenario: relative to the scenario file, or `data:PATH` in
+    /// the reference data directory (`crate::data_dir`).
     pub fn resolve(&self, rel: &str) -> PathBuf {
-        self.file.parent().unwrap_or(Path::new(".")).join(rel)
+        match rel.strip_prefix("data:") {
+            Some(data) => crate::data_dir().join(data),
+            None => self.file.parent().unwrap_or(Path::new(".")).join(rel),
+        }
+    }
+
+    /// That a file the scenario names at `key` is there; a missing `data:` file says where the
+    /// data directory is and how to fill it.
+    fn check_file(&self, rel: &str, key: &str) -> Result<()> {
+        let path = self.resolve(rel);
+        if path.is_file() {
+            return Ok(());
+        }
+        Err(self.err(key, match rel.strip_prefix("data:") {
+            Some(data) => format!(
+                "{data} is not in the reference data directory {} (TANDEM_DATA_DIR, default ../shared/reference beside the checkout): tandem does not ship it; the README's \"Reference data\" says where to get it",
+                crate::data_dir().display()
+            ),
+            None => format!("file not found: {}", path.display()),
+        }))
     }
 
     /// The learned detector's model file, resolved against the scenario.
@@ -701,7 +774,7 @@ impl Scenario {
 
     /// Whether a sensor is silent at time t.
     pub fn silent(&self, sensor: Sensor, t: f64) -> bool {
-        self.cfg.dropout.iter().any(|d| d.sensor == sensor && d.from_s <= t && t < d.to_s)
+        self.cfg.dropout.iter().any(|d| d.covers(sensor, t))
     }
 
     /// The extrinsic file the tracker reads; None for the true extrinsic.
@@ -740,7 +813,7 @@ impl Scenario {
                 let k = u.circle.as_ref().unwrap();
                 self.check_finite(&k.center, "uav.circle.center")?;
                 self.check_positive(k.radius_m, "uav.circle.radius_m")?;
-                self.check_positive(k.speed_mps, "uav.circle.speed_mps")?;
+                self.check_uav_speed(k.speed_mps, "uav.circle.speed_mps")?;
                 self.check_positive(k.height_m, "uav.circle.height_m")?;
                 self.check_positive(k.ramp_s, "uav.circle.ramp_s")?;
                 self.check_finite(&[k.start_angle_deg], "uav.circle.start_angle_deg")?;
@@ -751,7 +824,7 @@ impl Scenario {
                 self.check_finite(&k.center, "uav.figure8.center")?;
                 self.check_positive(k.length_m, "uav.figure8.length_m")?;
                 self.check_positive(k.width_m, "uav.figure8.width_m")?;
-                self.check_positive(k.speed_mps, "uav.figure8.speed_mps")?;
+                self.check_uav_speed(k.speed_mps, "uav.figure8.speed_mps")?;
                 self.check_positive(k.ramp_s, "uav.figure8.ramp_s")?;
             }
             TrajectoryKind::Climb => {
@@ -760,7 +833,7 @@ impl Scenario {
                 self.check_finite(&k.position, "uav.climb.position")?;
                 self.check_positive(k.low_m, "uav.climb.low_m")?;
                 self.check(k.high_m.is_finite() && k.high_m > k.low_m, "uav.climb.high_m", "expected a height above low_m")?;
-                self.check_positive(k.speed_mps, "uav.climb.speed_mps")?;
+                self.check_uav_speed(k.speed_mps, "uav.climb.speed_mps")?;
                 self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.climb.hold_s", "expected a non-negative time")?;
             }
             TrajectoryKind::Waypoints => {
@@ -768,7 +841,7 @@ impl Scenario {
                 let k = u.waypoints.as_ref().unwrap();
                 self.check(k.points.len() >= 2, "uav.waypoints.points", "expected at least 2 points [x, y, z]")?;
                 self.check_finite(&k.points.concat(), "uav.waypoints.points")?;
-                self.check_positive(k.speed_mps, "uav.waypoints.speed_mps")?;
+                self.check_uav_speed(k.speed_mps, "uav.waypoints.speed_mps")?;
                 self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.waypoints.hold_s", "expected a non-negative time")?;
             }
             TrajectoryKind::Pilot => {
@@ -782,25 +855,26 @@ impl Scenario {
                     "expected a box at least 1 m larger than box_min on every axis",
                 )?;
                 self.check(k.box_min[2] > 0.0, "uav.pilot.box_min", "expected the box above the ground (z > 0)")?;
-                self.check_positive(k.max_speed_mps, "uav.pilot.max_speed_mps")?;
+                self.check_uav_speed(k.max_speed_mps, "uav.pilot.max_speed_mps")?;
                 self.check_positive(k.max_yaw_step_deg, "uav.pilot.max_yaw_step_deg")?;
             }
             TrajectoryKind::Replay => {
                 need(u.replay.is_some())?;
                 let k = u.replay.as_ref().unwrap();
-                self.check(self.resolve(&k.file).is_file(), "uav.replay.file", &format!("file not found: {}", self.resolve(&k.file).display()))?;
+                self.check_file(&k.file, "uav.replay.file")?;
                 self.check_positive(k.rate_hz, "uav.replay.rate_hz")?;
                 self.check_finite(&k.offset, "uav.replay.offset")?;
                 self.check_positive(k.jump_m, "uav.replay.jump_m")?;
-                self.check_positive(k.max_speed_mps, "uav.replay.max_speed_mps")?;
+                self.check_uav_speed(k.max_speed_mps, "uav.replay.max_speed_mps")?;
                 self.check(k.smooth_s.is_finite() && k.smooth_s >= 0.0, "uav.replay.smooth_s", "expected a non-negative time")?;
-                self.check_positive(k.transfer_speed_mps, "uav.replay.transfer_speed_mps")?;
+                self.check_uav_speed(k.transfer_speed_mps, "uav.replay.transfer_speed_mps")?;
                 self.check(k.settle_s.is_finite() && k.settle_s >= 0.0, "uav.replay.settle_s", "expected a non-negative time")?;
             }
         }
         let w = &u.wind;
-        self.check_finite(&w.mean_mps, "uav.wind.mean_mps")?;
-        self.check(w.gust_mps.is_finite() && w.gust_mps >= 0.0, "uav.wind.gust_mps", "expected a non-negative speed")?;
+        let mean = Vector3::from(w.mean_mps).norm();
+        self.check(mean.is_finite() && mean <= MAX_UAV_SPEED_MPS, "uav.wind.mean_mps", &format!("expected a wind of at most {MAX_UAV_SPEED_MPS} m/s (the F330 cannot hold its position in more), found {mean} m/s"))?;
+        self.check(w.gust_mps.is_finite() && (0.0..=MAX_UAV_SPEED_MPS).contains(&w.gust_mps), "uav.wind.gust_mps", &format!("expected a gust of 0 to {MAX_UAV_SPEED_MPS} m/s, found {}", w.gust_mps))?;
         self.check_positive(w.gust_time_s, "uav.wind.gust_time_s")?;
 
         let g = &c.ugv;
@@ -822,7 +896,11 @@ impl Scenario {
 
         let l = &c.lidar;
         self.check(l.frame_hz.is_finite() && (1.0..=100.0).contains(&l.frame_hz), "lidar.frame_hz", "expected a frame rate between 1 and 100 Hz")?;
-        self.check_positive(l.points_per_s, "lidar.points_per_s")?;
+        self.check(
+            l.points_per_s.is_finite() && l.points_per_s > 0.0 && l.points_per_s <= 5e6,
+            "lidar.points_per_s",
+            &format!("expected 1 to 5,000,000 points a second (the Avia gives 240,000), found {}", l.points_per_s),
+        )?;
         self.check(l.range_noise_m.is_finite() && l.range_noise_m >= 0.0, "lidar.range_noise_m", "expected a non-negative length")?;
         self.check(l.angular_noise_deg.is_finite() && l.angular_noise_deg >= 0.0, "lidar.angular_noise_deg", "expected a non-negative angle")?;
         self.check(l.blind_zone_m.is_finite() && l.blind_zone_m >= 0.0, "lidar.blind_zone_m", "expected a non-negative length")?;
@@ -901,9 +979,13 @@ impl Scenario {
         }
         self.check(!f.enabled || t.enabled, "follow.enabled", "following needs tracker.enabled = true")?;
         self.check(!t.enabled || c.lidar.enabled, "tracker.enabled", "the tracker steps on LiDAR frames: it needs lidar.enabled = true")?;
+        // Any key a score can hold: a threshold on a section this run does not score (the tracker
+        // turned off with --set) is skipped after the run, saying so, rather than refused.
+        let scored = crate::score::Score::threshold_keys(true, true, true);
         for (key, rule) in &c.expect {
-            let ok = parse_expectation(rule).is_some();
-            self.check(ok, &format!("expect.{key}"), &format!("expected \"<= N\", \">= N\", \"< N\" or \"> N\", found \"{rule}\""))?;
+            let at = key_string(&["expect".into(), key.clone()]);
+            self.check(parse_expectation(rule).is_some(), &at, &format!("expected \"<= N\", \">= N\", \"< N\" or \"> N\", found \"{rule}\""))?;
+            self.check(scored.contains(key), &at, &format!("`{key}` is not a number of score.json; expected one of: {}", scored.join(", ")))?;
         }
 
         if c.rig.mount == Mount::Handheld {
@@ -911,7 +993,7 @@ impl Scenario {
             let h = c.rig.handheld.as_ref().unwrap();
             self.check(!h.path.is_empty(), "rig.handheld.path", "expected at least one point [x, y, z]")?;
             self.check_finite(&h.path.concat(), "rig.handheld.path")?;
-            self.check_positive(h.speed_mps, "rig.handheld.speed_mps")?;
+            self.check(h.speed_mps.is_finite() && h.speed_mps > 0.0 && h.speed_mps <= 3.0, "rig.handheld.speed_mps", &format!("expected a walking speed above 0 and at most 3 m/s, found {}", h.speed_mps))?;
             self.check_positive(h.lag_s, "rig.handheld.lag_s")?;
             self.check_finite(&[h.yaw_deg, h.pitch_deg, h.hold_s], "rig.handheld")?;
         }

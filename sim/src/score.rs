@@ -101,6 +101,49 @@ pub struct Score {
     pub follow: Option<FollowScore>,
 }
 
+impl Score {
+    /// The keys an `[expect]` threshold can name in a run with these sections: every number (or
+    /// boolean) of its score, dotted (`tracker.rmse_3d_m`).
+    pub fn threshold_keys(lidar: bool, tracker: bool, follow: bool) -> Vec<String> {
+        let template = Score {
+            scenario: String::new(),
+            seed: 0,
+            sim_seconds: 0.0,
+            uav: UavScore { reference_rmse_m: 0.0, max_error_m: 0.0, max_tilt_deg: 0.0, scored_fraction: 0.0 },
+            ugv: UgvScore { speed_error_rmse_mps: 0.0, yaw_rate_error_rmse_radps: 0.0, distance_m: 0.0 },
+            lidar: lidar.then(|| LidarScore { pattern: String::new(), frames: 0, points_per_frame: 0.0, drone_points_per_frame: 0.0 }),
+            tracker: tracker.then(|| TrackerScore {
+                mode: String::new(),
+                rmse_3d_m: 0.0,
+                rmse_xyz_m: [0.0; 3],
+                median_abs_xyz_m: [0.0; 3],
+                world_rmse_xyz_m: [0.0; 3],
+                world_median_abs_xyz_m: [0.0; 3],
+                output_rate_hz: 0.0,
+                lidar_rate_hz: 0.0,
+                detection_rate_hz: 0.0,
+                time_to_lock_s: Some(0.0),
+                locked_fraction: 0.0,
+                reinit_count: 0,
+                longest_outage_s: 0.0,
+                locked_at_end: false,
+                source_fraction: [0.0; 3],
+            }),
+            follow: follow.then_some(FollowScore { distance_error_rmse_m: 0.0, in_fov_fraction: 0.0 }),
+        };
+        fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<String>) {
+            match v {
+                serde_json::Value::Object(m) => m.iter().for_each(|(k, v)| walk(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out)),
+                serde_json::Value::Number(_) | serde_json::Value::Bool(_) => out.push(prefix.to_string()),
+                _ => {}
+            }
+        }
+        let mut keys = Vec::new();
+        walk("", &serde_json::to_value(&template).expect("a score serialises"), &mut keys);
+        keys
+    }
+}
+
 /// The p-th percentile (0–100) of unsorted samples; 0 when there are none.
 pub fn percentile(samples: &[f64], p: f64) -> f64 {
     if samples.is_empty() {

@@ -25,9 +25,15 @@ pub fn fly(name: &str, overrides: &[&str]) -> RunOutput {
     run(&scenario(name, overrides)).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// The authors' logged indoor flight, read from ../shared at run time (never copied here).
+/// The authors' logged indoor flight, read from the reference data directory at run time (never
+/// copied here): `$TANDEM_DATA_DIR`, default ../shared/reference beside the checkout. The tests that
+/// call this say so in their names' module docs and fail with this message when it is absent.
 pub fn authors_flight() -> PathBuf {
-    let p = repo().join("../shared/reference/gta-indoor/uav_gt.txt");
-    assert!(p.is_file(), "the reference flight {} is missing: the project expects ../shared beside the checkout", p.display());
+    let p = sim::data_dir().join("gta-indoor/uav_gt.txt");
+    assert!(
+        p.is_file(),
+        "this test uses the authors' logged flight, {}, which is not there: set TANDEM_DATA_DIR to the folder holding gta-indoor/uav_gt.txt (README, \"Reference data\")",
+        p.display()
+    );
     p
 }

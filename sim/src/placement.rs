@@ -1,0 +1,92 @@
+//! Checks, before anything runs, that a scenario's vehicles fit its scene: the drone's start and its
+//! whole reference (sampled every 50 ms) clear of the scene's geometry and over its floor, and the
+//! UGV's start clear of walls, furniture and trees. Without them MuJoCo runs impossible worlds and
+//! they "succeed": a drone started inside a wall is thrown out of it, one under the floor or 1e9 m
+//! away flies in the void.
+use nalgebra::Vector3;
+use mujoco_rs::prelude::*;
+
+use crate::error::Result;
+use crate::scenario::Scenario;
+use crate::uav::trajectory::Trajectory;
+use crate::world::World;
+
+/// Where the scene ends when its floor is an unbounded plane.
+const UNBOUNDED_M: f64 = 10_000.0;
+const SAMPLE_S: f64 = 0.05;
+/// Penetration MuJoCo may report for bodies that merely touch.
+const TOUCH_M: f64 = 1e-3;
+
+/// The geom the body rooted at `root` penetrates, after a forward pass. With `grounded` (the UGV),
+/// contacts of its wheels (its sphere geoms: they carry it, and a mat under a wheel is no
+/// obstacle) and with planes are not counted.
+fn collision(world: &World, root: usize, grounded: bool) -> Option<usize> {
+    let m = world.model();
+    let is = |g: usize, t: MjtGeomBase| m.geom_type()[g] == t;
+    world.data.contact().iter().find_map(|c| {
+        let (a, b) = (c.geom[0] as usize, c.geom[1] as usize);
+        let mine = |g: usize| world.root_body(world.geom_body(g)) == root;
+        let (own, other) = match (mine(a), mine(b)) {
+            (true, false) => (a, b),
+            (false, true) => (b, a),
+            _ => return None,
+        };
+        let ground = grounded && (is(own, MjtGeomBase::mjGEOM_SPHERE) || is(other, MjtGeomBase::mjGEOM_PLANE));
+        (c.dist < -TOUCH_M && !ground).then_some(other)
+    })
+}
+
+fn geom_name(world: &World, g: usize) -> String {
+    world.model().id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("#{g}"), |n| format!("`{n}`"))
+}
+
+fn over_floor(world: &World, p: &Vector3<f64>) -> bool {
+    let (hx, hy) = world.floor_half_size().unwrap_or((UNBOUNDED_M, UNBOUNDED_M));
+    p.iter().all(|v| v.is_finite()) && p.x.abs() <= hx && p.y.abs() <= hy
+}
+
+/// The drone at its start and along its reference, and the UGV at its start. Leaves the world
+/// with both vehicles moved: the caller places them afterwards.
+pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_start: &Vector3<f64>) -> Result<()> {
+    let c = &sc.cfg;
+    let (hx, hy) = world.floor_half_size().unwrap_or((UNBOUNDED_M, UNBOUNDED_M));
+    let ugv = world.ugv_body();
+    let ugv_at = Vector3::new(c.ugv.start[0], c.ugv.start[1], 0.0);
+    if !over_floor(world, &ugv_at) {
+        return Err(sc.err("ugv.start", format!("({:.1}, {:.1}) is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)", ugv_at.x, ugv_at.y)));
+    }
+    world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
+    // The drone far away while the UGV is probed, and the reverse.
+    world.set_uav_pose(&Vector3::new(0.0, 0.0, 1e4), 0.0);
+    world.data.forward();
+    if let Some(g) = collision(world, ugv, true) {
+        return Err(sc.err("ugv.start", format!("the UGV at ({:.2}, {:.2}) m is inside the scene's geom {}; expected a free spot on the floor", ugv_at.x, ugv_at.y, geom_name(world, g))));
+    }
+    world.set_ugv_pose(1e4, 1e4, 0.0);
+    let uav = world.uav_body();
+    let mut probe = |p: &Vector3<f64>, yaw: f64| -> std::result::Result<(), String> {
+        if !over_floor(world, p) {
+            return Err(format!("is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)"));
+        }
+        world.set_uav_pose(p, yaw);
+        world.data.forward();
+        match collision(world, uav, false) {
+            Some(g) => Err(format!("puts the drone inside the scene's geom {} (under the floor, in a wall or an object)", geom_name(world, g))),
+            None => Ok(()),
+        }
+    };
+    let at = |p: &Vector3<f64>| format!("({:.2}, {:.2}, {:.2}) m", p.x, p.y, p.z);
+    let key = match c.uav.trajectory {
+        crate::scenario::TrajectoryKind::Replay => "uav.replay.file".to_string(),
+        k => format!("uav.{}", k.key()),
+    };
+    let start_key = if c.uav.start.is_some() { "uav.start" } else { key.as_str() };
+    probe(uav_start, c.uav.yaw_deg.to_radians()).map_err(|msg| sc.err(start_key, format!("the drone's start {} {msg}", at(uav_start))))?;
+    let samples = (c.duration_s / SAMPLE_S).ceil() as usize;
+    for i in 0..=samples {
+        let t = (i as f64 * SAMPLE_S).min(c.duration_s);
+        let r = trajectory.at(t);
+        probe(&r.p, r.yaw).map_err(|msg| sc.err(&key, format!("the flight reference at t = {t:.2} s, {}, {msg}", at(&r.p))))?;
+    }
+    Ok(())
+}
