@@ -39,6 +39,9 @@ pub enum Bench {
         /// Simulated seconds.
         #[arg(long, default_value_t = 20.0)]
         seconds: f64,
+        /// The scenario's seed; default: a new one each run (printed), so no cache has seen it.
+        #[arg(long)]
+        seed: Option<u64>,
     },
     /// The tracker alone: the boxes, depth images and LiDAR frames of a closed-loop run are taped,
     /// then replayed through a fresh tracker several times; per-update time p50/p99/max.
@@ -55,8 +58,10 @@ pub enum Bench {
 pub fn run(b: Bench) -> Result<(), CliError> {
     match b {
         Bench::Physics { scenes, seconds } => physics(scenes, seconds),
+        Bench::Sensors { rays: 0, .. } => Err(CliError::BadInput(anyhow::anyhow!("--rays: expected at least 1 ray"))),
+        Bench::Tracker { repeats: 0, .. } => Err(CliError::BadInput(anyhow::anyhow!("--repeats: expected at least 1 replay"))),
         Bench::Sensors { scenes, rays } => sensors(scenes, rays),
-        Bench::Loop { scenario, seconds } => closed_loop(&scenario, seconds),
+        Bench::Loop { scenario, seconds, seed } => closed_loop(&scenario, seconds, seed),
         Bench::Tracker { scenario, seconds, repeats } => tracker_alone(&scenario, seconds, repeats),
     }
 }
@@ -68,15 +73,56 @@ fn seconds_set(seconds: f64) -> Result<Vec<String>, CliError> {
     Ok(vec![format!("duration_s={seconds}")])
 }
 
-fn closed_loop(scenario: &std::path::Path, seconds: f64) -> Result<(), CliError> {
-    let sc = sim::scenario::Scenario::load(scenario, &seconds_set(seconds)?)?;
-    let out = sim::run::run(&sc)?;
-    let t = &out.timing;
+fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: Option<u64>) -> Result<(), CliError> {
+    // A seed never run before unless one is given: the renderer's and the driver's caches
+    // must not flatter the figure (see tests/render_cache.rs).
+    let seed = seed.unwrap_or_else(|| std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64 % 1_000_000_000));
+    let mut sets = seconds_set(seconds)?;
+    sets.push(format!("seed={seed}"));
+    let sc = sim::scenario::Scenario::load(scenario, &sets)?;
+    let mut sim = sim::run::Simulation::new(&sc)?;
+    let dt = 1.0 / sc.cfg.physics_hz;
+    let steps = (sc.cfg.duration_s * sc.cfg.physics_hz).round() as u64;
+    // The first simulated second holds the cold cost (shader compiles, the model's first runs);
+    // then windows of a tenth of the run (at least a second) give the steady rate and memory.
+    let first = (sc.cfg.physics_hz.round() as u64).min(steps);
+    let window = ((steps - first) / 10).max(sc.cfg.physics_hz.round() as u64);
+    let wall = Instant::now();
+    for _ in 0..first {
+        sim.step()?;
+    }
+    let first_wall = wall.elapsed().as_secs_f64();
+    let mut windows = Vec::new();
+    let (mut done, mut mark) = (first, Instant::now());
+    while done < steps {
+        let n = window.min(steps - done);
+        for _ in 0..n {
+            sim.step()?;
+        }
+        done += n;
+        let w = mark.elapsed().as_secs_f64();
+        // The trace the run keeps for trace.csv and tracker.csv grows with it by design (~1 MB a
+        // simulated minute); the rest of the resident memory must stay flat.
+        windows.push(json!({
+            "sim_time_s": done as f64 * dt,
+            "realtime_factor": n as f64 * dt / w.max(1e-9),
+            "resident_mb": resident_mb(),
+            "trace_mb": sim.trace_bytes() as f64 / 1048576.0,
+        }));
+        mark = Instant::now();
+    }
+    let wall_seconds = wall.elapsed().as_secs_f64();
+    let warm_wall = wall_seconds - first_wall;
+    let t = sim::run::finish(sim, wall_seconds)?.timing;
     let report = json!({
         "scenario": scenario.display().to_string(),
-        "sim_seconds": out.score.sim_seconds,
-        "wall_seconds": t.wall_seconds,
+        "seed": seed,
+        "sim_seconds": sc.cfg.duration_s,
+        "wall_seconds": wall_seconds,
         "realtime_factor": t.realtime_factor,
+        "first_second_wall_s": first_wall,
+        "realtime_factor_after_first_second": (steps - first) as f64 * dt / warm_wall.max(1e-9),
+        "windows": windows,
         "detector": format!("{:?}", sc.cfg.detector.kind).to_lowercase(),
         "camera_hz": sc.camera_spec().rate_hz,
         "detector_hz": sc.cfg.detector.rate_hz,
@@ -88,6 +134,13 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64) -> Result<(), CliError>
     });
     println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
     Ok(())
+}
+
+/// This process's resident memory (VmRSS), MB; None where /proc is not there.
+fn resident_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 = status.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb / 1024.0)
 }
 
 /// What the tracker was fed, in order.
@@ -229,26 +282,38 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
         }
         entry.insert("lidar_backend".into(), json!("bvh"));
         // Camera: render + readback of colour and depth at 640×480, then with the depth model,
-        // from a camera panning 0.6°/frame (a fixed view would flatter the renderer's caches).
+        // from a camera panning along views that never repeat (a fixed or repeated view would
+        // flatter the renderer's caches). The cold cost (device, pipelines, the first frame's
+        // compiles) is reported apart; then 10 frames of warm-up and the timed frames.
         let spec = sim::camera::CameraSpec::default();
         let head_cam = world.sensor_mounts()?.head_cam;
-        let pan = |i: u32| -> anyhow::Result<nalgebra::Isometry3<f64>> {
-            let turn = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, (i as f64 * 0.6).to_radians().sin() * 0.5);
-            Ok(nalgebra::Isometry3::from_parts(p.into(), q * turn) * head_cam)
+        let pan = |i: u32| -> nalgebra::Isometry3<f64> {
+            let turn = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.1 * (i as f64 * 0.05).sin(), i as f64 * 0.6f64.to_radians());
+            nalgebra::Isometry3::from_parts(p.into(), q * turn) * head_cam
         };
+        let t_setup = Instant::now();
         let mut renderer = sim::camera::Renderer::new(&world, spec.intrinsics)?;
-        renderer.render(&world, &pan(0)?)?; // warm-up: pipelines and first upload
-        let frames = 120;
+        entry.insert("render_setup_ms".into(), json!(t_setup.elapsed().as_secs_f64() * 1e3));
+        let t_first = Instant::now();
+        renderer.render(&world, &pan(0))?;
+        entry.insert("render_first_frame_ms".into(), json!(t_first.elapsed().as_secs_f64() * 1e3));
+        let (warm_up, frames) = (10, 120);
+        for i in 1..=warm_up {
+            renderer.render(&world, &pan(i))?;
+        }
         let t2 = Instant::now();
-        for i in 0..frames {
-            renderer.render(&world, &pan(i)?)?;
+        for i in warm_up + 1..=warm_up + frames {
+            renderer.render(&world, &pan(i))?;
         }
         entry.insert("render_fps".into(), json!(frames as f64 / t2.elapsed().as_secs_f64()));
         entry.insert("renderer".into(), json!(renderer.adapter));
         let mut camera = sim::camera::D435i::new(&world, spec, 1)?;
+        for i in 0..warm_up {
+            camera.capture(&world, 0.0, &pan(1000 + i))?;
+        }
         let t3 = Instant::now();
         for i in 0..frames {
-            camera.capture(&world, 0.0, &pan(i)?)?;
+            camera.capture(&world, 0.0, &pan(2000 + i))?;
         }
         entry.insert("capture_fps".into(), json!(frames as f64 / t3.elapsed().as_secs_f64()));
         entry.insert("threads".into(), json!(rayon::current_num_threads()));

@@ -62,6 +62,7 @@ fn a_moving_camera_compiles_no_new_shader_variant_and_keeps_its_memory() {
     unsafe {
         std::env::set_var("MESA_SHADER_CACHE_DIR", cache.path());
         std::env::remove_var("MESA_SHADER_CACHE_DISABLE");
+        std::env::set_var("XDG_RUNTIME_DIR", cache.path()); // a private 0700 folder: no loader warning
     }
     let mut world = World::load(&repo().join("scenes/indoor_vicon.xml")).unwrap_or_else(|e| panic!("{e}"));
     world.set_uav_pose(&Vector3::new(1.0, 0.5, 1.2), 0.3);
