@@ -163,6 +163,10 @@ enum Command {
         #[arg(long, default_value = "val", value_parser = ["train", "val", "all"])]
         split: String,
     },
+    /// The JSON Schema of scenario files, generated from the types the scenario is read into: for
+    /// editors (Taplo / Even Better TOML complete and check `scenes/**/*.toml` with it through
+    /// `.taplo.toml`) and other tools. docs/scenario.schema.json is its output.
+    Schema,
     /// Benchmarks, printed as JSON.
     Bench {
         #[command(subcommand)]
@@ -193,6 +197,11 @@ fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) ->
         writeln!(s, "{:.3},{step},{ex},{ey},{ez},{:.5},{:.5},{:.5}", r.t, r.truth.x, r.truth.y, r.truth.z)?;
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+fn schema() -> Result<(), CliError> {
+    println!("{}", serde_json::to_string_pretty(&sim::scenario::json_schema()).context("serialising the schema")?);
+    Ok(())
 }
 
 /// The score on stdout (nothing else there); the `[expect]` lines on stderr, unless `no_expect`.
@@ -268,7 +277,9 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
     }
     if let Some(t) = &s.tracker {
         let rows = [
-            ("tracker.rmse_3d_m", t.rmse_3d_m),
+            ("tracker.rmse_3d_m", t.rmse_3d_m.unwrap_or(f64::NAN)),
+            ("tracker.p95_error_m", t.p95_error_m.unwrap_or(f64::NAN)),
+            ("tracker.false_lock_fraction", t.false_lock_fraction),
             ("tracker.output_rate_hz", t.output_rate_hz),
             ("tracker.detection_rate_hz", t.detection_rate_hz),
             ("tracker.locked_fraction", t.locked_fraction),
@@ -367,6 +378,7 @@ fn main() -> ExitCode {
             dataset::dataset(dataset::DatasetArgs { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m })
         }
         Command::EvalDetector { data, model, sizes, threads, gate, split } => eval_detector::eval_detector(&data, &model, &sizes, threads, gate, &split),
+        Command::Schema => schema(),
         Command::Bench { what } => bench::run(what),
     };
     match result {

@@ -153,9 +153,19 @@ fn run_cost(file: &Path, sets: &[String], weights: &[(String, f64)]) -> Result<(
     let mut cost = 0.0;
     let mut found = 0;
     for (k, w) in weights {
-        if let Some(v) = k.split('.').try_fold(&score, |v, part| v.get(part)).and_then(serde_json::Value::as_f64) {
-            cost += w * v;
-            found += 1;
+        match k.split('.').try_fold(&score, |v, part| v.get(part)) {
+            Some(v) if v.is_null() => {
+                // The run could not give it (no estimate at all): the worst cost there is.
+                cost = f64::INFINITY;
+                found += 1;
+            }
+            Some(v) => {
+                if let Some(v) = v.as_f64() {
+                    cost += w * v;
+                    found += 1;
+                }
+            }
+            None => {}
         }
     }
     Ok((cost, found))

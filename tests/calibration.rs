@@ -40,6 +40,7 @@ fn tracking_with_the_calibrated_extrinsic_is_within_ten_percent_of_the_truth() {
     let calibrated = fly("indoor_tracking.toml", &["duration_s=10"]).score.tracker.unwrap();
     let truth = fly("indoor_tracking.toml", &["duration_s=10", "tracker.extrinsic=truth"]);
     let truth = truth.score.tracker.unwrap();
-    let ratio = calibrated.rmse_3d_m / truth.rmse_3d_m;
-    assert!((ratio - 1.0).abs() <= 0.10, "calibrated {:.4} m vs true {:.4} m", calibrated.rmse_3d_m, truth.rmse_3d_m);
+    let (calibrated, truth) = (calibrated.rmse_3d_m.unwrap(), truth.rmse_3d_m.unwrap());
+    let ratio = calibrated / truth;
+    assert!((ratio - 1.0).abs() <= 0.10, "calibrated {calibrated:.4} m vs true {truth:.4} m");
 }

@@ -101,7 +101,7 @@ fn the_learned_detector_closes_the_loop() {
     let out = common::fly("indoor_tracking.toml", &["duration_s=6"]);
     let t = out.score.tracker.clone().unwrap();
     assert!(t.detection_rate_hz > 10.0, "the model sees the drone: {} boxes/s", t.detection_rate_hz);
-    assert!(t.locked_fraction > 0.95 && t.rmse_3d_m < 0.1, "{t:?}");
+    assert!(t.locked_fraction > 0.95 && t.rmse_3d_m.is_some_and(|r| r < 0.1), "{t:?}");
     // The model runs on its own thread while the loop goes on: its timing must not show.
     let again = common::fly("indoor_tracking.toml", &["duration_s=6"]);
     assert_eq!(out.score, again.score, "same scenario and seed, same score");

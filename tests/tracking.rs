@@ -9,7 +9,13 @@ use common::{fly, repo};
 fn indoor_fusion_tracks_at_the_lidar_rate() {
     let out = fly("indoor_tracking.toml", &["duration_s=12"]);
     let t = out.score.tracker.expect("tracker score");
-    assert!(t.rmse_3d_m <= 0.07, "3D RMSE {:.4} m", t.rmse_3d_m);
+    let rmse = t.rmse_3d_m.expect("an estimate");
+    assert!(rmse <= 0.07, "3D RMSE {rmse:.4} m");
+    // Indoors 2–4 m away and never on the background.
+    assert_eq!(t.false_lock_fraction, 0.0);
+    assert!(t.true_lock_fraction > 0.95 && t.p95_error_m.is_some_and(|p| p >= rmse * 0.8 && p < 0.2), "{t:?}");
+    assert!(t.range_bands["2-4"].seconds > 6.0 && t.range_bands["2-4"].rmse_3d_m.is_some());
+    assert!(t.range_bands["8-"].seconds == 0.0 && t.range_bands["8-"].rmse_3d_m.is_none());
     assert!(t.output_rate_hz >= 49.0, "output {:.1} Hz", t.output_rate_hz);
     assert!((t.detection_rate_hz - 16.0).abs() < 0.5 && (t.lidar_rate_hz - 50.0).abs() < 0.5);
     assert!(t.locked_fraction >= 0.99 && t.reinit_count == 0);
@@ -27,14 +33,16 @@ fn camera_only_is_worse_along_the_optical_axis() {
     assert_eq!(camera.mode, "camera-only");
     assert_eq!(camera.source_fraction[0] + camera.source_fraction[2], 0.0, "camera-only uses the depth image only");
     // Depth-image noise grows as z²: 67 mm σ at 4 m.
-    assert!(camera.rmse_xyz_m[2] > 1.2 * fusion.rmse_xyz_m[2], "z RMSE camera-only {:.4} vs fusion {:.4}", camera.rmse_xyz_m[2], fusion.rmse_xyz_m[2]);
+    let (c, f) = (camera.rmse_xyz_m.unwrap()[2], fusion.rmse_xyz_m.unwrap()[2]);
+    assert!(c > 1.2 * f, "z RMSE camera-only {c:.4} vs fusion {f:.4}");
 }
 
 #[test]
 fn an_extrinsic_error_shows_in_the_score() {
     let good = fly("indoor_tracking.toml", &["duration_s=8"]).score.tracker.unwrap();
     let bad = fly("indoor_tracking.toml", &["duration_s=8", "tracker.extrinsic_translation_error_m=[0.0,0.0,0.15]"]).score.tracker.unwrap();
-    assert!(bad.rmse_3d_m > good.rmse_3d_m + 0.05, "a 15 cm extrinsic error: {:.4} vs {:.4}", bad.rmse_3d_m, good.rmse_3d_m);
+    let (bad, good) = (bad.rmse_3d_m.unwrap(), good.rmse_3d_m.unwrap());
+    assert!(bad > good + 0.05, "a 15 cm extrinsic error: {bad:.4} vs {good:.4}");
 }
 
 #[test]
@@ -43,7 +51,8 @@ fn the_authors_real_path_is_tracked_better_than_their_log() {
     let out = fly("indoor_replay.toml", &[&format!("uav.replay.file={}", file.display()), "duration_s=30"]);
     let t = out.score.tracker.unwrap();
     // The authors' own logged run on this path: 0.147 m 3D RMSE after lock.
-    assert!(t.rmse_3d_m < 0.147, "3D RMSE {:.4} m", t.rmse_3d_m);
+    let rmse = t.rmse_3d_m.unwrap();
+    assert!(rmse < 0.147, "3D RMSE {rmse:.4} m");
     assert!(t.output_rate_hz >= 49.0 && t.locked_fraction > 0.99);
 }
 
@@ -89,4 +98,27 @@ fn expectations_set_the_exit_code() {
     assert!(text.contains("expect.\"tracker.no_such_key\""), "{text}");
     let (code, text) = run("\"tracker.rmse_3d_m\" = \"about 1\"");
     assert_eq!(code, Some(2), "{text}");
+}
+
+#[test]
+fn a_run_without_any_estimate_fails_its_thresholds() {
+    // Both sensors silent the whole run: no estimate, so no error to report, and the outage is
+    // the whole run; thresholds on them fail (exit 1) instead of passing on zeros.
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["run", "scenes/indoor_tracking.toml", "--out", dir.path().to_str().unwrap(), "--set", "duration_s=2"])
+        .args(["--set", "dropout=[{sensor = \"lidar\", from_s = 0.0, to_s = 3.0}, {sensor = \"camera\", from_s = 0.0, to_s = 3.0}]"])
+        .args(["--set", "expect={\"tracker.rmse_3d_m\" = \"<= 1\", \"tracker.longest_outage_s\" = \"<= 1\", \"tracker.time_to_lock_s\" = \"<= 1\"}"])
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    for key in ["tracker.rmse_3d_m <= 1: none FAILED", "tracker.longest_outage_s <= 1: 2.0000 FAILED", "tracker.time_to_lock_s <= 1: none FAILED"] {
+        assert!(text.contains(key), "`{key}` missing: {text}");
+    }
+    let score: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("score.json")).unwrap()).unwrap();
+    let t = &score["tracker"];
+    assert!(t["rmse_3d_m"].is_null() && t["rmse_xyz_m"].is_null() && t["p95_error_m"].is_null(), "{t}");
+    assert_eq!((t["false_lock_fraction"].as_f64(), t["true_lock_fraction"].as_f64()), (Some(0.0), Some(0.0)));
 }

@@ -12,7 +12,7 @@ use crate::run::Simulation;
 use crate::scenario::Scenario;
 use crate::world::names;
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Initial {
     /// Start the solver from a CAD-like guess: the true extrinsic off by the `guess_*` errors.
@@ -22,7 +22,7 @@ pub enum Initial {
     ClosedForm,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BoardPose {
     /// The board's centre in the LiDAR (sensor head) frame: x forward, y left, z up; metres.
@@ -32,7 +32,7 @@ pub struct BoardPose {
     pub rpy_deg: [f64; 3],
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CalibrationConfig {
     /// Width and height of the board's panel, metres (must match the scene's board).

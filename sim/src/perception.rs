@@ -19,7 +19,7 @@ use crate::detector::SimDetector;
 use crate::pose::PoseSource;
 use crate::record::{Recorder, Stages, TrackerView};
 use crate::scenario::{Dropout, Scenario, Sensor};
-use crate::score::{FollowScore, TrackerScore, percentile};
+use crate::score::{FollowScore, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
 use crate::world::World;
 
 struct Captured {
@@ -50,6 +50,12 @@ pub struct TrackSample {
 struct Stats {
     err_cam: Vec<[f64; 3]>,
     err_world: Vec<[f64; 3]>,
+    /// Per range band: LiDAR frames, and the squared 3D errors' sum and count.
+    band_frames: [u64; 5],
+    band_err: [(f64, u64); 5],
+    /// LiDAR frames with an estimate farther than the false-lock distance, and within it.
+    false_locks: u64,
+    true_locks: u64,
     frames_after_lock: u64,
     outputs: u64,
     lidar_frames: u64,
@@ -84,6 +90,8 @@ pub struct Perception {
     dropouts: Vec<Dropout>,
     /// The follower is stepped on each LiDAR frame: its PI terms integrate over the frame period.
     lidar_period_s: f64,
+    /// An estimate farther than this from the drone is a false lock.
+    false_lock_m: f64,
     queue: VecDeque<Delivery>,
     fusion: Fusion,
     follower: Option<(Follower, PoseSource, f64)>,
@@ -128,6 +136,7 @@ impl Perception {
             latest: None,
             dropouts: cfg.dropout.clone(),
             lidar_period_s: 1.0 / cfg.lidar.frame_hz,
+            false_lock_m: cfg.score.false_lock_m,
             queue: VecDeque::new(),
             fusion,
             follower,
@@ -247,6 +256,19 @@ impl Perception {
                 Source::Cluster => 2,
             }] += 1;
         }
+        let range = truth_cam.coords.norm();
+        let band = RANGE_BANDS_M.iter().position(|&(lo, hi)| lo <= range && range < hi).unwrap_or(RANGE_BANDS_M.len() - 1);
+        s.band_frames[band] += 1;
+        if let Some(p) = est.p_cam {
+            let e = (p - truth_cam).norm();
+            s.band_err[band].0 += e * e;
+            s.band_err[band].1 += 1;
+            if e > self.false_lock_m {
+                s.false_locks += 1;
+            } else {
+                s.true_locks += 1;
+            }
+        }
         if s.first_lock_s.is_none() {
             return;
         }
@@ -266,28 +288,46 @@ impl Perception {
 
     pub fn tracker_score(&self, mode: &str, sim_seconds: f64) -> TrackerScore {
         let s = &self.stats;
-        let rmse = |e: &[[f64; 3]], k: usize| (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len().max(1) as f64).sqrt();
+        // None without a single estimate: no error to report (and a threshold on it fails).
+        let per_axis = |e: &[[f64; 3]], f: &dyn Fn(&[[f64; 3]], usize) -> f64| (!e.is_empty()).then(|| [f(e, 0), f(e, 1), f(e, 2)]);
+        let rmse = |e: &[[f64; 3]], k: usize| (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len() as f64).sqrt();
         let median_abs = |e: &[[f64; 3]], k: usize| percentile(&e.iter().map(|x| x[k].abs()).collect::<Vec<_>>(), 50.0);
         let tracked_s = s.first_lock_s.map_or(0.0, |t0| (sim_seconds - t0).max(1e-9));
         let updates = s.sources.iter().sum::<u64>().max(1) as f64;
-        let rx = [rmse(&s.err_cam, 0), rmse(&s.err_cam, 1), rmse(&s.err_cam, 2)];
+        let frames = s.lidar_frames.max(1) as f64;
+        let rx = per_axis(&s.err_cam, &rmse);
+        let errors_3d: Vec<f64> = s.err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
         TrackerScore {
             mode: mode.into(),
-            rmse_3d_m: (rx[0] * rx[0] + rx[1] * rx[1] + rx[2] * rx[2]).sqrt(),
+            rmse_3d_m: rx.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()),
             rmse_xyz_m: rx,
-            median_abs_xyz_m: [median_abs(&s.err_cam, 0), median_abs(&s.err_cam, 1), median_abs(&s.err_cam, 2)],
-            world_rmse_xyz_m: [rmse(&s.err_world, 0), rmse(&s.err_world, 1), rmse(&s.err_world, 2)],
-            world_median_abs_xyz_m: [median_abs(&s.err_world, 0), median_abs(&s.err_world, 1), median_abs(&s.err_world, 2)],
+            median_abs_xyz_m: per_axis(&s.err_cam, &median_abs),
+            world_rmse_xyz_m: per_axis(&s.err_world, &rmse),
+            world_median_abs_xyz_m: per_axis(&s.err_world, &median_abs),
+            p95_error_m: (!errors_3d.is_empty()).then(|| percentile(&errors_3d, 95.0)),
             output_rate_hz: if tracked_s > 0.0 { s.outputs as f64 / tracked_s } else { 0.0 },
             lidar_rate_hz: s.lidar_frames as f64 / sim_seconds.max(1e-9),
             detection_rate_hz: s.detections as f64 / sim_seconds.max(1e-9),
             time_to_lock_s: s.first_lock_s,
             locked_fraction: s.outputs as f64 / s.frames_after_lock.max(1) as f64,
+            false_lock_fraction: s.false_locks as f64 / frames,
+            true_lock_fraction: s.true_locks as f64 / frames,
             reinit_count: self.fusion.reinit_count,
-            // A gap still open at the end counts too.
-            longest_outage_s: s.longest_outage_s.max(s.last_output_s.map_or(0.0, |t| sim_seconds - t)),
+            // A gap still open at the end counts too; without any estimate, the whole run.
+            longest_outage_s: match s.last_output_s {
+                Some(t) => s.longest_outage_s.max(sim_seconds - t),
+                None => sim_seconds,
+            },
             locked_at_end: s.locked_now,
             source_fraction: s.sources.map(|n| n as f64 / updates),
+            range_bands: RANGE_BANDS_M
+                .iter()
+                .enumerate()
+                .map(|(i, &b)| {
+                    let (sq, n) = s.band_err[i];
+                    (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 * self.lidar_period_s, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
+                })
+                .collect(),
         }
     }
 
@@ -301,10 +341,6 @@ impl Perception {
 
     pub fn samples(&self) -> &[TrackSample] {
         &self.stats.samples
-    }
-
-    pub fn samples_capacity(&self) -> usize {
-        self.stats.samples.capacity()
     }
 
     /// Wall time the detector worked on the images delivered so far.

@@ -160,8 +160,7 @@ impl<'a> Simulation<'a> {
     /// Memory held by what the run keeps for its outputs (the 100 Hz trace and the tracker's
     /// samples), which grows with the run by design: a soak tells it apart from a leak.
     pub fn trace_bytes(&self) -> usize {
-        self.trace.capacity() * std::mem::size_of::<Sample>()
-            + self.perception.as_ref().map_or(0, |p| p.samples_capacity() * std::mem::size_of::<crate::perception::TrackSample>())
+        self.trace.len() * std::mem::size_of::<Sample>() + self.perception.as_ref().map_or(0, |p| p.samples().len() * std::mem::size_of::<crate::perception::TrackSample>())
     }
 
     pub fn time(&self) -> f64 {

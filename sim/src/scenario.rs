@@ -24,7 +24,7 @@ use crate::uav::replay::{Replay, ReplaySpec};
 use crate::uav::trajectory::{Circle, Figure8, Piecewise, Trajectory};
 use crate::ugv::{DriveLimits, TwistProfile};
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioConfig {
     /// MJCF scene, relative to the scenario file.
@@ -55,12 +55,29 @@ pub struct ScenarioConfig {
     pub dropout: Vec<Dropout>,
     /// The board poses of a calibration run (`tandem calibrate`).
     pub calibration: Option<CalibrationConfig>,
+    /// How the run is scored.
+    #[serde(default)]
+    pub score: ScoreConfig,
     /// Thresholds on score keys, e.g. `"tracker.rmse_3d_m" = "<= 0.03"`; they set the exit code.
     #[serde(default)]
     pub expect: std::collections::BTreeMap<String, String>,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+/// How the tracker is scored against the truth.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScoreConfig {
+    /// An estimate farther than this from the drone counts as a false lock (m; default 0.5).
+    pub false_lock_m: f64,
+}
+
+impl Default for ScoreConfig {
+    fn default() -> Self {
+        ScoreConfig { false_lock_m: 0.5 }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Sensor {
     Lidar,
@@ -68,7 +85,7 @@ pub enum Sensor {
 }
 
 /// A sensor publishing nothing in [from_s, to_s): a cable pulled, a driver restarting.
-#[derive(Debug, Clone, Copy, Deserialize)]
+#[derive(Debug, Clone, Copy, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Dropout {
     pub sensor: Sensor,
@@ -87,7 +104,7 @@ fn default_physics_hz() -> f64 {
     500.0
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrajectoryKind {
     Hover,
@@ -113,7 +130,7 @@ impl TrajectoryKind {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct UavConfig {
     pub trajectory: TrajectoryKind,
@@ -132,13 +149,13 @@ pub struct UavConfig {
     pub wind: WindConfig,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HoverConfig {
     pub position: [f64; 3],
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CircleConfig {
     pub center: [f64; 2],
@@ -157,7 +174,7 @@ fn default_ramp_s() -> f64 {
     2.0
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Figure8Config {
     pub center: [f64; 3],
@@ -168,7 +185,7 @@ pub struct Figure8Config {
     pub ramp_s: f64,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ClimbConfig {
     pub position: [f64; 2],
@@ -183,7 +200,7 @@ fn default_hold_s() -> f64 {
     1.0
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WaypointsConfig {
     pub points: Vec<[f64; 3]>,
@@ -195,7 +212,7 @@ pub struct WaypointsConfig {
     pub repeat: bool,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PilotConfig {
     pub box_min: [f64; 3],
@@ -209,7 +226,7 @@ fn default_yaw_step() -> f64 {
     60.0
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ReplayConfig {
     /// CSV of x,y,z rows in metres, relative to the scenario file.
@@ -247,7 +264,7 @@ fn default_settle_s() -> f64 {
 }
 
 /// Wind as the airframe's linear drag sees it: a mean and a seeded Ornstein–Uhlenbeck gust.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct WindConfig {
     #[serde(default)]
@@ -268,7 +285,7 @@ impl Default for WindConfig {
     }
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct UgvConfig {
     /// x, y (m) and heading (degrees).
@@ -287,7 +304,7 @@ fn default_slip_factor() -> f64 {
     3.0
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TwistStep {
     pub at_s: f64,
@@ -295,7 +312,7 @@ pub struct TwistStep {
     pub w_radps: f64,
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mount {
     #[default]
@@ -303,7 +320,7 @@ pub enum Mount {
     Handheld,
 }
 
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RigConfig {
     #[serde(default)]
@@ -311,14 +328,14 @@ pub struct RigConfig {
     pub handheld: Option<HandheldConfig>,
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum AimKind {
     Drone,
     Fixed,
 }
 
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HandheldConfig {
     pub path: Vec<[f64; 3]>,
@@ -338,7 +355,7 @@ fn default_lag() -> f64 {
     0.3
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PatternKind {
     /// The recorded pattern when its file is there, else the parametric one (with a notice).
@@ -349,7 +366,7 @@ pub enum PatternKind {
 }
 
 /// The Livox Avia; defaults are its specification and the paper's 50 Hz frames.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LidarConfig {
     pub enabled: bool,
@@ -388,7 +405,7 @@ impl Default for LidarConfig {
 
 /// The D435i colour stream and its aligned depth; defaults are the authors' 640×480 intrinsics
 /// and Intel's depth error model.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraConfig {
     pub width: u32,
@@ -429,7 +446,7 @@ impl Default for CameraConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum DetectorKind {
     /// The drone's true projected box, with the errors set below.
@@ -440,7 +457,7 @@ pub enum DetectorKind {
 }
 
 /// The 2D detector's schedule in sim time and, for the oracle, its error model.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DetectorConfig {
     pub kind: DetectorKind,
@@ -479,7 +496,7 @@ impl Default for DetectorConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum NoiseKind {
     /// The authors' code: Q fixed per step.
@@ -489,7 +506,7 @@ pub enum NoiseKind {
 }
 
 /// The tracker (Algorithm 1). Defaults: the paper's values, the authors' code where it is silent.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackerConfig {
     pub enabled: bool,
@@ -543,7 +560,7 @@ impl Default for TrackerConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum PoseKind {
     #[default]
@@ -552,7 +569,7 @@ pub enum PoseKind {
 }
 
 /// Following: the UGV drives after the estimate instead of the scripted twists.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FollowConfigToml {
     pub enabled: bool,
@@ -970,6 +987,7 @@ impl Scenario {
             self.check(c.duration_s >= cal.schedule_s(), "duration_s", &format!("expected at least the board schedule, {:.2} s (poses × (settle_s + hold_s))", cal.schedule_s()))?;
             self.check(c.lidar.enabled, "lidar.enabled", "calibration needs the LiDAR")?;
         }
+        self.check_positive(c.score.false_lock_m, "score.false_lock_m")?;
         let f = &c.follow;
         for (v, key) in [(f.max_speed_mps, "follow.max_speed_mps"), (f.max_yaw_rate_radps, "follow.max_yaw_rate_radps"), (f.stop_radius_m, "follow.stop_radius_m"), (f.turn_in_place_deg, "follow.turn_in_place_deg")] {
             self.check_positive(v, key)?;
@@ -1202,6 +1220,13 @@ impl Scenario {
         };
         Some(Handheld::new(path, aim))
     }
+}
+
+/// The JSON Schema of a scenario file (`tandem schema`), from the types it is read into.
+pub fn json_schema() -> serde_json::Value {
+    let mut schema = serde_json::to_value(schemars::schema_for!(ScenarioConfig)).expect("a schema serialises");
+    schema["title"] = "tandem scenario".into();
+    schema
 }
 
 /// `"<= 0.03"` → (operator, threshold).

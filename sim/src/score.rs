@@ -54,28 +54,56 @@ pub struct LidarScore {
     pub drone_points_per_frame: f64,
 }
 
-/// The tracker against the truth, over the frames after its first lock.
+/// The drone's range bands (metres from the camera) the tracker's error is split by.
+pub const RANGE_BANDS_M: [(f64, f64); 5] = [(0.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, 8.0), (8.0, f64::INFINITY)];
+
+/// A band's name in the score: "0-2", ..., "8-" (the last is open).
+pub fn range_band_name(band: (f64, f64)) -> String {
+    if band.1.is_finite() { format!("{}-{}", band.0, band.1) } else { format!("{}-", band.0) }
+}
+
+/// The time the drone spent at one range band and the tracker's error there.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RangeBand {
+    /// LiDAR frames with the drone at this range, as seconds.
+    pub seconds: f64,
+    /// 3D RMSE of the estimates while it was; null with none.
+    pub rmse_3d_m: Option<f64>,
+}
+
+/// The tracker against the truth. The error figures are over the frames after its first lock,
+/// and null when it never gave an estimate: a run without one has no error to report, and any
+/// threshold on them fails.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct TrackerScore {
     pub mode: String,
-    pub rmse_3d_m: f64,
+    pub rmse_3d_m: Option<f64>,
     /// Camera optical frame (x right, y down, z forward).
-    pub rmse_xyz_m: [f64; 3],
-    pub median_abs_xyz_m: [f64; 3],
-    pub world_rmse_xyz_m: [f64; 3],
-    pub world_median_abs_xyz_m: [f64; 3],
+    pub rmse_xyz_m: Option<[f64; 3]>,
+    pub median_abs_xyz_m: Option<[f64; 3]>,
+    pub world_rmse_xyz_m: Option<[f64; 3]>,
+    pub world_median_abs_xyz_m: Option<[f64; 3]>,
+    /// 95th percentile of the 3D error.
+    pub p95_error_m: Option<f64>,
     pub output_rate_hz: f64,
     pub lidar_rate_hz: f64,
     pub detection_rate_hz: f64,
     pub time_to_lock_s: Option<f64>,
     pub locked_fraction: f64,
+    /// Share of the run's LiDAR frames with an estimate more than `score.false_lock_m` from the
+    /// drone (a track on the background reported as a lock), and within it.
+    pub false_lock_fraction: f64,
+    pub true_lock_fraction: f64,
     pub reinit_count: u32,
-    /// Longest time after the first lock without an estimate (lost, or no LiDAR frames).
+    /// Longest time after the first lock without an estimate (lost, or no LiDAR frames); the
+    /// whole run when there never was one.
     pub longest_outage_s: f64,
     /// Whether the run ended with an estimate (re-locked after a dropout).
     pub locked_at_end: bool,
     /// Share of updates by measurement source: lidar (ROI), depth image (ROI), LiDAR cluster.
     pub source_fraction: [f64; 3],
+    /// Time and 3D RMSE per range band of the drone (`RANGE_BANDS_M`), by `range_band_name`.
+    pub range_bands: std::collections::BTreeMap<String, RangeBand>,
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -114,20 +142,24 @@ impl Score {
             lidar: lidar.then(|| LidarScore { pattern: String::new(), frames: 0, points_per_frame: 0.0, drone_points_per_frame: 0.0 }),
             tracker: tracker.then(|| TrackerScore {
                 mode: String::new(),
-                rmse_3d_m: 0.0,
-                rmse_xyz_m: [0.0; 3],
-                median_abs_xyz_m: [0.0; 3],
-                world_rmse_xyz_m: [0.0; 3],
-                world_median_abs_xyz_m: [0.0; 3],
+                rmse_3d_m: Some(0.0),
+                rmse_xyz_m: Some([0.0; 3]),
+                median_abs_xyz_m: Some([0.0; 3]),
+                world_rmse_xyz_m: Some([0.0; 3]),
+                world_median_abs_xyz_m: Some([0.0; 3]),
+                p95_error_m: Some(0.0),
                 output_rate_hz: 0.0,
                 lidar_rate_hz: 0.0,
                 detection_rate_hz: 0.0,
                 time_to_lock_s: Some(0.0),
                 locked_fraction: 0.0,
+                false_lock_fraction: 0.0,
+                true_lock_fraction: 0.0,
                 reinit_count: 0,
                 longest_outage_s: 0.0,
                 locked_at_end: false,
                 source_fraction: [0.0; 3],
+                range_bands: RANGE_BANDS_M.iter().map(|&b| (range_band_name(b), RangeBand { seconds: 0.0, rmse_3d_m: Some(0.0) })).collect(),
             }),
             follow: follow.then_some(FollowScore { distance_error_rmse_m: 0.0, in_fov_fraction: 0.0 }),
         };

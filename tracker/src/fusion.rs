@@ -19,7 +19,7 @@ use crate::kalman::{KalmanFilter, ProcessNoise};
 use crate::roi::{Measurement, RoiConfig, Source, measure, to_camera};
 use crate::sensors::{CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// The paper's method: LiDAR in the ROI first, the depth image as fall-back, LiDAR clusters
