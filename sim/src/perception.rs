@@ -88,8 +88,9 @@ pub struct Perception {
     latest: Option<Captured>,
     /// The scenario's sensor dropouts (the camera's are applied here, the LiDAR's by the run).
     dropouts: Vec<Dropout>,
-    /// The follower is stepped on each LiDAR frame: its PI terms integrate over the frame period.
-    lidar_period_s: f64,
+    /// The LiDAR's frame rate: the follower is stepped on each frame, so its PI terms integrate
+    /// over the frame period.
+    lidar_hz: f64,
     /// An estimate farther than this from the drone is a false lock.
     false_lock_m: f64,
     queue: VecDeque<Delivery>,
@@ -135,7 +136,7 @@ impl Perception {
             next_tick: 0,
             latest: None,
             dropouts: cfg.dropout.clone(),
-            lidar_period_s: 1.0 / cfg.lidar.frame_hz,
+            lidar_hz: cfg.lidar.frame_hz,
             false_lock_m: cfg.score.false_lock_m,
             queue: VecDeque::new(),
             fusion,
@@ -231,7 +232,7 @@ impl Perception {
             let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
             let waypoint = est.p_cam.map(|p| (believed_ugv * t_ugv_cam * p).xy().coords);
             self.twist = match waypoint {
-                Some(w) => follower.command(&w, &believed, self.lidar_period_s),
+                Some(w) => follower.command(&w, &believed, 1.0 / self.lidar_hz),
                 None => Twist::default(), // searching: stand still and wait for a box
             };
             if let Some(r) = rec.as_deref_mut() {
@@ -325,7 +326,7 @@ impl Perception {
                 .enumerate()
                 .map(|(i, &b)| {
                     let (sq, n) = s.band_err[i];
-                    (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 * self.lidar_period_s, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
+                    (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 / self.lidar_hz, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
                 })
                 .collect(),
         }
