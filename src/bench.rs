@@ -124,7 +124,7 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: Option<u64>) -> R
         "realtime_factor_after_first_second": (steps - first) as f64 * dt / warm_wall.max(1e-9),
         "windows": windows,
         "detector": format!("{:?}", sc.cfg.detector.kind).to_lowercase(),
-        "camera_hz": sc.camera_spec().rate_hz,
+        "camera_hz": sc.cfg.camera.rate_hz,
         "detector_hz": sc.cfg.detector.rate_hz,
         "lidar_hz": sc.cfg.lidar.frame_hz,
         "stage_share": t.stage_share,
@@ -192,7 +192,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let extrinsic = extrinsic.context("the run produced no LiDAR frame")?;
     let mut us = Vec::new();
     for _ in 0..repeats.max(1) {
-        let mut fusion = tracker::fusion::Fusion::new(sc.fusion_config(), sc.camera_spec().intrinsics, extrinsic);
+        let mut fusion = tracker::fusion::Fusion::new(sc.fusion_config(), sc.cfg.camera.intrinsics, extrinsic);
         for input in &inputs {
             match input {
                 Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),

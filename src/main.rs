@@ -228,7 +228,7 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
     };
     let mut sim = sim::run::Simulation::new(&sc)?;
     if recording.is_some() {
-        let recorder = recording::RerunRecorder::create(rrd.as_ref().map(output::OutFile::partial), &sim.world, sc.camera_spec().intrinsics)?;
+        let recorder = recording::RerunRecorder::create(rrd.as_ref().map(output::OutFile::partial), &sim.world, sc.cfg.camera.intrinsics)?;
         sim.set_recorder(Box::new(recorder));
     }
     let result = sim::run::run_with(sim)?;

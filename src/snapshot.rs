@@ -27,7 +27,7 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     let world = &sim.world;
     let mounts = world.sensor_mounts()?;
     let (t_world_cam, t_world_lidar) = (head * mounts.head_cam, head * mounts.head_lidar);
-    let spec = sc.camera_spec();
+    let spec = sc.cfg.camera.clone();
     let mut camera = D435i::new(world, spec.clone(), sc.cfg.seed ^ 0xD435)?;
     let frame = camera.capture(world, sim.time(), &t_world_cam)?;
     let k = spec.intrinsics;

@@ -125,7 +125,7 @@ fn drone_returns(d: f64) -> (f64, f64) {
     w.set_uav_pose(&(head + Vector3::new(d, 0.0, 0.0)), 0.0);
     w.data.forward();
     let pattern = recorded();
-    let mut avia = Avia::new(&w, LidarSpec::default(), pattern.clone(), RayBackend::Bvh, 1);
+    let mut avia = Avia::new(&w, LidarSpec::default(), pattern.clone(), 1);
     let frames = scan(&w, &mut avia, 1.0, |_| pose(head, 0.0));
     let body = w.uav_body();
     let hits: usize = frames.iter().map(|f| f.hit_geoms.iter().filter(|&&g| w.geom_body(g) == body).count()).sum();
@@ -161,7 +161,7 @@ fn wall_points_lie_within_3_sigma_of_the_wall_and_misses_give_no_point() {
     // Facing the east wall (inner face x = 3.5) from 3 m, level.
     let head = Vector3::new(0.5, 0.0, 1.2);
     let spec = LidarSpec::default();
-    let mut avia = Avia::new(&w, spec.clone(), recorded(), RayBackend::Bvh, 2);
+    let mut avia = Avia::new(&w, spec.clone(), recorded(), 2);
     let frames = scan(&w, &mut avia, 0.2, |_| pose(head, 0.0));
     let wall = mujoco_rs::prelude::MjtObjBase::mjOBJ_GEOM;
     let wall = w.model().name_to_id(wall, "wall_east").unwrap();
@@ -195,7 +195,7 @@ fn a_turning_sensor_skews_its_frame_as_the_points_times_imply() {
     w.data.forward();
     let head = Vector3::new(0.5, 0.0, 1.2);
     let rate = 1.0; // rad/s, as the UGV turning in place
-    let mut avia = Avia::new(&w, LidarSpec::default(), recorded(), RayBackend::Bvh, 3);
+    let mut avia = Avia::new(&w, LidarSpec::default(), recorded(), 3);
     let frames = scan(&w, &mut avia, 0.1, |t| pose(head, rate * t));
     let f = &frames[2];
     let wall = w.model().name_to_id(mujoco_rs::prelude::MjtObjBase::mjOBJ_GEOM, "wall_east").unwrap();
@@ -233,7 +233,7 @@ fn same_seed_gives_bit_identical_clouds() {
     w.set_uav_pose(&Vector3::new(3.0, 0.0, 0.6), 0.0);
     w.data.forward();
     let run = |seed| {
-        let mut avia = Avia::new(&w, LidarSpec::default(), recorded(), RayBackend::Bvh, seed);
+        let mut avia = Avia::new(&w, LidarSpec::default(), recorded(), seed);
         let (p, q) = w.ugv_mount_pose();
         let head = Isometry3::from_parts(Translation3::from(p), q);
         scan(&w, &mut avia, 0.1, |_| head).into_iter().map(|f| f.cloud).collect::<Vec<_>>()

@@ -123,7 +123,7 @@ pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
     let board = sim.world.mocap(names::CALIBRATION_BOARD)?;
     let mounts = sim.world.sensor_mounts()?;
     let truth = mounts.cam_lidar();
-    let spec = sc.camera_spec();
+    let spec = sc.cfg.camera.clone();
     let k = spec.intrinsics;
     let mut camera = D435i::new(&sim.world, spec, sc.cfg.seed ^ 0xCA11)?;
     sim.step()?;

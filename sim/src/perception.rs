@@ -108,7 +108,7 @@ fn rotation_error(deg: &[f64; 3]) -> UnitQuaternion<f64> {
 impl Perception {
     pub fn new(sc: &Scenario, world: &World) -> Result<Perception> {
         let cfg = &sc.cfg;
-        let spec = sc.camera_spec();
+        let spec = sc.cfg.camera.clone();
         let k = spec.intrinsics;
         let mounts = world.sensor_mounts()?;
         let t = &cfg.tracker;

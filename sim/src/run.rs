@@ -128,7 +128,7 @@ impl<'a> Simulation<'a> {
         let lidar = if cfg.lidar.enabled {
             let (pattern, notice) = sc.scan_pattern()?;
             notices.extend(notice);
-            Some(Avia::new(&world, sc.lidar_spec(), pattern, cfg.lidar.backend, cfg.seed ^ 0x6C1D_A2A5))
+            Some(Avia::new(&world, cfg.lidar.clone(), pattern, cfg.seed ^ 0x6C1D_A2A5))
         } else {
             None
         };

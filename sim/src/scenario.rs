@@ -9,15 +9,14 @@ use tracker::follow::{FollowConfig, Twist};
 use tracker::fusion::{FusionConfig, Mode};
 use tracker::kalman::ProcessNoise;
 use tracker::roi::RoiConfig;
-use tracker::sensors::CameraIntrinsics;
 
 use crate::calibration::CalibrationConfig;
-use crate::camera::{CameraSpec, DepthModel};
+use crate::camera::CameraSpec;
 use crate::error::{Error, Result};
 use crate::oracle::OracleSpec;
 use crate::pose::PoseSourceSpec;
 use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
-use crate::lidar::{LidarSpec, RayBackend, Rosette};
+use crate::lidar::{LidarSpec, PatternKind, Rosette};
 use crate::rig::{Aim, Handheld};
 use crate::uav::pilot::{PilotSpec, pilot};
 use crate::uav::replay::{Replay, ReplaySpec};
@@ -38,9 +37,9 @@ pub struct ScenarioConfig {
     #[serde(default)]
     pub rig: RigConfig,
     #[serde(default)]
-    pub lidar: LidarConfig,
+    pub lidar: LidarSpec,
     #[serde(default)]
-    pub camera: CameraConfig,
+    pub camera: CameraSpec,
     /// Which measurements the tracker uses: `fusion` (the paper), `camera-only`, `lidar-only`.
     #[serde(default)]
     pub mode: Mode,
@@ -357,97 +356,6 @@ fn default_lag() -> f64 {
 
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
-pub enum PatternKind {
-    /// The recorded pattern when its file is there, else the parametric one (with a notice).
-    #[default]
-    Auto,
-    Recorded,
-    Parametric,
-}
-
-/// The Livox Avia; defaults are its specification and the paper's 50 Hz frames.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct LidarConfig {
-    pub enabled: bool,
-    pub frame_hz: f64,
-    pub points_per_s: f64,
-    pub pattern: PatternKind,
-    /// The recorded pattern (.npy), relative to the scenario; default: where `make setup` puts it.
-    pub pattern_file: Option<String>,
-    pub start_offset: u64,
-    pub range_noise_m: f64,
-    pub angular_noise_deg: f64,
-    pub blind_zone_m: f64,
-    pub max_range_m: f64,
-    /// Ray casting: `bvh` (default, faster) or `mujoco` (mj_ray).
-    pub backend: RayBackend,
-}
-
-impl Default for LidarConfig {
-    fn default() -> Self {
-        let d = LidarSpec::default();
-        LidarConfig {
-            enabled: true,
-            frame_hz: d.frame_hz,
-            points_per_s: d.points_per_s,
-            pattern: PatternKind::Auto,
-            pattern_file: None,
-            start_offset: d.start_offset,
-            range_noise_m: d.range_noise_m,
-            angular_noise_deg: d.angular_noise_deg,
-            blind_zone_m: d.blind_zone_m,
-            max_range_m: d.max_range_m,
-            backend: RayBackend::Bvh,
-        }
-    }
-}
-
-/// The D435i colour stream and its aligned depth; defaults are the authors' 640×480 intrinsics
-/// and Intel's depth error model.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct CameraConfig {
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
-    pub rate_hz: f64,
-    pub depth_subpixel: f64,
-    pub depth_baseline_m: f64,
-    pub depth_focal_px: f64,
-    pub depth_min_m: f64,
-    pub depth_max_m: f64,
-    pub depth_edge_jump: f64,
-    pub depth_edge_dropout: f64,
-}
-
-impl Default for CameraConfig {
-    fn default() -> Self {
-        let (k, d) = (CameraIntrinsics::D435I_640X480, DepthModel::default());
-        CameraConfig {
-            width: k.width,
-            height: k.height,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            rate_hz: 30.0,
-            depth_subpixel: d.subpixel,
-            depth_baseline_m: d.baseline_m,
-            depth_focal_px: d.depth_focal_px,
-            depth_min_m: d.min_range_m,
-            depth_max_m: d.max_range_m,
-            depth_edge_jump: d.edge_jump,
-            depth_edge_dropout: d.edge_dropout,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
 pub enum DetectorKind {
     /// The drone's true projected box, with the errors set below.
     #[default]
@@ -685,6 +593,37 @@ pub fn set_path(table: &mut toml::Table, path: &[String], value: toml::Value) ->
     Ok(())
 }
 
+/// Keys that moved into the owners' types, and where to: a file, overlay or `--set` with an old
+/// key is told the new one.
+const RENAMED: &[(&str, &str)] = &[
+    ("camera.width", "camera.intrinsics.width"),
+    ("camera.height", "camera.intrinsics.height"),
+    ("camera.fx", "camera.intrinsics.fx"),
+    ("camera.fy", "camera.intrinsics.fy"),
+    ("camera.cx", "camera.intrinsics.cx"),
+    ("camera.cy", "camera.intrinsics.cy"),
+    ("camera.depth_subpixel", "camera.depth.subpixel"),
+    ("camera.depth_baseline_m", "camera.depth.baseline_m"),
+    ("camera.depth_focal_px", "camera.depth.depth_focal_px"),
+    ("camera.depth_min_m", "camera.depth.min_range_m"),
+    ("camera.depth_max_m", "camera.depth.max_range_m"),
+    ("camera.depth_edge_jump", "camera.depth.edge_jump"),
+    ("camera.depth_edge_dropout", "camera.depth.edge_dropout"),
+];
+
+/// The first renamed key the table holds, with its new name.
+fn renamed_key(table: &toml::Table) -> Option<(&'static str, &'static str)> {
+    RENAMED.iter().copied().find(|(old, _)| {
+        let mut v: Option<&toml::Value> = None;
+        let mut t = Some(table);
+        for part in old.split('.') {
+            v = t.and_then(|t| t.get(part));
+            t = v.and_then(toml::Value::as_table);
+        }
+        v.is_some()
+    })
+}
+
 /// The overlay or `--set` that last set `key` (or a table holding it, or a key inside it).
 fn origin<'a>(origins: &'a [(String, PathBuf)], key: &str) -> Option<&'a Path> {
     origins.iter().rev().find(|(k, _)| key_covers(k, key) || key_covers(key, k)).map(|(_, f)| f.as_path())
@@ -727,6 +666,9 @@ impl Scenario {
             origins.push((key_string(&path), PathBuf::from("--set")));
         }
         let origin_of = |key: &str| origin(&origins, key).unwrap_or(file).to_path_buf();
+        if let Some((old, new)) = renamed_key(&table) {
+            return Err(Error::Scenario { file: origin_of(old), key: old.into(), msg: format!("this key is now `{new}`") });
+        }
         let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let key = e.path().to_string();
             Error::Scenario { file: origin_of(&key), key, msg: e.into_inner().to_string() }
@@ -912,36 +854,13 @@ impl Scenario {
         self.check_positive(l.max_yaw_accel_radps2, "ugv.limits.max_yaw_accel_radps2")?;
 
         let l = &c.lidar;
-        self.check(l.frame_hz.is_finite() && (1.0..=100.0).contains(&l.frame_hz), "lidar.frame_hz", "expected a frame rate between 1 and 100 Hz")?;
-        self.check(
-            l.points_per_s.is_finite() && l.points_per_s > 0.0 && l.points_per_s <= 5e6,
-            "lidar.points_per_s",
-            &format!("expected 1 to 5,000,000 points a second (the Avia gives 240,000), found {}", l.points_per_s),
-        )?;
-        self.check(l.range_noise_m.is_finite() && l.range_noise_m >= 0.0, "lidar.range_noise_m", "expected a non-negative length")?;
-        self.check(l.angular_noise_deg.is_finite() && l.angular_noise_deg >= 0.0, "lidar.angular_noise_deg", "expected a non-negative angle")?;
-        self.check(l.blind_zone_m.is_finite() && l.blind_zone_m >= 0.0, "lidar.blind_zone_m", "expected a non-negative length")?;
-        self.check(l.max_range_m.is_finite() && l.max_range_m > l.blind_zone_m, "lidar.max_range_m", "expected a range beyond the blind zone")?;
+        l.validate().map_err(|(key, msg)| self.err(&format!("lidar.{key}"), msg))?;
         if l.pattern == PatternKind::Recorded {
             let f = self.pattern_file();
             self.check(f.is_file(), "lidar.pattern_file", &format!("recorded pattern not found: {} (run `make setup`)", f.display()))?;
         }
 
-        let k = &c.camera;
-        self.check((16..=4096).contains(&k.width), "camera.width", "expected 16 to 4096 pixels")?;
-        self.check((16..=4096).contains(&k.height), "camera.height", "expected 16 to 4096 pixels")?;
-        self.check_positive(k.fx, "camera.fx")?;
-        self.check_positive(k.fy, "camera.fy")?;
-        self.check(k.cx.is_finite() && k.cx >= 0.0 && k.cx < k.width as f64, "camera.cx", "expected a column inside the image")?;
-        self.check(k.cy.is_finite() && k.cy >= 0.0 && k.cy < k.height as f64, "camera.cy", "expected a row inside the image")?;
-        self.check(k.rate_hz.is_finite() && (1.0..=90.0).contains(&k.rate_hz), "camera.rate_hz", "expected 1 to 90 Hz")?;
-        self.check(k.depth_subpixel.is_finite() && k.depth_subpixel >= 0.0, "camera.depth_subpixel", "expected a non-negative number")?;
-        self.check_positive(k.depth_baseline_m, "camera.depth_baseline_m")?;
-        self.check_positive(k.depth_focal_px, "camera.depth_focal_px")?;
-        self.check(k.depth_min_m.is_finite() && k.depth_min_m >= 0.0, "camera.depth_min_m", "expected a non-negative range")?;
-        self.check(k.depth_max_m.is_finite() && k.depth_max_m > k.depth_min_m && k.depth_max_m <= 65.0, "camera.depth_max_m", "expected a range above depth_min_m, at most 65 m (z16 mm)")?;
-        self.check_positive(k.depth_edge_jump, "camera.depth_edge_jump")?;
-        self.check((0.0..=1.0).contains(&k.depth_edge_dropout), "camera.depth_edge_dropout", "expected a probability in [0, 1]")?;
+        c.camera.validate().map_err(|(key, msg)| self.err(&format!("camera.{key}"), msg))?;
 
         let d = &c.detector;
         self.check(d.rate_hz.is_finite() && d.rate_hz > 0.0 && d.rate_hz <= 90.0, "detector.rate_hz", "expected 0 to 90 Hz")?;
@@ -1106,19 +1025,6 @@ impl Scenario {
         self.cfg.lidar.pattern_file.as_ref().map_or_else(default_recorded_file, |f| self.resolve(f))
     }
 
-    pub fn lidar_spec(&self) -> LidarSpec {
-        let l = &self.cfg.lidar;
-        LidarSpec {
-            points_per_s: l.points_per_s,
-            frame_hz: l.frame_hz,
-            range_noise_m: l.range_noise_m,
-            angular_noise_deg: l.angular_noise_deg,
-            blind_zone_m: l.blind_zone_m,
-            max_range_m: l.max_range_m,
-            start_offset: l.start_offset,
-        }
-    }
-
     /// The scan pattern, and a notice when `auto` falls back to the parametric one.
     pub fn scan_pattern(&self) -> Result<(ScanPattern, Option<String>)> {
         let file = self.pattern_file();
@@ -1130,23 +1036,6 @@ impl Scenario {
                 ScanPattern::Rosette(Rosette::default()),
                 Some(format!("notice: recorded Avia pattern not found at {}; using the parametric rosette", file.display())),
             )),
-        }
-    }
-
-    pub fn camera_spec(&self) -> CameraSpec {
-        let k = &self.cfg.camera;
-        CameraSpec {
-            intrinsics: CameraIntrinsics { width: k.width, height: k.height, fx: k.fx, fy: k.fy, cx: k.cx, cy: k.cy },
-            rate_hz: k.rate_hz,
-            depth: DepthModel {
-                subpixel: k.depth_subpixel,
-                baseline_m: k.depth_baseline_m,
-                depth_focal_px: k.depth_focal_px,
-                min_range_m: k.depth_min_m,
-                max_range_m: k.depth_max_m,
-                edge_jump: k.depth_edge_jump,
-                edge_dropout: k.depth_edge_dropout,
-            },
         }
     }
 

@@ -6,14 +6,28 @@
 use nalgebra::{Isometry3, Point3, Vector2};
 
 /// Pinhole intrinsics of the colour camera (OpenCV optical frame: x right, y down, z forward).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Defaults: the D435i at 640×480 as the authors calibrated it.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct CameraIntrinsics {
+    /// Image width, pixels (default 640).
     pub width: u32,
+    /// Image height, pixels (default 480).
     pub height: u32,
+    /// Focal length along u, pixels (default 607.505).
     pub fx: f64,
+    /// Focal length along v, pixels (default 607.673).
     pub fy: f64,
+    /// Principal point u, pixels (default 319.462).
     pub cx: f64,
+    /// Principal point v, pixels (default 240.815).
     pub cy: f64,
+}
+
+impl Default for CameraIntrinsics {
+    fn default() -> Self {
+        CameraIntrinsics::D435I_640X480
+    }
 }
 
 impl CameraIntrinsics {

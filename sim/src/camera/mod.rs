@@ -18,16 +18,24 @@ use crate::error::Result;
 use crate::world::World;
 pub use render::Renderer;
 
-#[derive(Clone, Debug, PartialEq)]
+/// The D435i's depth error model: the scenario's `[camera.depth]` table. Defaults: Intel's figures.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct DepthModel {
+    /// s in σ_z = z²·s/(f·B): the stereo matcher's subpixel accuracy (default 0.08).
     pub subpixel: f64,
+    /// B, the stereo baseline, m (default 0.05).
     pub baseline_m: f64,
+    /// f, the depth imager's focal length, pixels (default 382.7).
     pub depth_focal_px: f64,
+    /// No data nearer than this, m (default 0.3).
     pub min_range_m: f64,
+    /// No data beyond this, m (default 10; at most 65, z16 millimetres).
     pub max_range_m: f64,
-    /// A pixel is on a depth edge when a neighbour differs by more than this fraction of its depth.
+    /// A pixel is on a depth edge when a neighbour differs by more than this fraction of its depth
+    /// (default 0.05).
     pub edge_jump: f64,
-    /// Probability that an edge pixel has no data.
+    /// Probability that an edge pixel has no data (default 0.5).
     pub edge_dropout: f64,
 }
 
@@ -83,11 +91,38 @@ impl DepthModel {
     }
 }
 
-#[derive(Clone, Debug, PartialEq)]
+/// The D435i colour stream and its aligned depth: the scenario's `[camera]` table.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct CameraSpec {
+    /// `[camera.intrinsics]`: the colour camera's pinhole (default: the authors' 640×480).
     pub intrinsics: CameraIntrinsics,
+    /// Frames a second (default 30).
     pub rate_hz: f64,
+    /// `[camera.depth]`: the depth error model.
     pub depth: DepthModel,
+}
+
+impl CameraSpec {
+    /// The first value out of range, as (key within `[camera]`, what is expected).
+    pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+        let check = |ok: bool, key: &'static str, msg: &str| if ok { Ok(()) } else { Err((key, msg.to_string())) };
+        let (k, d) = (&self.intrinsics, &self.depth);
+        check((16..=4096).contains(&k.width), "intrinsics.width", "expected 16 to 4096 pixels")?;
+        check((16..=4096).contains(&k.height), "intrinsics.height", "expected 16 to 4096 pixels")?;
+        check(k.fx.is_finite() && k.fx > 0.0, "intrinsics.fx", "expected a positive focal length")?;
+        check(k.fy.is_finite() && k.fy > 0.0, "intrinsics.fy", "expected a positive focal length")?;
+        check(k.cx.is_finite() && k.cx >= 0.0 && k.cx < k.width as f64, "intrinsics.cx", "expected a column inside the image")?;
+        check(k.cy.is_finite() && k.cy >= 0.0 && k.cy < k.height as f64, "intrinsics.cy", "expected a row inside the image")?;
+        check(self.rate_hz.is_finite() && (1.0..=90.0).contains(&self.rate_hz), "rate_hz", "expected 1 to 90 Hz")?;
+        check(d.subpixel.is_finite() && d.subpixel >= 0.0, "depth.subpixel", "expected a non-negative number")?;
+        check(d.baseline_m.is_finite() && d.baseline_m > 0.0, "depth.baseline_m", "expected a positive length")?;
+        check(d.depth_focal_px.is_finite() && d.depth_focal_px > 0.0, "depth.depth_focal_px", "expected a positive focal length")?;
+        check(d.min_range_m.is_finite() && d.min_range_m >= 0.0, "depth.min_range_m", "expected a non-negative range")?;
+        check(d.max_range_m.is_finite() && d.max_range_m > d.min_range_m && d.max_range_m <= 65.0, "depth.max_range_m", "expected a range above min_range_m, at most 65 m (z16 mm)")?;
+        check(d.edge_jump.is_finite() && d.edge_jump > 0.0, "depth.edge_jump", "expected a positive fraction")?;
+        check((0.0..=1.0).contains(&d.edge_dropout), "depth.edge_dropout", "expected a probability in [0, 1]")
+    }
 }
 
 impl Default for CameraSpec {

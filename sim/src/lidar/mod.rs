@@ -15,23 +15,52 @@ use crate::world::World;
 pub use pattern::{Rosette, ScanPattern};
 pub use raycast::{Hit, RayBackend, RayScene};
 
-#[derive(Clone, Debug)]
+/// Which scan pattern the Avia replays.
+#[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum PatternKind {
+    /// The recorded pattern when its file is there, else the parametric one (with a notice).
+    #[default]
+    Auto,
+    /// The recorded Avia pattern (`pattern_file`, which must exist).
+    Recorded,
+    /// The two-prism rosette fitted to it.
+    Parametric,
+}
+
+/// The Livox Avia as simulated: the scenario's `[lidar]` table. Defaults are its specification and
+/// the paper's 50 Hz frames. `Scenario` checks it with `validate`.
+#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct LidarSpec {
+    /// Whether the LiDAR runs (default true; the tracker needs it).
+    pub enabled: bool,
+    /// Points a second (Avia: 240,000).
     pub points_per_s: f64,
+    /// Frames a second (the paper: 50 Hz).
     pub frame_hz: f64,
-    /// 1σ along the beam (Avia: 2 cm).
+    /// 1σ along the beam, m (Avia: 0.02).
     pub range_noise_m: f64,
-    /// 1σ of the reported direction per axis (Avia: < 0.05°).
+    /// 1σ of the reported direction per axis, degrees (Avia: < 0.05).
     pub angular_noise_deg: f64,
+    /// No return nearer than this, m (Avia: 1).
     pub blind_zone_m: f64,
+    /// No return beyond this, m (Avia: 190 at 10 % reflectivity).
     pub max_range_m: f64,
-    /// Index into the pattern of the first point at t = 0.
+    /// Index into the pattern of the first point at t = 0 (default 0).
     pub start_offset: u64,
+    /// The scan pattern (default `auto`).
+    pub pattern: PatternKind,
+    /// The recorded pattern (.npy), relative to the scenario; default: where `make setup` puts it.
+    pub pattern_file: Option<String>,
+    /// Ray casting: `bvh` (default, faster) or `mujoco` (mj_ray).
+    pub backend: RayBackend,
 }
 
 impl Default for LidarSpec {
     fn default() -> Self {
         LidarSpec {
+            enabled: true,
             points_per_s: 240_000.0,
             frame_hz: 50.0,
             range_noise_m: 0.02,
@@ -39,7 +68,27 @@ impl Default for LidarSpec {
             blind_zone_m: 1.0,
             max_range_m: 190.0,
             start_offset: 0,
+            pattern: PatternKind::Auto,
+            pattern_file: None,
+            backend: RayBackend::Bvh,
         }
+    }
+}
+
+impl LidarSpec {
+    /// The first value out of range, as (key within `[lidar]`, what is expected).
+    pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+        let check = |ok: bool, key: &'static str, msg: String| if ok { Ok(()) } else { Err((key, msg)) };
+        check(self.frame_hz.is_finite() && (1.0..=100.0).contains(&self.frame_hz), "frame_hz", "expected a frame rate between 1 and 100 Hz".into())?;
+        check(
+            self.points_per_s.is_finite() && self.points_per_s > 0.0 && self.points_per_s <= 5e6,
+            "points_per_s",
+            format!("expected 1 to 5,000,000 points a second (the Avia gives 240,000), found {}", self.points_per_s),
+        )?;
+        check(self.range_noise_m.is_finite() && self.range_noise_m >= 0.0, "range_noise_m", "expected a non-negative length".into())?;
+        check(self.angular_noise_deg.is_finite() && self.angular_noise_deg >= 0.0, "angular_noise_deg", "expected a non-negative angle".into())?;
+        check(self.blind_zone_m.is_finite() && self.blind_zone_m >= 0.0, "blind_zone_m", "expected a non-negative length".into())?;
+        check(self.max_range_m.is_finite() && self.max_range_m > self.blind_zone_m, "max_range_m", "expected a range beyond the blind zone".into())
     }
 }
 
@@ -62,9 +111,9 @@ pub struct Avia {
 }
 
 impl Avia {
-    pub fn new(world: &World, spec: LidarSpec, pattern: ScanPattern, backend: RayBackend, seed: u64) -> Self {
+    pub fn new(world: &World, spec: LidarSpec, pattern: ScanPattern, seed: u64) -> Self {
         let frame = LidarFrame { cloud: PointCloud { stamp_s: 0.0, duration_s: 1.0 / spec.frame_hz, points: vec![] }, hit_geoms: vec![] };
-        Avia { spec, pattern, scene: RayScene::new(world, backend), rng: ChaCha8Rng::seed_from_u64(seed), next: 0, frame, frame_index: 0 }
+        Avia { scene: RayScene::new(world, spec.backend), spec, pattern, rng: ChaCha8Rng::seed_from_u64(seed), next: 0, frame, frame_index: 0 }
     }
 
     pub fn pattern(&self) -> &ScanPattern {
