@@ -77,6 +77,8 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     assert_exit(&tandem(&["run", &ok, "--set", "camera.fx=600"]), 2, &["--set", "camera.fx", "now `camera.intrinsics.fx`"]);
     let old = write(dir.path(), "old.toml", &format!("{}[camera]\ndepth_min_m = 0.2\n", base()));
     assert_exit(&tandem(&["run", &old]), 2, &["old.toml", "camera.depth_min_m", "now `camera.depth.min_range_m`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "detector.miss_probability=0.1"]), 2, &["--set", "detector.miss_probability", "now `detector.oracle.miss_probability`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "detector.learned.input_size=400"]), 2, &["--set", "detector.learned.input_size", "multiple of 32"]);
     // The scenario's own bad value is still the scenario's.
     let bad = write(dir.path(), "bad.toml", &base().replace("seed = 3\n", "seed = 3\n[lidar]\nframe_hz = 500.0\n"));
     assert_exit(&tandem(&["run", &bad, "--set", "lidar.range_noise_m=0.01"]), 2, &["bad.toml", "lidar.frame_hz"]);

@@ -14,8 +14,65 @@ use tracker::sensors::ColorImage;
 use tracker::yolo::{YoloConfig, YoloDetector};
 
 use crate::error::Result;
-use crate::oracle::OracleDetector;
-use crate::scenario::{DetectorKind, Scenario};
+use crate::oracle::{OracleDetector, OracleSpec};
+use crate::scenario::Scenario;
+
+#[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DetectorKind {
+    /// The drone's true projected box, with the errors of `[detector.oracle]`.
+    #[default]
+    Oracle,
+    /// The trained ONNX model (`model`), run through ONNX Runtime as `[detector.learned]` says.
+    Learned,
+}
+
+/// The 2D detector the loop runs: the scenario's `[detector]` table, its schedule in sim time, and
+/// the oracle's error model or the learned model's settings.
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorSpec {
+    /// `oracle` (default) or `learned`.
+    pub kind: DetectorKind,
+    /// Detector ticks a second (default 16, the paper's rate on its NUC).
+    pub rate_hz: f64,
+    /// From the detector's tick to its boxes reaching the tracker, s (default 0.06).
+    pub latency_s: f64,
+    /// Boxes at or below this confidence are dropped (default 0.9, the paper; authors' code 0.93).
+    pub confidence_gate: f64,
+    /// The learned detector's ONNX file, relative to the scenario; required by `kind = "learned"`.
+    pub model: Option<String>,
+    /// `[detector.oracle]`: the ground-truth detector's errors.
+    pub oracle: OracleSpec,
+    /// `[detector.learned]`: the learned model's input size, threads, score floor and NMS.
+    pub learned: YoloConfig,
+}
+
+impl Default for DetectorSpec {
+    fn default() -> Self {
+        DetectorSpec { kind: DetectorKind::Oracle, rate_hz: 16.0, latency_s: 0.06, confidence_gate: 0.9, model: None, oracle: OracleSpec::default(), learned: YoloConfig::default() }
+    }
+}
+
+impl DetectorSpec {
+    /// The first value out of range, as (key within `[detector]`, what is expected).
+    pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+        let check = |ok: bool, key: &'static str, msg: &str| if ok { Ok(()) } else { Err((key, msg.to_string())) };
+        let (o, l) = (&self.oracle, &self.learned);
+        check(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 90.0, "rate_hz", "expected 0 to 90 Hz")?;
+        check(self.latency_s.is_finite() && (0.0..=2.0).contains(&self.latency_s), "latency_s", "expected 0 to 2 s")?;
+        check((0.0..1.0).contains(&self.confidence_gate), "confidence_gate", "expected a confidence in [0, 1)")?;
+        check(o.pixel_noise_px.is_finite() && o.pixel_noise_px >= 0.0, "oracle.pixel_noise_px", "expected a non-negative number")?;
+        check((0.0..=1.0).contains(&o.miss_probability), "oracle.miss_probability", "expected a probability in [0, 1]")?;
+        check(o.false_positives_per_image.is_finite() && (0.0..=20.0).contains(&o.false_positives_per_image), "oracle.false_positives_per_image", "expected 0 to 20")?;
+        check((0.0..=1.0).contains(&o.confidence), "oracle.confidence", "expected a confidence in [0, 1]")?;
+        check(o.min_size_px.is_finite() && o.min_size_px >= 0.0, "oracle.min_size_px", "expected a non-negative size")?;
+        check(l.input_size >= 32 && l.input_size <= 1280 && l.input_size % 32 == 0, "learned.input_size", &format!("expected a multiple of 32 from 32 to 1280, found {}", l.input_size))?;
+        check((1..=64).contains(&l.threads), "learned.threads", "expected 1 to 64 threads")?;
+        check((0.0..1.0).contains(&l.score_floor), "learned.score_floor", "expected a score in [0, 1)")?;
+        check(l.nms_iou > 0.0 && l.nms_iou <= 1.0, "learned.nms_iou", "expected an IoU in (0, 1]")
+    }
+}
 
 /// The ONNX Runtime library: `ORT_DYLIB_PATH`, else where `make setup` puts it.
 pub fn ort_library() -> PathBuf {
@@ -72,11 +129,10 @@ impl SimDetector {
     pub fn new(sc: &Scenario) -> Result<SimDetector> {
         let d = &sc.cfg.detector;
         let kind = match d.kind {
-            DetectorKind::Oracle => Kind::Oracle(OracleDetector::new(sc.oracle_spec(), sc.cfg.seed ^ 0x0AC1E)),
+            DetectorKind::Oracle => Kind::Oracle(OracleDetector::new(d.oracle.clone(), sc.cfg.seed ^ 0x0AC1E)),
             DetectorKind::Learned => {
                 let model = sc.detector_model().expect("validated: a learned detector has a model");
-                let cfg = YoloConfig { input_size: d.input_size, threads: d.threads, ..Default::default() };
-                let yolo = YoloDetector::load(&model, &ort_library(), cfg).map_err(|msg| sc.err("detector.model", msg))?;
+                let yolo = YoloDetector::load(&model, &ort_library(), d.learned.clone()).map_err(|msg| sc.err("detector.model", msg))?;
                 Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| sc.err("detector", format!("cannot start the detector's thread: {e}")))?)
             }
         };

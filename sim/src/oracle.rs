@@ -7,17 +7,19 @@ use rand_distr::{Distribution, StandardNormal};
 use tracker::detect::{BBox, Class, Detection, Detector};
 use tracker::sensors::ColorImage;
 
-#[derive(Clone, Debug, PartialEq)]
+/// The oracle's errors: the scenario's `[detector.oracle]` table (defaults: a perfect detector).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct OracleSpec {
-    /// 1σ of each box edge, pixels.
+    /// 1σ of each box edge, pixels (default 0).
     pub pixel_noise_px: f64,
-    /// Probability of missing a visible drone.
+    /// Probability of missing a visible drone (default 0).
     pub miss_probability: f64,
-    /// Mean number of spurious boxes per image (Poisson).
+    /// Mean number of spurious boxes per image, Poisson (default 0).
     pub false_positives_per_image: f64,
-    /// Confidence of true detections; spurious ones draw theirs uniformly in [0.5, 1].
+    /// Confidence of true detections (default 0.97); spurious ones draw theirs uniformly in [0.5, 1].
     pub confidence: f64,
-    /// Boxes smaller than this (pixels, either side) are not detected.
+    /// Boxes smaller than this (pixels, either side) are not detected (default 3).
     pub min_size_px: f64,
 }
 

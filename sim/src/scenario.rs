@@ -12,8 +12,8 @@ use tracker::roi::RoiConfig;
 
 use crate::calibration::CalibrationConfig;
 use crate::camera::CameraSpec;
+use crate::detector::{DetectorKind, DetectorSpec};
 use crate::error::{Error, Result};
-use crate::oracle::OracleSpec;
 use crate::pose::PoseSourceSpec;
 use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
 use crate::lidar::{LidarSpec, PatternKind, Rosette};
@@ -44,7 +44,7 @@ pub struct ScenarioConfig {
     #[serde(default)]
     pub mode: Mode,
     #[serde(default)]
-    pub detector: DetectorConfig,
+    pub detector: DetectorSpec,
     #[serde(default)]
     pub tracker: TrackerConfig,
     #[serde(default)]
@@ -354,55 +354,6 @@ fn default_lag() -> f64 {
     0.3
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum DetectorKind {
-    /// The drone's true projected box, with the errors set below.
-    #[default]
-    Oracle,
-    /// The trained ONNX model (`model`), run through ONNX Runtime.
-    Learned,
-}
-
-/// The 2D detector's schedule in sim time and, for the oracle, its error model.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct DetectorConfig {
-    pub kind: DetectorKind,
-    pub rate_hz: f64,
-    /// From the detector's tick to its boxes reaching the tracker.
-    pub latency_s: f64,
-    /// Boxes at or below this confidence are dropped (paper 0.9, authors' code 0.93).
-    pub confidence_gate: f64,
-    pub pixel_noise_px: f64,
-    pub miss_probability: f64,
-    pub false_positives_per_image: f64,
-    pub confidence: f64,
-    /// The learned detector's ONNX file, relative to the scenario.
-    pub model: Option<String>,
-    /// Its square input side (a multiple of 32) and inference threads.
-    pub input_size: u32,
-    pub threads: usize,
-}
-
-impl Default for DetectorConfig {
-    fn default() -> Self {
-        let o = OracleSpec::default();
-        DetectorConfig {
-            kind: DetectorKind::Oracle,
-            rate_hz: 16.0,
-            latency_s: 0.06,
-            confidence_gate: 0.9,
-            pixel_noise_px: o.pixel_noise_px,
-            miss_probability: o.miss_probability,
-            false_positives_per_image: o.false_positives_per_image,
-            confidence: o.confidence,
-            model: None,
-            input_size: 416,
-            threads: 2,
-        }
-    }
-}
 
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
@@ -609,6 +560,12 @@ const RENAMED: &[(&str, &str)] = &[
     ("camera.depth_max_m", "camera.depth.max_range_m"),
     ("camera.depth_edge_jump", "camera.depth.edge_jump"),
     ("camera.depth_edge_dropout", "camera.depth.edge_dropout"),
+    ("detector.pixel_noise_px", "detector.oracle.pixel_noise_px"),
+    ("detector.miss_probability", "detector.oracle.miss_probability"),
+    ("detector.false_positives_per_image", "detector.oracle.false_positives_per_image"),
+    ("detector.confidence", "detector.oracle.confidence"),
+    ("detector.input_size", "detector.learned.input_size"),
+    ("detector.threads", "detector.learned.threads"),
 ];
 
 /// The first renamed key the table holds, with its new name.
@@ -866,17 +823,12 @@ impl Scenario {
         self.check(d.rate_hz.is_finite() && d.rate_hz > 0.0 && d.rate_hz <= 90.0, "detector.rate_hz", "expected 0 to 90 Hz")?;
         self.check(d.latency_s.is_finite() && (0.0..=2.0).contains(&d.latency_s), "detector.latency_s", "expected 0 to 2 s")?;
         self.check((0.0..1.0).contains(&d.confidence_gate), "detector.confidence_gate", "expected a confidence in [0, 1)")?;
-        self.check(d.pixel_noise_px.is_finite() && d.pixel_noise_px >= 0.0, "detector.pixel_noise_px", "expected a non-negative number")?;
-        self.check((0.0..=1.0).contains(&d.miss_probability), "detector.miss_probability", "expected a probability in [0, 1]")?;
-        self.check(d.false_positives_per_image.is_finite() && (0.0..=20.0).contains(&d.false_positives_per_image), "detector.false_positives_per_image", "expected 0 to 20")?;
-        self.check((0.0..=1.0).contains(&d.confidence), "detector.confidence", "expected a confidence in [0, 1]")?;
+        d.validate().map_err(|(key, msg)| self.err(&format!("detector.{key}"), msg))?;
         if d.kind == DetectorKind::Learned {
             let Some(model) = self.detector_model() else {
                 return Err(self.err("detector.model", "required by detector.kind = \"learned\": the .onnx file (e.g. \"../models/uav_detector.onnx\")"));
             };
             self.check(model.is_file(), "detector.model", &format!("model file not found: {}", model.display()))?;
-            self.check(d.input_size >= 32 && d.input_size <= 1280 && d.input_size % 32 == 0, "detector.input_size", &format!("expected a multiple of 32 from 32 to 1280, found {}", d.input_size))?;
-            self.check((1..=64).contains(&d.threads), "detector.threads", "expected 1 to 64 threads")?;
         }
         let t = &c.tracker;
         self.check(t.tau.is_finite() && t.tau > 0.0 && t.tau <= 1.0, "tracker.tau", "expected a scale in (0, 1]")?;
@@ -1056,17 +1008,6 @@ impl Scenario {
             gate_m2: t.gate_m2,
             max_failures: t.max_failures,
             latency_aware: t.latency_aware,
-            ..Default::default()
-        }
-    }
-
-    pub fn oracle_spec(&self) -> OracleSpec {
-        let d = &self.cfg.detector;
-        OracleSpec {
-            pixel_noise_px: d.pixel_noise_px,
-            miss_probability: d.miss_probability,
-            false_positives_per_image: d.false_positives_per_image,
-            confidence: d.confidence,
             ..Default::default()
         }
     }

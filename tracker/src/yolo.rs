@@ -11,14 +11,17 @@ use ort::value::TensorRef;
 use crate::detect::{BBox, Class, Detection, Detector};
 use crate::sensors::ColorImage;
 
-#[derive(Clone, Debug)]
+/// How the learned detector runs (in a scenario, the `[detector.learned]` table).
+#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct YoloConfig {
-    /// Square input side, a multiple of 32 (the paper's Tables 1–3: 320, 416, 512, 608).
+    /// Square input side, a multiple of 32 (default 416; the paper's Tables 1–3: 320, 416, 512, 608).
     pub input_size: u32,
+    /// ONNX Runtime's intra-op threads (default 2).
     pub threads: usize,
-    /// Rows below this score are dropped before NMS.
+    /// Rows below this score are dropped before NMS (default 0.05).
     pub score_floor: f64,
-    /// Boxes overlapping a better one by more than this IoU are suppressed.
+    /// Boxes overlapping a better one by more than this IoU are suppressed (default 0.45).
     pub nms_iou: f64,
 }
 
