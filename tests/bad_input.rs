@@ -79,6 +79,9 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     assert_exit(&tandem(&["run", &old]), 2, &["old.toml", "camera.depth_min_m", "now `camera.depth.min_range_m`"]);
     assert_exit(&tandem(&["run", &ok, "--set", "detector.miss_probability=0.1"]), 2, &["--set", "detector.miss_probability", "now `detector.oracle.miss_probability`"]);
     assert_exit(&tandem(&["run", &ok, "--set", "detector.learned.input_size=400"]), 2, &["--set", "detector.learned.input_size", "multiple of 32"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "follow.pose_source=lio"]), 2, &["--set", "follow.pose_source", "now a table", "kind = \"lio\""]);
+    assert_exit(&tandem(&["run", &ok, "--set", "follow.lio_drift_per_m=0.02"]), 2, &["follow.lio_drift_per_m", "now `follow.pose_source.drift_per_m"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "follow.pose_source={kind = \"lio\", noise_m = 0.1}"]), 2, &["follow.pose_source", "unknown field `noise_m`"]);
     // The scenario's own bad value is still the scenario's.
     let bad = write(dir.path(), "bad.toml", &base().replace("seed = 3\n", "seed = 3\n[lidar]\nframe_hz = 500.0\n"));
     assert_exit(&tandem(&["run", &bad, "--set", "lidar.range_noise_m=0.01"]), 2, &["bad.toml", "lidar.frame_hz"]);

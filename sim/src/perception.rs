@@ -121,7 +121,7 @@ impl Perception {
         let t_head_cam = mounts.head_cam;
         let perturb = Isometry3::from_parts(Translation3::from(Vector3::from(t.extrinsic_translation_error_m)), rotation_error(&t.extrinsic_rotation_error_deg));
         let fusion = Fusion::new(sc.fusion_config(), k, perturb * t_cam_lidar);
-        let follower = cfg.follow.enabled.then(|| (Follower::new(sc.follow_config()), PoseSource::new(sc.pose_source(), cfg.seed ^ 0x9051), cfg.follow.standoff_m));
+        let follower = cfg.follow.enabled.then(|| (Follower::new(sc.follow_config()), PoseSource::new(cfg.follow.pose_source.clone(), cfg.seed ^ 0x9051), cfg.follow.standoff_m));
         Ok(Perception {
             t_head_cam,
             camera: D435i::new(world, spec.clone(), cfg.seed ^ 0xD435)?,

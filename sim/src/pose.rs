@@ -8,10 +8,58 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use tracker::follow::Pose2;
 
-#[derive(Clone, Debug, PartialEq)]
+/// The UGV's pose source: the scenario's `[follow.pose_source]` table, tagged by `kind`.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum PoseSourceSpec {
-    Vicon { noise_m: f64, noise_deg: f64 },
-    Lio { drift_per_m: f64, drift_deg_per_rad: f64 },
+    /// Motion capture: the true pose with white noise (the default).
+    Vicon {
+        /// 1σ of each position axis, m (default 0.001).
+        #[serde(default = "default_vicon_noise_m")]
+        noise_m: f64,
+        /// 1σ of the heading, degrees (default 0.1).
+        #[serde(default = "default_vicon_noise_deg")]
+        noise_deg: f64,
+    },
+    /// LiDAR-inertial odometry, drifting with distance driven and angle turned.
+    Lio {
+        /// Position drift per metre driven, m/m (default 0.01).
+        #[serde(default = "default_lio_drift_per_m")]
+        drift_per_m: f64,
+        /// Heading drift per radian turned, degrees/rad (default 0.5).
+        #[serde(default = "default_lio_drift_deg_per_rad")]
+        drift_deg_per_rad: f64,
+    },
+}
+
+fn default_vicon_noise_m() -> f64 {
+    0.001
+}
+fn default_vicon_noise_deg() -> f64 {
+    0.1
+}
+fn default_lio_drift_per_m() -> f64 {
+    0.01
+}
+fn default_lio_drift_deg_per_rad() -> f64 {
+    0.5
+}
+
+impl Default for PoseSourceSpec {
+    fn default() -> Self {
+        PoseSourceSpec::Vicon { noise_m: default_vicon_noise_m(), noise_deg: default_vicon_noise_deg() }
+    }
+}
+
+impl PoseSourceSpec {
+    /// The first value out of range, as (key within the table, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let non_negative = |v: f64, key: &'static str| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err((key, format!("expected a non-negative number, found {v}"))) };
+        match *self {
+            PoseSourceSpec::Vicon { noise_m, noise_deg } => non_negative(noise_m, "noise_m").and(non_negative(noise_deg, "noise_deg")),
+            PoseSourceSpec::Lio { drift_per_m, drift_deg_per_rad } => non_negative(drift_per_m, "drift_per_m").and(non_negative(drift_deg_per_rad, "drift_deg_per_rad")),
+        }
+    }
 }
 
 pub struct PoseSource {

@@ -419,14 +419,6 @@ impl Default for TrackerConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum PoseKind {
-    #[default]
-    Vicon,
-    Lio,
-}
-
 /// Following: the UGV drives after the estimate instead of the scripted twists.
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -441,11 +433,8 @@ pub struct FollowConfigToml {
     pub turn_in_place_deg: f64,
     pub max_speed_mps: f64,
     pub max_yaw_rate_radps: f64,
-    pub pose_source: PoseKind,
-    pub vicon_noise_m: f64,
-    pub vicon_noise_deg: f64,
-    pub lio_drift_per_m: f64,
-    pub lio_drift_deg_per_rad: f64,
+    /// `[follow.pose_source]`: where the UGV believes it is (default: VICON).
+    pub pose_source: PoseSourceSpec,
 }
 
 impl Default for FollowConfigToml {
@@ -462,11 +451,7 @@ impl Default for FollowConfigToml {
             turn_in_place_deg: f.turn_in_place_rad.to_degrees(),
             max_speed_mps: f.max_speed_mps,
             max_yaw_rate_radps: f.max_yaw_rate_radps,
-            pose_source: PoseKind::Vicon,
-            vicon_noise_m: 0.001,
-            vicon_noise_deg: 0.1,
-            lio_drift_per_m: 0.01,
-            lio_drift_deg_per_rad: 0.5,
+            pose_source: PoseSourceSpec::default(),
         }
     }
 }
@@ -566,6 +551,10 @@ const RENAMED: &[(&str, &str)] = &[
     ("detector.confidence", "detector.oracle.confidence"),
     ("detector.input_size", "detector.learned.input_size"),
     ("detector.threads", "detector.learned.threads"),
+    ("follow.vicon_noise_m", "follow.pose_source.noise_m (with kind = \"vicon\")"),
+    ("follow.vicon_noise_deg", "follow.pose_source.noise_deg (with kind = \"vicon\")"),
+    ("follow.lio_drift_per_m", "follow.pose_source.drift_per_m (with kind = \"lio\")"),
+    ("follow.lio_drift_deg_per_rad", "follow.pose_source.drift_deg_per_rad (with kind = \"lio\")"),
 ];
 
 /// The first renamed key the table holds, with its new name.
@@ -623,6 +612,13 @@ impl Scenario {
             origins.push((key_string(&path), PathBuf::from("--set")));
         }
         let origin_of = |key: &str| origin(&origins, key).unwrap_or(file).to_path_buf();
+        if let Some(kind) = table.get("follow").and_then(|f| f.get("pose_source")).and_then(toml::Value::as_str) {
+            return Err(Error::Scenario {
+                file: origin_of("follow.pose_source"),
+                key: "follow.pose_source".into(),
+                msg: format!("now a table: `pose_source = {{ kind = \"{kind}\" }}` in [follow], or `--set follow.pose_source.kind={kind}`"),
+            });
+        }
         if let Some((old, new)) = renamed_key(&table) {
             return Err(Error::Scenario { file: origin_of(old), key: old.into(), msg: format!("this key is now `{new}`") });
         }
@@ -863,9 +859,10 @@ impl Scenario {
         for (v, key) in [(f.max_speed_mps, "follow.max_speed_mps"), (f.max_yaw_rate_radps, "follow.max_yaw_rate_radps"), (f.stop_radius_m, "follow.stop_radius_m"), (f.turn_in_place_deg, "follow.turn_in_place_deg")] {
             self.check_positive(v, key)?;
         }
-        for (v, key) in [(f.kp_distance, "follow.kp_distance"), (f.ki_distance, "follow.ki_distance"), (f.kp_yaw, "follow.kp_yaw"), (f.ki_yaw, "follow.ki_yaw"), (f.standoff_m, "follow.standoff_m"), (f.vicon_noise_m, "follow.vicon_noise_m"), (f.vicon_noise_deg, "follow.vicon_noise_deg"), (f.lio_drift_per_m, "follow.lio_drift_per_m"), (f.lio_drift_deg_per_rad, "follow.lio_drift_deg_per_rad")] {
+        for (v, key) in [(f.kp_distance, "follow.kp_distance"), (f.ki_distance, "follow.ki_distance"), (f.kp_yaw, "follow.kp_yaw"), (f.ki_yaw, "follow.ki_yaw"), (f.standoff_m, "follow.standoff_m")] {
             self.check(v.is_finite() && v >= 0.0, key, "expected a non-negative number")?;
         }
+        f.pose_source.validate().map_err(|(key, msg)| self.err(&format!("follow.pose_source.{key}"), msg))?;
         self.check(!f.enabled || t.enabled, "follow.enabled", "following needs tracker.enabled = true")?;
         self.check(!t.enabled || c.lidar.enabled, "tracker.enabled", "the tracker steps on LiDAR frames: it needs lidar.enabled = true")?;
         // Any key a score can hold: a threshold on a section this run does not score (the tracker
@@ -1027,13 +1024,6 @@ impl Scenario {
         }
     }
 
-    pub fn pose_source(&self) -> PoseSourceSpec {
-        let f = &self.cfg.follow;
-        match f.pose_source {
-            PoseKind::Vicon => PoseSourceSpec::Vicon { noise_m: f.vicon_noise_m, noise_deg: f.vicon_noise_deg },
-            PoseKind::Lio => PoseSourceSpec::Lio { drift_per_m: f.lio_drift_per_m, drift_deg_per_rad: f.lio_drift_deg_per_rad },
-        }
-    }
 
     /// The hand-held rig, when the sensor head is not on the UGV.
     pub fn handheld(&self) -> Option<Handheld> {
