@@ -82,7 +82,7 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: Option<u64>) -> R
     let sc = sim::scenario::Scenario::load(scenario, &sets)?;
     let mut sim = sim::run::Simulation::new(&sc)?;
     let dt = 1.0 / sc.cfg.physics_hz;
-    let steps = (sc.cfg.duration_s * sc.cfg.physics_hz).round() as u64;
+    let steps = sim.total_steps();
     // The first simulated second holds the cold cost (shader compiles, the model's first runs);
     // then windows of a tenth of the run (at least a second) give the steady rate and memory.
     let first = (sc.cfg.physics_hz.round() as u64).min(steps);

@@ -49,6 +49,13 @@ impl OutDir {
     }
 }
 
+/// A run that fails between `prepare` and `commit` leaves neither its staging folder nor its files.
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.staging);
+    }
+}
+
 /// An output file written under a temporary name beside it and renamed when complete.
 pub struct OutFile {
     path: PathBuf,
@@ -82,5 +89,12 @@ impl OutFile {
 
     pub fn commit(self) -> anyhow::Result<()> {
         std::fs::rename(&self.partial, &self.path).with_context(|| format!("moving {} to {}", self.partial.display(), self.path.display()))
+    }
+}
+
+/// A run that fails before `commit` leaves no partial file behind.
+impl Drop for OutFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.partial);
     }
 }

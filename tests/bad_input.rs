@@ -126,6 +126,14 @@ fn outputs_are_checked_first_and_never_mix_two_runs() {
     assert_exit(&tandem(&["snapshot", &ok, "--time", "0.5", "--out", &a_file]), 2, &["--out", "expected a folder"]);
     assert_exit(&tandem(&["calibrate", "scenes/calibrate.toml", "--out", dir.path().to_str().unwrap()]), 2, &["--out", "expected a file name"]);
 
+    // A run refused after its folders were prepared (the drone in a wall) leaves nothing there.
+    let refused = dir.path().join("refused");
+    let rrd_refused = refused.join("run.rrd");
+    let res = tandem(&["run", &ok, "--out", refused.to_str().unwrap(), "--rerun", rrd_refused.to_str().unwrap(), "--set", "uav.hover.position=[0,3.45,1]"]);
+    assert_exit(&res, 2, &["wall_north"]);
+    let left: Vec<_> = std::fs::read_dir(&refused).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.is_empty(), "a refused run left {left:?}");
+
     // --rerun into a folder that does not exist yet: made.
     let rrd = dir.path().join("new/folder/run.rrd");
     let res = tandem(&["run", &ok, "--out", dir.path().join("r").to_str().unwrap(), "--rerun", rrd.to_str().unwrap()]);

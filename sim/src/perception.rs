@@ -51,8 +51,8 @@ struct Stats {
     err_cam: Vec<[f64; 3]>,
     err_world: Vec<[f64; 3]>,
     /// Per range band: LiDAR frames, and the squared 3D errors' sum and count.
-    band_frames: [u64; 5],
-    band_err: [(f64, u64); 5],
+    band_frames: [u64; RANGE_BANDS_M.len()],
+    band_err: [(f64, u64); RANGE_BANDS_M.len()],
     /// LiDAR frames with an estimate farther than the false-lock distance, and within it.
     false_locks: u64,
     true_locks: u64,

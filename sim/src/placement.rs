@@ -40,8 +40,8 @@ fn geom_name(world: &World, g: usize) -> String {
     world.model().id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("#{g}"), |n| format!("`{n}`"))
 }
 
-fn over_floor(world: &World, p: &Vector3<f64>) -> bool {
-    let (hx, hy) = world.floor_half_size().unwrap_or((UNBOUNDED_M, UNBOUNDED_M));
+/// Whether `p` is over a floor of half sizes (hx, hy).
+fn over_floor((hx, hy): (f64, f64), p: &Vector3<f64>) -> bool {
     p.iter().all(|v| v.is_finite()) && p.x.abs() <= hx && p.y.abs() <= hy
 }
 
@@ -49,10 +49,11 @@ fn over_floor(world: &World, p: &Vector3<f64>) -> bool {
 /// with both vehicles moved: the caller places them afterwards.
 pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_start: &Vector3<f64>) -> Result<()> {
     let c = &sc.cfg;
-    let (hx, hy) = world.floor_half_size().unwrap_or((UNBOUNDED_M, UNBOUNDED_M));
+    let floor = world.floor_half_size().unwrap_or((UNBOUNDED_M, UNBOUNDED_M));
+    let (hx, hy) = floor;
     let ugv = world.ugv_body();
     let ugv_at = Vector3::new(c.ugv.start[0], c.ugv.start[1], 0.0);
-    if !over_floor(world, &ugv_at) {
+    if !over_floor(floor, &ugv_at) {
         return Err(sc.err("ugv.start", format!("({:.1}, {:.1}) is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)", ugv_at.x, ugv_at.y)));
     }
     world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
@@ -65,7 +66,7 @@ pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_star
     world.set_ugv_pose(1e4, 1e4, 0.0);
     let uav = world.uav_body();
     let mut probe = |p: &Vector3<f64>, yaw: f64| -> std::result::Result<(), String> {
-        if !over_floor(world, p) {
+        if !over_floor(floor, p) {
             return Err(format!("is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)"));
         }
         world.set_uav_pose(p, yaw);

@@ -157,6 +157,11 @@ impl<'a> Simulation<'a> {
         })
     }
 
+    /// Physics steps from start to the scenario's end.
+    pub fn total_steps(&self) -> u64 {
+        (self.sc.cfg.duration_s * self.sc.cfg.physics_hz).round() as u64
+    }
+
     /// Memory held by what the run keeps for its outputs (the 100 Hz trace and the tracker's
     /// samples), which grows with the run by design: a soak tells it apart from a leak.
     pub fn trace_bytes(&self) -> usize {
@@ -331,9 +336,8 @@ pub fn run(sc: &Scenario) -> Result<RunOutput> {
 
 /// Runs a prepared simulation (e.g. with a recorder set) to its scenario's end.
 pub fn run_with(mut sim: Simulation) -> Result<RunOutput> {
-    let steps = (sim.sc.cfg.duration_s * sim.sc.cfg.physics_hz).round() as u64;
     let wall = Instant::now();
-    for _ in 0..steps {
+    for _ in 0..sim.total_steps() {
         sim.step()?;
     }
     let wall_seconds = wall.elapsed().as_secs_f64();
@@ -343,7 +347,7 @@ pub fn run_with(mut sim: Simulation) -> Result<RunOutput> {
 /// Ends a simulation stepped to its scenario's end in `wall_seconds`: the recorder is finished,
 /// the run scored and timed.
 pub fn finish(mut sim: Simulation, wall_seconds: f64) -> Result<RunOutput> {
-    let steps = (sim.sc.cfg.duration_s * sim.sc.cfg.physics_hz).round() as u64;
+    let steps = sim.total_steps();
     if let Some(r) = sim.recorder.as_deref_mut() {
         r.finish().map_err(|msg| crate::Error::Record { msg })?;
     }

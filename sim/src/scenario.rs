@@ -354,7 +354,6 @@ fn default_lag() -> f64 {
     0.3
 }
 
-
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum NoiseKind {
@@ -816,15 +815,12 @@ impl Scenario {
         c.camera.validate().map_err(|(key, msg)| self.err(&format!("camera.{key}"), msg))?;
 
         let d = &c.detector;
-        self.check(d.rate_hz.is_finite() && d.rate_hz > 0.0 && d.rate_hz <= 90.0, "detector.rate_hz", "expected 0 to 90 Hz")?;
-        self.check(d.latency_s.is_finite() && (0.0..=2.0).contains(&d.latency_s), "detector.latency_s", "expected 0 to 2 s")?;
-        self.check((0.0..1.0).contains(&d.confidence_gate), "detector.confidence_gate", "expected a confidence in [0, 1)")?;
         d.validate().map_err(|(key, msg)| self.err(&format!("detector.{key}"), msg))?;
         if d.kind == DetectorKind::Learned {
-            let Some(model) = self.detector_model() else {
+            let Some(model) = &d.model else {
                 return Err(self.err("detector.model", "required by detector.kind = \"learned\": the .onnx file (e.g. \"../models/uav_detector.onnx\")"));
             };
-            self.check(model.is_file(), "detector.model", &format!("model file not found: {}", model.display()))?;
+            self.check_file(model, "detector.model")?;
         }
         let t = &c.tracker;
         self.check(t.tau.is_finite() && t.tau > 0.0 && t.tau <= 1.0, "tracker.tau", "expected a scale in (0, 1]")?;
