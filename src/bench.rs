@@ -180,8 +180,8 @@ impl sim::record::Recorder for Tape {
 
 fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load(scenario, &seconds_set(seconds)?)?;
-    if !sc.cfg.tracker.enabled {
-        return Err(CliError::BadInput(anyhow::anyhow!("{}: the tracker is off (tracker.enabled = false)", scenario.display())));
+    if !sc.cfg.perception.enabled {
+        return Err(CliError::BadInput(anyhow::anyhow!("{}: the tracker is off (perception.enabled = false)", scenario.display())));
     }
     let tape = Tape::default();
     let inputs = tape.inputs.clone();
@@ -192,7 +192,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let extrinsic = extrinsic.context("the run produced no LiDAR frame")?;
     let mut us = Vec::new();
     for _ in 0..repeats.max(1) {
-        let mut fusion = tracker::fusion::Fusion::new(sc.fusion_config(), sc.cfg.camera.intrinsics, extrinsic);
+        let mut fusion = tracker::fusion::Fusion::new(sc.cfg.tracker.clone(), sc.cfg.camera.intrinsics, extrinsic);
         for input in &inputs {
             match input {
                 Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),

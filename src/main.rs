@@ -33,7 +33,7 @@ enum Command {
     Run {
         /// Scenario file (TOML), e.g. scenes/indoor_circle.toml.
         scenario: PathBuf,
-        /// Override a scenario key, validated like the file: --set uav.circle.radius_m=3
+        /// Override a scenario key, validated like the file: --set uav.flight.radius_m=3
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         /// Overlay TOML applied key by key before --set (e.g. best.toml from `tandem tune`).
@@ -77,7 +77,7 @@ enum Command {
     },
     /// Calibrate the camera–LiDAR extrinsic from a board scenario (e.g. scenes/calibrate.toml):
     /// prints JSON (rotation_error_deg, translation_error_m, reprojection_rmse_px, poses_used, each
-    /// pose's residual or why it was rejected) and writes the extrinsic file that `tracker.extrinsic`
+    /// pose's residual or why it was rejected) and writes the extrinsic file that `perception.extrinsic`
     /// reads.
     ///
     /// Exit status: 0 done, 1 too few usable poses, 2 bad input.
@@ -94,7 +94,7 @@ enum Command {
     /// OUT/trials.csv (every trial) and OUT/best.toml (an overlay for `tandem run --config`), and
     /// prints JSON with the baseline's and the best's cost, on the held-out seeds too.
     ///
-    /// Example: tandem tune --scenarios 'scenes/indoor_tracking.toml' --param tracker.q_pos=log:1e-4..1
+    /// Example: tandem tune --scenarios 'scenes/indoor_tracking.toml' --param tracker.noise.q_pos=log:1e-4..1
     /// --param tracker.r=log:0.01..1 --trials 50 --seeds 1,2,3 --holdout-seeds 11,12,13
     Tune {
         /// Scenario files (a glob, e.g. 'scenes/ci/*.toml'); repeatable.

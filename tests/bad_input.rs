@@ -17,7 +17,7 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 /// A one-second hover in the VICON room, to break one key at a time.
 fn base() -> String {
     let scene = repo().join("scenes/indoor_vicon.xml").display().to_string();
-    format!("scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav]\ntrajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n")
+    format!("scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav.flight]\nkind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n")
 }
 
 fn stderr(out: &Output) -> String {
@@ -43,23 +43,23 @@ fn values_no_world_can_hold_are_refused_before_the_run() {
         tandem(&args)
     };
     assert_exit(&run(&["lidar.points_per_s=1e12"]), 2, &["--set", "lidar.points_per_s", "1 to 5,000,000"]);
-    assert_exit(&run(&["uav.hover.position=[0,0,-1]"]), 2, &["--set", "uav.hover", "inside the scene's geom `floor`"]);
-    assert_exit(&run(&["uav.hover.position=[0,3.45,1]"]), 2, &["--set", "uav.hover", "wall_north"]);
-    assert_exit(&run(&["uav.hover.position=[1e9,0,1]"]), 2, &["uav.hover", "off the scene's floor"]);
+    assert_exit(&run(&["uav.flight.position=[0,0,-1]"]), 2, &["--set", "uav.flight", "inside the scene's geom `floor`"]);
+    assert_exit(&run(&["uav.flight.position=[0,3.45,1]"]), 2, &["--set", "uav.flight", "wall_north"]);
+    assert_exit(&run(&["uav.flight.position=[1e9,0,1]"]), 2, &["uav.flight", "off the scene's floor"]);
     assert_exit(&run(&["uav.start=[0,0,-1]"]), 2, &["--set", "uav.start", "floor"]);
     assert_exit(&run(&["uav.wind.mean_mps=[1e6,0,0]"]), 2, &["--set", "uav.wind.mean_mps", "at most 15"]);
     assert_exit(&run(&["ugv.start=[3.3,0,0]"]), 2, &["--set", "ugv.start", "wall_east"]);
     let circle = base().replace(
-        "trajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n",
-        "trajectory = \"circle\"\n[uav.circle]\ncenter = [0.0, 0.0]\nradius_m = 1.0\nspeed_mps = 1000.0\nheight_m = 1.0\n",
+        "kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n",
+        "kind = \"circle\"\ncenter = [0.0, 0.0]\nradius_m = 1.0\nspeed_mps = 1000.0\nheight_m = 1.0\n",
     );
-    assert_exit(&tandem(&["run", &write(dir.path(), "circle.toml", &circle)]), 2, &["circle.toml", "uav.circle.speed_mps", "at most 15"]);
+    assert_exit(&tandem(&["run", &write(dir.path(), "circle.toml", &circle)]), 2, &["circle.toml", "uav.flight.speed_mps", "at most 15"]);
     let csv = write(dir.path(), "under.csv", &(0..60).map(|i| format!("{},0,-0.5\n", i as f64 * 0.01)).collect::<String>());
     let replay = base().replace(
-        "trajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n",
-        &format!("trajectory = \"replay\"\n[uav.replay]\nfile = \"{csv}\"\nrate_hz = 30.0\n"),
+        "kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n",
+        &format!("kind = \"replay\"\nfile = \"{csv}\"\nrate_hz = 30.0\n"),
     );
-    assert_exit(&tandem(&["run", &write(dir.path(), "replay.toml", &replay)]), 2, &["replay.toml", "uav.replay.file", "floor"]);
+    assert_exit(&tandem(&["run", &write(dir.path(), "replay.toml", &replay)]), 2, &["replay.toml", "uav.flight.file", "floor"]);
     assert!(!dir.path().join("score.json").exists(), "a refused run wrote a score");
 }
 
@@ -79,9 +79,21 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     assert_exit(&tandem(&["run", &old]), 2, &["old.toml", "camera.depth_min_m", "now `camera.depth.min_range_m`"]);
     assert_exit(&tandem(&["run", &ok, "--set", "detector.miss_probability=0.1"]), 2, &["--set", "detector.miss_probability", "now `detector.oracle.miss_probability`"]);
     assert_exit(&tandem(&["run", &ok, "--set", "detector.learned.input_size=400"]), 2, &["--set", "detector.learned.input_size", "multiple of 32"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "follow.pose_source=lio"]), 2, &["--set", "follow.pose_source", "now a table", "kind = \"lio\""]);
-    assert_exit(&tandem(&["run", &ok, "--set", "follow.lio_drift_per_m=0.02"]), 2, &["follow.lio_drift_per_m", "now `follow.pose_source.drift_per_m"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "follow.pose_source={kind = \"lio\", noise_m = 0.1}"]), 2, &["follow.pose_source", "unknown field `noise_m`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "follow.pose_source=lio"]), 2, &["--set", "follow.pose_source", "now `ugv.pose_source", "kind = \"lio\""]);
+    assert_exit(&tandem(&["run", &ok, "--set", "follow.lio_drift_per_m=0.02"]), 2, &["follow.lio_drift_per_m", "now `ugv.pose_source.drift_per_m"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "ugv.pose_source={kind = \"lio\", noise_m = 0.1}"]), 2, &["ugv.pose_source", "unknown field `noise_m`"]);
+    // The tracker's and the flight's keys of the old flat layout name theirs.
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.tau=0.3"]), 2, &["--set", "tracker.tau", "now `tracker.roi.tau`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "mode=camera-only"]), 2, &["--set", "`mode`", "now `tracker.mode`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.enabled=true"]), 2, &["tracker.enabled", "now `perception.enabled`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "follow.enabled=true"]), 2, &["follow.enabled", "now `ugv.follow`"]);
+    let old_flight = write(dir.path(), "flight.toml", &base().replace("[uav.flight]\nkind = \"hover\"\n", "[uav]\ntrajectory = \"hover\"\n[uav.hover]\n"));
+    assert_exit(&tandem(&["run", &old_flight]), 2, &["flight.toml", "uav.trajectory", "now `uav.flight.kind"]);
+    // A tagged table's default kind lets a --set reach inside it; a key of another kind is named.
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.sigma_a=2"]), 2, &["tracker.noise", "unknown field `sigma_a`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.q_vel=-1"]), 2, &["--set", "tracker.noise.q_vel", "positive"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "uav.controller.max_tilt_deg=95"]), 2, &["--set", "uav.controller.max_tilt_deg", "(0, 90)"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.roi.outlier_mads=0"]), 2, &["--set", "tracker.roi.outlier_mads"]);
     // The scenario's own bad value is still the scenario's.
     let bad = write(dir.path(), "bad.toml", &base().replace("seed = 3\n", "seed = 3\n[lidar]\nframe_hz = 500.0\n"));
     assert_exit(&tandem(&["run", &bad, "--set", "lidar.range_noise_m=0.01"]), 2, &["bad.toml", "lidar.frame_hz"]);
@@ -129,7 +141,7 @@ fn outputs_are_checked_first_and_never_mix_two_runs() {
     // A run refused after its folders were prepared (the drone in a wall) leaves nothing there.
     let refused = dir.path().join("refused");
     let rrd_refused = refused.join("run.rrd");
-    let res = tandem(&["run", &ok, "--out", refused.to_str().unwrap(), "--rerun", rrd_refused.to_str().unwrap(), "--set", "uav.hover.position=[0,3.45,1]"]);
+    let res = tandem(&["run", &ok, "--out", refused.to_str().unwrap(), "--rerun", rrd_refused.to_str().unwrap(), "--set", "uav.flight.position=[0,3.45,1]"]);
     assert_exit(&res, 2, &["wall_north"]);
     let left: Vec<_> = std::fs::read_dir(&refused).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert!(left.is_empty(), "a refused run left {left:?}");
@@ -208,5 +220,5 @@ fn a_successful_run_prints_no_error_line_and_reference_data_is_found_or_explaine
         .env("TANDEM_DATA_DIR", dir.path().join("no_data"))
         .output()
         .unwrap();
-    assert_exit(&missing, 2, &["replay.toml", "uav.replay.file", "gta-indoor/uav_gt.txt", "TANDEM_DATA_DIR", "Reference data"]);
+    assert_exit(&missing, 2, &["replay.toml", "uav.flight.file", "gta-indoor/uav_gt.txt", "TANDEM_DATA_DIR", "Reference data"]);
 }

@@ -38,7 +38,7 @@ fn closed_form_start_needs_no_guess() {
 #[test]
 fn tracking_with_the_calibrated_extrinsic_is_within_ten_percent_of_the_truth() {
     let calibrated = fly("indoor_tracking.toml", &["duration_s=10"]).score.tracker.unwrap();
-    let truth = fly("indoor_tracking.toml", &["duration_s=10", "tracker.extrinsic=truth"]);
+    let truth = fly("indoor_tracking.toml", &["duration_s=10", "perception.extrinsic=truth"]);
     let truth = truth.score.tracker.unwrap();
     let (calibrated, truth) = (calibrated.rmse_3d_m.unwrap(), truth.rmse_3d_m.unwrap());
     let ratio = calibrated / truth;

@@ -15,7 +15,7 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 /// A valid scenario to break one key at a time (scene path relative to the temp dir).
 fn base(scene: &str) -> String {
     format!(
-        "scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav]\ntrajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n"
+        "scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav.flight]\nkind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n"
     )
 }
 
@@ -48,11 +48,11 @@ fn malformed_scenarios_are_clear_errors_with_exit_2() {
     let negative = write(dir.path(), "negative.toml", &base(&scene).replace("duration_s = 1.0", "duration_s = -5.0"));
     assert_bad_input(&tandem(&["run", &negative]), &["negative.toml", "duration_s", "positive"]);
 
-    let missing_table = write(dir.path(), "table.toml", &base(&scene).replace("[uav.hover]\nposition = [0.0, 0.0, 1.0]\n", ""));
-    assert_bad_input(&tandem(&["run", &missing_table]), &["table.toml", "uav.hover", "required"]);
+    let missing_table = write(dir.path(), "table.toml", &base(&scene).replace("kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n", ""));
+    assert_bad_input(&tandem(&["run", &missing_table]), &["table.toml", "uav.flight", "missing field `kind`"]);
 
     let bad_kind = write(dir.path(), "kind.toml", &base(&scene).replace("\"hover\"", "\"loop-the-loop\""));
-    assert_bad_input(&tandem(&["run", &bad_kind]), &["kind.toml", "uav.trajectory", "expected one of"]);
+    assert_bad_input(&tandem(&["run", &bad_kind]), &["kind.toml", "uav.flight", "expected one of"]);
 
     let not_toml = write(dir.path(), "syntax.toml", "scene = \n");
     assert_bad_input(&tandem(&["run", &not_toml]), &["syntax.toml", "TOML"]);
@@ -85,8 +85,8 @@ fn bad_scene_and_recorded_path_files_are_clear_errors() {
     let scene = repo().join("scenes/indoor_vicon.xml").display().to_string();
     let csv = write(dir.path(), "path.csv", "0,0,1\n0.1,0,1\n0.2,zero,1\n");
     let replay = base(&scene).replace(
-        "trajectory = \"hover\"\n[uav.hover]\nposition = [0.0, 0.0, 1.0]\n",
-        &format!("trajectory = \"replay\"\n[uav.replay]\nfile = \"{csv}\"\nrate_hz = 30.0\n"),
+        "kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n",
+        &format!("kind = \"replay\"\nfile = \"{csv}\"\nrate_hz = 30.0\n"),
     );
     let sc = write(dir.path(), "s3.toml", &replay);
     assert_bad_input(&tandem(&["run", &sc]), &["path.csv", "line 3", "x,y,z"]);
@@ -135,7 +135,7 @@ fn every_shipped_scenario_loads() {
         let p = entry.unwrap().path();
         if p.extension().is_some_and(|e| e == "toml") {
             let overrides = if p.file_stem().is_some_and(|s| s == "indoor_replay") {
-                vec![format!("uav.replay.file={}", common::authors_flight().display())]
+                vec![format!("uav.flight.file={}", common::authors_flight().display())]
             } else {
                 vec![]
             };
@@ -175,9 +175,9 @@ fn snapshot_writes_the_sensors_view_and_rejects_a_bad_time() {
 #[test]
 fn a_missing_or_malformed_extrinsic_file_is_a_clear_error() {
     let dir = tempfile::tempdir().unwrap();
-    let missing = format!("tracker.extrinsic={}", dir.path().join("none.toml").display());
-    assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &missing]), &["tracker.extrinsic", "none.toml", "cannot read"]);
+    let missing = format!("perception.extrinsic={}", dir.path().join("none.toml").display());
+    assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &missing]), &["perception.extrinsic", "none.toml", "cannot read"]);
     let bad = write(dir.path(), "bad.toml", "rotation_wxyz = [0.5, 0.0, 0.0, 0.0]\ntranslation_m = [0.0, 0.0, 0.0]\n");
-    assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &format!("tracker.extrinsic={bad}")]), &["tracker.extrinsic", "bad.toml", "unit quaternion"]);
+    assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &format!("perception.extrinsic={bad}")]), &["perception.extrinsic", "bad.toml", "unit quaternion"]);
     assert_bad_input(&tandem(&["calibrate", "scenes/indoor_tracking.toml"]), &["indoor_tracking.toml", "`calibration`", "required"]);
 }

@@ -20,7 +20,7 @@ fn reaches_1_mps_within_1_5_s() {
 fn holds_a_half_metre_half_radian_arc_within_10_percent() {
     for scene in ["outdoor_field.xml", "indoor_vicon.xml"] {
         // Indoors, start so the 1 m-radius arc stays clear of the furniture.
-        let out = fly("outdoor_drive.toml", &[&twist(0.5, 0.5), "duration_s=8", &format!("scene={scene}"), "ugv.start=[0.0,-1.0,0.0]", "uav.trajectory=hover", "uav.hover.position=[2.5,2.5,1.0]"]);
+        let out = fly("outdoor_drive.toml", &[&twist(0.5, 0.5), "duration_s=8", &format!("scene={scene}"), "ugv.start=[0.0,-1.0,0.0]", "uav.flight={kind=\"hover\",position=[2.5,2.5,1.0]}"]);
         let steady: Vec<_> = out.trace.iter().filter(|s| s.t > 2.5).collect();
         let n = steady.len() as f64;
         let v = steady.iter().map(|s| s.v).sum::<f64>() / n;

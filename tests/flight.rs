@@ -60,7 +60,7 @@ fn climb_and_descend_within_5_cm_rmse() {
 #[test]
 fn authors_real_path_replayed_within_10_cm_outside_discontinuities() {
     let file = authors_flight();
-    let out = fly("indoor_replay.toml", &[&format!("uav.replay.file={}", file.display()), "tracker.enabled=false"]);
+    let out = fly("indoor_replay.toml", &[&format!("uav.flight.file={}", file.display()), "perception.enabled=false"]);
     let u = &out.score.uav;
     assert!(u.reference_rmse_m <= 0.10, "replay RMSE {:.4} m", u.reference_rmse_m);
     // The log's three jumps (2.9 m, 1.0 m, 1.7 m) are transfers, excluded; the rest is scored.

@@ -52,7 +52,7 @@ fn every_shipped_scenario_validates_and_a_broken_one_does_not() {
     for (what, broken) in [
         ("an unknown key", good.replacen("[ugv]\n", "[ugv]\nwheels = 6\n", 1)),
         ("a wrong type", good.replacen("duration_s = ", "duration_s = \"long\" #", 1)),
-        ("an unknown kind", good.replacen("trajectory = \"circle\"", "trajectory = \"loop-the-loop\"", 1)),
+        ("an unknown kind", good.replacen("kind = \"circle\"", "kind = \"loop-the-loop\"", 1)),
         ("a missing key", good.replacen("seed = ", "# seed = ", 1)),
     ] {
         assert_ne!(broken, good, "{what}: the test's edit did not apply");

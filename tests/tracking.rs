@@ -29,7 +29,7 @@ fn indoor_fusion_tracks_at_the_lidar_rate() {
 #[test]
 fn camera_only_is_worse_along_the_optical_axis() {
     let fusion = fly("indoor_tracking.toml", &["duration_s=12"]).score.tracker.unwrap();
-    let camera = fly("indoor_tracking.toml", &["duration_s=12", "mode=camera-only"]).score.tracker.unwrap();
+    let camera = fly("indoor_tracking.toml", &["duration_s=12", "tracker.mode=camera-only"]).score.tracker.unwrap();
     assert_eq!(camera.mode, "camera-only");
     assert_eq!(camera.source_fraction[0] + camera.source_fraction[2], 0.0, "camera-only uses the depth image only");
     // Depth-image noise grows as z²: 67 mm σ at 4 m.
@@ -40,7 +40,7 @@ fn camera_only_is_worse_along_the_optical_axis() {
 #[test]
 fn an_extrinsic_error_shows_in_the_score() {
     let good = fly("indoor_tracking.toml", &["duration_s=8"]).score.tracker.unwrap();
-    let bad = fly("indoor_tracking.toml", &["duration_s=8", "tracker.extrinsic_translation_error_m=[0.0,0.0,0.15]"]).score.tracker.unwrap();
+    let bad = fly("indoor_tracking.toml", &["duration_s=8", "perception.extrinsic_translation_error_m=[0.0,0.0,0.15]"]).score.tracker.unwrap();
     let (bad, good) = (bad.rmse_3d_m.unwrap(), good.rmse_3d_m.unwrap());
     assert!(bad > good + 0.05, "a 15 cm extrinsic error: {bad:.4} vs {good:.4}");
 }
@@ -48,7 +48,7 @@ fn an_extrinsic_error_shows_in_the_score() {
 #[test]
 fn the_authors_real_path_is_tracked_better_than_their_log() {
     let file = common::authors_flight();
-    let out = fly("indoor_replay.toml", &[&format!("uav.replay.file={}", file.display()), "duration_s=30"]);
+    let out = fly("indoor_replay.toml", &[&format!("uav.flight.file={}", file.display()), "duration_s=30"]);
     let t = out.score.tracker.unwrap();
     // The authors' own logged run on this path: 0.147 m 3D RMSE after lock.
     let rmse = t.rmse_3d_m.unwrap();

@@ -9,7 +9,7 @@ fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
     let dir = tempfile::tempdir().unwrap();
     let tune = |out: &str| {
         tandem(&[
-            "tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=log:0.02..0.5", "--param", "tracker.q_vel=1..20",
+            "tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=log:0.02..0.5", "--param", "tracker.noise.q_vel=1..20",
             "--trials", "3", "--seeds", "1", "--holdout-seeds", "2", "--jobs", "2", "--set", "duration_s=1.5", "--out", out,
         ])
     };
@@ -21,7 +21,7 @@ fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
     assert!(summary["holdout_baseline_cost"].is_f64() && summary["holdout_best_cost"].is_f64(), "{summary}");
     let csv = std::fs::read_to_string(a.join("trials.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5, "header, baseline and three trials: {csv}");
-    assert!(csv.starts_with("trial,tracker.r,tracker.q_vel,cost,indoor_handheld@seed1"));
+    assert!(csv.starts_with("trial,tracker.r,tracker.noise.q_vel,cost,indoor_handheld@seed1"));
     assert!(tune(&b.display().to_string()).status.success());
     assert_eq!(csv, std::fs::read_to_string(b.join("trials.csv")).unwrap(), "same seed, same trials");
     // The overlay is what `tandem run --config` applies.
@@ -35,9 +35,9 @@ fn bad_tune_arguments_are_clear_errors() {
     let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=0.5..0.1", "--trials", "2"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("LO < HI"));
-    let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.tau=0..3", "--trials", "2"]);
+    let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.roi.tau=0..3", "--trials", "2"]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("tracker.tau"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("tracker.roi.tau"), "{}", String::from_utf8_lossy(&out.stderr));
     let out = tandem(&["tune", "--scenarios", "scenes/nothing/*.toml", "--param", "tracker.r=0.1..0.2"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario file matches"));

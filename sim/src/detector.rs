@@ -4,7 +4,7 @@
 //! when the modelled latency has passed, in the order the images went in. The loop waits when the
 //! boxes are not ready yet, so what it gets never depends on the thread's timing.
 use std::collections::VecDeque;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -13,9 +13,7 @@ use tracker::detect::{BBox, Detection, Detector};
 use tracker::sensors::ColorImage;
 use tracker::yolo::{YoloConfig, YoloDetector};
 
-use crate::error::Result;
 use crate::oracle::{OracleDetector, OracleSpec};
-use crate::scenario::Scenario;
 
 #[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
@@ -87,7 +85,7 @@ struct DetectorThread {
 }
 
 impl DetectorThread {
-    fn spawn(mut model: YoloDetector) -> std::io::Result<DetectorThread> {
+    fn spawn(mut model: impl Detector + Send + 'static) -> std::io::Result<DetectorThread> {
         let (images, inbox) = mpsc::channel::<ColorImage>();
         let (outbox, boxes) = mpsc::channel();
         let worker = std::thread::Builder::new().name("detector".into()).spawn(move || {
@@ -126,14 +124,15 @@ enum Kind {
 }
 
 impl SimDetector {
-    pub fn new(sc: &Scenario) -> Result<SimDetector> {
-        let d = &sc.cfg.detector;
+    /// The detector a spec names, seeded; `model` is the learned one's file. A failure is given
+    /// as (key within `[detector]`, what went wrong).
+    pub fn new(d: &DetectorSpec, model: Option<&Path>, seed: u64) -> std::result::Result<SimDetector, (&'static str, String)> {
         let kind = match d.kind {
-            DetectorKind::Oracle => Kind::Oracle(OracleDetector::new(d.oracle.clone(), sc.cfg.seed ^ 0x0AC1E)),
+            DetectorKind::Oracle => Kind::Oracle(OracleDetector::new(d.oracle.clone(), seed ^ 0x0AC1E)),
             DetectorKind::Learned => {
-                let model = sc.detector_model().expect("validated: a learned detector has a model");
-                let yolo = YoloDetector::load(&model, &ort_library(), d.learned.clone()).map_err(|msg| sc.err("detector.model", msg))?;
-                Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| sc.err("detector", format!("cannot start the detector's thread: {e}")))?)
+                let model = model.ok_or(("model", "required by kind = \"learned\"".to_string()))?;
+                let yolo = YoloDetector::load(model, &ort_library(), d.learned.clone()).map_err(|msg| ("model", msg))?;
+                Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| ("kind", format!("cannot start the detector's thread: {e}")))?)
             }
         };
         Ok(SimDetector { kind, ready: VecDeque::new(), busy: Duration::ZERO })
@@ -170,5 +169,59 @@ impl SimDetector {
                 boxes
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tracker::detect::Class;
+
+    /// A slow model that answers each image with a box at its stamp.
+    struct Slow;
+
+    impl Detector for Slow {
+        fn detect(&mut self, image: &ColorImage) -> Vec<Detection> {
+            std::thread::sleep(Duration::from_millis(20));
+            vec![Detection { class: Class::Uav, confidence: 0.95, bbox: BBox { u0: image.stamp_s, v0: 0.0, u1: image.stamp_s + 1.0, v1: 1.0 } }]
+        }
+    }
+
+    fn image(stamp_s: f64) -> ColorImage {
+        ColorImage { stamp_s, width: 640, height: 480, rgb: vec![] }
+    }
+
+    #[test]
+    fn the_thread_answers_in_the_order_the_images_went_in_and_take_waits_for_it() {
+        let mut d = SimDetector { kind: Kind::Learned(DetectorThread::spawn(Slow).unwrap()), ready: VecDeque::new(), busy: Duration::ZERO };
+        for t in [0.0, 1.0, 2.0] {
+            d.submit(&image(t), None);
+        }
+        // Taken at once, before the thread could have finished: take waits for each box.
+        let got: Vec<f64> = (0..3).map(|_| d.take()[0].bbox.u0).collect();
+        assert_eq!(got, [0.0, 1.0, 2.0]);
+        assert!(d.busy >= Duration::from_millis(60), "busy {:?}", d.busy);
+    }
+
+    #[test]
+    fn the_oracle_answers_from_the_truth_box_in_order() {
+        let mut d = SimDetector::new(&DetectorSpec::default(), None, 3).unwrap();
+        let truth = |x: f64| Some(BBox { u0: x, v0: 10.0, u1: x + 20.0, v1: 30.0 });
+        d.submit(&image(0.0), truth(10.0));
+        d.submit(&image(1.0), None);
+        d.submit(&image(2.0), truth(50.0));
+        assert_eq!(d.take()[0].bbox.u0, 10.0);
+        assert!(d.take().is_empty(), "no drone, no box");
+        assert_eq!(d.take()[0].bbox.u0, 50.0);
+        assert!(d.take().is_empty(), "nothing more submitted");
+    }
+
+    #[test]
+    fn a_learned_detector_without_its_model_file_is_refused_naming_the_key() {
+        let spec = DetectorSpec { kind: DetectorKind::Learned, ..Default::default() };
+        assert_eq!(SimDetector::new(&spec, None, 1).err().unwrap().0, "model");
+        let (key, msg) = SimDetector::new(&spec, Some(Path::new("/nonexistent/m.onnx")), 1).err().unwrap();
+        assert_eq!(key, "model");
+        assert!(!msg.is_empty());
     }
 }

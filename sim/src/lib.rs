@@ -4,6 +4,7 @@ pub mod calibration;
 pub mod camera;
 pub mod dataset;
 pub mod detector;
+pub mod dropout;
 pub mod error;
 pub mod lidar;
 pub mod oracle;

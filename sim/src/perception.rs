@@ -1,31 +1,93 @@
 //! The tracker in the loop: the D435i renders the frames the detector will consume, the detector
 //! runs at its rate with its latency in sim time, and the tracker steps on every LiDAR frame; its
 //! estimate, moved to the world with the UGV's pose source, drives the follower. Scored against
-//! the truth on every LiDAR frame.
+//! the truth on every LiDAR frame. It holds no simulator: the run hands it the images when it
+//! asks for them (`sense`'s capture) and the truth with each LiDAR frame, so it is tested alone.
 use std::collections::VecDeque;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
-use tracker::follow::{Follower, Pose2, Twist};
-use tracker::fusion::{Estimate, Fusion, Step};
+use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
+use tracker::fusion::{Estimate, Fusion, FusionConfig, Step};
 use tracker::roi::Source;
-use tracker::sensors::{CameraIntrinsics, DepthImage};
+use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
-use crate::camera::{BodyOutline, D435i};
 use crate::error::Result;
-use crate::lidar::LidarFrame;
 use crate::detector::SimDetector;
 use crate::pose::PoseSource;
 use crate::record::{Recorder, Stages, TrackerView};
-use crate::scenario::{Dropout, Scenario, Sensor};
+use crate::camera::CameraSpec;
+use crate::detector::DetectorSpec;
+use crate::dropout::{Dropout, Sensor};
+use crate::pose::PoseSourceSpec;
 use crate::score::{FollowScore, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
-use crate::world::World;
+use crate::world::{RigidState, SensorMounts};
+
+/// The tracker in the loop as the simulator runs it: the scenario's `[perception]`. These are the
+/// simulator's keys; the method's own are `[tracker]`.
+#[derive(Debug, Clone, Default, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionSpec {
+    /// Run the camera, detector and tracker (default false).
+    pub enabled: bool,
+    /// The camera–LiDAR extrinsic file (`tandem calibrate` writes one), relative to the scenario;
+    /// without it, or with "truth", the tracker is given the simulator's true extrinsic.
+    pub extrinsic: Option<String>,
+    /// Error added to the extrinsic the tracker is given: roll, pitch, yaw, degrees (default 0).
+    pub extrinsic_rotation_error_deg: [f64; 3],
+    /// Error added to the extrinsic's translation, m (default 0).
+    pub extrinsic_translation_error_m: [f64; 3],
+}
+
+impl PerceptionSpec {
+    /// The first value out of range, as (key within `[perception]`, what is expected).
+    pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
+        let finite = |v: &[f64; 3], key: &'static str| if v.iter().all(|x| x.is_finite()) { Ok(()) } else { Err((key, format!("expected three finite numbers, found {v:?}"))) };
+        finite(&self.extrinsic_rotation_error_deg, "extrinsic_rotation_error_deg")?;
+        finite(&self.extrinsic_translation_error_m, "extrinsic_translation_error_m")
+    }
+}
+
+/// What a `Perception` is built from (`Scenario::perception_setup`).
+pub struct PerceptionSetup {
+    pub camera: CameraSpec,
+    pub detector: SimDetector,
+    /// The detector's rate, latency and gate.
+    pub schedule: DetectorSpec,
+    pub tracker: FusionConfig,
+    /// The camera–LiDAR extrinsic the tracker is given; None: the true one.
+    pub extrinsic: Option<RigidTransform>,
+    /// Applied on the left of the extrinsic the tracker is given.
+    pub extrinsic_error: Isometry3<f64>,
+    /// The follower's gains and the UGV's pose source, when following.
+    pub follow: Option<(FollowConfig, PoseSourceSpec)>,
+    /// The camera's dropouts are applied here, the LiDAR's by the run.
+    pub dropouts: Vec<Dropout>,
+    pub lidar_hz: f64,
+    /// An estimate farther than this from the drone is a false lock.
+    pub false_lock_m: f64,
+    pub seed: u64,
+}
+
+/// The truth at a LiDAR frame, to score the estimate and to drive the follower.
+pub struct Truth {
+    /// The drone's centre in the world.
+    pub drone: Vector3<f64>,
+    pub ugv: RigidState,
+}
+
+/// An image the camera publishes, with the drone's true box in it (the oracle's input).
+pub struct Image {
+    pub color: ColorImage,
+    pub depth: DepthImage,
+    pub truth_box: Option<BBox>,
+}
 
 struct Captured {
     stamp_s: f64,
     depth: DepthImage,
-    color: tracker::sensors::ColorImage,
+    color: ColorImage,
     truth_box: Option<BBox>,
 }
 
@@ -75,8 +137,6 @@ struct Stats {
 pub struct Perception {
     /// The colour optical frame in the sensor head's frame.
     t_head_cam: Isometry3<f64>,
-    camera: D435i,
-    drone_outline: BodyOutline,
     k: CameraIntrinsics,
     camera_rate: f64,
     next_frame: u64,
@@ -101,50 +161,37 @@ pub struct Perception {
     pub stages: Stages,
 }
 
-fn rotation_error(deg: &[f64; 3]) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_euler_angles(deg[0].to_radians(), deg[1].to_radians(), deg[2].to_radians())
-}
-
 impl Perception {
-    pub fn new(sc: &Scenario, world: &World) -> Result<Perception> {
-        let cfg = &sc.cfg;
-        let spec = sc.cfg.camera.clone();
+    pub fn new(setup: PerceptionSetup, mounts: SensorMounts) -> Perception {
+        let spec = setup.camera;
         let k = spec.intrinsics;
-        let mounts = world.sensor_mounts()?;
-        let t = &cfg.tracker;
-        // The extrinsic the tracker is given: from the file (validated when loading), else the
-        // true one; perturbed as the scenario asks.
-        let t_cam_lidar = match sc.extrinsic_file() {
-            Some(f) => tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|msg| sc.err("tracker.extrinsic", msg))?,
-            None => mounts.cam_lidar(),
-        };
-        let t_head_cam = mounts.head_cam;
-        let perturb = Isometry3::from_parts(Translation3::from(Vector3::from(t.extrinsic_translation_error_m)), rotation_error(&t.extrinsic_rotation_error_deg));
-        let fusion = Fusion::new(sc.fusion_config(), k, perturb * t_cam_lidar);
-        let follower = cfg.follow.enabled.then(|| (Follower::new(sc.follow_config()), PoseSource::new(cfg.follow.pose_source.clone(), cfg.seed ^ 0x9051), cfg.follow.standoff_m));
-        Ok(Perception {
-            t_head_cam,
-            camera: D435i::new(world, spec.clone(), cfg.seed ^ 0xD435)?,
-            drone_outline: BodyOutline::new(world, world.uav_body()),
+        let t_cam_lidar = setup.extrinsic.unwrap_or_else(|| mounts.cam_lidar());
+        let fusion = Fusion::new(setup.tracker, k, setup.extrinsic_error * t_cam_lidar);
+        let follower = setup.follow.map(|(f, pose)| {
+            let standoff = f.standoff_m;
+            (Follower::new(f), PoseSource::new(pose, setup.seed ^ 0x9051), standoff)
+        });
+        Perception {
+            t_head_cam: mounts.head_cam,
             k,
             camera_rate: spec.rate_hz,
             next_frame: 0,
-            detector: SimDetector::new(sc)?,
-            detector_rate: cfg.detector.rate_hz,
-            latency_s: cfg.detector.latency_s,
-            confidence_gate: cfg.detector.confidence_gate,
+            detector: setup.detector,
+            detector_rate: setup.schedule.rate_hz,
+            latency_s: setup.schedule.latency_s,
+            confidence_gate: setup.schedule.confidence_gate,
             next_tick: 0,
             latest: None,
-            dropouts: cfg.dropout.clone(),
-            lidar_hz: cfg.lidar.frame_hz,
-            false_lock_m: cfg.score.false_lock_m,
+            dropouts: setup.dropouts,
+            lidar_hz: setup.lidar_hz,
+            false_lock_m: setup.false_lock_m,
             queue: VecDeque::new(),
             fusion,
             follower,
             twist: Twist::default(),
             stats: Stats::default(),
             stages: Stages::default(),
-        })
+        }
     }
 
     /// The camera's world pose for a sensor-head pose.
@@ -157,8 +204,9 @@ impl Perception {
         self.follower.as_ref().map(|_| self.twist)
     }
 
-    /// Camera and detector work due at time t (the world is at t), given the camera pose.
-    pub fn sense(&mut self, world: &World, t: f64, t_world_cam: &Isometry3<f64>, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
+    /// Camera and detector work due at time t, given the camera pose; `capture` renders the
+    /// image at t, and is called only when one is due and will be used.
+    pub fn sense(&mut self, t: f64, t_world_cam: &Isometry3<f64>, capture: &mut dyn FnMut() -> Result<Image>, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
         let frame_t = |i: u64| i as f64 / self.camera_rate;
         let tick_t = |i: u64| i as f64 / self.detector_rate;
         if t + 1e-9 >= frame_t(self.next_frame) {
@@ -167,12 +215,11 @@ impl Perception {
             if self.dropouts.iter().any(|d| d.covers(Sensor::Camera, t)) {
                 self.latest = None; // nothing published: the detector has no image
             } else if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
-                let (camera, outline, k) = (&mut self.camera, &self.drone_outline, &self.k);
-                let (f, truth_box) = self.stages.time(|s| &mut s.render, || camera.capture(world, t, t_world_cam).map(|f| (f, outline.image_box(world, k, t_world_cam))))?;
+                let f = self.stages.time(|s| &mut s.render, capture)?;
                 if let Some(r) = rec.as_deref_mut() {
                     self.stages.time(|s| &mut s.logging, || r.camera(t, &f.color, &f.depth, t_world_cam));
                 }
-                self.latest = Some(Captured { stamp_s: t, depth: f.depth, color: f.color, truth_box });
+                self.latest = Some(Captured { stamp_s: t, depth: f.depth, color: f.color, truth_box: f.truth_box });
             }
             self.next_frame += 1;
         }
@@ -188,7 +235,7 @@ impl Perception {
     }
 
     /// A finished LiDAR frame at time t: deliver due boxes, step the tracker, score, follow.
-    pub fn on_lidar(&mut self, world: &World, t: f64, frame: &LidarFrame, t_world_cam: &Isometry3<f64>, mut rec: Option<&mut (dyn Recorder + '_)>) {
+    pub fn on_lidar(&mut self, t: f64, cloud: &PointCloud, truth: &Truth, t_world_cam: &Isometry3<f64>, mut rec: Option<&mut (dyn Recorder + '_)>) {
         let mut rois = Vec::new();
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
@@ -204,25 +251,25 @@ impl Perception {
             self.stats.detections += 1;
         }
         let wall = Instant::now();
-        let est = self.fusion.on_lidar(&frame.cloud);
+        let est = self.fusion.on_lidar(cloud);
         let took = wall.elapsed();
         self.stages.tracker += took;
         self.stats.update_us.push(took.as_secs_f64() * 1e6);
         self.stats.lidar_frames += 1;
         let logging = Instant::now();
-        let drone = world.uav_state().p_world;
+        let drone = truth.drone;
         let truth_cam = t_world_cam.inverse() * Point3::from(drone);
         self.score(t, &est, &truth_cam, t_world_cam, &drone);
         if let Some(r) = rec.as_deref_mut() {
             let t_cam_lidar = self.fusion.extrinsic();
-            let points_cam = tracker::roi::to_camera(&frame.cloud, &t_cam_lidar);
+            let points_cam = tracker::roi::to_camera(cloud, &t_cam_lidar);
             let roi_points = rois.iter().flat_map(|roi| tracker::roi::points_in_roi(&points_cam, &self.k, roi).collect::<Vec<_>>()).collect();
-            let view = TrackerView { cloud: &frame.cloud, t_world_lidar: t_world_cam * t_cam_lidar, t_world_cam: *t_world_cam, roi_points, cluster_points: self.fusion.cluster_points(), estimate: &est, truth_cam };
+            let view = TrackerView { cloud, t_world_lidar: t_world_cam * t_cam_lidar, t_world_cam: *t_world_cam, roi_points, cluster_points: self.fusion.cluster_points(), estimate: &est, truth_cam };
             r.lidar(t, &view);
         }
         self.stages.logging += logging.elapsed();
         if let Some((follower, pose_source, standoff)) = self.follower.as_mut() {
-            let ugv = world.ugv_state();
+            let ugv = &truth.ugv;
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
             let truth_pose = Pose2 { p: ugv.p_world.xy(), yaw };
             let believed = pose_source.observe(&truth_pose);
@@ -352,5 +399,114 @@ impl Perception {
     /// Wall time per tracker step: p50 and p99, microseconds.
     pub fn update_us(&self) -> (f64, f64) {
         (percentile(&self.stats.update_us, 50.0), percentile(&self.stats.update_us, 99.0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+    use tracker::sensors::LidarPoint;
+
+    use crate::detector::{DetectorSpec, SimDetector};
+
+    /// The camera at the world origin looking along +z, the LiDAR at the camera, the drone
+    /// hovering 3 m ahead: images of nothing but the drone's true box, LiDAR frames with a patch
+    /// of returns on its near side, and a wall of returns 1 m behind it.
+    struct Bench {
+        perception: Perception,
+        captures: usize,
+    }
+
+    const DRONE: Vector3<f64> = Vector3::new(0.0, 0.0, 3.0);
+
+    fn bench(dropouts: Vec<Dropout>) -> Bench {
+        let camera = CameraSpec::default();
+        let schedule = DetectorSpec::default();
+        let setup = PerceptionSetup {
+            detector: SimDetector::new(&schedule, None, 7).unwrap(),
+            camera,
+            schedule,
+            tracker: FusionConfig::default(),
+            extrinsic: None,
+            extrinsic_error: Isometry3::identity(),
+            follow: None,
+            dropouts,
+            lidar_hz: 50.0,
+            false_lock_m: 0.5,
+            seed: 7,
+        };
+        let mounts = SensorMounts { head_cam: Isometry3::identity(), head_lidar: Isometry3::identity() };
+        Bench { perception: Perception::new(setup, mounts), captures: 0 }
+    }
+
+    fn image(k: &CameraIntrinsics, t: f64) -> Image {
+        let (w, h) = (k.width, k.height);
+        let centre = k.project(&Point3::from(DRONE)).unwrap();
+        let half = 0.17 * k.fx / DRONE.z;
+        let truth_box = BBox { u0: centre.x - half, v0: centre.y - half / 3.0, u1: centre.x + half, v1: centre.y + half / 3.0 };
+        Image {
+            color: ColorImage { stamp_s: t, width: w, height: h, rgb: vec![0; (w * h * 3) as usize] },
+            depth: DepthImage { stamp_s: t, width: w, height: h, depth_mm: vec![(DRONE.z * 1000.0) as u16; (w * h) as usize] },
+            truth_box: Some(truth_box),
+        }
+    }
+
+    fn cloud(t: f64) -> PointCloud {
+        let mut points = Vec::new();
+        for i in -3..=3 {
+            for j in -1..=1 {
+                let (x, y) = (i as f32 * 0.03, j as f32 * 0.02);
+                points.push(LidarPoint { p: Point3::new(x, y, DRONE.z as f32), offset_s: 0.01, intensity: 30 });
+                points.push(LidarPoint { p: Point3::new(x * 10.0, y * 10.0, DRONE.z as f32 + 1.0), offset_s: 0.01, intensity: 30 });
+            }
+        }
+        PointCloud { stamp_s: t - 0.02, duration_s: 0.02, points }
+    }
+
+    /// Steps the loop as the run does: the camera and detector at 500 Hz, a LiDAR frame every 20 ms.
+    fn fly(b: &mut Bench, seconds: f64) -> TrackerScore {
+        let k = b.perception.k;
+        let truth = Truth { drone: DRONE, ugv: RigidState { p_world: Vector3::new(-1.0, 0.0, 0.0), q_world_body: UnitQuaternion::identity(), v_world: Vector3::zeros(), w_body: Vector3::zeros() } };
+        let cam = Isometry3::identity();
+        for step in 0..=(seconds * 500.0).round() as u64 {
+            let t = step as f64 / 500.0;
+            let captures = &mut b.captures;
+            let mut capture = || {
+                *captures += 1;
+                Ok(image(&k, t))
+            };
+            b.perception.sense(t, &cam, &mut capture, None).unwrap();
+            if step > 0 && step % 10 == 0 {
+                b.perception.on_lidar(t, &cloud(t), &truth, &cam, None);
+            }
+        }
+        b.perception.tracker_score("fusion", seconds)
+    }
+
+    #[test]
+    fn a_hovering_drone_is_locked_after_the_first_box_arrives_and_held() {
+        let mut b = bench(vec![]);
+        let s = fly(&mut b, 2.0);
+        // The first image at t = 0 is ticked at once, its box arrives after the 60 ms latency and
+        // is applied on the LiDAR frame that ends then; with a 70 ms latency, on the next one.
+        assert_eq!(s.time_to_lock_s, Some(0.06));
+        let mut late = bench(vec![]);
+        late.perception.latency_s = 0.07;
+        assert_eq!(fly(&mut late, 0.5).time_to_lock_s, Some(0.08));
+        assert!(s.locked_fraction > 0.99 && s.false_lock_fraction == 0.0, "{s:?}");
+        assert!(s.rmse_3d_m.unwrap() < 0.05, "{s:?}");
+        // Frames are rendered only when the detector ticks before the next one: 16 of 30 a second.
+        assert!((32..=34).contains(&b.captures), "{} captures in 2 s", b.captures);
+        assert!((s.detection_rate_hz - 16.0).abs() < 1.0, "{s:?}");
+    }
+
+    #[test]
+    fn a_silent_camera_gives_no_box_and_no_lock_until_it_speaks() {
+        let mut b = bench(vec![Dropout { sensor: crate::dropout::Sensor::Camera, from_s: 0.0, to_s: 1.0 }]);
+        let s = fly(&mut b, 2.0);
+        let lock = s.time_to_lock_s.expect("locks once the camera is back");
+        assert!((1.0..1.2).contains(&lock), "locked at {lock}");
+        assert!(b.captures <= 17, "{} captures while the camera was silent half the run", b.captures);
     }
 }

@@ -77,17 +77,17 @@ pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_star
         }
     };
     let at = |p: &Vector3<f64>| format!("({:.2}, {:.2}, {:.2}) m", p.x, p.y, p.z);
-    let key = match c.uav.trajectory {
-        crate::scenario::TrajectoryKind::Replay => "uav.replay.file".to_string(),
-        k => format!("uav.{}", k.key()),
+    let key = match c.uav.flight {
+        crate::scenario::Flight::Replay(_) => "uav.flight.file",
+        _ => "uav.flight",
     };
-    let start_key = if c.uav.start.is_some() { "uav.start" } else { key.as_str() };
+    let start_key = if c.uav.start.is_some() { "uav.start" } else { key };
     probe(uav_start, c.uav.yaw_deg.to_radians()).map_err(|msg| sc.err(start_key, format!("the drone's start {} {msg}", at(uav_start))))?;
     let samples = (c.duration_s / SAMPLE_S).ceil() as usize;
     for i in 0..=samples {
         let t = (i as f64 * SAMPLE_S).min(c.duration_s);
         let r = trajectory.at(t);
-        probe(&r.p, r.yaw).map_err(|msg| sc.err(&key, format!("the flight reference at t = {t:.2} s, {}, {msg}", at(&r.p))))?;
+        probe(&r.p, r.yaw).map_err(|msg| sc.err(key, format!("the flight reference at t = {t:.2} s, {}, {msg}", at(&r.p))))?;
     }
     Ok(())
 }

@@ -2,7 +2,7 @@
 //! a scripted path as in the paper's indoor test, where the operator kept the drone in view.
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::uav::trajectory::Piecewise;
+use crate::uav::spline::Piecewise;
 
 #[derive(Clone, Debug)]
 pub enum Aim {

@@ -11,7 +11,8 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
-use crate::perception::{Perception, TrackSample};
+use crate::camera::{BodyOutline, D435i};
+use crate::perception::{Image, Perception, TrackSample, Truth};
 use crate::record::{Poses, Recorder, Stages};
 use crate::rig::Handheld;
 use crate::scenario::{Scenario, Sensor};
@@ -96,6 +97,8 @@ pub struct Simulation<'a> {
     /// The sensor head at the start of the current and of the previous step.
     head: Option<(f64, Isometry3<f64>)>,
     perception: Option<Perception>,
+    /// The D435i and the drone's outline (its true image box), when the tracker runs.
+    camera: Option<(D435i, BodyOutline)>,
     recorder: Option<Box<dyn Recorder + 'a>>,
     stages: Stages,
     stats: Stats,
@@ -111,7 +114,7 @@ impl<'a> Simulation<'a> {
         world.set_timestep(dt);
         let trajectory = sc.trajectory()?;
         let uav = world.uav_params()?;
-        let fc = FlightController::new(uav.clone(), Default::default());
+        let fc = FlightController::new(uav.clone(), cfg.uav.controller.clone());
         let r0 = trajectory.at(0.0);
         let start = cfg.uav.start.map_or(r0.p, |s| Vector3::new(s[0], s[1], s[2]));
         crate::placement::check(sc, &mut world, &trajectory, &start)?;
@@ -132,7 +135,12 @@ impl<'a> Simulation<'a> {
         } else {
             None
         };
-        let perception = if cfg.tracker.enabled { Some(Perception::new(sc, &world)?) } else { None };
+        let (perception, camera) = if cfg.perception.enabled {
+            let camera = (D435i::new(&world, cfg.camera.clone(), cfg.seed ^ 0xD435)?, BodyOutline::new(&world, world.uav_body()));
+            (Some(Perception::new(sc.perception_setup()?, world.sensor_mounts()?)), Some(camera))
+        } else {
+            (None, None)
+        };
         Ok(Simulation {
             sc,
             world,
@@ -149,6 +157,7 @@ impl<'a> Simulation<'a> {
             last_lidar: None,
             head: None,
             perception,
+            camera,
             recorder: None,
             stages: Stages::default(),
             stats: Stats::default(),
@@ -212,9 +221,12 @@ impl<'a> Simulation<'a> {
         let (t, dt) = (self.time(), self.dt);
         let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
         let mut sensing = Duration::ZERO;
-        if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
+        if let (Some(p), Some(cam), Some((camera, outline))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
             let from = Instant::now();
-            p.sense(&self.world, t, &cam, self.recorder.as_deref_mut())?;
+            let world = &self.world;
+            let k = camera.spec.intrinsics;
+            let mut capture = || camera.capture(world, t, &cam).map(|f| Image { color: f.color, depth: f.depth, truth_box: outline.image_box(world, &k, &cam) });
+            p.sense(t, &cam, &mut capture, self.recorder.as_deref_mut())?;
             sensing += from.elapsed();
         }
         if let (Some(avia), Some((t_prev, head_then))) = (self.lidar.as_mut(), self.head) {
@@ -232,7 +244,8 @@ impl<'a> Simulation<'a> {
                 self.stats.drone_points += f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
                 if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
                     let from = Instant::now();
-                    p.on_lidar(&self.world, t, &f, &cam, self.recorder.as_deref_mut());
+                    let truth = Truth { drone: self.world.uav_state().p_world, ugv: self.world.ugv_state() };
+                    p.on_lidar(t, &f.cloud, &truth, &cam, self.recorder.as_deref_mut());
                     sensing += from.elapsed();
                 }
                 self.last_lidar = Some(f);
@@ -315,7 +328,7 @@ impl<'a> Simulation<'a> {
                 points_per_frame: st.lidar_points as f64 / frames,
                 drone_points_per_frame: st.drone_points as f64 / frames,
             }),
-            tracker: self.perception.as_ref().map(|p| p.tracker_score(mode_name(self.sc.cfg.mode), self.time())),
+            tracker: self.perception.as_ref().map(|p| p.tracker_score(mode_name(self.sc.cfg.tracker.mode), self.time())),
             follow: self.perception.as_ref().and_then(Perception::follow_score),
         }
     }

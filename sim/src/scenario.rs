@@ -3,24 +3,26 @@
 //! out-of-range values are errors naming the file, the key and what was expected.
 use std::path::{Path, PathBuf};
 
-use nalgebra::{Vector2, Vector3, Vector4};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector2, Vector3, Vector4};
 use serde::Deserialize;
 use tracker::follow::{FollowConfig, Twist};
-use tracker::fusion::{FusionConfig, Mode};
-use tracker::kalman::ProcessNoise;
-use tracker::roi::RoiConfig;
+use tracker::fusion::FusionConfig;
 
-use crate::calibration::CalibrationConfig;
+use crate::calibration::plan::CalibrationConfig;
 use crate::camera::CameraSpec;
-use crate::detector::{DetectorKind, DetectorSpec};
+use crate::detector::{DetectorKind, DetectorSpec, SimDetector};
 use crate::error::{Error, Result};
+pub use crate::dropout::{Dropout, Sensor};
+use crate::perception::{PerceptionSetup, PerceptionSpec};
 use crate::pose::PoseSourceSpec;
+use crate::uav::Gains;
 use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
 use crate::lidar::{LidarSpec, PatternKind, Rosette};
 use crate::rig::{Aim, Handheld};
 use crate::uav::pilot::{PilotSpec, pilot};
 use crate::uav::replay::{Replay, ReplaySpec};
-use crate::uav::trajectory::{Circle, Figure8, Piecewise, Trajectory};
+use crate::uav::spline::Piecewise;
+use crate::uav::trajectory::{Circle, Figure8, Trajectory};
 use crate::ugv::{DriveLimits, TwistProfile};
 
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
@@ -34,21 +36,25 @@ pub struct ScenarioConfig {
     pub seed: u64,
     pub uav: UavConfig,
     pub ugv: UgvConfig,
+    /// `[rig]`: where the sensor head rides, tagged by `kind` (default "ugv").
     #[serde(default)]
-    pub rig: RigConfig,
+    pub rig: Rig,
     #[serde(default)]
     pub lidar: LidarSpec,
     #[serde(default)]
     pub camera: CameraSpec,
-    /// Which measurements the tracker uses: `fusion` (the paper), `camera-only`, `lidar-only`.
-    #[serde(default)]
-    pub mode: Mode,
     #[serde(default)]
     pub detector: DetectorSpec,
+    /// `[perception]`: whether the tracker runs, and the extrinsic it is given.
     #[serde(default)]
-    pub tracker: TrackerConfig,
+    pub perception: PerceptionSpec,
+    /// `[tracker]`: the method's own settings (the tracker crate's `FusionConfig`).
     #[serde(default)]
-    pub follow: FollowConfigToml,
+    pub tracker: FusionConfig,
+    /// `[follow]`: the follower's gains (the tracker crate's `FollowConfig`); `ugv.follow` turns
+    /// following on.
+    #[serde(default)]
+    pub follow: FollowConfig,
     /// Sensors that fall silent for a while (`[[dropout]] sensor = "lidar", from_s, to_s`).
     #[serde(default)]
     pub dropout: Vec<Dropout>,
@@ -76,76 +82,44 @@ impl Default for ScoreConfig {
     }
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum Sensor {
-    Lidar,
-    Camera,
-}
-
-/// A sensor publishing nothing in [from_s, to_s): a cable pulled, a driver restarting.
-#[derive(Debug, Clone, Copy, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Dropout {
-    pub sensor: Sensor,
-    pub from_s: f64,
-    pub to_s: f64,
-}
-
-impl Dropout {
-    /// Whether this dropout silences `sensor` at time t.
-    pub fn covers(&self, sensor: Sensor, t: f64) -> bool {
-        self.sensor == sensor && self.from_s <= t && t < self.to_s
-    }
-}
-
 fn default_physics_hz() -> f64 {
     500.0
 }
 
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum TrajectoryKind {
-    Hover,
-    Circle,
-    Figure8,
-    Climb,
-    Waypoints,
-    Pilot,
-    Replay,
-}
-
-impl TrajectoryKind {
-    pub fn key(self) -> &'static str {
-        match self {
-            TrajectoryKind::Hover => "hover",
-            TrajectoryKind::Circle => "circle",
-            TrajectoryKind::Figure8 => "figure8",
-            TrajectoryKind::Climb => "climb",
-            TrajectoryKind::Waypoints => "waypoints",
-            TrajectoryKind::Pilot => "pilot",
-            TrajectoryKind::Replay => "replay",
-        }
-    }
+/// The drone's flight: the scenario's `[uav.flight]`, tagged by `kind`.
+#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Flight {
+    /// Hold one position.
+    Hover(HoverConfig),
+    /// A horizontal circle at constant speed.
+    Circle(CircleConfig),
+    /// A horizontal figure-eight (a lemniscate of Gerono).
+    Figure8(Figure8Config),
+    /// Up and down on the spot.
+    Climb(ClimbConfig),
+    /// Straight legs through a list of points.
+    Waypoints(WaypointsConfig),
+    /// A seeded random pilot inside a box.
+    Pilot(PilotConfig),
+    /// A logged path (CSV), e.g. the authors' real flight.
+    Replay(ReplayConfig),
 }
 
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct UavConfig {
-    pub trajectory: TrajectoryKind,
+    /// `[uav.flight]`: the reference the drone flies, tagged by `kind`.
+    pub flight: Flight,
     /// Where the drone starts, hovering; default: where its reference starts.
     pub start: Option<[f64; 3]>,
     #[serde(default)]
     pub yaw_deg: f64,
-    pub hover: Option<HoverConfig>,
-    pub circle: Option<CircleConfig>,
-    pub figure8: Option<Figure8Config>,
-    pub climb: Option<ClimbConfig>,
-    pub waypoints: Option<WaypointsConfig>,
-    pub pilot: Option<PilotConfig>,
-    pub replay: Option<ReplayConfig>,
     #[serde(default)]
     pub wind: WindConfig,
+    /// `[uav.controller]`: the flight controller's gains.
+    #[serde(default)]
+    pub controller: Gains,
 }
 
 #[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
@@ -295,6 +269,13 @@ pub struct UgvConfig {
     pub slip_factor: f64,
     #[serde(default)]
     pub limits: DriveLimits,
+    /// Drive after the tracker's estimate (the `[follow]` gains) instead of the scripted twists;
+    /// needs `perception.enabled` (default false).
+    #[serde(default)]
+    pub follow: bool,
+    /// `[ugv.pose_source]`: where the UGV believes it is, tagged by `kind` (default: VICON).
+    #[serde(default)]
+    pub pose_source: PoseSourceSpec,
 }
 
 /// The skid-steer effective-track factor of the drive's feed-forward, identified on the scenes'
@@ -311,20 +292,15 @@ pub struct TwistStep {
     pub w_radps: f64,
 }
 
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum Mount {
+/// Where the sensor head rides: the scenario's `[rig]`, tagged by `kind` (default: on the UGV).
+#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Rig {
+    /// On the Scout-mini's mast, as on the robot.
     #[default]
     Ugv,
-    Handheld,
-}
-
-#[derive(Debug, Clone, Default, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RigConfig {
-    #[serde(default)]
-    pub mount: Mount,
-    pub handheld: Option<HandheldConfig>,
+    /// Carried by hand along a path (the authors' indoor experiment), aimed at the drone or fixed.
+    Handheld(HandheldConfig),
 }
 
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
@@ -352,107 +328,6 @@ pub struct HandheldConfig {
 
 fn default_lag() -> f64 {
     0.3
-}
-
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq, schemars::JsonSchema)]
-#[serde(rename_all = "kebab-case")]
-pub enum NoiseKind {
-    /// The authors' code: Q fixed per step.
-    #[default]
-    Paper,
-    WhiteAcceleration,
-}
-
-/// The tracker (Algorithm 1). Defaults: the paper's values, the authors' code where it is silent.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrackerConfig {
-    pub enabled: bool,
-    pub tau: f64,
-    pub min_lidar_points: usize,
-    pub surface_offset_m: f64,
-    pub process_noise: NoiseKind,
-    pub q_pos: f64,
-    pub q_vel: f64,
-    pub sigma_a: f64,
-    pub r: f64,
-    pub search_radius_m: f64,
-    pub cluster_tolerance_m: f64,
-    pub cluster_min_points: usize,
-    pub cluster_max_points: usize,
-    pub gate_m2: f64,
-    pub max_failures: u32,
-    pub latency_aware: bool,
-    /// The camera–LiDAR extrinsic file (`tandem calibrate` writes one), relative to the scenario;
-    /// without it, or with "truth", the tracker is given the simulator's true extrinsic.
-    pub extrinsic: Option<String>,
-    /// Error added to the extrinsic the tracker is given (roll, pitch, yaw).
-    pub extrinsic_rotation_error_deg: [f64; 3],
-    pub extrinsic_translation_error_m: [f64; 3],
-}
-
-impl Default for TrackerConfig {
-    fn default() -> Self {
-        let f = FusionConfig::default();
-        TrackerConfig {
-            enabled: false,
-            tau: f.roi.tau,
-            min_lidar_points: f.roi.min_lidar_points,
-            surface_offset_m: f.roi.surface_offset_m,
-            process_noise: NoiseKind::Paper,
-            q_pos: 0.01,
-            q_vel: 5.0,
-            sigma_a: 3.0,
-            r: f.r,
-            search_radius_m: f.search_radius_m,
-            cluster_tolerance_m: f.cluster_tolerance_m,
-            cluster_min_points: f.cluster_min_points,
-            cluster_max_points: f.cluster_max_points,
-            gate_m2: f.gate_m2,
-            max_failures: f.max_failures,
-            latency_aware: false,
-            extrinsic: None,
-            extrinsic_rotation_error_deg: [0.0; 3],
-            extrinsic_translation_error_m: [0.0; 3],
-        }
-    }
-}
-
-/// Following: the UGV drives after the estimate instead of the scripted twists.
-#[derive(Debug, Clone, Deserialize, schemars::JsonSchema)]
-#[serde(deny_unknown_fields, default)]
-pub struct FollowConfigToml {
-    pub enabled: bool,
-    pub kp_distance: f64,
-    pub ki_distance: f64,
-    pub kp_yaw: f64,
-    pub ki_yaw: f64,
-    pub standoff_m: f64,
-    pub stop_radius_m: f64,
-    pub turn_in_place_deg: f64,
-    pub max_speed_mps: f64,
-    pub max_yaw_rate_radps: f64,
-    /// `[follow.pose_source]`: where the UGV believes it is (default: VICON).
-    pub pose_source: PoseSourceSpec,
-}
-
-impl Default for FollowConfigToml {
-    fn default() -> Self {
-        let f = FollowConfig::default();
-        FollowConfigToml {
-            enabled: false,
-            kp_distance: f.kp_distance,
-            ki_distance: f.ki_distance,
-            kp_yaw: f.kp_yaw,
-            ki_yaw: f.ki_yaw,
-            standoff_m: f.standoff_m,
-            stop_radius_m: f.stop_radius_m,
-            turn_in_place_deg: f.turn_in_place_rad.to_degrees(),
-            max_speed_mps: f.max_speed_mps,
-            max_yaw_rate_radps: f.max_yaw_rate_radps,
-            pose_source: PoseSourceSpec::default(),
-        }
-    }
 }
 
 /// The F330's top speed, about 15 m/s: no flight, transfer or wind beyond it.
@@ -550,11 +425,39 @@ const RENAMED: &[(&str, &str)] = &[
     ("detector.confidence", "detector.oracle.confidence"),
     ("detector.input_size", "detector.learned.input_size"),
     ("detector.threads", "detector.learned.threads"),
-    ("follow.vicon_noise_m", "follow.pose_source.noise_m (with kind = \"vicon\")"),
-    ("follow.vicon_noise_deg", "follow.pose_source.noise_deg (with kind = \"vicon\")"),
-    ("follow.lio_drift_per_m", "follow.pose_source.drift_per_m (with kind = \"lio\")"),
-    ("follow.lio_drift_deg_per_rad", "follow.pose_source.drift_deg_per_rad (with kind = \"lio\")"),
+    ("uav.trajectory", "uav.flight.kind (the flight's own keys go in [uav.flight] beside it)"),
+    ("uav.hover", "uav.flight (with kind = \"hover\")"),
+    ("uav.circle", "uav.flight (with kind = \"circle\")"),
+    ("uav.figure8", "uav.flight (with kind = \"figure8\")"),
+    ("uav.climb", "uav.flight (with kind = \"climb\")"),
+    ("uav.waypoints", "uav.flight (with kind = \"waypoints\")"),
+    ("uav.pilot", "uav.flight (with kind = \"pilot\")"),
+    ("uav.replay", "uav.flight (with kind = \"replay\")"),
+    ("rig.mount", "rig.kind"),
+    ("rig.handheld", "rig (with kind = \"handheld\"; the hand-held keys go in [rig] beside it)"),
+    ("follow.vicon_noise_m", "ugv.pose_source.noise_m (with kind = \"vicon\")"),
+    ("follow.vicon_noise_deg", "ugv.pose_source.noise_deg (with kind = \"vicon\")"),
+    ("follow.lio_drift_per_m", "ugv.pose_source.drift_per_m (with kind = \"lio\")"),
+    ("follow.lio_drift_deg_per_rad", "ugv.pose_source.drift_deg_per_rad (with kind = \"lio\")"),
+    ("follow.pose_source", "ugv.pose_source (a table: `pose_source = { kind = \"lio\" }` in [ugv])"),
+    ("follow.enabled", "ugv.follow"),
+    ("mode", "tracker.mode"),
+    ("tracker.enabled", "perception.enabled"),
+    ("tracker.extrinsic", "perception.extrinsic"),
+    ("tracker.extrinsic_rotation_error_deg", "perception.extrinsic_rotation_error_deg"),
+    ("tracker.extrinsic_translation_error_m", "perception.extrinsic_translation_error_m"),
+    ("tracker.tau", "tracker.roi.tau"),
+    ("tracker.min_lidar_points", "tracker.roi.min_lidar_points"),
+    ("tracker.surface_offset_m", "tracker.roi.surface_offset_m"),
+    ("tracker.process_noise", "tracker.noise.kind"),
+    ("tracker.q_pos", "tracker.noise.q_pos"),
+    ("tracker.q_vel", "tracker.noise.q_vel"),
+    ("tracker.sigma_a", "tracker.noise.sigma_a (with kind = \"white-acceleration\")"),
 ];
+
+/// Tagged tables whose `kind` may be left out for its default: a `--set` or overlay can then
+/// reach a key inside (`--set tracker.noise.q_vel=3`) without restating the kind.
+const DEFAULT_KINDS: &[(&str, &str, &str)] = &[("tracker", "noise", "paper"), ("ugv", "pose_source", "vicon")];
 
 /// The first renamed key the table holds, with its new name.
 fn renamed_key(table: &toml::Table) -> Option<(&'static str, &'static str)> {
@@ -611,15 +514,13 @@ impl Scenario {
             origins.push((key_string(&path), PathBuf::from("--set")));
         }
         let origin_of = |key: &str| origin(&origins, key).unwrap_or(file).to_path_buf();
-        if let Some(kind) = table.get("follow").and_then(|f| f.get("pose_source")).and_then(toml::Value::as_str) {
-            return Err(Error::Scenario {
-                file: origin_of("follow.pose_source"),
-                key: "follow.pose_source".into(),
-                msg: format!("now a table: `pose_source = {{ kind = \"{kind}\" }}` in [follow], or `--set follow.pose_source.kind={kind}`"),
-            });
-        }
         if let Some((old, new)) = renamed_key(&table) {
             return Err(Error::Scenario { file: origin_of(old), key: old.into(), msg: format!("this key is now `{new}`") });
+        }
+        for (section, name, kind) in DEFAULT_KINDS {
+            if let Some(t) = table.get_mut(*section).and_then(|s| s.get_mut(*name)).and_then(toml::Value::as_table_mut) {
+                t.entry("kind").or_insert_with(|| toml::Value::String((*kind).into()));
+            }
         }
         let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
             let key = e.path().to_string();
@@ -690,7 +591,7 @@ impl Scenario {
 
     /// The extrinsic file the tracker reads; None for the true extrinsic.
     pub fn extrinsic_file(&self) -> Option<PathBuf> {
-        self.cfg.tracker.extrinsic.as_deref().filter(|e| *e != "truth").map(|e| self.resolve(e))
+        self.cfg.perception.extrinsic.as_deref().filter(|e| *e != "truth").map(|e| self.resolve(e))
     }
 
     pub fn scene_path(&self) -> PathBuf {
@@ -712,74 +613,57 @@ impl Scenario {
         if let Some(s) = u.start {
             self.check_finite(&s, "uav.start")?;
         }
-        let kind = u.trajectory.key();
-        let need = |present: bool| self.check(present, &format!("uav.{kind}"), &format!("table required by uav.trajectory = \"{kind}\""));
-        match u.trajectory {
-            TrajectoryKind::Hover => {
-                need(u.hover.is_some())?;
-                self.check_finite(&u.hover.as_ref().unwrap().position, "uav.hover.position")?;
+        match &u.flight {
+            Flight::Hover(k) => self.check_finite(&k.position, "uav.flight.position")?,
+            Flight::Circle(k) => {
+                self.check_finite(&k.center, "uav.flight.center")?;
+                self.check_positive(k.radius_m, "uav.flight.radius_m")?;
+                self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
+                self.check_positive(k.height_m, "uav.flight.height_m")?;
+                self.check_positive(k.ramp_s, "uav.flight.ramp_s")?;
+                self.check_finite(&[k.start_angle_deg], "uav.flight.start_angle_deg")?;
             }
-            TrajectoryKind::Circle => {
-                need(u.circle.is_some())?;
-                let k = u.circle.as_ref().unwrap();
-                self.check_finite(&k.center, "uav.circle.center")?;
-                self.check_positive(k.radius_m, "uav.circle.radius_m")?;
-                self.check_uav_speed(k.speed_mps, "uav.circle.speed_mps")?;
-                self.check_positive(k.height_m, "uav.circle.height_m")?;
-                self.check_positive(k.ramp_s, "uav.circle.ramp_s")?;
-                self.check_finite(&[k.start_angle_deg], "uav.circle.start_angle_deg")?;
+            Flight::Figure8(k) => {
+                self.check_finite(&k.center, "uav.flight.center")?;
+                self.check_positive(k.length_m, "uav.flight.length_m")?;
+                self.check_positive(k.width_m, "uav.flight.width_m")?;
+                self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
+                self.check_positive(k.ramp_s, "uav.flight.ramp_s")?;
             }
-            TrajectoryKind::Figure8 => {
-                need(u.figure8.is_some())?;
-                let k = u.figure8.as_ref().unwrap();
-                self.check_finite(&k.center, "uav.figure8.center")?;
-                self.check_positive(k.length_m, "uav.figure8.length_m")?;
-                self.check_positive(k.width_m, "uav.figure8.width_m")?;
-                self.check_uav_speed(k.speed_mps, "uav.figure8.speed_mps")?;
-                self.check_positive(k.ramp_s, "uav.figure8.ramp_s")?;
+            Flight::Climb(k) => {
+                self.check_finite(&k.position, "uav.flight.position")?;
+                self.check_positive(k.low_m, "uav.flight.low_m")?;
+                self.check(k.high_m.is_finite() && k.high_m > k.low_m, "uav.flight.high_m", "expected a height above low_m")?;
+                self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
+                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.flight.hold_s", "expected a non-negative time")?;
             }
-            TrajectoryKind::Climb => {
-                need(u.climb.is_some())?;
-                let k = u.climb.as_ref().unwrap();
-                self.check_finite(&k.position, "uav.climb.position")?;
-                self.check_positive(k.low_m, "uav.climb.low_m")?;
-                self.check(k.high_m.is_finite() && k.high_m > k.low_m, "uav.climb.high_m", "expected a height above low_m")?;
-                self.check_uav_speed(k.speed_mps, "uav.climb.speed_mps")?;
-                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.climb.hold_s", "expected a non-negative time")?;
+            Flight::Waypoints(k) => {
+                self.check(k.points.len() >= 2, "uav.flight.points", "expected at least 2 points [x, y, z]")?;
+                self.check_finite(&k.points.concat(), "uav.flight.points")?;
+                self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
+                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.flight.hold_s", "expected a non-negative time")?;
             }
-            TrajectoryKind::Waypoints => {
-                need(u.waypoints.is_some())?;
-                let k = u.waypoints.as_ref().unwrap();
-                self.check(k.points.len() >= 2, "uav.waypoints.points", "expected at least 2 points [x, y, z]")?;
-                self.check_finite(&k.points.concat(), "uav.waypoints.points")?;
-                self.check_uav_speed(k.speed_mps, "uav.waypoints.speed_mps")?;
-                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.waypoints.hold_s", "expected a non-negative time")?;
-            }
-            TrajectoryKind::Pilot => {
-                need(u.pilot.is_some())?;
-                let k = u.pilot.as_ref().unwrap();
-                self.check_finite(&k.box_min, "uav.pilot.box_min")?;
-                self.check_finite(&k.box_max, "uav.pilot.box_max")?;
+            Flight::Pilot(k) => {
+                self.check_finite(&k.box_min, "uav.flight.box_min")?;
+                self.check_finite(&k.box_max, "uav.flight.box_max")?;
                 self.check(
                     (0..3).all(|i| k.box_max[i] - k.box_min[i] >= 1.0),
-                    "uav.pilot.box_max",
+                    "uav.flight.box_max",
                     "expected a box at least 1 m larger than box_min on every axis",
                 )?;
-                self.check(k.box_min[2] > 0.0, "uav.pilot.box_min", "expected the box above the ground (z > 0)")?;
-                self.check_uav_speed(k.max_speed_mps, "uav.pilot.max_speed_mps")?;
-                self.check_positive(k.max_yaw_step_deg, "uav.pilot.max_yaw_step_deg")?;
+                self.check(k.box_min[2] > 0.0, "uav.flight.box_min", "expected the box above the ground (z > 0)")?;
+                self.check_uav_speed(k.max_speed_mps, "uav.flight.max_speed_mps")?;
+                self.check_positive(k.max_yaw_step_deg, "uav.flight.max_yaw_step_deg")?;
             }
-            TrajectoryKind::Replay => {
-                need(u.replay.is_some())?;
-                let k = u.replay.as_ref().unwrap();
-                self.check_file(&k.file, "uav.replay.file")?;
-                self.check_positive(k.rate_hz, "uav.replay.rate_hz")?;
-                self.check_finite(&k.offset, "uav.replay.offset")?;
-                self.check_positive(k.jump_m, "uav.replay.jump_m")?;
-                self.check_uav_speed(k.max_speed_mps, "uav.replay.max_speed_mps")?;
-                self.check(k.smooth_s.is_finite() && k.smooth_s >= 0.0, "uav.replay.smooth_s", "expected a non-negative time")?;
-                self.check_uav_speed(k.transfer_speed_mps, "uav.replay.transfer_speed_mps")?;
-                self.check(k.settle_s.is_finite() && k.settle_s >= 0.0, "uav.replay.settle_s", "expected a non-negative time")?;
+            Flight::Replay(k) => {
+                self.check_file(&k.file, "uav.flight.file")?;
+                self.check_positive(k.rate_hz, "uav.flight.rate_hz")?;
+                self.check_finite(&k.offset, "uav.flight.offset")?;
+                self.check_positive(k.jump_m, "uav.flight.jump_m")?;
+                self.check_uav_speed(k.max_speed_mps, "uav.flight.max_speed_mps")?;
+                self.check(k.smooth_s.is_finite() && k.smooth_s >= 0.0, "uav.flight.smooth_s", "expected a non-negative time")?;
+                self.check_uav_speed(k.transfer_speed_mps, "uav.flight.transfer_speed_mps")?;
+                self.check(k.settle_s.is_finite() && k.settle_s >= 0.0, "uav.flight.settle_s", "expected a non-negative time")?;
             }
         }
         let w = &u.wind;
@@ -787,6 +671,7 @@ impl Scenario {
         self.check(mean.is_finite() && mean <= MAX_UAV_SPEED_MPS, "uav.wind.mean_mps", &format!("expected a wind of at most {MAX_UAV_SPEED_MPS} m/s (the F330 cannot hold its position in more), found {mean} m/s"))?;
         self.check(w.gust_mps.is_finite() && (0.0..=MAX_UAV_SPEED_MPS).contains(&w.gust_mps), "uav.wind.gust_mps", &format!("expected a gust of 0 to {MAX_UAV_SPEED_MPS} m/s, found {}", w.gust_mps))?;
         self.check_positive(w.gust_time_s, "uav.wind.gust_time_s")?;
+        u.controller.validate().map_err(|(key, msg)| self.err(&format!("uav.controller.{key}"), msg))?;
 
         let g = &c.ugv;
         self.check_finite(&g.start, "ugv.start")?;
@@ -822,18 +707,11 @@ impl Scenario {
             };
             self.check_file(model, "detector.model")?;
         }
-        let t = &c.tracker;
-        self.check(t.tau.is_finite() && t.tau > 0.0 && t.tau <= 1.0, "tracker.tau", "expected a scale in (0, 1]")?;
-        self.check(t.surface_offset_m.is_finite() && t.surface_offset_m.abs() <= 0.5, "tracker.surface_offset_m", "expected at most 0.5 m")?;
-        for (v, key) in [(t.q_pos, "tracker.q_pos"), (t.q_vel, "tracker.q_vel"), (t.sigma_a, "tracker.sigma_a"), (t.r, "tracker.r"), (t.search_radius_m, "tracker.search_radius_m"), (t.cluster_tolerance_m, "tracker.cluster_tolerance_m"), (t.gate_m2, "tracker.gate_m2")] {
-            self.check_positive(v, key)?;
-        }
-        self.check(t.cluster_min_points >= 1 && t.cluster_max_points >= t.cluster_min_points, "tracker.cluster_max_points", "expected at least cluster_min_points (≥ 1)")?;
-        self.check_finite(&t.extrinsic_rotation_error_deg, "tracker.extrinsic_rotation_error_deg")?;
-        self.check_finite(&t.extrinsic_translation_error_m, "tracker.extrinsic_translation_error_m")?;
+        c.perception.validate().map_err(|(key, msg)| self.err(&format!("perception.{key}"), msg))?;
         if let Some(path) = self.extrinsic_file() {
-            tracker::extrinsic::ExtrinsicFile::load(&path).map_err(|msg| self.err("tracker.extrinsic", msg))?;
+            tracker::extrinsic::ExtrinsicFile::load(&path).map_err(|msg| self.err("perception.extrinsic", msg))?;
         }
+        c.tracker.validate().map_err(|(key, msg)| self.err(&format!("tracker.{key}"), msg))?;
         for (i, d) in c.dropout.iter().enumerate() {
             self.check(d.from_s.is_finite() && d.to_s.is_finite() && 0.0 <= d.from_s && d.from_s < d.to_s, &format!("dropout[{i}]"), &format!("expected 0 <= from_s < to_s, found from_s = {}, to_s = {}", d.from_s, d.to_s))?;
         }
@@ -851,16 +729,10 @@ impl Scenario {
             self.check(c.lidar.enabled, "lidar.enabled", "calibration needs the LiDAR")?;
         }
         self.check_positive(c.score.false_lock_m, "score.false_lock_m")?;
-        let f = &c.follow;
-        for (v, key) in [(f.max_speed_mps, "follow.max_speed_mps"), (f.max_yaw_rate_radps, "follow.max_yaw_rate_radps"), (f.stop_radius_m, "follow.stop_radius_m"), (f.turn_in_place_deg, "follow.turn_in_place_deg")] {
-            self.check_positive(v, key)?;
-        }
-        for (v, key) in [(f.kp_distance, "follow.kp_distance"), (f.ki_distance, "follow.ki_distance"), (f.kp_yaw, "follow.kp_yaw"), (f.ki_yaw, "follow.ki_yaw"), (f.standoff_m, "follow.standoff_m")] {
-            self.check(v.is_finite() && v >= 0.0, key, "expected a non-negative number")?;
-        }
-        f.pose_source.validate().map_err(|(key, msg)| self.err(&format!("follow.pose_source.{key}"), msg))?;
-        self.check(!f.enabled || t.enabled, "follow.enabled", "following needs tracker.enabled = true")?;
-        self.check(!t.enabled || c.lidar.enabled, "tracker.enabled", "the tracker steps on LiDAR frames: it needs lidar.enabled = true")?;
+        c.follow.validate().map_err(|(key, msg)| self.err(&format!("follow.{key}"), msg))?;
+        c.ugv.pose_source.validate().map_err(|(key, msg)| self.err(&format!("ugv.pose_source.{key}"), msg))?;
+        self.check(!c.ugv.follow || c.perception.enabled, "ugv.follow", "following needs perception.enabled = true")?;
+        self.check(!c.perception.enabled || c.lidar.enabled, "perception.enabled", "the tracker steps on LiDAR frames: it needs lidar.enabled = true")?;
         // Any key a score can hold: a threshold on a section this run does not score (the tracker
         // turned off with --set) is skipped after the run, saying so, rather than refused.
         let scored = crate::score::Score::threshold_keys(true, true, true);
@@ -870,14 +742,12 @@ impl Scenario {
             self.check(scored.contains(key), &at, &format!("`{key}` is not a number of score.json; expected one of: {}", scored.join(", ")))?;
         }
 
-        if c.rig.mount == Mount::Handheld {
-            self.check(c.rig.handheld.is_some(), "rig.handheld", "table required by rig.mount = \"handheld\"")?;
-            let h = c.rig.handheld.as_ref().unwrap();
-            self.check(!h.path.is_empty(), "rig.handheld.path", "expected at least one point [x, y, z]")?;
-            self.check_finite(&h.path.concat(), "rig.handheld.path")?;
-            self.check(h.speed_mps.is_finite() && h.speed_mps > 0.0 && h.speed_mps <= 3.0, "rig.handheld.speed_mps", &format!("expected a walking speed above 0 and at most 3 m/s, found {}", h.speed_mps))?;
-            self.check_positive(h.lag_s, "rig.handheld.lag_s")?;
-            self.check_finite(&[h.yaw_deg, h.pitch_deg, h.hold_s], "rig.handheld")?;
+        if let Rig::Handheld(h) = &c.rig {
+            self.check(!h.path.is_empty(), "rig.path", "expected at least one point [x, y, z]")?;
+            self.check_finite(&h.path.concat(), "rig.path")?;
+            self.check(h.speed_mps.is_finite() && h.speed_mps > 0.0 && h.speed_mps <= 3.0, "rig.speed_mps", &format!("expected a walking speed above 0 and at most 3 m/s, found {}", h.speed_mps))?;
+            self.check_positive(h.lag_s, "rig.lag_s")?;
+            self.check_finite(&[h.yaw_deg, h.pitch_deg, h.hold_s], "rig")?;
         }
         Ok(())
     }
@@ -899,10 +769,9 @@ impl Scenario {
             }
             path
         };
-        Ok(match u.trajectory {
-            TrajectoryKind::Hover => Trajectory::Hover { p: v3(&u.hover.as_ref().unwrap().position), yaw },
-            TrajectoryKind::Circle => {
-                let k = u.circle.as_ref().unwrap();
+        Ok(match &u.flight {
+            Flight::Hover(k) => Trajectory::Hover { p: v3(&k.position), yaw },
+            Flight::Circle(k) => {
                 Trajectory::Circle(Circle {
                     center: Vector2::new(k.center[0], k.center[1]),
                     radius_m: k.radius_m,
@@ -914,22 +783,18 @@ impl Scenario {
                     yaw,
                 })
             }
-            TrajectoryKind::Figure8 => {
-                let k = u.figure8.as_ref().unwrap();
+            Flight::Figure8(k) => {
                 Trajectory::Figure8(Figure8::new(v3(&k.center), k.length_m, k.width_m, k.speed_mps, k.ramp_s, yaw))
             }
-            TrajectoryKind::Climb => {
-                let k = u.climb.as_ref().unwrap();
+            Flight::Climb(k) => {
                 let (lo, hi) = (with_yaw(&[k.position[0], k.position[1], k.low_m]), with_yaw(&[k.position[0], k.position[1], k.high_m]));
                 Trajectory::Piecewise(cycle(&[lo, hi], k.speed_mps, k.hold_s, true))
             }
-            TrajectoryKind::Waypoints => {
-                let k = u.waypoints.as_ref().unwrap();
+            Flight::Waypoints(k) => {
                 let pts: Vec<Vector4<f64>> = k.points.iter().map(with_yaw).collect();
                 Trajectory::Piecewise(cycle(&pts, k.speed_mps, k.hold_s, k.repeat))
             }
-            TrajectoryKind::Pilot => {
-                let k = u.pilot.as_ref().unwrap();
+            Flight::Pilot(k) => {
                 let (lo, hi) = (v3(&k.box_min), v3(&k.box_max));
                 let spec = PilotSpec {
                     start: u.start.map_or((lo + hi) / 2.0, |s| v3(&s)),
@@ -942,8 +807,7 @@ impl Scenario {
                 };
                 Trajectory::Piecewise(pilot(&spec, yaw))
             }
-            TrajectoryKind::Replay => {
-                let k = u.replay.as_ref().unwrap();
+            Flight::Replay(k) => {
                 Trajectory::Replay(Replay::load(&ReplaySpec {
                     file: self.resolve(&k.file),
                     rate_hz: k.rate_hz,
@@ -984,46 +848,35 @@ impl Scenario {
         }
     }
 
-    pub fn fusion_config(&self) -> FusionConfig {
-        let t = &self.cfg.tracker;
-        FusionConfig {
-            mode: self.cfg.mode,
-            roi: RoiConfig { tau: t.tau, min_lidar_points: t.min_lidar_points, surface_offset_m: t.surface_offset_m, ..Default::default() },
-            noise: match t.process_noise {
-                NoiseKind::Paper => ProcessNoise::Paper { q_pos: t.q_pos, q_vel: t.q_vel },
-                NoiseKind::WhiteAcceleration => ProcessNoise::WhiteAcceleration { sigma_a: t.sigma_a },
-            },
-            r: t.r,
-            search_radius_m: t.search_radius_m,
-            cluster_tolerance_m: t.cluster_tolerance_m,
-            cluster_min_points: t.cluster_min_points,
-            cluster_max_points: t.cluster_max_points,
-            gate_m2: t.gate_m2,
-            max_failures: t.max_failures,
-            latency_aware: t.latency_aware,
-            ..Default::default()
-        }
+    /// What the tracker in the loop is built from: the detector (its model loaded), the
+    /// extrinsic the tracker is given (read from its file) and the method's settings.
+    pub fn perception_setup(&self) -> Result<PerceptionSetup> {
+        let c = &self.cfg;
+        let p = &c.perception;
+        let extrinsic = match self.extrinsic_file() {
+            Some(f) => Some(tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|msg| self.err("perception.extrinsic", msg))?),
+            None => None,
+        };
+        let rpy = p.extrinsic_rotation_error_deg.map(f64::to_radians);
+        let model = self.detector_model();
+        Ok(PerceptionSetup {
+            camera: c.camera.clone(),
+            detector: SimDetector::new(&c.detector, model.as_deref(), c.seed).map_err(|(key, msg)| self.err(&format!("detector.{key}"), msg))?,
+            schedule: c.detector.clone(),
+            tracker: c.tracker.clone(),
+            extrinsic,
+            extrinsic_error: Isometry3::from_parts(Translation3::from(Vector3::from(p.extrinsic_translation_error_m)), UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2])),
+            follow: c.ugv.follow.then(|| (c.follow.clone(), c.ugv.pose_source.clone())),
+            dropouts: c.dropout.clone(),
+            lidar_hz: c.lidar.frame_hz,
+            false_lock_m: c.score.false_lock_m,
+            seed: c.seed,
+        })
     }
-
-    pub fn follow_config(&self) -> FollowConfig {
-        let f = &self.cfg.follow;
-        FollowConfig {
-            kp_distance: f.kp_distance,
-            ki_distance: f.ki_distance,
-            kp_yaw: f.kp_yaw,
-            ki_yaw: f.ki_yaw,
-            standoff_m: f.standoff_m,
-            stop_radius_m: f.stop_radius_m,
-            turn_in_place_rad: f.turn_in_place_deg.to_radians(),
-            max_speed_mps: f.max_speed_mps,
-            max_yaw_rate_radps: f.max_yaw_rate_radps,
-        }
-    }
-
 
     /// The hand-held rig, when the sensor head is not on the UGV.
     pub fn handheld(&self) -> Option<Handheld> {
-        let h = self.cfg.rig.handheld.as_ref().filter(|_| self.cfg.rig.mount == Mount::Handheld)?;
+        let Rig::Handheld(h) = &self.cfg.rig else { return None };
         let pts: Vec<Vector4<f64>> = h.path.iter().map(|p| Vector4::new(p[0], p[1], p[2], 0.0)).collect();
         let path = if pts.len() == 1 {
             Piecewise::through_points(&[pts[0], pts[0]], 1.0, 0.0)

@@ -12,19 +12,27 @@ pub struct Twist {
     pub w_radps: f64,
 }
 
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// The follower's gains and limits: the scenario's `[follow]`. Defaults: the authors' scout_ros.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct FollowConfig {
+    /// P gain on the distance error, 1/s (default 0.8).
     pub kp_distance: f64,
+    /// I gain on the distance error, 1/s² (default 0.2).
     pub ki_distance: f64,
+    /// P gain on the bearing error, 1/s (default 1.0).
     pub kp_yaw: f64,
+    /// I gain on the bearing error, 1/s² (default 0).
     pub ki_yaw: f64,
-    /// Distance kept to the drone (the paper finds 5–7 m best; the authors' code: 0).
+    /// Distance kept to the drone, m (default 0, the authors' code; the paper finds 5–7 m best).
     pub standoff_m: f64,
-    /// No forward motion while the distance error is inside this.
+    /// No forward motion while the distance error is inside this, m (default 0.2).
     pub stop_radius_m: f64,
-    /// Turn in place while the bearing error exceeds this.
-    pub turn_in_place_rad: f64,
+    /// Turn in place while the bearing error exceeds this, degrees (default 36 = 0.2π).
+    pub turn_in_place_deg: f64,
+    /// Forward speed limit, m/s (default 0.3).
     pub max_speed_mps: f64,
+    /// Yaw-rate limit, rad/s (default 1.0).
     pub max_yaw_rate_radps: f64,
 }
 
@@ -38,10 +46,27 @@ impl Default for FollowConfig {
             ki_yaw: 0.0,
             standoff_m: 0.0,
             stop_radius_m: 0.2,
-            turn_in_place_rad: 0.2 * std::f64::consts::PI,
+            turn_in_place_deg: 36.0,
             max_speed_mps: 0.3,
             max_yaw_rate_radps: 1.0,
         }
+    }
+}
+
+impl FollowConfig {
+    /// The first value out of range, as (key within `[follow]`, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (v, key) in [(self.max_speed_mps, "max_speed_mps"), (self.max_yaw_rate_radps, "max_yaw_rate_radps"), (self.stop_radius_m, "stop_radius_m"), (self.turn_in_place_deg, "turn_in_place_deg")] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((key, format!("expected a positive number, found {v}")));
+            }
+        }
+        for (v, key) in [(self.kp_distance, "kp_distance"), (self.ki_distance, "ki_distance"), (self.kp_yaw, "kp_yaw"), (self.ki_yaw, "ki_yaw"), (self.standoff_m, "standoff_m")] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((key, format!("expected a non-negative number, found {v}")));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -73,7 +98,7 @@ impl Follower {
         let to = waypoint - ugv.p;
         let e_d = to.norm() - c.standoff_m;
         let e_yaw = wrap(to.y.atan2(to.x) - ugv.yaw);
-        let drive = e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_rad;
+        let drive = e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
         // The integrals only run while their term acts, so they do not wind up at a stop.
         if drive {
             self.integral_distance = (self.integral_distance + e_d * dt).clamp(-c.max_speed_mps, c.max_speed_mps);

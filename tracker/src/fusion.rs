@@ -32,23 +32,40 @@ pub enum Mode {
     LidarOnly,
 }
 
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// The tracker's settings: the scenario's `[tracker]` table, with `[tracker.roi]` and
+/// `[tracker.noise]`. Each key may be left out for its default (the authors' code values where
+/// the paper is silent).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct FusionConfig {
+    /// Which measurements are used: `fusion` (the paper), `camera-only`, `lidar-only`.
     pub mode: Mode,
+    /// The ROI measurement.
     pub roi: RoiConfig,
+    /// The filter's process noise Q.
     pub noise: ProcessNoise,
-    /// R = r·I (authors: 0.1).
+    /// Measurement noise R = r·I, m² (default 0.1, the authors').
     pub r: f64,
+    /// Initial position variance of a new track, m² (default 0.1).
     pub p0_pos: f64,
+    /// Initial velocity variance of a new track, m²/s² (default 1.0).
     pub p0_vel: f64,
-    /// LiDAR points within this distance of the prediction are searched for the drone.
+    /// Between boxes, LiDAR points within this distance of the prediction are searched for the
+    /// drone, m (default 0.3).
     pub search_radius_m: f64,
+    /// Points closer than this join one cluster, m (default 0.06).
     pub cluster_tolerance_m: f64,
+    /// Smallest cluster taken for the drone, points (default 3).
     pub cluster_min_points: usize,
+    /// Largest cluster taken for the drone, points (default 60, the authors').
     pub cluster_max_points: usize,
-    /// A measurement farther than √gate from the prediction is rejected (authors: 0.8 m²).
+    /// A measurement farther than √gate from the prediction is rejected, m² (default 0.8, the
+    /// authors').
     pub gate_m2: f64,
+    /// Frames in a row without a measurement before the track is dropped (default 100).
     pub max_failures: u32,
+    /// Apply a box at its image's time by rolling the filter back, instead of at the next LiDAR
+    /// frame as the paper does (default false).
     pub latency_aware: bool,
 }
 
@@ -58,7 +75,7 @@ impl Default for FusionConfig {
         FusionConfig {
             mode: Mode::Fusion,
             roi: RoiConfig::default(),
-            noise: ProcessNoise::Paper { q_pos: 0.01, q_vel: 5.0 },
+            noise: ProcessNoise::default(),
             r: 0.1,
             p0_pos: 0.1,
             p0_vel: 1.0,
@@ -70,6 +87,26 @@ impl Default for FusionConfig {
             max_failures: 100,
             latency_aware: false,
         }
+    }
+}
+
+impl FusionConfig {
+    /// The first value out of range, as (key within `[tracker]`, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        self.roi.validate()?;
+        self.noise.validate()?;
+        for (v, key) in [(self.r, "r"), (self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.gate_m2, "gate_m2")] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((key, format!("expected a positive number, found {v}")));
+            }
+        }
+        if self.cluster_min_points < 1 || self.cluster_max_points < self.cluster_min_points {
+            return Err(("cluster_max_points", format!("expected at least cluster_min_points (≥ 1), found {} and {}", self.cluster_max_points, self.cluster_min_points)));
+        }
+        if self.max_failures < 1 {
+            return Err(("max_failures", "expected at least 1 frame".into()));
+        }
+        Ok(())
     }
 }
 

@@ -4,16 +4,53 @@
 //! timestamps.
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
+/// The process noise: the scenario's `[tracker.noise]`, tagged by `kind` (default "paper").
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum ProcessNoise {
-    /// Q = diag(q_pos, q_pos, q_pos, q_vel, q_vel, q_vel) each step (authors: 0.01, 5).
-    Paper { q_pos: f64, q_vel: f64 },
+    /// Q = diag(q_pos, q_pos, q_pos, q_vel, q_vel, q_vel) each step, whatever dt (the authors' code).
+    Paper {
+        /// Position variance added per step, m² (default 0.01, the authors').
+        #[serde(default = "default_q_pos")]
+        q_pos: f64,
+        /// Velocity variance added per step, m²/s² (default 5, the authors').
+        #[serde(default = "default_q_vel")]
+        q_vel: f64,
+    },
     /// Q from white acceleration of spectral density σ_a² (m²/s³): q·[[dt³/3, dt²/2], [dt²/2, dt]].
-    WhiteAcceleration { sigma_a: f64 },
+    WhiteAcceleration {
+        /// σ_a, m/s^1.5 (default 3).
+        #[serde(default = "default_sigma_a")]
+        sigma_a: f64,
+    },
+}
+
+fn default_q_pos() -> f64 {
+    0.01
+}
+fn default_q_vel() -> f64 {
+    5.0
+}
+fn default_sigma_a() -> f64 {
+    3.0
+}
+
+impl Default for ProcessNoise {
+    fn default() -> Self {
+        ProcessNoise::Paper { q_pos: default_q_pos(), q_vel: default_q_vel() }
+    }
 }
 
 impl ProcessNoise {
+    /// The first value out of range, as (key within `[tracker]`, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let positive = |v: f64, key: &'static str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err((key, format!("expected a positive number, found {v}"))) };
+        match *self {
+            ProcessNoise::Paper { q_pos, q_vel } => positive(q_pos, "noise.q_pos").and(positive(q_vel, "noise.q_vel")),
+            ProcessNoise::WhiteAcceleration { sigma_a } => positive(sigma_a, "noise.sigma_a"),
+        }
+    }
+
     pub fn q(&self, dt: f64) -> Matrix6<f64> {
         let mut q = Matrix6::zeros();
         match *self {

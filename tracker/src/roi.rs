@@ -30,25 +30,49 @@ pub struct Measurement {
     pub samples: usize,
 }
 
-/// Settings of the ROI measurement.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// Settings of the ROI measurement: the scenario's `[tracker.roi]`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct RoiConfig {
-    /// ROI = box scaled by τ about its centre (paper 0.25, authors' code 0.30).
+    /// ROI = box scaled by τ about its centre (default 0.25, the paper; the authors' code 0.30).
     pub tau: f64,
-    /// Fewer LiDAR points than this in the ROI: use the depth image.
+    /// Fewer LiDAR points than this in the ROI: use the depth image (default 2).
     pub min_lidar_points: usize,
-    /// Samples further than this many scaled MADs from the median are outliers.
+    /// Samples further than this many scaled MADs from the median are outliers (default 3).
     pub outlier_mads: f64,
-    /// Sorted depths more than this apart start a new group (foreground vs background).
+    /// Sorted depths more than this apart start a new group (foreground vs background), m
+    /// (default 0.15).
     pub depth_gap_m: f64,
     /// Pushes the measurement this far along the viewing ray: LiDAR and depth see the airframe's
-    /// near surface, not its centre (paper-notes; 0 = the paper's plain mean).
+    /// near surface, not its centre (paper-notes), m (default 0 = the paper's plain mean).
     pub surface_offset_m: f64,
 }
 
 impl Default for RoiConfig {
     fn default() -> Self {
         RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, surface_offset_m: 0.0 }
+    }
+}
+
+impl RoiConfig {
+    /// The first value out of range, as (key within `[tracker]`, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        if !(self.tau.is_finite() && self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(("roi.tau", format!("expected a scale in (0, 1], found {}", self.tau)));
+        }
+        if self.min_lidar_points < 1 {
+            return Err(("roi.min_lidar_points", "expected at least 1 point".into()));
+        }
+        if !(self.outlier_mads.is_finite() && self.outlier_mads > 0.0) {
+            return Err(("roi.outlier_mads", format!("expected a positive number, found {}", self.outlier_mads)));
+        }
+        if !(self.depth_gap_m.is_finite() && self.depth_gap_m > 0.0) {
+            return Err(("roi.depth_gap_m", format!("expected a positive distance, found {}", self.depth_gap_m)));
+        }
+        if !(self.surface_offset_m.is_finite() && self.surface_offset_m.abs() <= 0.5) {
+            return Err(("roi.surface_offset_m", format!("expected at most 0.5 m either way, found {}", self.surface_offset_m)));
+        }
+        Ok(())
     }
 }
 

@@ -5,42 +5,72 @@
 //! Gains are in physical units (1/s, 1/s²) so they read against the equations.
 use nalgebra::{Matrix3, Matrix4, Rotation3, Vector3, Vector4};
 
-use super::trajectory::Reference;
+use super::spline::Reference;
 use crate::world::{RigidState, UavParams};
 
 pub const GRAVITY: f64 = 9.81;
 
-#[derive(Clone, Debug)]
+/// The controller's gains: the scenario's `[uav.controller]`, per axis [x, y, z] (roll, pitch,
+/// yaw for the attitude and rate loops). Defaults: tuned on the F330 model.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct Gains {
-    pub pos_p: Vector3<f64>,
-    pub vel_p: Vector3<f64>,
-    pub vel_i: Vector3<f64>,
-    pub vel_d: Vector3<f64>,
-    /// Limit on the velocity integrator's acceleration contribution, m/s².
+    /// Position P, 1/s (default [2.5, 2.5, 3]).
+    pub pos_p: [f64; 3],
+    /// Velocity P, 1/s (default [5, 5, 6]).
+    pub vel_p: [f64; 3],
+    /// Velocity I, 1/s² (default [2, 2, 3]).
+    pub vel_i: [f64; 3],
+    /// Velocity D, dimensionless (default [0.1, 0.1, 0]).
+    pub vel_d: [f64; 3],
+    /// Limit on the velocity integrator's acceleration contribution, m/s² (default 3).
     pub vel_i_limit: f64,
-    pub att_p: Vector3<f64>,
-    pub rate_p: Vector3<f64>,
-    pub rate_i: Vector3<f64>,
+    /// Attitude P, 1/s (default [12, 12, 5]).
+    pub att_p: [f64; 3],
+    /// Body-rate P, 1/s (default [40, 40, 15]).
+    pub rate_p: [f64; 3],
+    /// Body-rate I, 1/s² (default [10, 10, 5]).
+    pub rate_i: [f64; 3],
+    /// Tilt limit, degrees (default 45).
     pub max_tilt_deg: f64,
     /// Feed the airframe's known linear drag forward (a model-based term, as rotor-drag-aware
-    /// controllers do); the integrator covers any mismatch.
+    /// controllers do); the integrator covers any mismatch (default true).
     pub drag_feedforward: bool,
 }
 
 impl Default for Gains {
     fn default() -> Self {
         Gains {
-            pos_p: Vector3::new(2.5, 2.5, 3.0),
-            vel_p: Vector3::new(5.0, 5.0, 6.0),
-            vel_i: Vector3::new(2.0, 2.0, 3.0),
-            vel_d: Vector3::new(0.1, 0.1, 0.0),
+            pos_p: [2.5, 2.5, 3.0],
+            vel_p: [5.0, 5.0, 6.0],
+            vel_i: [2.0, 2.0, 3.0],
+            vel_d: [0.1, 0.1, 0.0],
             vel_i_limit: 3.0,
-            att_p: Vector3::new(12.0, 12.0, 5.0),
-            rate_p: Vector3::new(40.0, 40.0, 15.0),
-            rate_i: Vector3::new(10.0, 10.0, 5.0),
+            att_p: [12.0, 12.0, 5.0],
+            rate_p: [40.0, 40.0, 15.0],
+            rate_i: [10.0, 10.0, 5.0],
             max_tilt_deg: 45.0,
             drag_feedforward: true,
         }
+    }
+}
+
+impl Gains {
+    /// The first value out of range, as (key within `[uav.controller]`, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        let gains = [("pos_p", self.pos_p), ("vel_p", self.vel_p), ("vel_i", self.vel_i), ("vel_d", self.vel_d), ("att_p", self.att_p), ("rate_p", self.rate_p), ("rate_i", self.rate_i)];
+        for (key, g) in gains {
+            if !g.iter().all(|v| v.is_finite() && *v >= 0.0) {
+                return Err((key, format!("expected three non-negative gains, found {g:?}")));
+            }
+        }
+        if !(self.vel_i_limit.is_finite() && self.vel_i_limit >= 0.0) {
+            return Err(("vel_i_limit", format!("expected a non-negative acceleration, found {}", self.vel_i_limit)));
+        }
+        if !(self.max_tilt_deg.is_finite() && self.max_tilt_deg > 0.0 && self.max_tilt_deg < 90.0) {
+            return Err(("max_tilt_deg", format!("expected a tilt in (0, 90) degrees, found {}", self.max_tilt_deg)));
+        }
+        Ok(())
     }
 }
 
@@ -83,14 +113,14 @@ impl FlightController {
         let rot = s.q_world_body.to_rotation_matrix();
 
         // Position → velocity set-point.
-        let v_sp = r.v + g.pos_p.component_mul(&(r.p - s.p_world));
+        let v_sp = r.v + Vector3::from(g.pos_p).component_mul(&(r.p - s.p_world));
         // Velocity → acceleration set-point (PID, D on the error with the reference's rate).
         let e_v = v_sp - s.v_world;
         let d_term = self.prev_vel_err.map_or(Vector3::zeros(), |prev| (e_v - prev) / dt);
         self.prev_vel_err = Some(e_v);
-        self.vel_int += g.vel_i.component_mul(&e_v) * dt;
+        self.vel_int += Vector3::from(g.vel_i).component_mul(&e_v) * dt;
         self.vel_int = self.vel_int.map(|x| x.clamp(-g.vel_i_limit, g.vel_i_limit));
-        let a_sp = r.a + g.vel_p.component_mul(&e_v) + self.vel_int + g.vel_d.component_mul(&d_term);
+        let a_sp = r.a + Vector3::from(g.vel_p).component_mul(&e_v) + self.vel_int + Vector3::from(g.vel_d).component_mul(&d_term);
 
         // Acceleration → thrust vector, with the drag the airframe will feel fed forward.
         let mut f = (a_sp + Vector3::new(0.0, 0.0, GRAVITY)) * m;
@@ -125,13 +155,13 @@ impl FlightController {
         let jerk = if jerk.norm() > 50.0 { jerk * (50.0 / jerk.norm()) } else { jerk };
         let h = (jerk - z_d * z_d.dot(&jerk)) * (m / f.norm());
         let w_ff = Vector3::new(-h.dot(&y_d), h.dot(&x_d), 0.0) + r_b.transpose() * Vector3::new(0.0, 0.0, r.yaw_rate);
-        let w_sp = -g.att_p.component_mul(&e_r) + w_ff;
+        let w_sp = -Vector3::from(g.att_p).component_mul(&e_r) + w_ff;
 
         // Rates → torque (PI on angular acceleration, plus ω × Jω).
         let e_w = w_sp - s.w_body;
-        self.rate_int += g.rate_i.component_mul(&e_w) * dt;
+        self.rate_int += Vector3::from(g.rate_i).component_mul(&e_w) * dt;
         self.rate_int = self.rate_int.map(|x| x.clamp(-20.0, 20.0));
-        let alpha = g.rate_p.component_mul(&e_w) + self.rate_int;
+        let alpha = Vector3::from(g.rate_p).component_mul(&e_w) + self.rate_int;
         let j = &self.params.inertia;
         let torque = j * alpha + s.w_body.cross(&(j * s.w_body));
 

@@ -2,7 +2,9 @@
 pub mod controller;
 pub mod pilot;
 pub mod replay;
+pub mod spline;
 pub mod trajectory;
 
 pub use controller::{FlightController, Gains};
-pub use trajectory::{Reference, Trajectory};
+pub use spline::Reference;
+pub use trajectory::Trajectory;

@@ -6,7 +6,7 @@ use nalgebra::{Vector3, Vector4};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::trajectory::{Knot, Piecewise, Quintic};
+use super::spline::{Knot, Piecewise, Quintic};
 
 #[derive(Clone, Debug)]
 pub struct PilotSpec {

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
-use super::trajectory::{Knot, Quintic, Reference};
+use super::spline::{Knot, Quintic, Reference};
 use crate::error::{Error, Result};
 
 /// How to read and condition a recorded path.
