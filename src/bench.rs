@@ -147,6 +147,8 @@ fn resident_mb() -> Option<f64> {
 enum Input {
     Box { bbox: tracker::detect::BBox, image_stamp_s: f64, depth: tracker::sensors::DepthImage },
     Lidar(tracker::sensors::PointCloud),
+    /// The camera's world pose at a frame's end (the world-frame tracker's pose source).
+    Pose(f64, nalgebra::Isometry3<f64>),
 }
 
 /// A recorder that keeps the tracker's inputs (and the extrinsic it used).
@@ -169,6 +171,7 @@ impl sim::record::Recorder for Tape {
     }
     fn lidar(&mut self, _: f64, v: &sim::record::TrackerView) {
         let mut tape = self.inputs.borrow_mut();
+        tape.0.push(Input::Pose(v.cloud.stamp_s + v.cloud.duration_s, v.t_world_cam));
         tape.0.push(Input::Lidar(v.cloud.clone()));
         tape.1 = Some(v.t_world_cam.inverse() * v.t_world_lidar);
     }
@@ -196,6 +199,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
         for input in &inputs {
             match input {
                 Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),
+                Input::Pose(t, pose) => fusion.on_pose(*t, *pose),
                 Input::Lidar(cloud) => {
                     let start = Instant::now();
                     std::hint::black_box(fusion.on_lidar(cloud));
@@ -210,7 +214,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let report = json!({
         "scenario": scenario.display().to_string(),
         "lidar_frames": frames,
-        "boxes": inputs.len() - frames,
+        "boxes": inputs.iter().filter(|i| matches!(i, Input::Box { .. })).count(),
         "points_per_frame": points,
         "repeats": repeats.max(1),
         "update_us_p50": pct(50.0),

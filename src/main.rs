@@ -13,6 +13,7 @@ mod output;
 mod plots;
 mod recording;
 mod snapshot;
+mod stress;
 mod tune;
 
 #[derive(Parser)]
@@ -94,8 +95,8 @@ enum Command {
     /// OUT/trials.csv (every trial) and OUT/best.toml (an overlay for `tandem run --config`), and
     /// prints JSON with the baseline's and the best's cost, on the held-out seeds too.
     ///
-    /// Example: tandem tune --scenarios 'scenes/indoor_tracking.toml' --param tracker.noise.q_pos=log:1e-4..1
-    /// --param tracker.r=log:0.01..1 --trials 50 --seeds 1,2,3 --holdout-seeds 11,12,13
+    /// Example: tandem tune --scenarios 'scenes/indoor_tracking.toml' --param tracker.gate.chi2=8..60
+    /// --param tracker.noise.sigma_a=log:0.3..10 --trials 50 --seeds 1,2,3 --holdout-seeds 11,12,13
     Tune {
         /// Scenario files (a glob, e.g. 'scenes/ci/*.toml'); repeatable.
         #[arg(long = "scenarios", required = true)]
@@ -167,6 +168,10 @@ enum Command {
     /// editors (Taplo / Even Better TOML complete and check `scenes/**/*.toml` with it through
     /// `.taplo.toml`) and other tools. docs/scenario.schema.json is its output.
     Schema,
+    /// Runs a seeded suite of generated flights (indoor hand-held near walls and furniture,
+    /// outdoor following past trees and the building) and prints per flight the tracker's 3D
+    /// RMSE, p95, false-lock share and RMSE within 5 m (stderr, as they finish; JSON on stdout).
+    Stress(stress::StressArgs),
     /// Benchmarks, printed as JSON.
     Bench {
         #[command(subcommand)]
@@ -379,6 +384,7 @@ fn main() -> ExitCode {
         }
         Command::EvalDetector { data, model, sizes, threads, gate, split } => eval_detector::eval_detector(&data, &model, &sizes, threads, gate, &split),
         Command::Schema => schema(),
+        Command::Stress(args) => stress::stress(args),
         Command::Bench { what } => bench::run(what),
     };
     match result {

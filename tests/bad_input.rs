@@ -90,8 +90,9 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     let old_flight = write(dir.path(), "flight.toml", &base().replace("[uav.flight]\nkind = \"hover\"\n", "[uav]\ntrajectory = \"hover\"\n[uav.hover]\n"));
     assert_exit(&tandem(&["run", &old_flight]), 2, &["flight.toml", "uav.trajectory", "now `uav.flight.kind"]);
     // A tagged table's default kind lets a --set reach inside it; a key of another kind is named.
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.sigma_a=2"]), 2, &["tracker.noise", "unknown field `sigma_a`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.q_vel=-1"]), 2, &["--set", "tracker.noise.q_vel", "positive"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.q_vel=2"]), 2, &["tracker.noise", "unknown field `q_vel`"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.sigma_a=-1"]), 2, &["--set", "tracker.noise.sigma_a", "positive"]);
+    assert_exit(&tandem(&["run", &ok, "--set", "tracker.r=0.2"]), 2, &["--set", "tracker.r", "now `tracker.measurement_noise.r"]);
     assert_exit(&tandem(&["run", &ok, "--set", "uav.controller.max_tilt_deg=95"]), 2, &["--set", "uav.controller.max_tilt_deg", "(0, 90)"]);
     assert_exit(&tandem(&["run", &ok, "--set", "tracker.roi.outlier_mads=0"]), 2, &["--set", "tracker.roi.outlier_mads"]);
     // The scenario's own bad value is still the scenario's.

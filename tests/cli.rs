@@ -142,8 +142,8 @@ fn every_shipped_scenario_loads() {
             sim::scenario::Scenario::load(&p, &overrides).unwrap_or_else(|e| panic!("{e}"));
         }
     }
-    // The shipped overlays apply to the scenarios they were tuned on.
-    for entry in std::fs::read_dir(repo().join("scenes/tuned")).unwrap() {
+    // The shipped overlays apply to the scenarios they were tuned on, and the paper's tracker to any.
+    for entry in std::fs::read_dir(repo().join("scenes/tuned")).unwrap().chain(std::fs::read_dir(repo().join("scenes/overlays")).unwrap()) {
         let overlay = entry.unwrap().path();
         for sc in ["scenes/ci/outdoor_follow.toml", "scenes/ci/indoor_handheld.toml"] {
             sim::scenario::Scenario::load_with(&repo().join(sc), std::slice::from_ref(&overlay), &[]).unwrap_or_else(|e| panic!("{e}"));

@@ -1,5 +1,5 @@
 //! Every runtime parameter of the method is reachable from the command line: each key of
-//! `[tracker]` (with `[tracker.roi]`, `[tracker.noise]`) and `[follow]`, set with `--set`, reaches
+//! `[tracker]` (with its nested tables) and `[follow]`, set with `--set`, reaches
 //! the configuration the tracker and the follower are built from; the flight controller's gains
 //! reach the flight.
 mod common;
@@ -13,6 +13,7 @@ fn changed(key: &str, v: &toml::Value) -> toml::Value {
         toml::Value::Integer(i) => toml::Value::Integer(i + 1),
         toml::Value::Float(x) => toml::Value::Float(if *x == 0.0 { 0.01 } else { x * 0.75 }),
         toml::Value::String(s) if key == "tracker.mode" => toml::Value::String(if s == "fusion" { "lidar-only" } else { "fusion" }.into()),
+        toml::Value::String(s) if key == "tracker.frame" => toml::Value::String(if s == "world" { "camera" } else { "world" }.into()),
         other => panic!("no changed value for {key} = {other}"),
     }
 }
@@ -39,20 +40,23 @@ fn every_tracker_and_follower_key_set_from_the_command_line_reaches_the_runtime(
     for (table, v) in &defaults {
         leaves(table, v, &mut keys);
     }
-    // The noise model's other kind, and its key.
-    keys.retain(|(k, _)| k != "tracker.noise.kind");
+    // The tagged tables' kinds are checked below, with their other variants' keys.
+    keys.retain(|(k, _)| !k.ends_with(".kind"));
     assert!(keys.len() >= 25, "{keys:?}");
     for (key, default) in keys {
         let value = changed(&key, &default);
         let set = format!("{key}={value}");
         let sc = scenario("outdoor_follow.toml", &["detector.kind=oracle", &set]);
         let setup = sc.perception_setup().unwrap_or_else(|e| panic!("{set}: {e}"));
-        let (follow, _) = setup.follow.expect("outdoor_follow follows");
+        let follow = setup.follow.expect("outdoor_follow follows");
         let built = if key.starts_with("tracker.") { toml::Value::try_from(&setup.tracker) } else { toml::Value::try_from(&follow) }.unwrap();
         assert_eq!(at(&built, &key), &value, "{set} did not reach the runtime");
     }
-    let white = scenario("outdoor_follow.toml", &["detector.kind=oracle", "tracker.noise={kind=\"white-acceleration\",sigma_a=1.5}"]);
-    assert_eq!(white.perception_setup().unwrap().tracker.noise, tracker::kalman::ProcessNoise::WhiteAcceleration { sigma_a: 1.5 });
+    let paper = scenario("outdoor_follow.toml", &["detector.kind=oracle", "tracker.noise={kind=\"paper\",q_vel=3.0}", "tracker.gate={kind=\"distance\",m2=0.5}", "tracker.measurement_noise={kind=\"paper\",r=0.2}"]);
+    let t = paper.perception_setup().unwrap().tracker;
+    assert_eq!(t.noise, tracker::kalman::ProcessNoise::Paper { q_pos: 0.01, q_vel: 3.0 });
+    assert_eq!(t.gate, tracker::fusion::Gate::Distance { m2: 0.5 });
+    assert_eq!(t.measurement_noise, tracker::fusion::MeasurementNoise::Paper { r: 0.2 });
 }
 
 #[test]

@@ -9,7 +9,7 @@ fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
     let dir = tempfile::tempdir().unwrap();
     let tune = |out: &str| {
         tandem(&[
-            "tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=log:0.02..0.5", "--param", "tracker.noise.q_vel=1..20",
+            "tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.noise.sigma_a=log:0.5..5", "--param", "tracker.gate.chi2=10..50",
             "--trials", "3", "--seeds", "1", "--holdout-seeds", "2", "--jobs", "2", "--set", "duration_s=1.5", "--out", out,
         ])
     };
@@ -21,7 +21,7 @@ fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
     assert!(summary["holdout_baseline_cost"].is_f64() && summary["holdout_best_cost"].is_f64(), "{summary}");
     let csv = std::fs::read_to_string(a.join("trials.csv")).unwrap();
     assert_eq!(csv.lines().count(), 5, "header, baseline and three trials: {csv}");
-    assert!(csv.starts_with("trial,tracker.r,tracker.noise.q_vel,cost,indoor_handheld@seed1"));
+    assert!(csv.starts_with("trial,tracker.noise.sigma_a,tracker.gate.chi2,cost,indoor_handheld@seed1"));
     assert!(tune(&b.display().to_string()).status.success());
     assert_eq!(csv, std::fs::read_to_string(b.join("trials.csv")).unwrap(), "same seed, same trials");
     // The overlay is what `tandem run --config` applies.
@@ -32,21 +32,21 @@ fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
 
 #[test]
 fn bad_tune_arguments_are_clear_errors() {
-    let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.r=0.5..0.1", "--trials", "2"]);
+    let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.noise.sigma_a=0.5..0.1", "--trials", "2"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("LO < HI"));
     let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.roi.tau=0..3", "--trials", "2"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("tracker.roi.tau"), "{}", String::from_utf8_lossy(&out.stderr));
-    let out = tandem(&["tune", "--scenarios", "scenes/nothing/*.toml", "--param", "tracker.r=0.1..0.2"]);
+    let out = tandem(&["tune", "--scenarios", "scenes/nothing/*.toml", "--param", "tracker.noise.sigma_a=0.1..0.2"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no scenario file matches"));
     let bad = tempfile::NamedTempFile::new().unwrap();
-    std::fs::write(bad.path(), "[tracker]\nr = \"high\"\n").unwrap();
+    std::fs::write(bad.path(), "[tracker]\np0_pos = \"high\"\n").unwrap();
     let out = tandem(&["run", "scenes/ci/indoor_handheld.toml", "--config", &bad.path().display().to_string()]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains(&bad.path().display().to_string()) && err.contains("tracker.r"), "{err}");
+    assert!(err.contains(&bad.path().display().to_string()) && err.contains("tracker.p0_pos"), "{err}");
 }
 
 #[test]
@@ -59,8 +59,9 @@ fn the_shipped_tuned_gains_beat_the_defaults_on_an_unseen_seed() {
         let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         (s["follow"]["distance_error_rmse_m"].as_f64().unwrap(), s["tracker"]["rmse_3d_m"].as_f64().unwrap())
     };
-    let (follow, track) = score(&[]);
-    let (follow_tuned, track_tuned) = score(&["--config", "scenes/tuned/ci_follow.toml"]);
+    // Tuned with the paper's tracker, so compared on it.
+    let (follow, track) = score(&["--config", "scenes/overlays/paper_tracker.toml"]);
+    let (follow_tuned, track_tuned) = score(&["--config", "scenes/overlays/paper_tracker.toml", "--config", "scenes/tuned/ci_follow.toml"]);
     assert!(follow_tuned < 0.7 * follow, "stand-off error {follow_tuned} tuned vs {follow} default");
     assert!(track_tuned < track, "tracking RMSE {track_tuned} tuned vs {track} default");
 }

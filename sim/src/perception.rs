@@ -9,7 +9,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
 use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
-use tracker::fusion::{Estimate, Fusion, FusionConfig, Step};
+use tracker::fusion::{Estimate, Fusion, FusionConfig, Frame, Step};
 use tracker::roi::Source;
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
@@ -21,7 +21,7 @@ use crate::camera::CameraSpec;
 use crate::detector::DetectorSpec;
 use crate::dropout::{Dropout, Sensor};
 use crate::pose::PoseSourceSpec;
-use crate::score::{FollowScore, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
+use crate::score::{FollowScore, MeasurementError, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
 use crate::world::{RigidState, SensorMounts};
 
 /// The tracker in the loop as the simulator runs it: the scenario's `[perception]`. These are the
@@ -60,8 +60,13 @@ pub struct PerceptionSetup {
     pub extrinsic: Option<RigidTransform>,
     /// Applied on the left of the extrinsic the tracker is given.
     pub extrinsic_error: Isometry3<f64>,
-    /// The follower's gains and the UGV's pose source, when following.
-    pub follow: Option<(FollowConfig, PoseSourceSpec)>,
+    /// The follower's gains, when following.
+    pub follow: Option<FollowConfig>,
+    /// Where the UGV believes it is: the follower's pose, and the world-frame tracker's when the
+    /// head rides the UGV.
+    pub pose_source: PoseSourceSpec,
+    /// The head is hand-held: its pose comes from VICON (as in the authors' room), taken as exact.
+    pub handheld: bool,
     /// The camera's dropouts are applied here, the LiDAR's by the run.
     pub dropouts: Vec<Dropout>,
     pub lidar_hz: f64,
@@ -128,6 +133,8 @@ struct Stats {
     longest_outage_s: f64,
     locked_now: bool,
     sources: [u64; 3],
+    /// Per source: count, sum of squared lateral errors, sum and sum of squares of range errors.
+    measurement_err: [(u64, f64, f64, f64); 3],
     update_us: Vec<f64>,
     distance_err: Vec<f64>,
     in_fov: u64,
@@ -155,10 +162,29 @@ pub struct Perception {
     false_lock_m: f64,
     queue: VecDeque<Delivery>,
     fusion: Fusion,
-    follower: Option<(Follower, PoseSource, f64)>,
+    follower: Option<(Follower, f64)>,
+    pose_source: PoseSource,
+    handheld: bool,
+    /// The UGV's believed pose at the last `on_pose` (world-frame tracker on the UGV).
+    believed: Option<Pose2>,
     twist: Twist,
     stats: Stats,
     pub stages: Stages,
+}
+
+fn source_index(s: Source) -> usize {
+    match s {
+        Source::Lidar => 0,
+        Source::DepthImage => 1,
+        Source::Cluster => 2,
+    }
+}
+
+/// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
+fn believed_camera(ugv: &RigidState, believed: &Pose2, t_world_cam: &Isometry3<f64>) -> Isometry3<f64> {
+    let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
+    let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
+    believed_ugv * (t_world_ugv.inverse() * t_world_cam)
 }
 
 impl Perception {
@@ -167,9 +193,9 @@ impl Perception {
         let k = spec.intrinsics;
         let t_cam_lidar = setup.extrinsic.unwrap_or_else(|| mounts.cam_lidar());
         let fusion = Fusion::new(setup.tracker, k, setup.extrinsic_error * t_cam_lidar);
-        let follower = setup.follow.map(|(f, pose)| {
+        let follower = setup.follow.map(|f| {
             let standoff = f.standoff_m;
-            (Follower::new(f), PoseSource::new(pose, setup.seed ^ 0x9051), standoff)
+            (Follower::new(f), standoff)
         });
         Perception {
             t_head_cam: mounts.head_cam,
@@ -188,6 +214,9 @@ impl Perception {
             queue: VecDeque::new(),
             fusion,
             follower,
+            pose_source: PoseSource::new(setup.pose_source, setup.seed ^ 0x9051),
+            handheld: setup.handheld,
+            believed: None,
             twist: Twist::default(),
             stats: Stats::default(),
             stages: Stages::default(),
@@ -197,6 +226,22 @@ impl Perception {
     /// The camera's world pose for a sensor-head pose.
     pub fn camera_pose(&self, head: &Isometry3<f64>) -> Isometry3<f64> {
         head * self.t_head_cam
+    }
+
+    /// The sensor's pose at time t for the world-frame tracker: the camera's true pose and the
+    /// UGV's true state, of which the tracker is given what the platform's pose source reports.
+    pub fn on_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>, ugv: &RigidState) {
+        if self.fusion.cfg.frame != Frame::World {
+            return;
+        }
+        if self.handheld {
+            self.fusion.on_pose(t, *t_world_cam);
+            return;
+        }
+        let (_, _, yaw) = ugv.q_world_body.euler_angles();
+        let believed = self.pose_source.observe(&Pose2 { p: ugv.p_world.xy(), yaw });
+        self.believed = Some(believed);
+        self.fusion.on_pose(t, believed_camera(ugv, &believed, t_world_cam));
     }
 
     /// The follower's twist, when following.
@@ -268,16 +313,19 @@ impl Perception {
             r.lidar(t, &view);
         }
         self.stages.logging += logging.elapsed();
-        if let Some((follower, pose_source, standoff)) = self.follower.as_mut() {
+        if let Some((follower, standoff)) = self.follower.as_mut() {
             let ugv = &truth.ugv;
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
-            let truth_pose = Pose2 { p: ugv.p_world.xy(), yaw };
-            let believed = pose_source.observe(&truth_pose);
-            // The camera as the UGV believes it is: its true mounting on the believed pose.
-            let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
-            let t_ugv_cam = t_world_ugv.inverse() * t_world_cam;
-            let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
-            let waypoint = est.p_cam.map(|p| (believed_ugv * t_ugv_cam * p).xy().coords);
+            let believed = match self.believed {
+                Some(b) => b,
+                None => self.pose_source.observe(&Pose2 { p: ugv.p_world.xy(), yaw }),
+            };
+            // The world-frame tracker's estimate is in the pose source's world already; the
+            // camera-frame one goes there through the camera as the UGV believes it is.
+            let waypoint = match est.p_world {
+                Some(p) => Some(p.xy().coords),
+                None => est.p_cam.map(|p| (believed_camera(ugv, &believed, t_world_cam) * p).xy().coords),
+            };
             self.twist = match waypoint {
                 Some(w) => follower.command(&w, &believed, 1.0 / self.lidar_hz),
                 None => Twist::default(), // searching: stand still and wait for a box
@@ -298,11 +346,16 @@ impl Perception {
             s.first_lock_s = Some(t);
         }
         if let Step::Updated(src) | Step::Initialised(src) = est.step {
-            s.sources[match src {
-                Source::Lidar => 0,
-                Source::DepthImage => 1,
-                Source::Cluster => 2,
-            }] += 1;
+            let i = source_index(src);
+            s.sources[i] += 1;
+            if let Some(m) = est.measurement {
+                let ray = truth_cam.coords.normalize();
+                let e = m.p_cam - truth_cam;
+                let along = e.dot(&ray);
+                let across2 = (e - ray * along).norm_squared();
+                let acc = &mut s.measurement_err[i];
+                *acc = (acc.0 + 1, acc.1 + across2, acc.2 + along, acc.3 + along * along);
+            }
         }
         let range = truth_cam.coords.norm();
         let band = RANGE_BANDS_M.iter().position(|&(lo, hi)| lo <= range && range < hi).unwrap_or(RANGE_BANDS_M.len() - 1);
@@ -376,6 +429,17 @@ impl Perception {
                     (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 / self.lidar_hz, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
                 })
                 .collect(),
+            measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]
+                .into_iter()
+                .filter_map(|src| {
+                    let (n, across2, sum, sum2) = s.measurement_err[source_index(src)];
+                    let mean = sum / n.max(1) as f64;
+                    (n > 0).then(|| {
+                        let e = MeasurementError { count: n, lateral_rms_m: (across2 / (2 * n) as f64).sqrt(), range_bias_m: mean, range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt() };
+                        (Step::Updated(src).label().trim_start_matches("updated-").to_string(), e)
+                    })
+                })
+                .collect(),
         }
     }
 
@@ -431,6 +495,8 @@ mod tests {
             extrinsic: None,
             extrinsic_error: Isometry3::identity(),
             follow: None,
+            pose_source: PoseSourceSpec::default(),
+            handheld: true,
             dropouts,
             lidar_hz: 50.0,
             false_lock_m: 0.5,

@@ -223,6 +223,7 @@ impl<'a> Simulation<'a> {
         let mut sensing = Duration::ZERO;
         if let (Some(p), Some(cam), Some((camera, outline))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
             let from = Instant::now();
+            p.on_pose(t, &cam, &self.world.ugv_state());
             let world = &self.world;
             let k = camera.spec.intrinsics;
             let mut capture = || camera.capture(world, t, &cam).map(|f| Image { color: f.color, depth: f.depth, truth_box: outline.image_box(world, &k, &cam) });

@@ -453,11 +453,13 @@ const RENAMED: &[(&str, &str)] = &[
     ("tracker.q_pos", "tracker.noise.q_pos"),
     ("tracker.q_vel", "tracker.noise.q_vel"),
     ("tracker.sigma_a", "tracker.noise.sigma_a (with kind = \"white-acceleration\")"),
+    ("tracker.r", "tracker.measurement_noise.r (with kind = \"paper\")"),
+    ("tracker.gate_m2", "tracker.gate.m2 (with kind = \"distance\")"),
 ];
 
 /// Tagged tables whose `kind` may be left out for its default: a `--set` or overlay can then
 /// reach a key inside (`--set tracker.noise.q_vel=3`) without restating the kind.
-const DEFAULT_KINDS: &[(&str, &str, &str)] = &[("tracker", "noise", "paper"), ("ugv", "pose_source", "vicon")];
+const DEFAULT_KINDS: &[(&str, &str, &str)] = &[("tracker", "noise", "white-acceleration"), ("tracker", "measurement_noise", "per-source"), ("tracker", "gate", "mahalanobis"), ("ugv", "pose_source", "vicon")];
 
 /// The first renamed key the table holds, with its new name.
 fn renamed_key(table: &toml::Table) -> Option<(&'static str, &'static str)> {
@@ -866,7 +868,9 @@ impl Scenario {
             tracker: c.tracker.clone(),
             extrinsic,
             extrinsic_error: Isometry3::from_parts(Translation3::from(Vector3::from(p.extrinsic_translation_error_m)), UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2])),
-            follow: c.ugv.follow.then(|| (c.follow.clone(), c.ugv.pose_source.clone())),
+            follow: c.ugv.follow.then(|| c.follow.clone()),
+            pose_source: c.ugv.pose_source.clone(),
+            handheld: matches!(c.rig, Rig::Handheld(_)),
             dropouts: c.dropout.clone(),
             lidar_hz: c.lidar.frame_hz,
             false_lock_m: c.score.false_lock_m,

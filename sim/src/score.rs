@@ -104,6 +104,20 @@ pub struct TrackerScore {
     pub source_fraction: [f64; 3],
     /// Time and 3D RMSE per range band of the drone (`RANGE_BANDS_M`), by `range_band_name`.
     pub range_bands: std::collections::BTreeMap<String, RangeBand>,
+    /// The errors of the measurements the filter took, by source (`lidar`, `depth-image`,
+    /// `cluster`), against the truth at the LiDAR frame that took them: what R should be.
+    pub measurement_errors: std::collections::BTreeMap<String, MeasurementError>,
+}
+
+/// One source's measurement errors, split across and along the camera's viewing ray.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct MeasurementError {
+    pub count: u64,
+    /// RMS of the error across the ray (both axes together, per axis), m.
+    pub lateral_rms_m: f64,
+    /// Mean and standard deviation of the error along the ray (positive: behind the drone), m.
+    pub range_bias_m: f64,
+    pub range_std_m: f64,
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -160,6 +174,7 @@ impl Score {
                 locked_at_end: false,
                 source_fraction: [0.0; 3],
                 range_bands: RANGE_BANDS_M.iter().map(|&b| (range_band_name(b), RangeBand { seconds: 0.0, rmse_3d_m: Some(0.0) })).collect(),
+                measurement_errors: Default::default(),
             }),
             follow: follow.then_some(FollowScore { distance_error_rmse_m: 0.0, in_fov_fraction: 0.0 }),
         };

@@ -3,9 +3,31 @@
 //! - Searching: a fresh gated box whose ROI yields a measurement (strict criterion: its depth from
 //!   LiDAR, or from the depth image in camera-only mode) initialises the filter → Tracking.
 //! - Tracking: predict to the frame's stamp; a fresh box refreshes the ROI measurement; without
-//!   one, LiDAR points near the prediction are clustered and the nearest cluster, if inside the
-//!   gate, is the measurement; with none, the prediction is the output. More than
+//!   one, LiDAR points near the prediction are clustered and the nearest admissible cluster, if
+//!   inside the gate, is the measurement; with none, the prediction is the output. More than
 //!   `max_failures` frames in a row without a measurement → Searching again.
+//!
+//! The frame of the filter: the paper's is the camera's (`frame = "camera"`), so the sensor's own
+//! motion is folded into the drone's. `frame = "world"` keeps the state in the frame of the
+//! platform's pose source (`on_pose`): every LiDAR point goes to the world from the sensor's pose
+//! at its own time (the frame is de-skewed in slices), a box from the camera's pose when its image
+//! was taken (latency-aware) or now (the paper's timing), and the prediction no longer has to
+//! absorb the sensor turning.
+//!
+//! Association, each rule because a wall behind a small drone otherwise wins:
+//! - the gate is the innovation's Mahalanobis distance under the filter's covariance and the
+//!   source's R (χ², 3 degrees of freedom), so it is tight when the track is sure and opens when
+//!   it is not; the authors' fixed squared distance stays as `gate = { kind = "distance" }`;
+//! - a cluster wider than the airframe (`cluster_max_extent_m`) is a patch of wall, floor or
+//!   foliage, never the drone;
+//! - in the world frame, returns in the static map (voxels that returned points in earlier frames
+//!   while the track was elsewhere) are the scene: they are neither clustered nor taken in an ROI;
+//! - in the ROI the nearest compact group of depths is taken (roi.rs).
+//!
+//! R per source: a box's measurement has its bearing from the box and its range from LiDAR (or
+//! the depth image, whose error grows as z²); a cluster's centroid is off the airframe's centre
+//! across the ray by more. Each R is diagonal in (across, across, along) the viewing ray.
+//!
 //! The paper applies a box to the next LiDAR frame after it arrives; `latency_aware` instead
 //! applies it at its image's timestamp, against the LiDAR frame nearest that time, by rolling the
 //! filter back and replaying the frames since.
@@ -16,8 +38,10 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use crate::cluster::{centroid, euclidean_clusters};
 use crate::detect::BBox;
 use crate::kalman::{KalmanFilter, ProcessNoise};
-use crate::roi::{Measurement, RoiConfig, Source, measure, to_camera};
+use crate::poses::PoseBuffer;
+use crate::roi::{Measurement, RoiConfig, Source, measure};
 use crate::sensors::{CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
+use crate::static_map::{StaticMap, StaticMapConfig};
 
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
@@ -32,20 +56,183 @@ pub enum Mode {
     LidarOnly,
 }
 
-/// The tracker's settings: the scenario's `[tracker]` table, with `[tracker.roi]` and
-/// `[tracker.noise]`. Each key may be left out for its default (the authors' code values where
-/// the paper is silent).
+/// The frame the filter's state lives in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum Frame {
+    /// The camera's optical frame, as the paper: the sensor's motion is the drone's.
+    Camera,
+    /// The world frame of the platform's pose source (`Fusion::on_pose`).
+    #[default]
+    World,
+}
+
+/// The measurement gate: the scenario's `[tracker.gate]`, tagged by `kind`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Gate {
+    /// The innovation's squared Mahalanobis distance under S = HPHᵀ + R below `chi2` (default
+    /// 30: the measured errors are not Gaussian, a cluster's centroid is biased across the ray,
+    /// and χ²₃'s 99 % point, 11.34, gates out a drone turning hard; measured on the indoor
+    /// scenarios, docs/PERFORMANCE.md).
+    Mahalanobis {
+        #[serde(default = "default_chi2")]
+        chi2: f64,
+    },
+    /// The authors': the squared distance to the prediction below `m2`, m² (default 0.8).
+    Distance {
+        #[serde(default = "default_gate_m2")]
+        m2: f64,
+    },
+}
+
+fn default_chi2() -> f64 {
+    30.0
+}
+fn default_gate_m2() -> f64 {
+    0.8
+}
+
+impl Default for Gate {
+    fn default() -> Self {
+        Gate::Mahalanobis { chi2: default_chi2() }
+    }
+}
+
+/// R across and along a viewing ray (unit `ray`): σ_lateral² on the two axes across it, σ_range²
+/// along it.
+fn ray_covariance(ray: &Vector3<f64>, lateral_m: f64, range_m: f64) -> Matrix3<f64> {
+    Matrix3::identity() * (lateral_m * lateral_m) + ray * ray.transpose() * (range_m * range_m - lateral_m * lateral_m)
+}
+
+/// The measurement noise R: the scenario's `[tracker.measurement_noise]`, tagged by `kind`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MeasurementNoise {
+    /// R = r·I for every source, m² (the authors': r = 0.1).
+    Paper {
+        #[serde(default = "default_r")]
+        r: f64,
+    },
+    /// R per source, 1σ across (`lateral`) and along (`range`) the viewing ray, m. Defaults from
+    /// the errors measured on the shipped indoor scenario (`tracker.measurement_errors` in
+    /// score.json; docs/PERFORMANCE.md).
+    PerSource {
+        /// A box's measurement from the ROI's LiDAR points (default 0.015).
+        #[serde(default = "default_lidar_lateral")]
+        lidar_lateral_m: f64,
+        /// (default 0.03)
+        #[serde(default = "default_lidar_range")]
+        lidar_range_m: f64,
+        /// A box's measurement from the depth image (default 0.015).
+        #[serde(default = "default_lidar_lateral")]
+        depth_image_lateral_m: f64,
+        /// Plus `depth_image_range_per_m2`·z² (default 0.01).
+        #[serde(default = "default_depth_range")]
+        depth_image_range_m: f64,
+        /// The stereo depth's growth with range, 1/m (default 0.004).
+        #[serde(default = "default_depth_range_per_m2")]
+        depth_image_range_per_m2: f64,
+        /// A LiDAR cluster between boxes (default 0.1: its measured error is 5 cm, but it is
+        /// the same from frame to frame, as the drone's aspect, so it carries less than a white
+        /// 5 cm would; 0.1 measured best on the indoor scenarios).
+        #[serde(default = "default_cluster")]
+        cluster_lateral_m: f64,
+        /// (default 0.1)
+        #[serde(default = "default_cluster")]
+        cluster_range_m: f64,
+    },
+}
+
+fn default_r() -> f64 {
+    0.1
+}
+fn default_lidar_lateral() -> f64 {
+    0.015
+}
+fn default_lidar_range() -> f64 {
+    0.03
+}
+fn default_depth_range() -> f64 {
+    0.01
+}
+fn default_depth_range_per_m2() -> f64 {
+    0.004
+}
+fn default_cluster() -> f64 {
+    0.1
+}
+
+impl Default for MeasurementNoise {
+    fn default() -> Self {
+        MeasurementNoise::PerSource {
+            lidar_lateral_m: default_lidar_lateral(),
+            lidar_range_m: default_lidar_range(),
+            depth_image_lateral_m: default_lidar_lateral(),
+            depth_image_range_m: default_depth_range(),
+            depth_image_range_per_m2: default_depth_range_per_m2(),
+            cluster_lateral_m: default_cluster(),
+            cluster_range_m: default_cluster(),
+        }
+    }
+}
+
+impl MeasurementNoise {
+    /// R of a measurement from `source` at `p_cam` (camera frame), in the filter's frame, which is
+    /// the camera's rotated by `rot`.
+    fn covariance(&self, source: Source, p_cam: &Point3<f64>, rot: &Matrix3<f64>) -> Matrix3<f64> {
+        match *self {
+            MeasurementNoise::Paper { r } => Matrix3::identity() * r,
+            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
+                let z = p_cam.coords.norm().max(1e-6);
+                let (lateral, range) = match source {
+                    Source::Lidar => (lidar_lateral_m, lidar_range_m),
+                    Source::DepthImage => (depth_image_lateral_m, depth_image_range_m + depth_image_range_per_m2 * z * z),
+                    Source::Cluster => (cluster_lateral_m, cluster_range_m),
+                };
+                ray_covariance(&(rot * p_cam.coords / z), lateral, range)
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        let positive = |v: f64, key: &'static str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err((key, format!("expected a positive number, found {v}"))) };
+        match *self {
+            MeasurementNoise::Paper { r } => positive(r, "measurement_noise.r"),
+            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
+                positive(lidar_lateral_m, "measurement_noise.lidar_lateral_m")?;
+                positive(lidar_range_m, "measurement_noise.lidar_range_m")?;
+                positive(depth_image_lateral_m, "measurement_noise.depth_image_lateral_m")?;
+                positive(depth_image_range_m, "measurement_noise.depth_image_range_m")?;
+                if !(depth_image_range_per_m2.is_finite() && depth_image_range_per_m2 >= 0.0) {
+                    return Err(("measurement_noise.depth_image_range_per_m2", format!("expected a non-negative number, found {depth_image_range_per_m2}")));
+                }
+                positive(cluster_lateral_m, "measurement_noise.cluster_lateral_m")?;
+                positive(cluster_range_m, "measurement_noise.cluster_range_m")
+            }
+        }
+    }
+}
+
+/// The tracker's settings: the scenario's `[tracker]`, with `[tracker.roi]`, `[tracker.noise]`,
+/// `[tracker.measurement_noise]`, `[tracker.gate]` and `[tracker.static_map]`. Each key may be
+/// left out for its default (the authors' code values where the paper is silent, except where
+/// this crate goes beyond the paper: the world frame, the Mahalanobis gate, R per source, the
+/// static map; `frame = "camera"`, `gate = { kind = "distance" }`, `measurement_noise = { kind =
+/// "paper" }` and `static_map.enabled = false` give the paper's method).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FusionConfig {
     /// Which measurements are used: `fusion` (the paper), `camera-only`, `lidar-only`.
     pub mode: Mode,
+    /// The filter's frame: `world` (default) or `camera` (the paper's).
+    pub frame: Frame,
     /// The ROI measurement.
     pub roi: RoiConfig,
     /// The filter's process noise Q.
     pub noise: ProcessNoise,
-    /// Measurement noise R = r·I, m² (default 0.1, the authors').
-    pub r: f64,
+    /// The measurement noise R.
+    pub measurement_noise: MeasurementNoise,
     /// Initial position variance of a new track, m² (default 0.1).
     pub p0_pos: f64,
     /// Initial velocity variance of a new track, m²/s² (default 1.0).
@@ -59,9 +246,13 @@ pub struct FusionConfig {
     pub cluster_min_points: usize,
     /// Largest cluster taken for the drone, points (default 60, the authors').
     pub cluster_max_points: usize,
-    /// A measurement farther than √gate from the prediction is rejected, m² (default 0.8, the
-    /// authors').
-    pub gate_m2: f64,
+    /// A cluster wider than this (its largest distance from its centroid, doubled) is not the
+    /// drone, m (default 0.5: the F330's 0.45 m from propeller tip to tip, and a margin).
+    pub cluster_max_extent_m: f64,
+    /// Which measurements are taken.
+    pub gate: Gate,
+    /// The map of static returns (world frame only).
+    pub static_map: StaticMapConfig,
     /// Frames in a row without a measurement before the track is dropped (default 100).
     pub max_failures: u32,
     /// Apply a box at its image's time by rolling the filter back, instead of at the next LiDAR
@@ -70,20 +261,22 @@ pub struct FusionConfig {
 }
 
 impl Default for FusionConfig {
-    /// The authors' code values where the paper is silent.
     fn default() -> Self {
         FusionConfig {
             mode: Mode::Fusion,
+            frame: Frame::default(),
             roi: RoiConfig::default(),
             noise: ProcessNoise::default(),
-            r: 0.1,
+            measurement_noise: MeasurementNoise::default(),
             p0_pos: 0.1,
             p0_vel: 1.0,
             search_radius_m: 0.3,
             cluster_tolerance_m: 0.06,
             cluster_min_points: 3,
             cluster_max_points: 60,
-            gate_m2: 0.8,
+            cluster_max_extent_m: 0.5,
+            gate: Gate::default(),
+            static_map: StaticMapConfig::default(),
             max_failures: 100,
             latency_aware: false,
         }
@@ -91,12 +284,32 @@ impl Default for FusionConfig {
 }
 
 impl FusionConfig {
+    /// The paper's method as the authors' code has it: the camera frame, R = 0.1·I for every
+    /// source, the 0.8 m² distance gate, no static map, no cluster shape test.
+    pub fn paper() -> Self {
+        FusionConfig {
+            frame: Frame::Camera,
+            noise: ProcessNoise::paper(),
+            measurement_noise: MeasurementNoise::Paper { r: default_r() },
+            gate: Gate::Distance { m2: default_gate_m2() },
+            static_map: StaticMapConfig { enabled: false, ..Default::default() },
+            cluster_max_extent_m: f64::INFINITY,
+            ..Default::default()
+        }
+    }
+
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         self.roi.validate()?;
         self.noise.validate()?;
-        for (v, key) in [(self.r, "r"), (self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.gate_m2, "gate_m2")] {
-            if !(v.is_finite() && v > 0.0) {
+        self.measurement_noise.validate()?;
+        self.static_map.validate()?;
+        let gate = match self.gate {
+            Gate::Mahalanobis { chi2 } => (chi2, "gate.chi2"),
+            Gate::Distance { m2 } => (m2, "gate.m2"),
+        };
+        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), gate] {
+            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && key != "cluster_max_extent_m") {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
@@ -145,10 +358,12 @@ impl Step {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Estimate {
     pub stamp_s: f64,
-    /// In the camera's optical frame; None while searching.
+    /// In the camera's optical frame at the stamp; None while searching.
     pub p_cam: Option<Point3<f64>>,
     pub v_cam: Option<Vector3<f64>>,
     pub covariance: Option<Matrix3<f64>>,
+    /// In the world frame of the pose source (world-frame filter only).
+    pub p_world: Option<Point3<f64>>,
     pub step: Step,
     /// The measurement the filter took this frame, if any.
     pub measurement: Option<Measurement>,
@@ -160,14 +375,23 @@ struct PendingBox {
     depth: Option<DepthImage>,
 }
 
+/// A measurement in the filter's frame, with its R there.
+#[derive(Clone, Copy)]
+struct Taken {
+    m: Measurement,
+    z: Vector3<f64>,
+    r: Matrix3<f64>,
+}
+
 /// One LiDAR frame as the filter saw it, kept to replay after a late box.
 struct Record {
     stamp_s: f64,
-    points_cam: Vec<Point3<f64>>,
+    /// The frame's admissible points (not in the static map), in the filter's frame.
+    points: Vec<Point3<f64>>,
     /// The filter before this frame's step, and the time it is at (the previous frame's stamp,
     /// or a late box's image time after a replay).
     before: Option<(f64, KalmanFilter)>,
-    measurement: Option<Measurement>,
+    taken: Option<Taken>,
 }
 
 pub struct Fusion {
@@ -181,14 +405,39 @@ pub struct Fusion {
     pending: Option<PendingBox>,
     history: VecDeque<Record>,
     last_cluster: Vec<usize>,
+    /// T_world_cam over time (world frame).
+    poses: PoseBuffer,
+    map: Option<StaticMap>,
+    /// Latency-aware: how far a box's measurement lies from the cluster of the same instant,
+    /// smoothed; added to the clusters between boxes (filter frame).
+    cluster_offset: Option<Vector3<f64>>,
 }
 
 /// How long LiDAR frames are kept for a late box.
 const HISTORY_S: f64 = 0.5;
+/// Each box's sample moves the learned cluster offset this far toward it.
+const OFFSET_GAIN: f64 = 0.3;
+/// A LiDAR frame is de-skewed in this many slices of time, each with its own sensor pose.
+const DESKEW_SLICES: usize = 8;
 
 impl Fusion {
     pub fn new(cfg: FusionConfig, k: CameraIntrinsics, t_cam_lidar: RigidTransform) -> Self {
-        Fusion { cfg, k, t_cam_lidar, kf: None, last_stamp: f64::NEG_INFINITY, failures: 0, reinit_count: 0, pending: None, history: VecDeque::new(), last_cluster: Vec::new() }
+        let map = (cfg.frame == Frame::World && cfg.static_map.enabled).then(|| StaticMap::new(cfg.static_map.clone()));
+        Fusion {
+            cfg,
+            k,
+            t_cam_lidar,
+            kf: None,
+            last_stamp: f64::NEG_INFINITY,
+            failures: 0,
+            reinit_count: 0,
+            pending: None,
+            history: VecDeque::new(),
+            last_cluster: Vec::new(),
+            poses: PoseBuffer::new(2.0 * HISTORY_S),
+            map,
+            cluster_offset: None,
+        }
     }
 
     /// The camera–LiDAR extrinsic the tracker was given.
@@ -198,6 +447,20 @@ impl Fusion {
 
     pub fn tracking(&self) -> bool {
         self.kf.is_some()
+    }
+
+    /// The camera's pose in the world at time t (from the platform's pose source), for the
+    /// world-frame filter; times must not decrease.
+    pub fn on_pose(&mut self, t: f64, t_world_cam: RigidTransform) {
+        self.poses.push(t, t_world_cam);
+    }
+
+    /// T_filter_cam at t: None for the identity (the camera-frame filter, or no pose yet).
+    fn t_f_cam(&self, t: f64) -> Option<RigidTransform> {
+        match self.cfg.frame {
+            Frame::Camera => None,
+            Frame::World => self.poses.at(t),
+        }
     }
 
     /// A gated box for the image taken at `image_stamp_s`, with the depth image aligned to it.
@@ -211,9 +474,27 @@ impl Fusion {
         }
     }
 
-    fn box_measurement(&self, b: &PendingBox, points_cam: &[Point3<f64>]) -> Option<Measurement> {
-        let lidar = (self.cfg.mode != Mode::CameraOnly).then_some(points_cam);
-        measure(&b.bbox, &self.cfg.roi, &self.k, lidar, b.depth.as_ref())
+    /// A measurement in the camera frame at time t, taken into the filter's frame with its R.
+    fn take(&self, m: Measurement, t: f64) -> Taken {
+        let pose = self.t_f_cam(t);
+        let (z, rot) = match pose {
+            Some(p) => ((p * m.p_cam).coords, *p.rotation.to_rotation_matrix().matrix()),
+            None => (m.p_cam.coords, Matrix3::identity()),
+        };
+        Taken { m, z, r: self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot) }
+    }
+
+    /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
+    /// at `view_s`.
+    fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64) -> Option<Taken> {
+        let lidar = (self.cfg.mode != Mode::CameraOnly).then(|| match self.t_f_cam(view_s) {
+            Some(pose) => {
+                let inv = pose.inverse();
+                points.iter().map(|p| inv * p).collect::<Vec<_>>()
+            }
+            None => points.to_vec(),
+        });
+        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s))
     }
 
     /// The strict criterion for (re)initialising: the depth must come from the sensor the mode
@@ -225,16 +506,43 @@ impl Fusion {
         }
     }
 
-    /// The LiDAR cluster nearest the prediction; its points' indices go to `last_cluster`.
-    fn cluster_measurement(&mut self, kf: &KalmanFilter, points_cam: &[Point3<f64>]) -> Option<Measurement> {
+    /// The admissible LiDAR cluster nearest the prediction (filter frame); its points' indices
+    /// go to `last_cluster`. A cluster counts when one of its points is within the search
+    /// radius, and is grown from all points within half an airframe beyond it: cut at the
+    /// radius, a cluster would lean toward a prediction that is off, and hold it there.
+    fn cluster_measurement(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
         let pred = Point3::from(kf.position());
-        let index: Vec<usize> = (0..points_cam.len()).filter(|&i| (points_cam[i] - pred).norm() <= self.cfg.search_radius_m).collect();
-        let near: Vec<Point3<f64>> = index.iter().map(|&i| points_cam[i]).collect();
+        let margin = if self.cfg.cluster_max_extent_m.is_finite() { self.cfg.cluster_max_extent_m / 2.0 } else { 0.0 };
+        let reach = self.cfg.search_radius_m + margin;
+        let index: Vec<usize> = (0..points.len()).filter(|&i| (points[i] - pred).norm() <= reach).collect();
+        let near: Vec<Point3<f64>> = index.iter().map(|&i| points[i]).collect();
         let clusters = euclidean_clusters(&near, self.cfg.cluster_tolerance_m, self.cfg.cluster_min_points, self.cfg.cluster_max_points);
-        let (members, best) = clusters.iter().map(|c| (c, centroid(&near, c))).min_by(|a, b| (a.1 - pred).norm().total_cmp(&(b.1 - pred).norm()))?;
+        let extent = |c: &[usize], at: &Point3<f64>| 2.0 * c.iter().map(|&i| (near[i] - at).norm()).fold(0.0, f64::max);
+        let searched = |c: &[usize]| c.iter().any(|&i| (near[i] - pred).norm() <= self.cfg.search_radius_m);
+        let (members, best) = clusters
+            .iter()
+            .filter(|c| searched(c))
+            .map(|c| (c, centroid(&near, c)))
+            .filter(|(c, at)| extent(c, at) <= self.cfg.cluster_max_extent_m)
+            .min_by(|a, b| (a.1 - pred).norm().total_cmp(&(b.1 - pred).norm()))?;
         self.last_cluster = members.iter().map(|&j| index[j]).collect();
-        let ray: Vector3<f64> = best.coords.normalize();
-        Some(Measurement { p_cam: best + ray * self.cfg.roi.surface_offset_m, source: Source::Cluster, samples: near.len() })
+        // The centroid back in the camera frame: the near surface seen along the ray.
+        let at_cam = self.t_f_cam(stamp_s).map_or(best, |p| p.inverse() * best);
+        let ray: Vector3<f64> = at_cam.coords.normalize();
+        let m = Measurement { p_cam: at_cam + ray * self.cfg.roi.surface_offset_m, source: Source::Cluster, samples: members.len() };
+        Some(self.take(m, stamp_s))
+    }
+
+    /// The cluster measurement with the offset learned from the boxes (latency-aware only: there
+    /// a box and a cluster of the same instant are at hand to learn it from). A cluster's centroid
+    /// sits where the LiDAR happens to see the airframe, off its centre by an amount that changes
+    /// slowly with the drone's aspect; unlearned, clusters pull the track off between boxes.
+    fn corrected_cluster(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
+        let mut c = self.cluster_measurement(kf, points, stamp_s)?;
+        if let Some(o) = self.cluster_offset {
+            c.z += o;
+        }
+        Some(c)
     }
 
     /// Indices into the last LiDAR frame of the cluster the filter took, if it took one.
@@ -242,75 +550,122 @@ impl Fusion {
         &self.last_cluster
     }
 
-    fn gated(&self, kf: &KalmanFilter, m: &Measurement) -> bool {
-        (m.p_cam.coords - kf.position()).norm_squared() < self.cfg.gate_m2
+    fn gated(&self, kf: &KalmanFilter, t: &Taken) -> bool {
+        match self.cfg.gate {
+            Gate::Mahalanobis { chi2 } => kf.mahalanobis2(&t.z, &t.r) < chi2,
+            Gate::Distance { m2 } => (t.z - kf.position()).norm_squared() < m2,
+        }
     }
 
     /// One step of the filter at `stamp_s`; returns what it did.
-    fn advance(&mut self, stamp_s: f64, points_cam: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Measurement>) {
-        let from_box = fresh.and_then(|b| self.box_measurement(b, points_cam));
+    fn advance(&mut self, stamp_s: f64, points: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Taken>) {
+        let from_box = fresh.and_then(|b| self.box_measurement(b, points, stamp_s));
         self.last_cluster.clear();
         let Some(mut kf) = self.kf.take() else {
-            return match from_box.filter(|m| self.strict(m)) {
-                Some(m) => {
-                    self.kf = Some(KalmanFilter::new(&m.p_cam.coords, self.cfg.noise, self.cfg.r, self.cfg.p0_pos, self.cfg.p0_vel));
+            return match from_box.filter(|t| self.strict(&t.m)) {
+                Some(t) => {
+                    self.kf = Some(KalmanFilter::new(&t.z, self.cfg.noise, self.cfg.p0_pos, self.cfg.p0_vel));
                     self.failures = 0;
-                    (Step::Initialised(m.source), Some(m))
+                    (Step::Initialised(t.m.source), Some(t))
                 }
                 None => (Step::Searching, None),
             };
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
-        let mut m = from_box.filter(|m| self.gated(&kf, m));
-        if m.is_none() && self.cfg.mode != Mode::CameraOnly {
-            m = self.cluster_measurement(&kf, points_cam).filter(|c| self.gated(&kf, c));
-            if m.is_none() {
+        let mut taken = from_box.filter(|t| self.gated(&kf, t));
+        if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
+            taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
+            if taken.is_none() {
                 self.last_cluster.clear();
             }
         }
-        let step = match m {
-            Some(m) => {
-                kf.update(&m.p_cam.coords);
+        let step = match &taken {
+            Some(t) => {
+                kf.update(&t.z, &t.r);
                 self.failures = 0;
-                Step::Updated(m.source)
+                Step::Updated(t.m.source)
             }
             None => {
                 self.failures += 1;
                 if self.failures > self.cfg.max_failures {
                     self.reinit_count += 1;
                     self.failures = 0;
+                    self.cluster_offset = None;
                     return (Step::Lost, None);
                 }
                 Step::Predicted
             }
         };
         self.kf = Some(kf);
-        (step, m)
+        (step, taken)
+    }
+
+    /// The frame's points in the filter's frame: each from the camera's pose at its own time in
+    /// the world frame (in slices of the frame's duration), by the extrinsic alone in the camera
+    /// frame.
+    fn frame_points(&self, cloud: &PointCloud) -> Vec<Point3<f64>> {
+        let to_cam = |p: &crate::sensors::LidarPoint| self.t_cam_lidar * Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64);
+        if self.t_f_cam(cloud.stamp_s).is_none() {
+            return cloud.points.iter().map(to_cam).collect();
+        }
+        let slice_s = cloud.duration_s.max(1e-9) / DESKEW_SLICES as f64;
+        let poses: Vec<RigidTransform> = (0..DESKEW_SLICES).map(|i| self.t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s).expect("a pose exists")).collect();
+        cloud
+            .points
+            .iter()
+            .map(|p| {
+                let slice = ((p.offset_s as f64 / slice_s) as usize).min(DESKEW_SLICES - 1);
+                poses[slice] * to_cam(p)
+            })
+            .collect()
     }
 
     /// One LiDAR frame: the filter steps here.
     pub fn on_lidar(&mut self, cloud: &PointCloud) -> Estimate {
         let stamp = cloud.stamp_s + cloud.duration_s;
-        let points_cam = to_camera(cloud, &self.t_cam_lidar);
+        let all = self.frame_points(cloud);
+        // The admissible points, and where each stands in the frame.
+        let kept: Vec<usize> = match &self.map {
+            Some(map) => (0..all.len()).filter(|&i| !map.is_static(&all[i])).collect(),
+            None => (0..all.len()).collect(),
+        };
+        let points: Vec<Point3<f64>> = kept.iter().map(|&i| all[i]).collect();
         let fresh = self.pending.take();
         let before = self.kf.clone().map(|k| (self.last_stamp, k));
-        let (step, measurement) = self.advance(stamp, &points_cam, fresh.as_ref());
+        let (step, taken) = self.advance(stamp, &points, fresh.as_ref());
+        for i in self.last_cluster.iter_mut() {
+            *i = kept[*i];
+        }
         self.last_stamp = stamp;
+        if let (Some(map), Some(kf), Some(sensor)) = (self.map.as_mut(), self.kf.as_ref(), self.poses.at(stamp)) {
+            map.observe(&all, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector));
+        }
         if self.cfg.latency_aware {
-            self.history.push_back(Record { stamp_s: stamp, points_cam, before, measurement });
+            self.history.push_back(Record { stamp_s: stamp, points, before, taken });
             while self.history.front().is_some_and(|r| r.stamp_s < stamp - HISTORY_S) {
                 self.history.pop_front();
             }
         }
-        self.estimate(stamp, step, measurement)
+        self.estimate(stamp, step, taken.map(|t| t.m))
     }
 
     fn estimate(&self, stamp_s: f64, step: Step, measurement: Option<Measurement>) -> Estimate {
+        let pose = self.t_f_cam(stamp_s);
+        let to_cam = |kf: &KalmanFilter| match pose {
+            Some(p) => {
+                let r = p.rotation.inverse();
+                let rm = *r.to_rotation_matrix().matrix();
+                (p.inverse() * Point3::from(kf.position()), r * kf.velocity(), rm * kf.position_covariance() * rm.transpose())
+            }
+            None => (Point3::from(kf.position()), kf.velocity(), kf.position_covariance()),
+        };
+        let cam = self.kf.as_ref().map(to_cam);
         Estimate {
             stamp_s,
-            p_cam: self.kf.as_ref().map(|k| Point3::from(k.position())),
-            v_cam: self.kf.as_ref().map(KalmanFilter::velocity),
-            covariance: self.kf.as_ref().map(KalmanFilter::position_covariance),
+            p_cam: cam.map(|c| c.0),
+            v_cam: cam.map(|c| c.1),
+            covariance: cam.map(|c| c.2),
+            p_world: pose.and(self.kf.as_ref()).map(|k| Point3::from(k.position())),
             step,
             measurement,
         }
@@ -325,23 +680,40 @@ impl Fusion {
             self.pending = Some(b); // newer than every frame: the next frame takes it
             return;
         };
-        let nearest = self.history.iter().min_by(|x, y| (x.stamp_s - t).abs().total_cmp(&(y.stamp_s - t).abs())).expect("history is not empty");
-        let Some(m) = self.box_measurement(&b, &nearest.points_cam) else { return };
-        let Some((t_before, mut kf)) = self.history[first_after].before.clone() else { return };
-        kf.predict((t - t_before).max(0.0));
-        if !self.gated(&kf, &m) {
+        let nearest = (0..self.history.len()).min_by(|&x, &y| (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())).expect("history is not empty");
+        let points = std::mem::take(&mut self.history[nearest].points);
+        let m = self.box_measurement(&b, &points, t);
+        let Some((t_before, mut kf)) = self.history[first_after].before.clone() else {
+            self.history[nearest].points = points;
             return;
+        };
+        kf.predict((t - t_before).max(0.0));
+        // The cluster of the same instant, to learn its offset from the box.
+        let stamp = self.history[nearest].stamp_s;
+        let cluster = m.filter(|_| self.cfg.mode != Mode::CameraOnly).and_then(|_| self.cluster_measurement(&kf, &points, stamp));
+        self.history[nearest].points = points;
+        let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return };
+        if let Some(c) = cluster {
+            let sample = m.z - c.z;
+            self.cluster_offset = Some(self.cluster_offset.map_or(sample, |o| o + (sample - o) * OFFSET_GAIN));
         }
-        kf.update(&m.p_cam.coords);
+        kf.update(&m.z, &m.r);
+        // The frames since: a box's measurement stands as it was; a cluster is associated again
+        // with the corrected prediction (the one taken then leaned on the uncorrected one).
+        let mut history = std::mem::take(&mut self.history);
         let mut last = t;
-        for r in self.history.iter_mut().skip(first_after) {
+        for r in history.iter_mut().skip(first_after) {
             r.before = Some((last, kf.clone()));
             kf.predict(r.stamp_s - last);
-            if let Some(rm) = &r.measurement {
-                kf.update(&rm.p_cam.coords);
+            if !r.taken.is_some_and(|tk| tk.m.source != Source::Cluster) && self.cfg.mode != Mode::CameraOnly {
+                r.taken = self.corrected_cluster(&kf, &r.points, r.stamp_s).filter(|c| self.gated(&kf, c));
+            }
+            if let Some(rm) = &r.taken {
+                kf.update(&rm.z, &rm.r);
             }
             last = r.stamp_s;
         }
+        self.history = history;
         self.kf = Some(kf);
         self.failures = 0;
     }
@@ -438,7 +810,7 @@ mod tests {
         // estimate ahead of the target.
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
-        let cfg = FusionConfig { latency_aware: true, noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, r: 0.0004, ..Default::default() };
+        let cfg = FusionConfig { latency_aware: true, noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, measurement_noise: MeasurementNoise::Paper { r: 0.0004 }, ..Default::default() };
         let mut f = Fusion::new(cfg, k, t_cam_lidar());
         let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
         f.on_box(box_around(&k, &at(0.0)), 0.0, None);
@@ -469,7 +841,7 @@ mod tests {
         let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
         let mut errors = [0.0, 0.0];
         for (i, aware) in [false, true].into_iter().enumerate() {
-            let cfg = FusionConfig { latency_aware: aware, noise: ProcessNoise::WhiteAcceleration { sigma_a: 1.0 }, r: 0.001, ..Default::default() };
+            let cfg = FusionConfig { latency_aware: aware, noise: ProcessNoise::WhiteAcceleration { sigma_a: 1.0 }, measurement_noise: MeasurementNoise::Paper { r: 0.001 }, ..Default::default() };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             let mut n = 0.0;
             for step in 0..50 {
@@ -489,5 +861,117 @@ mod tests {
             errors[i] /= n;
         }
         assert!(errors[1] < 0.5 * errors[0], "latency-aware {:.3} m vs paper {:.3} m", errors[1], errors[0]);
+    }
+
+    /// A wall of returns 0.5 m behind a drone at 3 m, in the camera frame (z forward).
+    fn wall_behind(stamp: f64, drone: Option<Point3<f64>>) -> PointCloud {
+        let inv = t_cam_lidar().inverse();
+        let mut points: Vec<LidarPoint> = (0..15)
+            .flat_map(|i| (0..15).map(move |j| Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5)))
+            .map(|p| inv * p)
+            .map(|q| LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 })
+            .collect();
+        points.extend(frame(stamp, drone, 8).points);
+        PointCloud { stamp_s: stamp, duration_s: 0.02, points }
+    }
+
+    #[test]
+    fn the_mahalanobis_gate_refuses_a_wall_cluster_behind_the_drone() {
+        // A sure track at 3 m; the drone's returns vanish, a wall patch (one compact cluster) sits
+        // 0.5 m behind it: the authors' 0.8 m² gate takes the wall, the Mahalanobis gate at χ²₃'s
+        // 99 % point with a cluster's measured 4 cm σ does not. (With the defaults, σ 0.1 m and
+        // χ² 30, a wall 0.5 m behind is inside the gate: there the static map refuses it.)
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.0, 0.0, 3.0);
+        let noise = MeasurementNoise::PerSource {
+            lidar_lateral_m: 0.015,
+            lidar_range_m: 0.03,
+            depth_image_lateral_m: 0.015,
+            depth_image_range_m: 0.01,
+            depth_image_range_per_m2: 0.004,
+            cluster_lateral_m: 0.04,
+            cluster_range_m: 0.04,
+        };
+        for (gate, takes_wall) in [(Gate::Distance { m2: 0.8 }, true), (Gate::Mahalanobis { chi2: 11.34 }, false)] {
+            let cfg = FusionConfig { gate, measurement_noise: noise, frame: Frame::Camera, search_radius_m: 0.6, cluster_max_points: 400, cluster_max_extent_m: f64::INFINITY, ..Default::default() };
+            let mut f = Fusion::new(cfg, k, t_cam_lidar());
+            for i in 0..30 {
+                if i % 3 == 0 {
+                    f.on_box(box_around(&k, &target), 0.02 * i as f64, None);
+                }
+                f.on_lidar(&frame(0.02 * i as f64, Some(target), 8));
+            }
+            let e = f.on_lidar(&wall_behind(0.6, None));
+            assert_eq!(e.step == Step::Updated(Source::Cluster), takes_wall, "{gate:?}: {:?}", e.step);
+        }
+    }
+
+    #[test]
+    fn a_wall_in_the_static_map_is_never_taken_for_the_drone() {
+        // The world-frame tracker with a wide gate: it sees the wall while the track is on the
+        // drone, then the drone's returns vanish; the wall is in the static map and refused.
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.0, 0.0, 3.0);
+        for (map, takes_wall) in [(false, true), (true, false)] {
+            let cfg = FusionConfig {
+                gate: Gate::Distance { m2: 0.8 },
+                search_radius_m: 0.6,
+                cluster_max_points: 400,
+                cluster_max_extent_m: f64::INFINITY,
+                static_map: StaticMapConfig { enabled: map, ..Default::default() },
+                ..Default::default()
+            };
+            let mut f = Fusion::new(cfg, k, t_cam_lidar());
+            for i in 0..30 {
+                let t = 0.02 * i as f64;
+                f.on_pose(t + 0.02, RigidTransform::identity());
+                if i % 3 == 0 {
+                    f.on_box(box_around(&k, &target), t, None);
+                }
+                f.on_lidar(&wall_behind(t, Some(target)));
+            }
+            f.on_pose(0.62, RigidTransform::identity());
+            let e = f.on_lidar(&wall_behind(0.6, None));
+            assert_eq!(e.step == Step::Updated(Source::Cluster), takes_wall, "static map {map}: {:?}", e.step);
+        }
+    }
+
+    #[test]
+    fn a_wide_cluster_is_not_the_drone() {
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.0, 0.0, 3.0);
+        let cfg = FusionConfig { gate: Gate::Distance { m2: 0.8 }, frame: Frame::Camera, search_radius_m: 0.6, cluster_max_points: 400, ..Default::default() };
+        let mut f = Fusion::new(cfg, k, t_cam_lidar());
+        f.on_box(box_around(&k, &target), 0.0, None);
+        f.on_lidar(&frame(0.0, Some(target), 8));
+        assert_eq!(f.on_lidar(&wall_behind(0.02, None)).step, Step::Predicted, "a 0.7 m patch is wider than the airframe");
+    }
+
+    #[test]
+    fn a_hovering_drone_stays_put_in_the_world_frame_while_the_head_turns() {
+        // The drone hovers 3 m ahead; the head yaws at 1 rad/s and no measurement comes after
+        // the first: the camera-frame filter keeps the drone where it was in the image (now off
+        // by the turn), the world-frame one keeps it where it is.
+        let k = CameraIntrinsics::D435I_640X480;
+        let drone_world = Point3::new(0.0, 0.0, 3.0);
+        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
+        let mut worst = [0.0f64; 2];
+        for (i, frame_kind) in [Frame::Camera, Frame::World].into_iter().enumerate() {
+            let mut f = Fusion::new(FusionConfig { frame: frame_kind, ..Default::default() }, k, t_cam_lidar());
+            f.on_pose(0.0, head(0.0));
+            f.on_box(box_around(&k, &(head(0.0).inverse() * drone_world)), 0.0, None);
+            f.on_lidar(&frame(0.0, Some(drone_world), 8));
+            f.on_pose(0.02, head(0.02));
+            for s in 1..=25 {
+                let t = 0.02 * s as f64;
+                // The pose at the frame's end, as the platform publishes it.
+                f.on_pose(t + 0.02, head(t + 0.02));
+                let e = f.on_lidar(&frame(t, None, 0));
+                let truth_cam = head(t + 0.02).inverse() * drone_world;
+                worst[i] = worst[i].max((e.p_cam.unwrap() - truth_cam).norm());
+            }
+        }
+        assert!(worst[1] < 0.02, "world frame drifted {:.3} m", worst[1]);
+        assert!(worst[0] > 1.0, "camera frame {:.3} m", worst[0]);
     }
 }

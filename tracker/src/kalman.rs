@@ -4,7 +4,8 @@
 //! timestamps.
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
-/// The process noise: the scenario's `[tracker.noise]`, tagged by `kind` (default "paper").
+/// The process noise: the scenario's `[tracker.noise]`, tagged by `kind` (default
+/// "white-acceleration" with σ_a = 2; the paper's is "paper").
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum ProcessNoise {
@@ -19,7 +20,8 @@ pub enum ProcessNoise {
     },
     /// Q from white acceleration of spectral density σ_a² (m²/s³): q·[[dt³/3, dt²/2], [dt²/2, dt]].
     WhiteAcceleration {
-        /// σ_a, m/s^1.5 (default 3).
+        /// σ_a, m/s^1.5 (default 2: a drone turning a 2 m/s figure-eight pulls 6 m/s² at its ends;
+    /// measured best of 1–8 on the indoor scenarios, docs/PERFORMANCE.md).
         #[serde(default = "default_sigma_a")]
         sigma_a: f64,
     },
@@ -32,11 +34,18 @@ fn default_q_vel() -> f64 {
     5.0
 }
 fn default_sigma_a() -> f64 {
-    3.0
+    2.0
 }
 
 impl Default for ProcessNoise {
     fn default() -> Self {
+        ProcessNoise::WhiteAcceleration { sigma_a: default_sigma_a() }
+    }
+}
+
+impl ProcessNoise {
+    /// The authors' Q.
+    pub fn paper() -> Self {
         ProcessNoise::Paper { q_pos: default_q_pos(), q_vel: default_q_vel() }
     }
 }
@@ -79,8 +88,6 @@ pub struct KalmanFilter {
     pub x: Vector6<f64>,
     pub p: Matrix6<f64>,
     pub noise: ProcessNoise,
-    /// Measurement noise R = r·I (authors: 0.1).
-    pub r: f64,
 }
 
 type H = SMatrix<f64, 3, 6>;
@@ -93,11 +100,11 @@ fn h() -> H {
 
 impl KalmanFilter {
     /// Starts at a measured position with zero velocity; P0 = diag(p0_pos, p0_vel).
-    pub fn new(p0: &Vector3<f64>, noise: ProcessNoise, r: f64, p0_pos: f64, p0_vel: f64) -> Self {
+    pub fn new(p0: &Vector3<f64>, noise: ProcessNoise, p0_pos: f64, p0_vel: f64) -> Self {
         let mut x = Vector6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(p0);
         let p = Matrix6::from_diagonal(&Vector6::new(p0_pos, p0_pos, p0_pos, p0_vel, p0_vel, p0_vel));
-        KalmanFilter { x, p, noise, r }
+        KalmanFilter { x, p, noise }
     }
 
     pub fn position(&self) -> Vector3<f64> {
@@ -122,10 +129,10 @@ impl KalmanFilter {
         self.p = f * self.p * f.transpose() + self.noise.q(dt);
     }
 
-    /// Correction (eq. 19–21) with a measured position.
-    pub fn update(&mut self, z: &Vector3<f64>) {
+    /// Correction (eq. 19–21) with a measured position and its noise R.
+    pub fn update(&mut self, z: &Vector3<f64>, r: &Matrix3<f64>) {
         let h = h();
-        let s = h * self.p * h.transpose() + Matrix3::identity() * self.r;
+        let s = h * self.p * h.transpose() + r;
         let Some(s_inv) = s.try_inverse() else { return };
         let k = self.p * h.transpose() * s_inv;
         self.x += k * (z - h * self.x);
@@ -133,9 +140,9 @@ impl KalmanFilter {
     }
 
     /// Squared Mahalanobis distance of a measurement from the prediction.
-    pub fn mahalanobis2(&self, z: &Vector3<f64>) -> f64 {
+    pub fn mahalanobis2(&self, z: &Vector3<f64>, r: &Matrix3<f64>) -> f64 {
         let h = h();
-        let s = h * self.p * h.transpose() + Matrix3::identity() * self.r;
+        let s = h * self.p * h.transpose() + r;
         let e = z - h * self.x;
         s.try_inverse().map_or(f64::INFINITY, |si| (e.transpose() * si * e)[(0, 0)])
     }
@@ -150,10 +157,10 @@ mod tests {
         // Per axis: P0 = I, dt = 0.1, paper Q = diag(0.01, 5), R = 0.1, z = 1.5 from p = 1, v = 0.
         // P⁻ = [[1.02, 0.1], [0.1, 6]]; S = 1.12; K = [0.910714, 0.0892857];
         // x = [1.455357, 0.0446429]; P = [[0.0910714, 0.00892857], [·, 5.991071]].
-        let mut kf = KalmanFilter::new(&Vector3::new(1.0, 1.0, 1.0), ProcessNoise::Paper { q_pos: 0.01, q_vel: 5.0 }, 0.1, 1.0, 1.0);
+        let mut kf = KalmanFilter::new(&Vector3::new(1.0, 1.0, 1.0), ProcessNoise::Paper { q_pos: 0.01, q_vel: 5.0 }, 1.0, 1.0);
         kf.predict(0.1);
         assert!((kf.p[(0, 0)] - 1.02).abs() < 1e-12 && (kf.p[(0, 3)] - 0.1).abs() < 1e-12 && (kf.p[(3, 3)] - 6.0).abs() < 1e-12);
-        kf.update(&Vector3::new(1.5, 1.5, 1.5));
+        kf.update(&Vector3::new(1.5, 1.5, 1.5), &(Matrix3::identity() * 0.1));
         for i in 0..3 {
             assert!((kf.x[i] - 1.455357142857).abs() < 1e-9, "p {}", kf.x[i]);
             assert!((kf.x[i + 3] - 0.044642857143).abs() < 1e-9, "v {}", kf.x[i + 3]);
@@ -174,12 +181,13 @@ mod tests {
 
     #[test]
     fn tracks_a_constant_velocity_target() {
-        let mut kf = KalmanFilter::new(&Vector3::zeros(), ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, 0.01, 0.1, 1.0);
+        let mut kf = KalmanFilter::new(&Vector3::zeros(), ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, 0.1, 1.0);
+        let r = Matrix3::identity() * 0.01;
         for k in 1..=200 {
             kf.predict(0.02);
-            kf.update(&Vector3::new(0.02 * k as f64, 0.0, 1.0));
+            kf.update(&Vector3::new(0.02 * k as f64, 0.0, 1.0), &r);
         }
         assert!((kf.velocity() - Vector3::new(1.0, 0.0, 0.0)).norm() < 0.01);
-        assert!(kf.mahalanobis2(&(kf.position() + Vector3::new(0.0, 0.0, 1.0))) > kf.mahalanobis2(&kf.position()));
+        assert!(kf.mahalanobis2(&(kf.position() + Vector3::new(0.0, 0.0, 1.0)), &r) > kf.mahalanobis2(&kf.position(), &r));
     }
 }

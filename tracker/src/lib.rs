@@ -7,6 +7,8 @@ pub mod extrinsic;
 pub mod follow;
 pub mod fusion;
 pub mod kalman;
+pub mod poses;
 pub mod roi;
 pub mod sensors;
+pub mod static_map;
 pub mod yolo;

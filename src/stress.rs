@@ -1,0 +1,197 @@
+//! `tandem stress`: a seeded generator of flights the shipped scenarios do not have, run one
+//! after the other and scored, to measure the tracker where it is weak rather than where it was
+//! tuned. Two kinds alternate:
+//! - indoors, hand-held (the authors' room): the head held still or walked, aimed at the drone
+//!   (panning) or fixed; the drone flies a figure-eight, a circle or waypoints at 0.5–3 m/s and
+//!   0.5–2.3 m high, most flights 0.3–1 m in front of the east wall or its furniture, 1–7 m from
+//!   the head;
+//! - outdoors, following: the Scout-mini starts facing a tree or the building 6–16 m away and
+//!   follows a drone flying waypoints around it, so that trunks, crowns and walls stand along the
+//!   line of sight and behind the drone, while the UGV turns after it.
+//! A drawn flight the scene cannot hold (placement, speed) is drawn again. The table gives per
+//! flight the 3D RMSE, p95, the false-lock share and the RMSE at ranges ≤ 5 m.
+use std::path::PathBuf;
+
+use anyhow::Context;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::CliError;
+
+#[derive(clap::Args)]
+pub struct StressArgs {
+    /// How many flights.
+    #[arg(long, default_value_t = 40)]
+    flights: usize,
+    /// Seeds the generator (and each flight's scenario seed).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Simulated seconds per flight.
+    #[arg(long, default_value_t = 15.0)]
+    duration_s: f64,
+    /// `learned` (the shipped model) or `oracle`.
+    #[arg(long, default_value = "learned")]
+    detector: String,
+    /// Further overrides for every flight, e.g. --set 'tracker.frame="camera"'.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Overlays for every flight, e.g. --config scenes/overlays/paper_tracker.toml.
+    #[arg(long = "config", value_name = "FILE")]
+    config: Vec<PathBuf>,
+}
+
+struct FlightResult {
+    name: String,
+    sets: Vec<String>,
+    rmse_3d_m: Option<f64>,
+    p95_error_m: Option<f64>,
+    false_lock_fraction: f64,
+    locked_fraction: f64,
+    /// RMSE over the frames with the drone within 5 m of the camera; null with none.
+    rmse_within_5m: Option<f64>,
+    seconds_within_5m: f64,
+    median_range_m: f64,
+}
+
+fn arr(p: &[f64]) -> String {
+    format!("[{}]", p.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(","))
+}
+
+/// An indoor hand-held flight, as `--set` overrides of scenes/indoor_tracking.toml.
+fn indoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
+    let r = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    let head = [r(rng, -3.0, 0.5), r(rng, -2.2, 2.2), r(rng, 1.0, 1.6)];
+    let walk = rng.random_bool(0.4);
+    let path = if walk { format!("[{},{}]", arr(&head), arr(&[head[0], -head[1] * 0.5, head[2]])) } else { format!("[{}]", arr(&head)) };
+    // The flight's centre: most of them a short way in front of the east wall (x = 3.5) or the
+    // cabinets along it, else anywhere in the room's far half.
+    let near_wall = rng.random_bool(0.7);
+    let speed = r(rng, 0.5, 3.0);
+    let z = r(rng, 0.5, 2.3);
+    let (kind, flight) = match rng.random_range(0..3) {
+        0 => {
+            let (l, w) = (r(rng, 1.0, 2.6), r(rng, 0.6, 1.8));
+            let cx = if near_wall { 3.5 - r(rng, 0.3, 1.0) - l / 2.0 } else { r(rng, -0.5, 2.0) };
+            ("figure8", format!("{{kind=\"figure8\",center={},length_m={l:.2},width_m={w:.2},speed_mps={speed:.2}}}", arr(&[cx, r(rng, -1.5, 1.5), z])))
+        }
+        1 => {
+            let radius = r(rng, 0.4, 1.2);
+            let cx = if near_wall { 3.5 - r(rng, 0.3, 1.0) - radius } else { r(rng, -0.5, 2.0) };
+            ("circle", format!("{{kind=\"circle\",center={},radius_m={radius:.2},speed_mps={speed:.2},height_m={z:.2}}}", arr(&[cx, r(rng, -1.5, 1.5)])))
+        }
+        _ => {
+            let x = |rng: &mut ChaCha8Rng| if near_wall { 3.5 - r(rng, 0.3, 1.0) } else { r(rng, -0.5, 2.5) };
+            let pts: Vec<String> = (0..4).map(|_| arr(&[x(rng), r(rng, -2.5, 2.5), r(rng, 0.5, 2.3)])).collect();
+            ("waypoints", format!("{{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.3,loop=true}}", pts.join(",")))
+        }
+    };
+    let aim = if rng.random_bool(0.8) { "\"drone\"".to_string() } else { "\"fixed\"".to_string() };
+    let name = format!("indoor-{kind}{}{}", if near_wall { "-wall" } else { "" }, if walk { "-walk" } else { "" });
+    (name, vec![format!("uav.flight={flight}"), format!("rig.path={path}"), format!("rig.aim={aim}"), "rig.speed_mps=0.4".into()])
+}
+
+/// An outdoor following flight, as `--set` overrides of scenes/outdoor_follow.toml.
+fn outdoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
+    let r = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    // Obstacles of the field (centre, radius to keep clear of).
+    let (what, obstacle, clear) = match rng.random_range(0..4) {
+        0 => ("tree", [12.0, -6.0], 2.2),
+        1 => ("tree", [-10.0, 8.0], 2.8),
+        2 => ("tree", [6.0, 18.0], 2.4),
+        _ => ("building", [0.0, 0.0], 7.5),
+    };
+    let bearing = r(rng, 0.0, std::f64::consts::TAU);
+    let dist = clear + r(rng, 6.0, 10.0);
+    let start = [obstacle[0] + dist * bearing.cos(), obstacle[1] + dist * bearing.sin()];
+    let facing = (obstacle[1] - start[1]).atan2(obstacle[0] - start[0]);
+    // Waypoints between the UGV and the obstacle and beside it, 3–8 m ahead.
+    let pts: Vec<String> = (0..4)
+        .map(|_| {
+            let ahead = r(rng, 3.0, (dist - clear - 0.3).min(8.0));
+            let side = r(rng, -3.0, 3.0);
+            let (c, s) = (facing.cos(), facing.sin());
+            arr(&[start[0] + ahead * c - side * s, start[1] + ahead * s + side * c, r(rng, 0.5, 2.5)])
+        })
+        .collect();
+    let speed = r(rng, 0.5, 3.0);
+    let flight = format!("{{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.5,loop=true}}", pts.join(","));
+    let standoff = r(rng, 3.0, 6.0);
+    (format!("outdoor-{what}"), vec![format!("uav.flight={flight}"), format!("ugv.start={}", arr(&[start[0], start[1], facing.to_degrees()])), format!("follow.standoff_m={standoff:.1}")])
+}
+
+fn rmse_within(trace: &[sim::perception::TrackSample], max_range: f64) -> (Option<f64>, usize) {
+    let errs: Vec<f64> = trace.iter().filter(|s| s.truth.coords.norm() <= max_range).filter_map(|s| s.estimate.map(|e| (e - s.truth).norm_squared())).collect();
+    let n = trace.iter().filter(|s| s.truth.coords.norm() <= max_range).count();
+    ((!errs.is_empty()).then(|| (errs.iter().sum::<f64>() / errs.len() as f64).sqrt()), n)
+}
+
+pub fn stress(a: StressArgs) -> Result<(), CliError> {
+    if a.flights == 0 || !(a.duration_s.is_finite() && a.duration_s >= 2.0) {
+        return Err(CliError::BadInput(anyhow::anyhow!("--flights: expected at least 1, --duration-s at least 2 s; found {} and {}", a.flights, a.duration_s)));
+    }
+    if !matches!(a.detector.as_str(), "learned" | "oracle") {
+        return Err(CliError::BadInput(anyhow::anyhow!("--detector: expected `learned` or `oracle`, found `{}`", a.detector)));
+    }
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut results = Vec::new();
+    for i in 0..a.flights {
+        let mut rng = ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
+        let indoor_flight = i % 2 == 0;
+        let base = repo.join(if indoor_flight { "scenes/indoor_tracking.toml" } else { "scenes/outdoor_follow.toml" });
+        let mut attempt = 0;
+        let (name, sets, out) = loop {
+            attempt += 1;
+            let (name, mut sets) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
+            sets.extend([format!("duration_s={}", a.duration_s), format!("seed={}", a.seed * 1000 + i as u64), format!("detector.kind=\"{}\"", a.detector)]);
+            sets.extend(a.set.iter().cloned());
+            let sc = sim::scenario::Scenario::load_with(&base, &a.config, &sets)?;
+            match sim::run::run(&sc) {
+                Ok(out) => break (name, sets, out),
+                // A flight the scene cannot hold: draw another.
+                Err(e) if e.is_bad_input() && attempt < 50 => continue,
+                Err(e) => return Err(e).with_context(|| format!("flight {i} ({name})")).map_err(CliError::Failed),
+            }
+        };
+        let t = out.score.tracker.as_ref().context("the tracker did not run")?;
+        let (within, n5) = rmse_within(&out.tracker_trace, 5.0);
+        let mut ranges: Vec<f64> = out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
+        ranges.sort_by(f64::total_cmp);
+        let r = FlightResult {
+            name: format!("{i:02} {name}"),
+            sets: sets[..sets.len() - 3 - a.set.len()].to_vec(),
+            rmse_3d_m: t.rmse_3d_m,
+            p95_error_m: t.p95_error_m,
+            false_lock_fraction: t.false_lock_fraction,
+            locked_fraction: t.locked_fraction,
+            rmse_within_5m: within,
+            seconds_within_5m: n5 as f64 / t.lidar_rate_hz.max(1e-9),
+            median_range_m: ranges.get(ranges.len() / 2).copied().unwrap_or(f64::NAN),
+        };
+        let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
+        eprintln!("{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} ≤5 m {} ({:.0} s) range {:.1} m", r.name, f(r.rmse_3d_m), f(r.p95_error_m), r.false_lock_fraction, r.locked_fraction, f(r.rmse_within_5m), r.seconds_within_5m, r.median_range_m);
+        results.push(r);
+    }
+    let mut within: Vec<f64> = results.iter().filter_map(|r| r.rmse_within_5m).collect();
+    within.sort_by(f64::total_cmp);
+    let summary = serde_json::json!({
+        "flights": results.len(),
+        "detector": a.detector,
+        "seed": a.seed,
+        "flights_with_false_locks": results.iter().filter(|r| r.false_lock_fraction > 0.0).count(),
+        "median_rmse_within_5m": within.get(within.len() / 2),
+        "worst_false_lock_fraction": results.iter().map(|r| r.false_lock_fraction).fold(0.0, f64::max),
+        "results": results.iter().map(|r| serde_json::json!({
+            "name": r.name,
+            "sets": r.sets,
+            "rmse_3d_m": r.rmse_3d_m,
+            "p95_error_m": r.p95_error_m,
+            "false_lock_fraction": r.false_lock_fraction,
+            "locked_fraction": r.locked_fraction,
+            "rmse_within_5m": r.rmse_within_5m,
+            "seconds_within_5m": r.seconds_within_5m,
+            "median_range_m": r.median_range_m,
+        })).collect::<Vec<_>>(),
+    });
+    println!("{}", serde_json::to_string_pretty(&summary).context("printing the results")?);
+    Ok(())
+}
