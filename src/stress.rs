@@ -8,7 +8,8 @@
 //! - outdoors, following: the Scout-mini starts facing a tree or the building 6–16 m away and
 //!   follows a drone flying waypoints around it, so that trunks, crowns and walls stand along the
 //!   line of sight and behind the drone, while the UGV turns after it.
-//! A drawn flight the scene cannot hold (placement, speed) is drawn again. The table gives per
+//! A drawn flight the scene cannot hold (placement, speed), or one that comes within 1.2 m of
+//! the hand-held head (inside the Avia's blind zone), is drawn again. The table gives per
 //! flight the 3D RMSE, p95, the false-lock share and the RMSE at ranges ≤ 5 m.
 use std::path::PathBuf;
 
@@ -23,6 +24,9 @@ pub struct StressArgs {
     /// How many flights.
     #[arg(long, default_value_t = 40)]
     flights: usize,
+    /// The index of the first flight: `--start 16 --flights 1` runs the suite's flight 16 alone.
+    #[arg(long, default_value_t = 0)]
+    start: usize,
     /// Seeds the generator (and each flight's scenario seed).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -134,7 +138,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
     }
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let mut results = Vec::new();
-    for i in 0..a.flights {
+    for i in a.start..a.start + a.flights {
         let mut rng = ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
         let indoor_flight = i % 2 == 0;
         let base = repo.join(if indoor_flight { "scenes/indoor_tracking.toml" } else { "scenes/outdoor_follow.toml" });
@@ -145,6 +149,15 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             sets.extend([format!("duration_s={}", a.duration_s), format!("seed={}", a.seed * 1000 + i as u64), format!("detector.kind=\"{}\"", a.detector)]);
             sets.extend(a.set.iter().cloned());
             let sc = sim::scenario::Scenario::load_with(&base, &a.config, &sets)?;
+            // Indoors the drone stays 1–8 m from the head (the Avia is blind within 1 m).
+            if let Some(h) = sc.handheld() {
+                let trajectory = sc.trajectory()?;
+                let ranges = (0..=(a.duration_s * 10.0) as usize).map(|k| k as f64 / 10.0).map(|t| (trajectory.at(t).p - h.path.at(t).p.xyz()).norm());
+                let (lo, hi) = ranges.fold((f64::MAX, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
+                if (lo < 1.2 || hi > 8.0) && attempt < 50 {
+                    continue;
+                }
+            }
             match sim::run::run(&sc) {
                 Ok(out) => break (name, sets, out),
                 // A flight the scene cannot hold: draw another.

@@ -255,6 +255,10 @@ pub struct FusionConfig {
     pub static_map: StaticMapConfig,
     /// Frames in a row without a measurement before the track is dropped (default 100).
     pub max_failures: u32,
+    /// The track is dropped, too, when its predicted position's largest 1σ grows past this, m
+    /// (default `inf`: only `max_failures`, as the paper). 0.3–0.5 keeps a drone that left the
+    /// view from being reported where it might be for two seconds; it must exceed √p0_pos.
+    pub lost_sigma_m: f64,
     /// Apply a box at its image's time by rolling the filter back, instead of at the next LiDAR
     /// frame as the paper does (default false).
     pub latency_aware: bool,
@@ -278,6 +282,7 @@ impl Default for FusionConfig {
             gate: Gate::default(),
             static_map: StaticMapConfig::default(),
             max_failures: 100,
+            lost_sigma_m: f64::INFINITY,
             latency_aware: false,
         }
     }
@@ -294,6 +299,7 @@ impl FusionConfig {
             gate: Gate::Distance { m2: default_gate_m2() },
             static_map: StaticMapConfig { enabled: false, ..Default::default() },
             cluster_max_extent_m: f64::INFINITY,
+            lost_sigma_m: f64::INFINITY,
             ..Default::default()
         }
     }
@@ -308,8 +314,8 @@ impl FusionConfig {
             Gate::Mahalanobis { chi2 } => (chi2, "gate.chi2"),
             Gate::Distance { m2 } => (m2, "gate.m2"),
         };
-        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), gate] {
-            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && key != "cluster_max_extent_m") {
+        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), gate] {
+            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m")) {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
@@ -587,7 +593,8 @@ impl Fusion {
             }
             None => {
                 self.failures += 1;
-                if self.failures > self.cfg.max_failures {
+                let sigma2 = kf.position_covariance().symmetric_eigenvalues().max();
+                if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m {
                     self.reinit_count += 1;
                     self.failures = 0;
                     self.cluster_offset = None;
