@@ -7,8 +7,32 @@
 //! - Nothing is counted while searching: without a track the drone could be anywhere.
 //! - Voxels far from the sensor are forgotten, so a long drive keeps the map small.
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use nalgebra::Point3;
+
+/// A voxel key's hash: a multiply–rotate over its three integers. The map is looked up for every
+/// return of every frame, and the standard SipHash (made against hostile keys) was most of the
+/// tracker's time; voxel keys are not hostile.
+#[derive(Default)]
+struct VoxelHasher(u64);
+
+impl Hasher for VoxelHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(*b as u64);
+        }
+    }
+    fn write_i32(&mut self, i: i32) {
+        self.write_u64(i as u32 as u64);
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(21) ^ i).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
 
 /// The static map's settings: the scenario's `[tracker.static_map]`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -56,13 +80,13 @@ struct Cell {
 
 pub struct StaticMap {
     cfg: StaticMapConfig,
-    cells: HashMap<(i32, i32, i32), Cell>,
+    cells: HashMap<(i32, i32, i32), Cell, BuildHasherDefault<VoxelHasher>>,
     frame: u64,
 }
 
 impl StaticMap {
     pub fn new(cfg: StaticMapConfig) -> Self {
-        StaticMap { cfg, cells: HashMap::new(), frame: 0 }
+        StaticMap { cfg, cells: HashMap::default(), frame: 0 }
     }
 
     fn key(&self, p: &Point3<f64>) -> (i32, i32, i32) {
