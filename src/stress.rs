@@ -145,7 +145,8 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         let mut attempt = 0;
         let (name, sets, out) = loop {
             attempt += 1;
-            let (name, mut sets) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
+            let (name, drawn) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
+            let mut sets = drawn.clone();
             sets.extend([format!("duration_s={}", a.duration_s), format!("seed={}", a.seed * 1000 + i as u64), format!("detector.kind=\"{}\"", a.detector)]);
             sets.extend(a.set.iter().cloned());
             let sc = sim::scenario::Scenario::load_with(&base, &a.config, &sets)?;
@@ -159,7 +160,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
                 }
             }
             match sim::run::run(&sc) {
-                Ok(out) => break (name, sets, out),
+                Ok(out) => break (name, drawn, out),
                 // A flight the scene cannot hold: draw another.
                 Err(e) if e.is_bad_input() && attempt < 50 => continue,
                 Err(e) => return Err(e).with_context(|| format!("flight {i} ({name})")).map_err(CliError::Failed),
@@ -171,7 +172,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         ranges.sort_by(f64::total_cmp);
         let r = FlightResult {
             name: format!("{i:02} {name}"),
-            sets: sets[..sets.len() - 3 - a.set.len()].to_vec(),
+            sets,
             rmse_3d_m: t.rmse_3d_m,
             p95_error_m: t.p95_error_m,
             false_lock_fraction: t.false_lock_fraction,

@@ -436,7 +436,7 @@ impl Perception {
                     let mean = sum / n.max(1) as f64;
                     (n > 0).then(|| {
                         let e = MeasurementError { count: n, lateral_rms_m: (across2 / (2 * n) as f64).sqrt(), range_bias_m: mean, range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt() };
-                        (Step::Updated(src).label().trim_start_matches("updated-").to_string(), e)
+                        (src.name().to_string(), e)
                     })
                 })
                 .collect(),

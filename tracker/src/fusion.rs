@@ -346,15 +346,10 @@ pub enum Step {
 impl Step {
     /// A short label: `searching`, `initialised-lidar`, `updated-cluster`, `predicted`, `lost`.
     pub fn label(&self) -> String {
-        let src = |s: &Source| match s {
-            Source::Lidar => "lidar",
-            Source::DepthImage => "depth-image",
-            Source::Cluster => "cluster",
-        };
         match self {
             Step::Searching => "searching".into(),
-            Step::Initialised(s) => format!("initialised-{}", src(s)),
-            Step::Updated(s) => format!("updated-{}", src(s)),
+            Step::Initialised(s) => format!("initialised-{}", s.name()),
+            Step::Updated(s) => format!("updated-{}", s.name()),
             Step::Predicted => "predicted".into(),
             Step::Lost => "lost".into(),
         }
@@ -493,13 +488,14 @@ impl Fusion {
     /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
     /// at `view_s`.
     fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64) -> Option<Taken> {
-        let lidar = (self.cfg.mode != Mode::CameraOnly).then(|| match self.t_f_cam(view_s) {
-            Some(pose) => {
+        let lidar = match (self.cfg.mode, self.t_f_cam(view_s)) {
+            (Mode::CameraOnly, _) => None,
+            (_, Some(pose)) => {
                 let inv = pose.inverse();
-                points.iter().map(|p| inv * p).collect::<Vec<_>>()
+                Some(std::borrow::Cow::Owned(points.iter().map(|p| inv * p).collect::<Vec<_>>()))
             }
-            None => points.to_vec(),
-        });
+            (_, None) => Some(std::borrow::Cow::Borrowed(points)),
+        };
         measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s))
     }
 
@@ -631,23 +627,26 @@ impl Fusion {
     pub fn on_lidar(&mut self, cloud: &PointCloud) -> Estimate {
         let stamp = cloud.stamp_s + cloud.duration_s;
         let all = self.frame_points(cloud);
-        // The admissible points, and where each stands in the frame.
-        let kept: Vec<usize> = match &self.map {
-            Some(map) => (0..all.len()).filter(|&i| !map.is_static(&all[i])).collect(),
-            None => (0..all.len()).collect(),
-        };
-        let points: Vec<Point3<f64>> = kept.iter().map(|&i| all[i]).collect();
+        // With a static map, the admissible points and where each stands in the frame; without
+        // one, the frame as it is.
+        let kept: Option<Vec<usize>> = self.map.as_ref().map(|map| (0..all.len()).filter(|&i| !map.is_static(&all[i])).collect());
+        let admissible: Option<Vec<Point3<f64>>> = kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
+        let points = admissible.as_deref().unwrap_or(&all);
         let fresh = self.pending.take();
         let before = self.kf.clone().map(|k| (self.last_stamp, k));
-        let (step, taken) = self.advance(stamp, &points, fresh.as_ref());
-        for i in self.last_cluster.iter_mut() {
-            *i = kept[*i];
-        }
+        let (step, taken) = self.advance(stamp, points, fresh.as_ref());
         self.last_stamp = stamp;
+        if let Some(kept) = &kept {
+            for i in self.last_cluster.iter_mut() {
+                *i = kept[*i];
+            }
+        }
+        // The map counts the whole frame: the points it refused are static still.
         if let (Some(map), Some(kf), Some(sensor)) = (self.map.as_mut(), self.kf.as_ref(), self.poses.at(stamp)) {
             map.observe(&all, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector));
         }
         if self.cfg.latency_aware {
+            let points = admissible.unwrap_or(all);
             self.history.push_back(Record { stamp_s: stamp, points, before, taken });
             while self.history.front().is_some_and(|r| r.stamp_s < stamp - HISTORY_S) {
                 self.history.pop_front();

@@ -22,6 +22,17 @@ pub enum Source {
     Cluster,
 }
 
+impl Source {
+    /// `lidar`, `depth-image`, `cluster`: as in tracker.csv and score.json.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Source::Lidar => "lidar",
+            Source::DepthImage => "depth-image",
+            Source::Cluster => "cluster",
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Measurement {
     pub p_cam: Point3<f64>,
