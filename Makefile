@@ -2,7 +2,7 @@
 CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/tandem-runtime
 
-.PHONY: setup build demo test bench clean-runs
+.PHONY: setup build demo test bench clean-runs ray-env
 
 setup:
 	@bash scripts/setup.sh
@@ -14,8 +14,18 @@ build: setup
 demo: build
 	./target/release/tandem run scenes/outdoor_follow.toml --out runs/demo
 
-test: setup
+# The Ray executor's test needs the Ray environment.
+test: setup ray-env
 	$(CARGO) test --release --locked --workspace
+
+# Ray (PyPI, pinned) in a project-local virtual environment, for `tandem tune --executor ray`;
+# idempotent: nothing is fetched when the pinned set is installed.
+RAY_VENV ?= .venv-ray
+ray-env: $(RAY_VENV)/.installed
+$(RAY_VENV)/.installed: scripts/ray-requirements.txt
+	python3 -m venv $(RAY_VENV)
+	$(RAY_VENV)/bin/pip install -q --disable-pip-version-check -r scripts/ray-requirements.txt
+	touch $@
 
 bench: build
 	./target/release/tandem bench physics

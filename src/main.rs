@@ -91,9 +91,10 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Search scenario keys (Kalman Q/R, PID gains, any --set key) for the lowest weighted cost over
-    /// scenarios × seeds: a seeded Latin hypercube, parallel, with a progress bar. Writes
-    /// OUT/trials.csv (every trial) and OUT/best.toml (an overlay for `tandem run --config`), and
-    /// prints JSON with the baseline's and the best's cost, on the held-out seeds too.
+    /// scenarios × seeds: a seeded Latin hypercube or TPE, its runs in parallel here or on a Ray
+    /// cluster, with a progress bar. Writes OUT/trials.csv (every trial), OUT/best.toml (an overlay
+    /// for `tandem run --config`), OUT/history.png and OUT/params.png, and prints JSON with the
+    /// baseline's and the best's cost, on the held-out seeds too. --resume continues it.
     ///
     /// Example: tandem tune --scenarios 'scenes/indoor_tracking.toml' --param tracker.gate.chi2=8..60
     /// --param tracker.noise.sigma_a=log:0.3..10 --trials 50 --seeds 1,2,3 --holdout-seeds 11,12,13
@@ -104,11 +105,34 @@ enum Command {
         /// KEY=LO..HI (linear), KEY=log:LO..HI or KEY=int:LO..HI; repeatable.
         #[arg(long = "param", required = true)]
         params: Vec<String>,
+        /// Trials besides the scenarios' own values.
         #[arg(long, default_value_t = 50)]
         trials: usize,
-        /// Runs in parallel.
+        /// lhs: Latin hypercube (stratified random); tpe: Tree-structured Parzen Estimator.
+        #[arg(long, value_enum, default_value = "lhs")]
+        optimizer: tune::OptimizerKind,
+        /// TPE: the Latin-hypercube trials it starts from.
+        #[arg(long, default_value_t = 10)]
+        startup: usize,
+        /// Trials proposed at a time; TPE learns from whole rounds, so the trials depend on it and
+        /// the seed, not on --jobs or the executor.
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        /// local: --jobs runs at a time on this machine; ray: each run a task on a Ray cluster.
+        #[arg(long, value_enum, default_value = "local")]
+        executor: Executor,
+        /// Runs in parallel (local executor).
         #[arg(long, default_value_t = 2)]
         jobs: usize,
+        /// The Ray cluster (ray executor): auto (the one `ray start` made here, or RAY_ADDRESS) or HOST:PORT.
+        #[arg(long = "ray-address", default_value = "auto")]
+        ray_address: String,
+        /// The Python that has Ray (`make ray-env` installs it there).
+        #[arg(long = "ray-python", default_value = ".venv-ray/bin/python")]
+        ray_python: PathBuf,
+        /// CPUs a run reserves on the Ray cluster.
+        #[arg(long = "ray-cpus-per-run", default_value_t = 1.0)]
+        ray_cpus_per_run: f64,
         /// Scenario seeds each trial is scored on.
         #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
         seeds: Vec<u64>,
@@ -118,6 +142,9 @@ enum Command {
         /// SCORE_KEY=WEIGHT terms of the cost (default tracker.rmse_3d_m=1); repeatable.
         #[arg(long = "weight")]
         weights: Vec<String>,
+        /// Overlay applied to every run (before --set), e.g. scenes/overlays/paper_tracker.toml; repeatable.
+        #[arg(long = "config", value_name = "OVERLAY")]
+        config: Vec<PathBuf>,
         /// Override applied to every run, e.g. --set duration_s=8.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -126,6 +153,9 @@ enum Command {
         seed: u64,
         #[arg(long, default_value = "runs/tune")]
         out: PathBuf,
+        /// Continue the interrupted sweep in --out (same arguments): its recorded trials are kept.
+        #[arg(long)]
+        resume: bool,
     },
     /// Render a labelled detector dataset (YOLO layout: images/, labels/, data.yaml, meta.csv): the
     /// drone at random poses 1–10 m away in both scenes, and background-only images.
@@ -333,6 +363,12 @@ fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value, s
 }
 
 /// Bad input exits 2, a failed run 1.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Executor {
+    Local,
+    Ray,
+}
+
 pub(crate) enum CliError {
     BadInput(anyhow::Error),
     Failed(anyhow::Error),
@@ -373,8 +409,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { scenario, set, config, out, rerun, spawn } => run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun)),
-        Command::Tune { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out } => {
-            tune::tune(tune::TuneArgs { scenarios, params, trials, jobs, seeds, holdout_seeds, weights, set, seed, out })
+        Command::Tune { scenarios, params, trials, optimizer, startup, batch, executor, jobs, ray_address, ray_python, ray_cpus_per_run, seeds, holdout_seeds, weights, config, set, seed, out, resume } => {
+            let executor = match executor {
+                Executor::Local => tune::ExecutorArgs::Local { jobs },
+                Executor::Ray => tune::ExecutorArgs::Ray { address: ray_address, python: ray_python, cpus_per_run: ray_cpus_per_run },
+            };
+            tune::tune(tune::TuneArgs { scenarios, params, trials, optimizer, startup, batch, executor, seeds, holdout_seeds, weights, config, set, seed, out, resume })
         }
         Command::Score { scenario, set, config, no_expect } => score(&scenario, &config, &set, no_expect),
         Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),

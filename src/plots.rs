@@ -38,7 +38,7 @@ pub fn write(out: &Path, samples: &[TrackSample]) -> Result<Vec<&'static str>> {
     Ok(vec!["errors.png", "error_box.png", "estimate.png"])
 }
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+pub(crate) fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("{e:?}")
 }
 

@@ -30,6 +30,41 @@ fn tune_writes_trials_and_an_overlay_and_is_deterministic() {
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
 }
 
+/// A sweep cut short (trials.csv holds its first rounds) and resumed ends where the whole sweep
+/// did, running only what was missing; resuming with other arguments is refused.
+#[test]
+fn an_interrupted_tpe_sweep_resumes_where_it_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().display().to_string();
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.noise.q_vel=log:0.5..50", "--param", "follow.kp_yaw=log:0.3..3",
+            "--config", "scenes/overlays/paper_tracker.toml", "--optimizer", "tpe", "--startup", "2", "--batch", "2", "--trials", "5", "--seeds", "1",
+            "--set", "duration_s=1.5", "--out", &out,
+        ];
+        args.extend_from_slice(extra);
+        tandem(&args)
+    };
+    let whole = sweep(&[]);
+    assert!(whole.status.success(), "{}", String::from_utf8_lossy(&whole.stderr));
+    let csv = std::fs::read_to_string(dir.path().join("trials.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 7, "{csv}");
+    for png in ["history.png", "params.png"] {
+        assert!(image::open(dir.path().join(png)).is_ok(), "{png}");
+    }
+    // The first round (baseline and trials 1–2) survived; the rest is run again.
+    std::fs::write(dir.path().join("trials.csv"), csv.lines().take(4).map(|l| format!("{l}\n")).collect::<String>()).unwrap();
+    let resumed = sweep(&["--resume"]);
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    assert!(String::from_utf8_lossy(&resumed.stderr).contains("resumed: 3 of 6 trials"), "{}", String::from_utf8_lossy(&resumed.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&resumed.stdout).unwrap();
+    assert_eq!(summary["runs"], 3, "only the missing trials ran: {summary}");
+    assert_eq!(std::fs::read_to_string(dir.path().join("trials.csv")).unwrap(), csv);
+    let other = sweep(&["--resume", "--seed", "9"]);
+    assert_eq!(other.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&other.stderr).contains("seed (was 1, now 9)"), "{}", String::from_utf8_lossy(&other.stderr));
+}
+
 #[test]
 fn bad_tune_arguments_are_clear_errors() {
     let out = tandem(&["tune", "--scenarios", "scenes/ci/indoor_handheld.toml", "--param", "tracker.noise.sigma_a=0.5..0.1", "--trials", "2"]);
