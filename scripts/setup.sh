@@ -18,7 +18,7 @@ APT_PACKAGES=(build-essential pkg-config mesa-vulkan-drivers libvulkan1 libfontc
 say() { printf 'setup: %s\n' "$*"; }
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 
-command -v python3 >/dev/null || APT_PACKAGES+=(python3 python3-pip)
+command -v python3 >/dev/null || APT_PACKAGES+=(python3 python3-pip python3-venv)
 
 # 1. Debian packages (skipped when all are installed).
 missing=()

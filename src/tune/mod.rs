@@ -275,8 +275,10 @@ fn write_csv(path: &Path, header: &[String], trials: &[Trial]) -> anyhow::Result
     std::fs::rename(&partial, path).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The trials an interrupted sweep recorded: (values as written, cost per run; empty if failed).
-fn recorded(out: &Path, record: &serde_json::Value, header: &[String], n_params: usize) -> Result<Vec<(Vec<String>, Vec<f64>)>, CliError> {
+/// A trial an interrupted sweep recorded: its values as written, its cost per run (empty if it failed).
+type Recorded = (Vec<String>, Vec<f64>);
+
+fn recorded(out: &Path, record: &serde_json::Value, header: &[String], n_params: usize) -> Result<Vec<Recorded>, CliError> {
     let bad = |e: String| CliError::BadInput(anyhow!(e));
     let sweep_json = out.join("sweep.json");
     let text = std::fs::read_to_string(&sweep_json).map_err(|e| bad(format!("--resume: cannot read {} ({e}); is {} a sweep's folder?", sweep_json.display(), out.display())))?;
