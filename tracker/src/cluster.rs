@@ -2,12 +2,14 @@
 //! than the tolerance join one cluster; clusters outside the size limits are dropped.
 use nalgebra::Point3;
 
+use crate::voxel::{VoxelMap, floor_i64};
+
 /// Clusters as lists of indices into `points`, in order of their first point. Neighbours are
 /// found through a hash grid of tolerance-sized cells, so the cost grows linearly with the points.
 pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize, max_size: usize) -> Vec<Vec<usize>> {
     let tol2 = tolerance * tolerance;
-    let cell = |p: &Point3<f64>| ((p.x / tolerance).floor() as i64, (p.y / tolerance).floor() as i64, (p.z / tolerance).floor() as i64);
-    let mut grid: std::collections::HashMap<(i64, i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    let cell = |p: &Point3<f64>| (floor_i64(p.x / tolerance), floor_i64(p.y / tolerance), floor_i64(p.z / tolerance));
+    let mut grid: VoxelMap<(i64, i64, i64), Vec<usize>> = VoxelMap::default();
     for (i, p) in points.iter().enumerate() {
         grid.entry(cell(p)).or_default().push(i);
     }

@@ -629,7 +629,8 @@ impl Fusion {
         let all = self.frame_points(cloud);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
-        let kept: Option<Vec<usize>> = self.map.as_ref().map(|map| (0..all.len()).filter(|&i| !map.is_static(&all[i])).collect());
+        let voxels = self.map.as_ref().map(|map| map.voxels(&all));
+        let kept: Option<Vec<usize>> = self.map.as_ref().zip(voxels.as_ref()).map(|(map, v)| map.static_voxels(v).iter().enumerate().filter(|(_, s)| !**s).map(|(i, _)| i).collect());
         let admissible: Option<Vec<Point3<f64>>> = kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
         let points = admissible.as_deref().unwrap_or(&all);
         let fresh = self.pending.take();
@@ -642,8 +643,8 @@ impl Fusion {
             }
         }
         // The map counts the whole frame: the points it refused are static still.
-        if let (Some(map), Some(kf), Some(sensor)) = (self.map.as_mut(), self.kf.as_ref(), self.poses.at(stamp)) {
-            map.observe(&all, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector));
+        if let (Some(map), Some(voxels), Some(kf), Some(sensor)) = (self.map.as_mut(), voxels.as_ref(), self.kf.as_ref(), self.poses.at(stamp)) {
+            map.observe(&all, voxels, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector));
         }
         if self.cfg.latency_aware {
             let points = admissible.unwrap_or(all);

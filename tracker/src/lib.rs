@@ -11,4 +11,5 @@ pub mod poses;
 pub mod roi;
 pub mod sensors;
 pub mod static_map;
+pub mod voxel;
 pub mod yolo;

@@ -6,33 +6,9 @@
 //!   returns never make their voxels static, however long it hovers.
 //! - Nothing is counted while searching: without a track the drone could be anywhere.
 //! - Voxels far from the sensor are forgotten, so a long drive keeps the map small.
-use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
-
 use nalgebra::Point3;
 
-/// A voxel key's hash: a multiply–rotate over its three integers. The map is looked up for every
-/// return of every frame, and the standard SipHash (made against hostile keys) was most of the
-/// tracker's time; voxel keys are not hostile.
-#[derive(Default)]
-struct VoxelHasher(u64);
-
-impl Hasher for VoxelHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.write_u64(*b as u64);
-        }
-    }
-    fn write_i32(&mut self, i: i32) {
-        self.write_u64(i as u32 as u64);
-    }
-    fn write_u64(&mut self, i: u64) {
-        self.0 = (self.0.rotate_left(21) ^ i).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    }
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
+use crate::voxel::{VoxelMap, floor_i32};
 
 /// The static map's settings: the scenario's `[tracker.static_map]`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -78,38 +54,62 @@ struct Cell {
     last_frame: u64,
 }
 
+/// A voxel's integer coordinates.
+pub type Voxel = (i32, i32, i32);
+
 pub struct StaticMap {
     cfg: StaticMapConfig,
-    cells: HashMap<(i32, i32, i32), Cell, BuildHasherDefault<VoxelHasher>>,
+    cells: VoxelMap<Voxel, Cell>,
     frame: u64,
 }
 
 impl StaticMap {
     pub fn new(cfg: StaticMapConfig) -> Self {
-        StaticMap { cfg, cells: HashMap::default(), frame: 0 }
+        StaticMap { cfg, cells: VoxelMap::default(), frame: 0 }
     }
 
-    fn key(&self, p: &Point3<f64>) -> (i32, i32, i32) {
+    /// The voxel of each world point.
+    pub fn voxels(&self, points: &[Point3<f64>]) -> Vec<Voxel> {
         let v = self.cfg.voxel_m;
-        ((p.x / v).floor() as i32, (p.y / v).floor() as i32, (p.z / v).floor() as i32)
+        points.iter().map(|p| (floor_i32(p.x / v), floor_i32(p.y / v), floor_i32(p.z / v))).collect()
+    }
+
+    /// Whether each voxel is static. Neighbouring returns of a scan mostly share a voxel, so a run
+    /// of the same voxel is looked up once.
+    pub fn static_voxels(&self, voxels: &[Voxel]) -> Vec<bool> {
+        let mut last: Option<(Voxel, bool)> = None;
+        voxels
+            .iter()
+            .map(|k| match last {
+                Some((l, s)) if l == *k => s,
+                _ => {
+                    let s = self.cells.get(k).is_some_and(|c| c.frames >= self.cfg.min_frames);
+                    last = Some((*k, s));
+                    s
+                }
+            })
+            .collect()
     }
 
     /// Whether a world point lies in a static voxel.
     pub fn is_static(&self, p: &Point3<f64>) -> bool {
-        self.cells.get(&self.key(p)).is_some_and(|c| c.frames >= self.cfg.min_frames)
+        self.static_voxels(&self.voxels(std::slice::from_ref(p)))[0]
     }
 
-    /// Counts one frame's world points, except those within `clear_m` of the track; forgets the
-    /// voxels far from the sensor now and then.
-    pub fn observe(&mut self, points: &[Point3<f64>], track: &Point3<f64>, sensor: &Point3<f64>) {
+    /// Counts one frame's world points (with their voxels), except those within `clear_m` of the
+    /// track; forgets the voxels far from the sensor now and then.
+    pub fn observe(&mut self, points: &[Point3<f64>], voxels: &[Voxel], track: &Point3<f64>, sensor: &Point3<f64>) {
         self.frame += 1;
         let clear2 = self.cfg.clear_m * self.cfg.clear_m;
-        for p in points {
-            if (p - track).norm_squared() < clear2 {
+        let frame = self.frame;
+        let mut last = None;
+        for (p, key) in points.iter().zip(voxels) {
+            // A voxel counts a frame once: the rest of a run of it changes nothing.
+            if last == Some(*key) || (p - track).norm_squared() < clear2 {
                 continue;
             }
-            let (key, frame) = (self.key(p), self.frame);
-            let c = self.cells.entry(key).or_insert(Cell { frames: 0, last_frame: 0 });
+            last = Some(*key);
+            let c = self.cells.entry(*key).or_insert(Cell { frames: 0, last_frame: 0 });
             if c.last_frame != frame {
                 c.frames = c.frames.saturating_add(1);
                 c.last_frame = frame;
@@ -146,7 +146,7 @@ mod tests {
         for _ in 0..100 {
             let mut frame = wall(5.0);
             frame.extend_from_slice(&drone_points);
-            m.observe(&frame, &drone, &Point3::origin());
+            m.observe(&frame, &m.voxels(&frame), &drone, &Point3::origin());
         }
         assert!(m.is_static(&Point3::new(5.0, 0.7, 1.5)), "the wall far from the track");
         assert!(!m.is_static(&drone_points[3]), "the drone's own returns");
@@ -154,7 +154,7 @@ mod tests {
         // Two frames are not enough.
         let mut young = StaticMap::new(StaticMapConfig::default());
         for _ in 0..2 {
-            young.observe(&wall(5.0), &drone, &Point3::origin());
+            young.observe(&wall(5.0), &young.voxels(&wall(5.0)), &drone, &Point3::origin());
         }
         assert!(!young.is_static(&Point3::new(5.0, 0.7, 1.5)));
     }
@@ -163,11 +163,11 @@ mod tests {
     fn voxels_far_from_the_sensor_are_forgotten() {
         let mut m = StaticMap::new(StaticMapConfig { forget_m: 10.0, ..Default::default() });
         for _ in 0..256 {
-            m.observe(&wall(5.0), &Point3::new(0.0, 0.0, -9.0), &Point3::origin());
+            m.observe(&wall(5.0), &m.voxels(&wall(5.0)), &Point3::new(0.0, 0.0, -9.0), &Point3::origin());
         }
         let before = m.len();
         for _ in 0..256 {
-            m.observe(&[], &Point3::origin(), &Point3::new(100.0, 0.0, 0.0));
+            m.observe(&[], &[], &Point3::origin(), &Point3::new(100.0, 0.0, 0.0));
         }
         assert!(before > 0 && m.is_empty(), "{before} voxels, then {}", m.len());
     }
