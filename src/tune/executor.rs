@@ -176,10 +176,10 @@ impl RayBridge {
     }
 }
 
-/// The bridge ends when its input does; it is waited for so that no process outlives the sweep.
+/// The bridge is stopped and waited for, so that no process outlives the sweep (Ray cancels the
+/// tasks of a driver that has gone).
 impl Drop for RayBridge {
     fn drop(&mut self) {
-        let _ = writeln!(self.stdin);
         let _ = self.child.kill();
         let _ = self.child.wait();
     }

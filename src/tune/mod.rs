@@ -146,6 +146,12 @@ struct Trial {
 }
 
 impl Trial {
+    /// Its values as trials.csv writes them (the baseline's as `scenario`), which a resumed
+    /// sweep compares with what the optimizer asks again.
+    fn written(&self) -> Vec<String> {
+        if self.u.is_none() { vec!["scenario".into(); self.values.len()] } else { self.values.iter().map(|v| format!("{v}")).collect() }
+    }
+
     fn cost(&self) -> f64 {
         if self.per_run.is_empty() { f64::INFINITY } else { self.per_run.iter().sum::<f64>() / self.per_run.len() as f64 }
     }
@@ -262,17 +268,16 @@ fn csv_header(params: &[Param], files: &[PathBuf], seeds: &[u64]) -> Vec<String>
     h
 }
 
-fn write_csv(path: &Path, header: &[String], trials: &[Trial]) -> anyhow::Result<()> {
+fn write_csv(path: &Path, header: &[String], trials: &[Trial]) -> Result<(), CliError> {
     let mut csv = header.join(",") + "\n";
     for (i, t) in trials.iter().enumerate() {
         let id = if i == 0 { "baseline".to_string() } else { i.to_string() };
-        let values: Vec<String> = if i == 0 { t.values.iter().map(|_| "scenario".to_string()).collect() } else { t.values.iter().map(|v| format!("{v}")).collect() };
-        csv += &format!("{id},{},{}{}\n", values.join(","), t.cost(), t.per_run.iter().map(|c| format!(",{c}")).collect::<String>());
+        csv += &format!("{id},{},{}{}\n", t.written().join(","), t.cost(), t.per_run.iter().map(|c| format!(",{c}")).collect::<String>());
     }
     // Written whole under another name and renamed: an interrupted sweep never leaves half a file.
-    let partial = path.with_extension("csv.partial");
-    std::fs::write(&partial, csv).with_context(|| format!("writing {}", partial.display()))?;
-    std::fs::rename(&partial, path).with_context(|| format!("writing {}", path.display()))
+    let file = crate::output::OutFile::prepare(path, "--out")?;
+    std::fs::write(file.partial(), csv).with_context(|| format!("writing {}", file.partial().display()))?;
+    Ok(file.commit()?)
 }
 
 /// A trial an interrupted sweep recorded: its values as written, its cost per run (empty if it failed).
@@ -375,9 +380,8 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         // record ends there.
         let mut todo = Vec::new();
         for (k, t) in round.iter_mut().enumerate() {
-            let written: Vec<String> = if t.u.is_none() { vec!["scenario".into(); params.len()] } else { t.values.iter().map(|v| format!("{v}")).collect() };
             match resumed.next() {
-                Some((values, per_run)) if values == written => {
+                Some((values, per_run)) if values == t.written() => {
                     if per_run.len() as u64 == runs_per_setting {
                         t.per_run = per_run;
                         reused += 1;
@@ -403,7 +407,7 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
             }
         }
         trials.extend(round);
-        write_csv(&a.out.join("trials.csv"), &header, &trials).map_err(CliError::Failed)?;
+        write_csv(&a.out.join("trials.csv"), &header, &trials)?;
     }
     if reused > 0 {
         sweep.bar.suspend(|| eprintln!("resumed: {reused} of {} trials were already in trials.csv", trials.len()));
