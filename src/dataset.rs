@@ -12,6 +12,9 @@ use sim::dataset::{DatasetSpec, Generator, Sample};
 
 use crate::CliError;
 
+/// The scenes the shipped detector was trained on; scenes/courtyard.xml is held out.
+pub const TRAINING_SCENES: [&str; 3] = ["scenes/indoor_vicon.xml", "scenes/outdoor_field.xml", "scenes/warehouse.xml"];
+
 pub struct DatasetArgs {
     pub out: PathBuf,
     pub n: usize,
@@ -50,7 +53,7 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     if !(a.min_distance_m >= 0.5 && a.max_distance_m > a.min_distance_m && a.max_distance_m <= 60.0) {
         return Err(bad(format!("--min-distance/--max-distance: expected 0.5 <= min < max <= 60 m, found {} and {}", a.min_distance_m, a.max_distance_m)));
     }
-    let scenes = if a.scenes.is_empty() { vec![PathBuf::from("scenes/indoor_vicon.xml"), PathBuf::from("scenes/outdoor_field.xml")] } else { a.scenes.clone() };
+    let scenes = if a.scenes.is_empty() { TRAINING_SCENES.iter().map(PathBuf::from).collect() } else { a.scenes.clone() };
     let spec = DatasetSpec { distance_m: (a.min_distance_m, a.max_distance_m), background_fraction: a.background_fraction, ..Default::default() };
     let mut generators = Vec::new();
     for (i, s) in scenes.iter().enumerate() {

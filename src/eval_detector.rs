@@ -1,7 +1,8 @@
 //! `tandem eval-detector`: the learned detector on a labelled folder (as `tandem dataset` writes
 //! it), per input size: VOC-style AP50 (all-point interpolation, IoU 0.5), precision and recall at
 //! the confidence gate, inference fps (letterbox, ONNX Runtime, decoding, NMS), and AP50 per
-//! distance band of the drone. The analogues of the paper's Tables 1–3.
+//! distance band of the drone (the images with a drone that far) and per scene (its backgrounds
+//! too, so their false positives count). The analogues of the paper's Tables 1–3.
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -17,6 +18,7 @@ struct Item {
     image: ColorImage,
     truth: Vec<BBox>,
     distance_m: Option<f64>,
+    scene: String,
 }
 
 fn bad(msg: String) -> CliError {
@@ -64,7 +66,7 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
         let (Some(file), Some(d)) = (f.first(), d) else {
             return Err(bad(format!("{}:{}: expected `file,split,scene,distance_m,...` with a distance in metres (empty for a background), found `{line}`", meta_file.display(), n + 1)));
         };
-        distance.insert(file.to_string(), d);
+        distance.insert(file.to_string(), (d, f.get(2).map_or(String::new(), |s| s.to_string())));
     }
     names
         .iter()
@@ -74,8 +76,8 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
             let label = data.join("labels").join(split).join(p.with_extension("txt").file_name().expect("a file name"));
             let truth = read_labels(&label, w as f64, h as f64)?;
             let key = format!("{split}/{}", p.file_name().expect("a file name").to_string_lossy());
-            let distance_m = *distance.get(&key).ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
-            Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m })
+            let (distance_m, scene) = distance.get(&key).cloned().ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
+            Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m, scene })
         })
         .collect()
 }
@@ -129,7 +131,7 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }
     let items = load(data, split)?;
-    let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.5)];
+    let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.0), (10.0, 12.5)];
     let mut results = Vec::new();
     for &size in sizes {
         let mut det = YoloDetector::load(model, &sim::detector::ort_library(), YoloConfig { input_size: size, threads, ..Default::default() }).map_err(bad)?;
@@ -147,16 +149,19 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
         let all: Vec<(f64, bool)> = matched.iter().flatten().copied().collect();
         let tp = all.iter().filter(|(s, hit)| *s > gate && *hit).count() as f64;
         let fp = all.iter().filter(|(s, hit)| *s > gate && !*hit).count() as f64;
-        let by_band: serde_json::Map<String, serde_json::Value> = bands
-            .iter()
-            .map(|&(lo, hi)| {
-                let inside: Vec<usize> = (0..items.len()).filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi)).collect();
-                let pos: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
-                let scored: Vec<(f64, bool)> = inside.iter().flat_map(|&i| matched[i].iter().copied()).collect();
-                let ap = average_precision(scored, pos);
-                (format!("{lo:.0}-{hi:.0}m"), json!({ "images": inside.len(), "boxes": pos, "ap50": if ap.is_nan() { serde_json::Value::Null } else { json!(ap) } }))
-            })
-            .collect();
+        // AP50 over a subset of the images (its backgrounds' false positives included).
+        let subset = |inside: Vec<usize>| {
+            let pos: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
+            let scored: Vec<(f64, bool)> = inside.iter().flat_map(|&i| matched[i].iter().copied()).collect();
+            let ap = average_precision(scored, pos);
+            json!({ "images": inside.len(), "boxes": pos, "ap50": if ap.is_nan() { serde_json::Value::Null } else { json!(ap) } })
+        };
+        let by_band: serde_json::Map<String, serde_json::Value> =
+            bands.iter().map(|&(lo, hi)| (format!("{lo:.0}-{hi:.0}m"), subset((0..items.len()).filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi)).collect()))).collect();
+        let mut scenes: Vec<&str> = items.iter().map(|i| i.scene.as_str()).collect();
+        scenes.sort();
+        scenes.dedup();
+        let by_scene: serde_json::Map<String, serde_json::Value> = scenes.iter().map(|&s| (s.to_string(), subset((0..items.len()).filter(|&i| items[i].scene == s).collect()))).collect();
         results.push(json!({
             "input_size": size,
             "ap50": average_precision(all, positives),
@@ -167,6 +172,7 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
             "images": items.len(),
             "boxes": positives,
             "ap50_by_distance": by_band,
+            "ap50_by_scene": by_scene,
         }));
     }
     println!("{}", serde_json::to_string_pretty(&results).context("serialising")?);

@@ -158,7 +158,8 @@ enum Command {
         resume: bool,
     },
     /// Render a labelled detector dataset (YOLO layout: images/, labels/, data.yaml, meta.csv): the
-    /// drone at random poses 1–10 m away in both scenes, and background-only images.
+    /// drone at random poses 1–12 m away in the three training scenes, background-only images, and
+    /// the scenes' yellow-ball distractor as a hard negative.
     Dataset {
         #[arg(long)]
         out: PathBuf,
@@ -166,14 +167,15 @@ enum Command {
         n: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Scenes to render (default: scenes/indoor_vicon.xml and scenes/outdoor_field.xml); repeatable.
+        /// Scenes to render (default: the training scenes scenes/indoor_vicon.xml,
+        /// scenes/outdoor_field.xml and scenes/warehouse.xml); repeatable.
         #[arg(long = "scene")]
         scenes: Vec<PathBuf>,
         #[arg(long = "background-fraction", default_value_t = 0.4)]
         background_fraction: f64,
         #[arg(long = "min-distance", default_value_t = 1.0)]
         min_distance_m: f64,
-        #[arg(long = "max-distance", default_value_t = 10.0)]
+        #[arg(long = "max-distance", default_value_t = 12.0)]
         max_distance_m: f64,
     },
     /// Score the learned detector on a labelled folder (from `tandem dataset`): JSON, one object per

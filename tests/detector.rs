@@ -106,3 +106,27 @@ fn the_learned_detector_closes_the_loop() {
     let again = common::fly("indoor_tracking.toml", &["duration_s=6"]);
     assert_eq!(out.score, again.score, "same scenario and seed, same score");
 }
+
+#[test]
+fn the_dataset_draws_far_drones_no_slivers_and_the_yellow_ball_as_an_unlabelled_hard_negative() {
+    use sim::dataset::{DatasetSpec, Generator};
+    // Backgrounds only, the ball in every one or in none: the same first view (same seed) shows
+    // more ball-yellow with it (the hall's pillar stripes are that yellow too), and no label.
+    let yellow = |share: f64, seed: u64| {
+        let spec = DatasetSpec { background_fraction: 1.0, distractor_fraction: share, ..Default::default() };
+        let s = Generator::new(World::load(&repo().join("scenes/warehouse.xml")).unwrap(), spec, seed).unwrap().sample().unwrap();
+        assert!(s.label.is_none() && s.distance_m.is_none());
+        s.color.rgb.chunks_exact(3).filter(|p| p[0] > 150 && p[1] > 130 && p[2] < 60 && p[0] as i32 - p[2] as i32 > 120).count()
+    };
+    let seen = (1..=8).filter(|&seed| yellow(1.0, seed) > yellow(0.0, seed)).count();
+    assert!(seen >= 5, "the yellow ball in view in {seen} of 8 images");
+    // Drones only, outdoors: the distance is uniform over 1–12 m, so far ones are common.
+    let spec = DatasetSpec { background_fraction: 0.0, ..Default::default() };
+    let mut g = Generator::new(World::load(&repo().join("scenes/outdoor_field.xml")).unwrap(), spec, 4).unwrap();
+    let samples: Vec<_> = (0..24).map(|_| g.sample().unwrap()).collect();
+    // No slivers: a label shows at least 4 px each way.
+    assert!(samples.iter().filter_map(|s| s.label).all(|b| b.u1 - b.u0 >= 4.0 && b.v1 - b.v0 >= 4.0));
+    let d: Vec<f64> = samples.iter().filter_map(|s| s.distance_m).collect();
+    assert!(d.len() >= 22 && d.iter().all(|d| (1.0..12.0).contains(d)), "{d:?}");
+    assert!(d.iter().filter(|&&d| d > 8.0).count() >= 4, "far drones: {d:?}");
+}

@@ -4,6 +4,15 @@
 //! random exposure; or no drone at all (background images). The label is the box of the drone's
 //! projected geometry (propeller discs included) that nothing nearer hides, clipped to the image:
 //! an occluded drone gets the box of what is seen and a fully hidden one no label.
+//!
+//! The distance is drawn first, uniform over the range, and a line of sight long enough is looked
+//! for, so far drones are as common as near ones wherever the scene is deep enough. A scene with a
+//! mocap body named `distractor` (the yellow ball the paper trained beside the drone) gets it
+//! placed in view of some images, with or without the drone: a hard negative, never labelled.
+//! The Scout-mini and its sensor head are parked out of sight: the robot never sees itself. A drone
+//! of which only a sliver shows (less than a quarter of its box, or under 4 px across), cut by the
+//! border or hidden behind something, is neither a fair positive nor a background: the image is
+//! drawn again.
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -23,11 +32,15 @@ pub struct DatasetSpec {
     pub background_fraction: f64,
     /// Exposure gain range applied to the rendered colours (lighting variation).
     pub exposure: (f64, f64),
+    /// Largest roll and pitch of the drone, radians (yaw is any).
+    pub max_tilt_rad: f64,
+    /// Share of images with the scene's distractor in view (where the scene has one).
+    pub distractor_fraction: f64,
 }
 
 impl Default for DatasetSpec {
     fn default() -> Self {
-        DatasetSpec { distance_m: (1.0, 10.0), background_fraction: 0.4, exposure: (0.6, 1.4) }
+        DatasetSpec { distance_m: (1.0, 12.0), background_fraction: 0.4, exposure: (0.6, 1.4), max_tilt_rad: 0.8, distractor_fraction: 0.3 }
     }
 }
 
@@ -49,10 +62,18 @@ pub struct Generator {
     rng: ChaCha8Rng,
     /// Half extents of the floor the camera stands on.
     area: (f64, f64),
+    /// The scene's `distractor` mocap body, if it has one.
+    distractor: Option<usize>,
 }
 
 /// Where the drone waits when it must not be seen: far below the floor.
 const PARKED: Vector3<f64> = Vector3::new(0.0, 0.0, -100.0);
+/// Where the Scout-mini and its sensor head wait: beyond the camera's far plane.
+const FAR_AWAY: Vector3<f64> = Vector3::new(900.0, 900.0, 0.0);
+/// A label must show this share of the drone's whole box (and 4 px each way).
+const MIN_VISIBLE_SHARE: f64 = 0.25;
+/// The mocap body a scene may hold as a hard negative.
+pub const DISTRACTOR: &str = "distractor";
 
 impl Generator {
     pub fn new(world: World, spec: DatasetSpec, seed: u64) -> Result<Generator> {
@@ -62,7 +83,12 @@ impl Generator {
         let k = camera.spec.intrinsics;
         // The floor plane's size bounds the camera's spot (unbounded planes: a 30 m square).
         let area = world.floor_half_size().map_or((15.0, 15.0), |(x, y)| ((x - 0.7).max(0.5), (y - 0.7).max(0.5)));
-        Ok(Generator { world, camera, outline, rays, k, spec, rng: ChaCha8Rng::seed_from_u64(seed), area })
+        let mut world = world;
+        world.set_ugv_pose(FAR_AWAY.x, FAR_AWAY.y, 0.0);
+        world.set_sensor_head_pose(&FAR_AWAY, &UnitQuaternion::identity());
+        world.data.forward();
+        let distractor = if world.has_body(DISTRACTOR) { Some(world.mocap(DISTRACTOR)?) } else { None };
+        Ok(Generator { world, camera, outline, rays, k, spec, rng: ChaCha8Rng::seed_from_u64(seed), area, distractor })
     }
 
     fn place_drone(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
@@ -82,44 +108,88 @@ impl Generator {
         Isometry3::from_parts(Translation3::from(p), look * optical)
     }
 
+    /// A direction through a random pixel a little beyond the image on all sides (clipped boxes)
+    /// and the free distance along it.
+    fn line_of_sight(&mut self, t_world_cam: &Isometry3<f64>) -> (Point3<f64>, Vector3<f64>, f64) {
+        let (w, h) = (self.k.width as f64, self.k.height as f64);
+        let (u, v) = (self.rng.random_range(-0.05 * w..1.05 * w), self.rng.random_range(-0.05 * h..1.05 * h));
+        let dir = t_world_cam.rotation * self.k.back_project(u, v, 1.0).coords.normalize();
+        let origin = Point3::from(t_world_cam.translation.vector);
+        let free = self.rays.cast(&self.world, &origin, &dir, 60.0).map_or(60.0, |h| h.distance_m);
+        (origin, dir, free)
+    }
+
+    /// A spot `d` away in view with a free line of sight and above the floor: up to 60 tries, a
+    /// new camera pose every 10; None when the scene has no such line.
+    fn spot_at(&mut self, t_world_cam: &mut Isometry3<f64>, d: f64, new_pose: bool) -> Option<Vector3<f64>> {
+        for k in 0..60 {
+            if new_pose && k > 0 && k % 10 == 0 {
+                *t_world_cam = self.camera_pose();
+            }
+            let (origin, dir, free) = self.line_of_sight(t_world_cam);
+            let p = origin.coords + dir * d;
+            if free - 0.5 >= d && p.z >= 0.25 {
+                return Some(p);
+            }
+        }
+        None
+    }
+
+    /// One image: a background, a drone fairly in view, or a drone wholly hidden.
     pub fn sample(&mut self) -> Result<Sample> {
+        loop {
+            let (s, extent) = self.draw()?;
+            let area = |b: &BBox| (b.u1 - b.u0).max(0.0) * (b.v1 - b.v0).max(0.0);
+            match (&s.label, extent) {
+                (Some(l), Some(e)) if l.u1 - l.u0 < 4.0 || l.v1 - l.v0 < 4.0 || area(l) < MIN_VISIBLE_SHARE * area(&e) => continue,
+                _ => return Ok(s),
+            }
+        }
+    }
+
+    /// A draw and the drone's whole (unclipped, unoccluded) box, for the sliver test.
+    fn draw(&mut self) -> Result<(Sample, Option<BBox>)> {
         let background = self.rng.random::<f64>() < self.spec.background_fraction;
+        let with_distractor = self.distractor.is_some() && self.rng.random::<f64>() < self.spec.distractor_fraction;
         let mut distance = None;
         let mut t_world_cam = self.camera_pose();
+        if let Some(m) = self.distractor {
+            self.world.set_mocap_pose(m, &PARKED, &UnitQuaternion::identity());
+        }
         self.place_drone(&PARKED, &UnitQuaternion::identity());
         if !background {
-            // A pixel a little beyond the image on all sides (clipped boxes), a free line of sight.
-            for _ in 0..50 {
-                let (w, h) = (self.k.width as f64, self.k.height as f64);
-                let (u, v) = (self.rng.random_range(-0.05 * w..1.05 * w), self.rng.random_range(-0.05 * h..1.05 * h));
-                let dir_cam = self.k.back_project(u, v, 1.0).coords.normalize();
-                let dir = t_world_cam.rotation * dir_cam;
-                let origin = Point3::from(t_world_cam.translation.vector);
-                let free = self.rays.cast(&self.world, &origin, &dir, 60.0).map_or(60.0, |h| h.distance_m);
-                let (lo, hi) = (self.spec.distance_m.0, self.spec.distance_m.1.min(free - 0.5));
-                if hi <= lo {
-                    t_world_cam = self.camera_pose();
-                    continue;
-                }
-                let d = self.rng.random_range(lo..hi);
-                let p = origin.coords + dir * d;
-                if p.z < 0.25 {
-                    continue;
-                }
-                let r = &mut self.rng;
-                let q = UnitQuaternion::from_euler_angles(r.random_range(-0.6..0.6), r.random_range(-0.6..0.6), r.random_range(-3.2..3.2));
+            // The distance first (far ones as common as near), then a line of sight that long;
+            // in a scene too small for it, the longest free line found in the tries.
+            let (lo, hi) = self.spec.distance_m;
+            let mut d = self.rng.random_range(lo..hi);
+            let mut spot = self.spot_at(&mut t_world_cam, d, true);
+            while spot.is_none() && d > lo + 0.5 {
+                d = lo + (d - lo) * 0.7;
+                spot = self.spot_at(&mut t_world_cam, d, true);
+            }
+            if let Some(p) = spot {
+                let (r, tilt) = (&mut self.rng, self.spec.max_tilt_rad);
+                let q = UnitQuaternion::from_euler_angles(r.random_range(-tilt..tilt), r.random_range(-tilt..tilt), r.random_range(-3.2..3.2));
                 self.place_drone(&p, &q);
                 distance = Some(d);
-                break;
+            }
+        }
+        if let (true, Some(m)) = (with_distractor, self.distractor) {
+            let d = self.rng.random_range(self.spec.distance_m.0..self.spec.distance_m.1);
+            if let Some(p) = self.spot_at(&mut t_world_cam.clone(), d, false) {
+                self.world.set_mocap_pose(m, &p, &UnitQuaternion::identity());
+                self.world.data.forward();
+                self.rays.update(&self.world);
             }
         }
         let frame = self.camera.capture(&self.world, 0.0, &t_world_cam)?;
         let label = distance.and_then(|_| self.outline.visible_box(&self.world, &self.k, &t_world_cam, &frame.z_true_m));
+        let extent = label.and_then(|_| self.outline.extent(&self.world, &self.k, &t_world_cam));
         let gain = self.rng.random_range(self.spec.exposure.0..self.spec.exposure.1);
         let mut color = frame.color;
         for c in &mut color.rgb {
             *c = (*c as f64 * gain).round().clamp(0.0, 255.0) as u8;
         }
-        Ok(Sample { color, label, distance_m: distance })
+        Ok((Sample { color, label, distance_m: distance }, extent))
     }
 }

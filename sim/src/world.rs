@@ -416,6 +416,10 @@ impl World {
         self.set_mocap_pose(self.head_mocap, p, q);
     }
 
+    pub fn has_body(&self, name: &str) -> bool {
+        self.model().name_to_id(MjtObjBase::mjOBJ_BODY, name).is_some()
+    }
+
     /// The mocap index of a body the simulator moves itself (e.g. the calibration board).
     pub fn mocap(&self, body: &str) -> Result<usize> {
         let fail = |msg: String| Error::Model { file: self.file.clone(), msg };

@@ -188,6 +188,15 @@ impl BodyOutline {
     /// The tight box around the body as drawn now, clipped to the image; None when no part of it
     /// is in front of the camera and inside the image.
     pub fn image_box(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<BBox> {
+        let b = self.extent(world, k, t_world_cam)?;
+        let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
+        let b = BBox { u0: b.u0.max(0.0), v0: b.v0.max(0.0), u1: b.u1.min(w), v1: b.v1.min(h) };
+        (b.u0 < b.u1 && b.v0 < b.v1).then_some(b)
+    }
+
+    /// The box around the body's projection, not clipped to the image; None when no part of it is
+    /// in front of the camera.
+    pub fn extent(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<BBox> {
         let cam_from_world = t_world_cam.inverse();
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
         for (g, vertices) in &self.parts {
@@ -199,9 +208,7 @@ impl BodyOutline {
                 }
             }
         }
-        let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
-        let b = BBox { u0: lo[0].max(0.0), v0: lo[1].max(0.0), u1: hi[0].min(w), v1: hi[1].min(h) };
-        (b.u0 < b.u1 && b.v0 < b.v1).then_some(b)
+        (lo[0] <= hi[0]).then_some(BBox { u0: lo[0], v0: lo[1], u1: hi[0], v1: hi[1] })
     }
 
     /// The box of the vertices nothing nearer hides, given the frame's true camera z per pixel
