@@ -5,10 +5,15 @@ back to stride 8, and an anchor-free head predicting per cell an objectness and 
 offset, log size). Box decoding is inside the exported graph: the ONNX output is [1, N, 5] rows of
 (score, cx, cy, w, h) in input pixels, for any input size divisible by 32 (320, 416, 512, 608).
 
-Reproducible: seeded Python, NumPy and torch RNGs, deterministic torch algorithms, one data
-loading thread. Usage (see models/README.md):
+Objectness is trained toward 1 on the cells assigned to a drone (as YOLO does), so a score means
+"this is a drone" and the paper's 0.9 gate keeps the recall.
 
-    python models/train.py --data runs/dsA runs/dsB --out models/uav_detector.onnx --epochs 12 --seed 1
+Reproducible: seeded Python, NumPy and torch RNGs, deterministic torch algorithms, one data
+loading thread. A checkpoint after each epoch (`OUT.ckpt`) holds the model, the optimiser and every
+RNG state, so `--resume` continues an interrupted run to the same weights. `--device cuda` trains
+on a GPU with the same script. Usage (see models/README.md):
+
+    python models/train.py --data runs/ds --out models/uav_detector.onnx --epochs 7 --seed 1
 """
 import argparse
 import json
@@ -17,11 +22,13 @@ import os
 import random
 import time
 
+os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")  # deterministic cuBLAS with --device cuda
 import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
 from PIL import Image
+from tqdm import tqdm
 
 STRIDE = 8
 
@@ -71,7 +78,7 @@ class Detector(nn.Module):
         """Decoded: [B, N, 5] rows of (score, cx, cy, w, h) in input pixels."""
         out = self.raw(x)
         b, _, h, w = out.shape
-        gy, gx = torch.meshgrid(torch.arange(h, dtype=x.dtype), torch.arange(w, dtype=x.dtype), indexing="ij")
+        gy, gx = torch.meshgrid(torch.arange(h, dtype=x.dtype, device=x.device), torch.arange(w, dtype=x.dtype, device=x.device), indexing="ij")
         score = torch.sigmoid(out[:, 0])
         cx = (gx + torch.sigmoid(out[:, 1]) * 2.0 - 0.5) * STRIDE
         cy = (gy + torch.sigmoid(out[:, 2]) * 2.0 - 0.5) * STRIDE
@@ -181,82 +188,118 @@ def giou(a, b):
 
 
 def loss_fn(model, imgs, targets):
-    """Focal objectness over every cell; GIoU on the cells assigned to a box: the one holding its
-    centre and the neighbours whose centres fall in the box's middle half (at least the centre)."""
+    """Objectness over every cell, trained toward 1 on the cells assigned to a box (the one holding
+    its centre and the neighbours whose centres fall in the box's middle half): plain cross-entropy
+    on those, so nothing stops short of 1, and focal on the rest (most cells are easy negatives).
+    GIoU on the assigned cells' boxes."""
     pred = model(imgs)  # decoded [B, N, 5]
     b, n, _ = pred.shape
+    dev = imgs.device
     h, w = imgs.shape[2] // STRIDE, imgs.shape[3] // STRIDE
-    obj_t = torch.zeros(b, n)
+    obj_t = torch.zeros(b, n, device=dev)
     box_loss, npos = 0.0, 0
-    gy, gx = torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")
+    gy, gx = torch.meshgrid(torch.arange(h, device=dev), torch.arange(w, device=dev), indexing="ij")
     centres = torch.stack([(gx.flatten() + 0.5) * STRIDE, (gy.flatten() + 0.5) * STRIDE], 1)
     for i, t in enumerate(targets):
-        for box in t:
+        for box in t.to(dev):
             x0, y0, x1, y1 = box.tolist()
             cx, cy, bw, bh = (x0 + x1) / 2, (y0 + y1) / 2, x1 - x0, y1 - y0
             inside = (abs(centres[:, 0] - cx) <= max(bw / 4, STRIDE * 0.75)) & (abs(centres[:, 1] - cy) <= max(bh / 4, STRIDE * 0.75))
             idx = inside.nonzero().flatten()
             if len(idx) == 0:
-                idx = torch.tensor([min(int(cy // STRIDE), h - 1) * w + min(int(cx // STRIDE), w - 1)])
+                idx = torch.tensor([min(int(cy // STRIDE), h - 1) * w + min(int(cx // STRIDE), w - 1)], device=dev)
             p = pred[i, idx]
             pb = torch.stack([p[:, 1] - p[:, 3] / 2, p[:, 2] - p[:, 4] / 2, p[:, 1] + p[:, 3] / 2, p[:, 2] + p[:, 4] / 2], 1)
-            g, iou = giou(pb, box.expand_as(pb))
+            g, _ = giou(pb, box.expand_as(pb))
             box_loss = box_loss + (1 - g).sum()
-            obj_t[i, idx] = iou.detach().clamp(0.5, 1.0)
+            obj_t[i, idx] = 1.0
             npos += len(idx)
     score = pred[..., 0].clamp(1e-6, 1 - 1e-6)
     bce = F.binary_cross_entropy(score, obj_t, reduction="none")
-    pt = torch.where(obj_t > 0, score, 1 - score)
-    focal = (bce * (1 - pt) ** 2 * torch.where(obj_t > 0, 0.75, 0.25)).sum()
+    obj = torch.where(obj_t > 0, bce, bce * score**2 * 0.25).sum()
     npos = max(npos, 1)
-    return (focal + 2.0 * box_loss) / npos
+    return (obj + 2.0 * box_loss) / npos
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", required=True, nargs="+", help="one or more `tandem dataset` folders")
-    ap.add_argument("--out", required=True, help="the .onnx to write (metrics go beside it as .json)")
-    ap.add_argument("--epochs", type=int, default=12)
+    ap.add_argument("--out", required=True, help="the .onnx to write (metrics go beside it as .json, the checkpoint as .ckpt)")
+    ap.add_argument("--epochs", type=int, default=7)
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--size", type=int, default=416)
     ap.add_argument("--crop", type=int, default=192, help="train on crops of the letterboxed image (0: whole)")
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--no-backgrounds", action="store_true", help="drop the background-only images (the ablation)")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--device", default="cpu", help="cpu, or cuda where a GPU is available")
+    ap.add_argument("--resume", action="store_true", help="continue from OUT.ckpt (same arguments)")
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
+    if a.device.startswith("cuda") and not torch.cuda.is_available():
+        raise SystemExit(f"--device {a.device}: torch sees no CUDA device (use --device cpu)")
+    for d in a.data:
+        if not os.path.isdir(os.path.join(d, "images", "train")):
+            raise SystemExit(f"--data {d}: no images/train folder (expected a `tandem dataset` folder)")
 
     random.seed(a.seed)
     np.random.seed(a.seed)
     torch.manual_seed(a.seed)
     torch.use_deterministic_algorithms(True)
     torch.set_num_threads(a.threads)
+    dev = torch.device(a.device)
 
     train = Data(a.data, "train", a.size, a.crop, True, backgrounds=not a.no_backgrounds, seed=a.seed)
-    loader = torch.utils.data.DataLoader(train, batch_size=a.batch, shuffle=True, collate_fn=collate, num_workers=0, generator=torch.Generator().manual_seed(a.seed))
-    model = Detector()
+    if len(train) == 0:
+        raise SystemExit(f"--data {' '.join(a.data)}: no training images")
+    gen = torch.Generator().manual_seed(a.seed)
+    loader = torch.utils.data.DataLoader(train, batch_size=a.batch, shuffle=True, collate_fn=collate, num_workers=0, generator=gen)
+    model = Detector().to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=a.lr, weight_decay=5e-4)
     steps = a.epochs * len(loader)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=a.lr, total_steps=steps, pct_start=0.1)
     params = sum(p.numel() for p in model.parameters())
-    print(f"{len(train)} training images, {params} parameters, {steps} steps", flush=True)
-    started = time.time()
-    history = []
-    for epoch in range(a.epochs):
+    ckpt_path = os.path.splitext(a.out)[0] + ".ckpt"
+    settings = {k: v for k, v in vars(a).items() if k not in ("resume", "threads", "device")}
+    history, first, spent = [], 0, 0.0
+    if a.resume:
+        if not os.path.isfile(ckpt_path):
+            raise SystemExit(f"--resume: no checkpoint at {ckpt_path}")
+        ck = torch.load(ckpt_path, map_location=dev, weights_only=False)
+        if ck["settings"] != settings:
+            diff = [f"{k} (was {ck['settings'].get(k)}, now {v})" for k, v in settings.items() if ck["settings"].get(k) != v]
+            raise SystemExit(f"--resume: {ckpt_path} was made with other arguments: {', '.join(diff)}")
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["opt"])
+        sched.load_state_dict(ck["sched"])
+        gen.set_state(ck["loader_rng"])
+        train.rng.setstate(ck["data_rng"])
+        torch.set_rng_state(ck["torch_rng"])
+        history, first, spent = ck["history"], ck["epoch"], ck["seconds"]
+        print(f"resuming after epoch {first} from {ckpt_path}", flush=True)
+    print(f"{len(train)} training images, {params} parameters, {steps} steps on {a.device}", flush=True)
+    started = time.time() - spent
+    for epoch in range(first, a.epochs):
         model.train()
         total = 0.0
-        for k, (imgs, targets) in enumerate(loader):
-            loss = loss_fn(model, imgs, targets)
+        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{a.epochs}", unit="batch", mininterval=10, dynamic_ncols=True)
+        for k, (imgs, targets) in enumerate(bar):
+            loss = loss_fn(model, imgs.to(dev), targets)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             opt.step()
             sched.step()
             total += loss.item()
+            bar.set_postfix(loss=f"{total / (k + 1):.4f}", refresh=False)
         history.append(total / len(loader))
         print(f"epoch {epoch + 1}/{a.epochs}: loss {history[-1]:.4f} ({time.time() - started:.0f} s)", flush=True)
+        ck = {"settings": settings, "model": model.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "loader_rng": gen.get_state(),
+              "data_rng": train.rng.getstate(), "torch_rng": torch.get_rng_state(), "history": history, "epoch": epoch + 1, "seconds": time.time() - started}
+        torch.save(ck, ckpt_path + ".tmp")
+        os.replace(ckpt_path + ".tmp", ckpt_path)  # a checkpoint is whole or absent
 
-    model.eval()
+    model = model.cpu().eval()
     example = torch.zeros(1, 3, a.size, a.size)
     torch.onnx.export(model, example, a.out, opset_version=17, dynamo=False, input_names=["images"], output_names=["detections"],
                       dynamic_axes={"images": {2: "height", 3: "width"}, "detections": {1: "cells"}})
@@ -273,6 +316,8 @@ def main():
         "train_images": len(train),
         "backgrounds": not a.no_backgrounds,
         "seed": a.seed,
+        "data": [os.path.basename(os.path.normpath(d)) for d in a.data],
+        "device": a.device,
         "train_seconds": round(time.time() - started, 1),
         "loss_per_epoch": [round(x, 5) for x in history],
         "torch": torch.__version__,
