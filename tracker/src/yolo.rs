@@ -105,11 +105,12 @@ pub fn letterbox(img: &ColorImage, size: u32) -> (Vec<f32>, f64, (u32, u32)) {
     let (px, py) = ((size - nw) / 2, (size - nh) / 2);
     let plane = (size * size) as usize;
     let mut chw = vec![114.0 / 255.0; 3 * plane];
-    for (j, p) in resized.chunks_exact(3).enumerate() {
-        let (x, y) = (j as u32 % nw, j as u32 / nw);
-        let i = ((y + py) * size + x + px) as usize;
+    // Row by row: no division per pixel.
+    for (y, row) in resized.chunks_exact(3 * nw as usize).enumerate() {
+        let start = ((y as u32 + py) * size + px) as usize;
         for c in 0..3 {
-            chw[c * plane + i] = p[c] as f32 / 255.0;
+            let dst = &mut chw[c * plane + start..c * plane + start + nw as usize];
+            dst.iter_mut().zip(row.chunks_exact(3)).for_each(|(d, p)| *d = p[c] as f32 / 255.0);
         }
     }
     (chw, s, (px, py))
