@@ -2,7 +2,7 @@
 CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/tandem-runtime
 
-.PHONY: setup build demo test bench clean-runs ray-env
+.PHONY: setup build demo test scenarios bench clean-runs ray-env
 
 setup:
 	@bash scripts/setup.sh
@@ -17,6 +17,10 @@ demo: build
 # The Ray executor's test needs the Ray environment.
 test: setup ray-env
 	$(CARGO) test --release --locked --workspace
+
+# Every shipped scenario against its own [expect] with the learned detector at the paper's 0.9 gate.
+scenarios: build
+	@bash scripts/scenarios.sh
 
 # Ray (PyPI, pinned) in a project-local virtual environment, for `tandem tune --executor ray`;
 # idempotent: nothing is fetched when the pinned set is installed.

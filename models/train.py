@@ -245,7 +245,9 @@ def main():
     random.seed(a.seed)
     np.random.seed(a.seed)
     torch.manual_seed(a.seed)
-    torch.use_deterministic_algorithms(True)
+    # CUDA has no deterministic kernel for the FPN's upsampling gradient: there torch warns
+    # instead, and a GPU run is reproducible only up to that sum's order.
+    torch.use_deterministic_algorithms(True, warn_only=a.device.startswith("cuda"))
     torch.set_num_threads(a.threads)
     dev = torch.device(a.device)
 

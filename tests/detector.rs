@@ -130,3 +130,21 @@ fn the_dataset_draws_far_drones_no_slivers_and_the_yellow_ball_as_an_unlabelled_
     assert!(d.len() >= 22 && d.iter().all(|d| (1.0..12.0).contains(d)), "{d:?}");
     assert!(d.iter().filter(|&&d| d > 8.0).count() >= 4, "far drones: {d:?}");
 }
+
+#[test]
+fn the_int8_model_finds_what_the_float_one_finds() {
+    let mut w = World::load(&repo().join("scenes/indoor_vicon.xml")).unwrap();
+    let mut cam = D435i::new(&w, CameraSpec::default(), 1).unwrap();
+    let load = |f: &str| YoloDetector::load(&repo().join(f), &sim::detector::ort_library(), YoloConfig { threads: 1, ..Default::default() }).unwrap();
+    let (mut fp32, mut int8) = (load("models/uav_detector.onnx"), load("models/uav_detector_int8.onnx"));
+    // Near and far, level and banked: the same box, a score on the same side of the 0.9 gate.
+    for (x, roll) in [(0.0, 0.0), (1.5, 0.4), (3.0, -0.3)] {
+        w.set_uav_attitude(&Vector3::new(x, 0.3, 1.3), &UnitQuaternion::from_euler_angles(roll, 0.0, 0.5));
+        w.data.forward();
+        let f = cam.capture(&w, 0.0, &camera()).unwrap();
+        let (a, b) = (fp32.try_detect(&f.color).unwrap(), int8.try_detect(&f.color).unwrap());
+        let (a, b) = (a.first().expect("float finds the drone"), b.first().expect("int8 finds the drone"));
+        assert!(a.confidence > 0.9 && b.confidence > 0.9, "at {x} m: {} vs {}", a.confidence, b.confidence);
+        assert!(a.bbox.iou(&b.bbox) > 0.85, "at {x} m: {:?} vs {:?}", a.bbox, b.bbox);
+    }
+}
