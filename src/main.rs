@@ -163,7 +163,7 @@ enum Command {
     Dataset {
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 6000)]
+        #[arg(long, default_value_t = 12000)]
         n: usize,
         #[arg(long, default_value_t = 1)]
         seed: u64,
