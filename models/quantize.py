@@ -13,6 +13,7 @@ import os
 import random
 
 import numpy as np
+import onnx
 from PIL import Image
 from onnxruntime.quantization import CalibrationDataReader, CalibrationMethod, QuantFormat, QuantType, quantize_static
 from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -52,8 +53,6 @@ def main():
             raise SystemExit(f"--data {d}: no images/train folder (expected a `tandem dataset` folder)")
         paths += [os.path.join(folder, n) for n in sorted(os.listdir(folder)) if n.endswith(".png")]
     random.Random(a.seed).shuffle(paths)
-    import onnx
-
     convs = [n.name for n in onnx.load(a.model).graph.node if n.op_type == "Conv"]
     pre = a.out + ".pre.onnx"
     quant_pre_process(a.model, pre, skip_symbolic_shape=True)

@@ -13,7 +13,7 @@ use sim::dataset::{DatasetSpec, Generator, Sample};
 use crate::CliError;
 
 /// The scenes the shipped detector was trained on; scenes/courtyard.xml is held out.
-pub const TRAINING_SCENES: [&str; 3] = ["scenes/indoor_vicon.xml", "scenes/outdoor_field.xml", "scenes/warehouse.xml"];
+const TRAINING_SCENES: [&str; 3] = ["scenes/indoor_vicon.xml", "scenes/outdoor_field.xml", "scenes/warehouse.xml"];
 
 pub struct DatasetArgs {
     pub out: PathBuf,

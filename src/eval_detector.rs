@@ -56,17 +56,18 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
     if names.is_empty() {
         return Err(bad(format!("{}: no .png images", dir.display())));
     }
-    // Each image's drone distance, for the bands: meta.csv (file,split,scene,distance_m,...).
+    // Each image's drone distance and scene, for the bands and the per-scene figures: meta.csv
+    // (file,split,scene,distance_m,...).
     let meta_file = data.join("meta.csv");
     let meta = std::fs::read_to_string(&meta_file).map_err(|e| bad(format!("{}: cannot read it ({e}); expected the `tandem dataset` metadata (file,split,scene,distance_m,...), which the distance bands need", meta_file.display())))?;
-    let mut distance = std::collections::HashMap::new();
+    let mut rows = std::collections::HashMap::new();
     for (n, line) in meta.lines().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = line.split(',').collect();
         let d = f.get(3).and_then(|d| if d.is_empty() { Some(None) } else { d.parse::<f64>().ok().map(Some) });
         let (Some(file), Some(d)) = (f.first(), d) else {
             return Err(bad(format!("{}:{}: expected `file,split,scene,distance_m,...` with a distance in metres (empty for a background), found `{line}`", meta_file.display(), n + 1)));
         };
-        distance.insert(file.to_string(), (d, f.get(2).map_or(String::new(), |s| s.to_string())));
+        rows.insert(file.to_string(), (d, f.get(2).map_or(String::new(), |s| s.to_string())));
     }
     names
         .iter()
@@ -76,7 +77,7 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
             let label = data.join("labels").join(split).join(p.with_extension("txt").file_name().expect("a file name"));
             let truth = read_labels(&label, w as f64, h as f64)?;
             let key = format!("{split}/{}", p.file_name().expect("a file name").to_string_lossy());
-            let (distance_m, scene) = distance.get(&key).cloned().ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
+            let (distance_m, scene) = rows.get(&key).cloned().ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
             Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m, scene })
         })
         .collect()

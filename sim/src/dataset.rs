@@ -76,23 +76,27 @@ const MIN_VISIBLE_SHARE: f64 = 0.25;
 pub const DISTRACTOR: &str = "distractor";
 
 impl Generator {
-    pub fn new(world: World, spec: DatasetSpec, seed: u64) -> Result<Generator> {
+    pub fn new(mut world: World, spec: DatasetSpec, seed: u64) -> Result<Generator> {
+        world.set_ugv_pose(FAR_AWAY.x, FAR_AWAY.y, 0.0);
+        world.set_sensor_head_pose(&FAR_AWAY, &UnitQuaternion::identity());
+        world.data.forward();
         let camera = D435i::new(&world, CameraSpec::default(), seed ^ 0xDA7A)?;
         let outline = BodyOutline::new(&world, world.uav_body());
         let rays = RayScene::new(&world, RayBackend::Bvh);
         let k = camera.spec.intrinsics;
         // The floor plane's size bounds the camera's spot (unbounded planes: a 30 m square).
         let area = world.floor_half_size().map_or((15.0, 15.0), |(x, y)| ((x - 0.7).max(0.5), (y - 0.7).max(0.5)));
-        let mut world = world;
-        world.set_ugv_pose(FAR_AWAY.x, FAR_AWAY.y, 0.0);
-        world.set_sensor_head_pose(&FAR_AWAY, &UnitQuaternion::identity());
-        world.data.forward();
         let distractor = if world.has_body(DISTRACTOR) { Some(world.mocap(DISTRACTOR)?) } else { None };
         Ok(Generator { world, camera, outline, rays, k, spec, rng: ChaCha8Rng::seed_from_u64(seed), area, distractor })
     }
 
     fn place_drone(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
         self.world.set_uav_attitude(p, q);
+        self.settle();
+    }
+
+    /// The bodies moved take their places for the renderer and the ray caster.
+    fn settle(&mut self) {
         self.world.data.forward();
         self.rays.update(&self.world);
     }
@@ -138,17 +142,14 @@ impl Generator {
     /// One image: a background, a drone fairly in view, or a drone wholly hidden.
     pub fn sample(&mut self) -> Result<Sample> {
         loop {
-            let (s, extent) = self.draw()?;
-            let area = |b: &BBox| (b.u1 - b.u0).max(0.0) * (b.v1 - b.v0).max(0.0);
-            match (&s.label, extent) {
-                (Some(l), Some(e)) if l.u1 - l.u0 < 4.0 || l.v1 - l.v0 < 4.0 || area(l) < MIN_VISIBLE_SHARE * area(&e) => continue,
-                _ => return Ok(s),
+            if let Some(s) = self.draw()? {
+                return Ok(s);
             }
         }
     }
 
-    /// A draw and the drone's whole (unclipped, unoccluded) box, for the sliver test.
-    fn draw(&mut self) -> Result<(Sample, Option<BBox>)> {
+    /// A draw; None when it shows only a sliver of the drone.
+    fn draw(&mut self) -> Result<Option<Sample>> {
         let background = self.rng.random::<f64>() < self.spec.background_fraction;
         let with_distractor = self.distractor.is_some() && self.rng.random::<f64>() < self.spec.distractor_fraction;
         let mut distance = None;
@@ -178,18 +179,23 @@ impl Generator {
             let d = self.rng.random_range(self.spec.distance_m.0..self.spec.distance_m.1);
             if let Some(p) = self.spot_at(&mut t_world_cam.clone(), d, false) {
                 self.world.set_mocap_pose(m, &p, &UnitQuaternion::identity());
-                self.world.data.forward();
-                self.rays.update(&self.world);
+                self.settle();
             }
         }
         let frame = self.camera.capture(&self.world, 0.0, &t_world_cam)?;
         let label = distance.and_then(|_| self.outline.visible_box(&self.world, &self.k, &t_world_cam, &frame.z_true_m));
-        let extent = label.and_then(|_| self.outline.extent(&self.world, &self.k, &t_world_cam));
         let gain = self.rng.random_range(self.spec.exposure.0..self.spec.exposure.1);
+        // The visible box against the drone's whole one (unclipped, unoccluded).
+        if let Some(l) = label {
+            let whole = self.outline.extent(&self.world, &self.k, &t_world_cam).map_or(0.0, |e| e.area());
+            if l.width() < 4.0 || l.height() < 4.0 || l.area() < MIN_VISIBLE_SHARE * whole {
+                return Ok(None);
+            }
+        }
         let mut color = frame.color;
         for c in &mut color.rgb {
             *c = (*c as f64 * gain).round().clamp(0.0, 255.0) as u8;
         }
-        Ok((Sample { color, label, distance_m: distance }, extent))
+        Ok(Some(Sample { color, label, distance_m: distance }))
     }
 }

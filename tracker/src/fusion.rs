@@ -630,7 +630,7 @@ impl Fusion {
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
         let voxels = self.map.as_ref().map(|map| map.voxels(&all));
-        let kept: Option<Vec<usize>> = self.map.as_ref().zip(voxels.as_ref()).map(|(map, v)| map.static_voxels(v).iter().enumerate().filter(|(_, s)| !**s).map(|(i, _)| i).collect());
+        let kept: Option<Vec<usize>> = self.map.as_ref().zip(voxels.as_ref()).map(|(map, v)| map.static_voxels(v).iter().enumerate().filter_map(|(i, &s)| (!s).then_some(i)).collect());
         let admissible: Option<Vec<Point3<f64>>> = kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
         let points = admissible.as_deref().unwrap_or(&all);
         let fresh = self.pending.take();

@@ -68,10 +68,18 @@ impl StaticMap {
         StaticMap { cfg, cells: VoxelMap::default(), frame: 0 }
     }
 
+    fn voxel(&self, p: &Point3<f64>) -> Voxel {
+        let v = self.cfg.voxel_m;
+        (floor_i32(p.x / v), floor_i32(p.y / v), floor_i32(p.z / v))
+    }
+
+    fn is_static_voxel(&self, k: &Voxel) -> bool {
+        self.cells.get(k).is_some_and(|c| c.frames >= self.cfg.min_frames)
+    }
+
     /// The voxel of each world point.
     pub fn voxels(&self, points: &[Point3<f64>]) -> Vec<Voxel> {
-        let v = self.cfg.voxel_m;
-        points.iter().map(|p| (floor_i32(p.x / v), floor_i32(p.y / v), floor_i32(p.z / v))).collect()
+        points.iter().map(|p| self.voxel(p)).collect()
     }
 
     /// Whether each voxel is static. Neighbouring returns of a scan mostly share a voxel, so a run
@@ -83,7 +91,7 @@ impl StaticMap {
             .map(|k| match last {
                 Some((l, s)) if l == *k => s,
                 _ => {
-                    let s = self.cells.get(k).is_some_and(|c| c.frames >= self.cfg.min_frames);
+                    let s = self.is_static_voxel(k);
                     last = Some((*k, s));
                     s
                 }
@@ -93,7 +101,7 @@ impl StaticMap {
 
     /// Whether a world point lies in a static voxel.
     pub fn is_static(&self, p: &Point3<f64>) -> bool {
-        self.static_voxels(&self.voxels(std::slice::from_ref(p)))[0]
+        self.is_static_voxel(&self.voxel(p))
     }
 
     /// Counts one frame's world points (with their voxels), except those within `clear_m` of the
