@@ -376,6 +376,29 @@ impl World {
         data.iter().map(|&b| b as f64).sum::<f64>() / (n.max(1) as f64 * 255.0)
     }
 
+    /// The first value of the MJCF `<custom><numeric name=…>` called `name`, if the scene has it.
+    pub fn custom_numeric(&self, name: &str) -> Option<f64> {
+        let m = self.model();
+        let id = m.name_to_id(MjtObjBase::mjOBJ_NUMERIC, name)?;
+        (m.numeric_size()[id] > 0).then(|| m.numeric_data()[m.numeric_adr()[id] as usize])
+    }
+
+    /// A geom's reflectivity in the near infrared (the D435i's 850 nm emitter, the Avia's 905 nm
+    /// laser): the scene's `reflectivity:MATERIAL` numeric for its material when there is one,
+    /// else the grey level of its colour (its texture's mean included) as a stand-in.
+    pub fn geom_reflectivity(&self, g: usize) -> f64 {
+        let m = self.model();
+        let mat = m.geom_matid()[g];
+        if mat >= 0
+            && let Some(r) = m.id_to_name(MjtObjBase::mjOBJ_MATERIAL, mat as usize).and_then(|n| self.custom_numeric(&format!("reflectivity:{n}")))
+        {
+            return r;
+        }
+        let c = self.geom_color(g);
+        let tex = if mat >= 0 { self.material_texture_mean(mat as usize) } else { 1.0 };
+        (0.299 * c[0] as f64 + 0.587 * c[1] as f64 + 0.114 * c[2] as f64) * tex
+    }
+
     /// A geom's colour: its material's when it has one.
     pub fn geom_color(&self, g: usize) -> [f32; 4] {
         let m = self.model();

@@ -17,8 +17,11 @@ pub struct Mesh {
     pub indices: Vec<u32>,
 }
 
-const SEGMENTS: usize = 24;
-const RINGS: usize = 12;
+/// Segments around a round part of radius r: chords of at most 5 mm, 8 to 24 of them. A 4 mm
+/// leg needs no 24 (on a CPU rasteriser every triangle costs, however few pixels it covers).
+fn segments(r: f64) -> usize {
+    ((std::f64::consts::TAU * r / 0.005).ceil() as usize).clamp(8, 24)
+}
 
 impl Mesh {
     fn vertex(&mut self, pos: [f64; 3], normal: [f64; 3], uv: [f64; 2]) -> u32 {
@@ -56,7 +59,8 @@ impl Mesh {
     /// An ellipsoid with semi-axes r (a sphere when equal), centred at z = dz, rows over
     /// polar angle [θ0, θ1].
     fn ellipsoid_band(&mut self, r: [f64; 3], dz: f64, th0: f64, th1: f64) {
-        self.grid(RINGS, SEGMENTS, |u, v| {
+        let n = segments(r[0].max(r[1]).max(r[2]));
+        self.grid(n / 2, n, |u, v| {
             let th = th0 + (th1 - th0) * u;
             let ph = v * std::f64::consts::TAU;
             let (x, y, z) = (th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
@@ -67,7 +71,7 @@ impl Mesh {
     }
 
     fn tube(&mut self, r: f64, h: f64) {
-        self.grid(1, SEGMENTS, |u, v| {
+        self.grid(1, segments(r), |u, v| {
             let ph = v * std::f64::consts::TAU;
             let (c, s) = (ph.cos(), ph.sin());
             ([r * c, r * s, h - 2.0 * h * u], [c, s, 0.0])
@@ -77,11 +81,12 @@ impl Mesh {
     fn disc(&mut self, r: f64, z: f64, up: f64) {
         let centre = self.vertex([0.0, 0.0, z], [0.0, 0.0, up], [0.5, 0.5]);
         let base = self.vertices.len() as u32;
-        for k in 0..=SEGMENTS {
-            let ph = k as f64 / SEGMENTS as f64 * std::f64::consts::TAU;
+        let n = segments(r);
+        for k in 0..=n {
+            let ph = k as f64 / n as f64 * std::f64::consts::TAU;
             self.vertex([r * ph.cos(), r * ph.sin(), z], [0.0, 0.0, up], [0.5 + 0.5 * ph.cos(), 0.5 + 0.5 * ph.sin()]);
         }
-        for k in 0..SEGMENTS as u32 {
+        for k in 0..n as u32 {
             self.indices.extend_from_slice(&[centre, base + k, base + k + 1]);
         }
     }

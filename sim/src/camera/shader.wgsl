@@ -12,6 +12,7 @@ struct Camera {
     cam_to_world: mat4x4<f32>,
     intrinsics: vec4<f32>,  // fx, fy, cx, cy
     viewport: vec4<f32>,    // width, height, near, far
+    origin: vec4<f32>,      // the view's left column in the targets
     ambient: vec4<f32>,
     sky_top: vec4<f32>,
     sky_bottom: vec4<f32>,
@@ -21,7 +22,7 @@ struct Camera {
 struct Geom {
     model: mat4x4<f32>,
     color: vec4<f32>,
-    material: vec4<f32>,    // specular, shininess, textured (0/1), unused
+    material: vec4<f32>,    // specular, shininess, textured (0/1), NIR reflectivity / visible grey
     uv_scale: vec4<f32>,    // texrepeat u, v
 };
 
@@ -42,6 +43,9 @@ struct VertexOut {
     @location(2) uv: vec2<f32>,
     @location(3) z_cam: f32,
     @location(4) @interpolate(flat) geom: u32,
+    // |cos| between the surface normal and the line of sight: the emitter's incidence (it sits
+    // beside the imager), for the IR images.
+    @location(5) facing: f32,
 };
 
 fn project(p_cam: vec3<f32>) -> vec4<f32> {
@@ -88,6 +92,7 @@ fn vs_geom(@location(0) pos: vec3<f32>, @location(1) normal: vec3<f32>, @locatio
     out.uv = uv * g.uv_scale.xy;
     out.z_cam = p_cam.z;
     out.geom = geom;
+    out.facing = dot(n, view);
     return out;
 }
 
@@ -110,6 +115,24 @@ fn fs_geom(in: VertexOut) -> FragOut {
     return out;
 }
 
+// The D435i's IR imagers: what the CPU needs to form the IR image with the emitter's dots cast
+// on it. r: the scene's light as the colour camera sees it (grey), g: the surface's albedo
+// (grey), both scaled to the NIR reflectivity, b: the emitter's incidence; z as for colour.
+@fragment
+fn fs_ir(in: VertexOut) -> FragOut {
+    let g = geoms[in.geom];
+    var base = g.color;
+    if (g.material.z > 0.5) {
+        base = base * textureSample(tex, tex_sampler, in.uv);
+    }
+    let grey = vec3<f32>(0.299, 0.587, 0.114);
+    let lit = clamp(dot(base.rgb * in.diffuse, grey) * g.material.w, 0.0, 1.0);
+    var out: FragOut;
+    out.color = vec4<f32>(lit, clamp(dot(base.rgb, grey) * g.material.w, 0.0, 1.0), in.facing, base.a);
+    out.z = bitcast<u32>(in.z_cam);
+    return out;
+}
+
 // The sky: a full-screen triangle behind everything, shaded by the elevation of each pixel's ray.
 struct SkyOut {
     @builtin(position) clip: vec4<f32>,
@@ -126,7 +149,7 @@ fn vs_sky(@builtin(vertex_index) i: u32) -> SkyOut {
 @fragment
 fn fs_sky(in: SkyOut) -> FragOut {
     let k = cam.intrinsics;
-    let u = in.clip.x - 0.5;
+    let u = in.clip.x - 0.5 - cam.origin.x;
     let v = in.clip.y - 0.5;
     let ray = (cam.cam_to_world * vec4<f32>((u - k.z) / k.x, (v - k.w) / k.y, 1.0, 0.0)).xyz;
     let up = clamp(normalize(ray).z * 0.5 + 0.5, 0.0, 1.0);
