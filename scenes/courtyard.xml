@@ -30,6 +30,12 @@
     <material name="cy_red" rgba="0.70 0.12 0.10 1"/>
   </asset>
 
+  <!-- Daylight in the near infrared, in units of the D435i emitter's dots at 1 m (indoors, without
+       this, 0.02): the sun washes the dots out beyond a metre or two (docs/SENSORS.md). -->
+  <custom>
+    <numeric name="ir_ambient" data="2.0"/>
+  </custom>
+
   <worldbody>
     <light name="cy_sun" directional="true" pos="0 0 40" dir="0.6 -0.3 -0.6" diffuse="0.85 0.72 0.60" specular="0.3 0.3 0.3" castshadow="false"/>
     <light name="cy_sky_fill" directional="true" pos="0 0 40" dir="-0.3 0.4 -1" diffuse="0.25 0.28 0.35" specular="0 0 0" castshadow="false"/>

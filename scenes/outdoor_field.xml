@@ -36,6 +36,12 @@
     <mesh name="outdoor_roof" vertex="-6 -4 0  6 -4 0  6 4 0  -6 4 0  -6 0 2.5  6 0 2.5"/>
   </asset>
 
+  <!-- Daylight in the near infrared, in units of the D435i emitter's dots at 1 m (indoors, without
+       this, 0.02): the sun washes the dots out beyond a metre or two (docs/SENSORS.md). -->
+  <custom>
+    <numeric name="ir_ambient" data="2.0"/>
+  </custom>
+
   <worldbody>
     <light name="outdoor_sun" directional="true" pos="0 0 50" dir="-0.4 0.3 -0.85" diffuse="0.85 0.85 0.8"
            specular="0.3 0.3 0.3" castshadow="false"/>

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::Context;
 use nalgebra::Point3;
 use serde_json::json;
-use sim::camera::{BodyOutline, D435i};
+use sim::camera::{BodyOutline, D435i, PendingDepth};
 use sim::run::Simulation;
 use sim::scenario::Scenario;
 
@@ -29,11 +29,25 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     let (t_world_cam, t_world_lidar) = (head * mounts.head_cam, head * mounts.head_lidar);
     let spec = sc.cfg.camera.clone();
     let mut camera = D435i::new(world, spec.clone(), sc.cfg.seed ^ 0xD435)?;
-    let frame = camera.capture(world, sim.time(), &t_world_cam)?;
+    let (color, _, pending) = camera.capture_deferred(world, sim.time(), &t_world_cam, None)?;
+    // The stereo depth of the whole frame and the IR pair that made it, whatever the model.
+    let stereo = camera.stereo_snapshot(world, sim.time(), &t_world_cam)?;
+    let depth = match pending {
+        PendingDepth::Ready(d) => d,
+        PendingDepth::Stereo(_) => stereo.depth.clone(),
+    };
     let k = spec.intrinsics;
-    image::save_buffer(out.join("color.png"), &frame.color.rgb, k.width, k.height, image::ExtendedColorType::Rgb8).context("writing color.png")?;
-    let depth = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(k.width, k.height, frame.depth.depth_mm.clone()).context("depth image size")?;
-    depth.save(out.join("depth.png")).context("writing depth.png")?;
+    image::save_buffer(out.join("color.png"), &color.rgb, k.width, k.height, image::ExtendedColorType::Rgb8).context("writing color.png")?;
+    let z16 = |name: &str, d: &[u16]| -> anyhow::Result<()> {
+        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(k.width, k.height, d.to_vec()).context("depth image size")?;
+        img.save(out.join(name)).with_context(|| format!("writing {name}"))
+    };
+    z16("depth.png", &depth.depth_mm)?;
+    z16("depth_stereo.png", &stereo.depth.depth_mm)?;
+    for (name, ir, (_, _, w, h)) in [("ir_left.png", &stereo.ir_left, stereo.left_window), ("ir_right.png", &stereo.ir_right, stereo.right_window)] {
+        let grey: Vec<u8> = ir.iter().map(|&v| v as u8).collect();
+        image::save_buffer(out.join(name), &grey, w, h, image::ExtendedColorType::L8).with_context(|| format!("writing {name}"))?;
+    }
 
     let mut ply = String::new();
     let (stamp, points) = sim.last_lidar().map_or((f64::NAN, vec![]), |f| (f.cloud.stamp_s, f.cloud.points.clone()));
@@ -61,7 +75,7 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
         "lidar_frame": { "stamp_s": stamp, "points": points.len(), "drone_points": drone_points },
     });
     std::fs::write(out.join("truth.json"), serde_json::to_string_pretty(&truth).context("serialising")? + "\n").context("writing truth.json")?;
-    const FILES: [&str; 4] = ["color.png", "depth.png", "cloud.ply", "truth.json"];
+    const FILES: [&str; 7] = ["color.png", "depth.png", "depth_stereo.png", "ir_left.png", "ir_right.png", "cloud.ply", "truth.json"];
     let dir = out_dir.dir().display().to_string();
     out_dir.commit(&FILES, &FILES)?;
     println!("wrote {dir}/{{{}}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})", FILES.join(","), sim.time(), points.len(), camera.adapter());

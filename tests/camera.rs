@@ -1,36 +1,10 @@
 //! The D435i model against the pinhole model, Intel's depth error formula and its invalid band.
 mod common;
 
-use common::repo;
-use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
-use sim::camera::{BodyOutline, CameraSpec, D435i, DepthModel};
-use sim::world::World;
+use common::{camera_pose, scene};
+use nalgebra::{Point3, Vector3};
+use sim::camera::{BodyOutline, CameraSpec, D435i, DepthKind, DepthModel};
 use tracker::sensors::CameraIntrinsics;
-
-/// A test room: the vehicles parked behind the camera, the sensor head at (0, 0, 1) facing +x,
-/// `extra` geoms in the world body.
-fn scene(dir: &std::path::Path, extra: &str) -> World {
-    let models = repo().join("scenes/models");
-    let xml = format!(
-        r#"<mujoco><compiler angle="degree"/>
-        <include file="{m}/f330.xml"/><include file="{m}/scout_mini.xml"/><include file="{m}/sensor_head.xml"/>
-        <worldbody><light directional="true" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>{extra}</worldbody></mujoco>"#,
-        m = models.display()
-    );
-    let file = dir.join("scene.xml");
-    std::fs::write(&file, xml).unwrap();
-    let mut w = World::load(&file).unwrap_or_else(|e| panic!("{e}"));
-    w.set_ugv_pose(-6.0, 0.0, 0.0);
-    w.set_uav_pose(&Vector3::new(-6.0, 2.0, 1.0), 0.0);
-    w.set_sensor_head_pose(&Vector3::new(0.0, 0.0, 1.0), &UnitQuaternion::identity());
-    w.data.forward();
-    w
-}
-
-fn camera_pose(w: &World) -> Isometry3<f64> {
-    let (p, q) = w.sensor_head_pose();
-    Isometry3::from_parts(p.into(), q) * w.sensor_mounts().unwrap().head_cam
-}
 
 #[test]
 fn a_known_point_lands_where_the_intrinsics_say() {
@@ -65,7 +39,7 @@ fn a_known_point_lands_where_the_intrinsics_say() {
 #[test]
 fn a_plane_reads_back_at_its_depth_with_the_predicted_spread_and_band() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = CameraSpec { depth: DepthModel { edge_dropout: 0.0, ..Default::default() }, ..Default::default() };
+    let spec = CameraSpec { depth: DepthModel { model: DepthKind::Noise, edge_dropout: 0.0, ..Default::default() }, ..Default::default() };
     let k: CameraIntrinsics = spec.intrinsics;
     for z in [1.0, 2.0, 4.0] {
         // A wall facing the camera, its face at camera z = `z`.
@@ -98,7 +72,7 @@ fn same_seed_gives_bit_identical_images_and_the_drone_box_is_tight() {
     w.set_uav_pose(&Vector3::new(2.5, 0.2, 1.1), 0.4);
     w.data.forward();
     let t_cam = camera_pose(&w);
-    let spec = CameraSpec::default();
+    let spec = CameraSpec { depth: DepthModel { model: DepthKind::Noise, ..Default::default() }, ..Default::default() };
     let shot = |seed| D435i::new(&w, spec.clone(), seed).unwrap().capture(&w, 0.0, &t_cam).unwrap();
     let (a, b, c) = (shot(5), shot(5), shot(6));
     assert_eq!(a.color, b.color);

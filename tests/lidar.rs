@@ -244,3 +244,40 @@ fn same_seed_gives_bit_identical_clouds() {
     assert_eq!(a.len(), 5, "five 50 Hz frames in 0.1 s");
     assert!(a.iter().all(|f| f.points.iter().all(|p| p.offset_s >= 0.0 && p.offset_s < 0.02)));
 }
+
+/// One shot of the Avia's beam from (0, 0, 1) along +x in `scene`'s world.
+fn shot(w: &World, beam: &sim::lidar::BeamSpec) -> Option<sim::lidar::beam::Return> {
+    let scene = RayScene::new(w, RayBackend::Bvh);
+    let subs = beam.sub_rays();
+    sim::lidar::beam::shoot(&scene, w, beam, &subs, &Point3::new(0.0, 0.0, 1.0), &Vector3::x(), &Vector3::z(), 190.0, |_| 0.0)
+}
+
+#[test]
+fn a_beam_across_an_edge_returns_a_range_between_the_two_surfaces() {
+    let dir = tempfile::tempdir().unwrap();
+    // A plate 3 m out whose top edge is the beam's axis, a wall 0.5 m behind it.
+    let w = common::scene(dir.path(), r#"<geom type="box" size="0.01 1 0.5" pos="3.01 0 0.5" rgba="0.6 0.6 0.6 1"/><geom type="box" size="0.01 5 5" pos="3.51 0 1" rgba="0.6 0.6 0.6 1"/>"#);
+    let mixed = shot(&w, &sim::lidar::BeamSpec::default()).expect("a return");
+    assert!(mixed.distance_m > 3.05 && mixed.distance_m < 3.45, "the edge's return at {:.3} m", mixed.distance_m);
+    let thin = shot(&w, &sim::lidar::BeamSpec { sub_rays: 1, ..Default::default() }).expect("a return");
+    assert!((thin.distance_m - 3.0).abs() < 0.01 || (thin.distance_m - 3.5).abs() < 0.01, "a thin ray sees one surface: {:.3} m", thin.distance_m);
+    // Farther apart than a pulse: the first echo, unmixed.
+    let far = common::scene(dir.path(), r#"<geom type="box" size="0.01 1 0.5" pos="3.01 0 0.5" rgba="0.6 0.6 0.6 1"/><geom type="box" size="0.01 5 5" pos="6.01 0 1" rgba="0.6 0.6 0.6 1"/>"#);
+    let first = shot(&far, &sim::lidar::BeamSpec::default()).expect("a return");
+    assert!((first.distance_m - 3.0).abs() < 0.01, "the first of two separate echoes: {:.3} m", first.distance_m);
+}
+
+#[test]
+fn intensity_orders_with_the_materials_reflectivity() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut last = -1.0;
+    for r in [0.05, 0.3, 0.9] {
+        // The same grey wall; its reflectivity set by the scene's `reflectivity:MATERIAL` numeric.
+        let extra = format!(r#"</worldbody><asset><material name="wall" rgba="0.5 0.5 0.5 1"/></asset><custom><numeric name="reflectivity:wall" data="{r}"/></custom><worldbody><geom type="box" size="0.01 5 5" pos="4.01 0 1" material="wall"/>"#);
+        let w = common::scene(dir.path(), &extra);
+        let s = shot(&w, &sim::lidar::BeamSpec::default()).expect("a return").strength;
+        assert!((s - r).abs() < 1e-6, "a head-on wall of reflectivity {r} returns {s}");
+        assert!(s > last);
+        last = s;
+    }
+}

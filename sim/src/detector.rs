@@ -36,6 +36,8 @@ pub struct DetectorSpec {
     pub rate_hz: f64,
     /// From the detector's tick to its boxes reaching the tracker, s (default 0.06).
     pub latency_s: f64,
+    /// 1σ of the latency from tick to tick, s (default 0; never below zero).
+    pub latency_jitter_s: f64,
     /// Boxes at or below this confidence are dropped (default 0.9, the paper; authors' code 0.93).
     pub confidence_gate: f64,
     /// The learned detector's ONNX file, relative to the scenario; required by `kind = "learned"`.
@@ -48,7 +50,7 @@ pub struct DetectorSpec {
 
 impl Default for DetectorSpec {
     fn default() -> Self {
-        DetectorSpec { kind: DetectorKind::Oracle, rate_hz: 16.0, latency_s: 0.06, confidence_gate: 0.9, model: None, oracle: OracleSpec::default(), learned: YoloConfig::default() }
+        DetectorSpec { kind: DetectorKind::Oracle, rate_hz: 16.0, latency_s: 0.06, latency_jitter_s: 0.0, confidence_gate: 0.9, model: None, oracle: OracleSpec::default(), learned: YoloConfig::default() }
     }
 }
 
@@ -59,6 +61,7 @@ impl DetectorSpec {
         let (o, l) = (&self.oracle, &self.learned);
         check(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 90.0, "rate_hz", "expected 0 to 90 Hz")?;
         check(self.latency_s.is_finite() && (0.0..=2.0).contains(&self.latency_s), "latency_s", "expected 0 to 2 s")?;
+        check(self.latency_jitter_s.is_finite() && (0.0..=0.5).contains(&self.latency_jitter_s), "latency_jitter_s", "expected 0 to 0.5 s")?;
         check((0.0..1.0).contains(&self.confidence_gate), "confidence_gate", "expected a confidence in [0, 1)")?;
         check(o.pixel_noise_px.is_finite() && o.pixel_noise_px >= 0.0, "oracle.pixel_noise_px", "expected a non-negative number")?;
         check((0.0..=1.0).contains(&o.miss_probability), "oracle.miss_probability", "expected a probability in [0, 1]")?;

@@ -2,10 +2,12 @@
 //! controller and references, the UGV's drive, scenarios and scores.
 pub mod calibration;
 pub mod camera;
+pub mod clock;
 pub mod dataset;
 pub mod detector;
 pub mod dropout;
 pub mod error;
+pub mod hash;
 pub mod lidar;
 pub mod oracle;
 pub mod perception;

@@ -9,7 +9,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
 use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
-use tracker::fusion::{Estimate, Fusion, FusionConfig, Frame, Step};
+use tracker::fusion::{Estimate, Fusion, FusionConfig, Frame, Mode, Step};
 use tracker::roi::Source;
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
@@ -17,7 +17,7 @@ use crate::error::Result;
 use crate::detector::SimDetector;
 use crate::pose::PoseSource;
 use crate::record::{Recorder, Stages, TrackerView};
-use crate::camera::CameraSpec;
+use crate::camera::{CameraSpec, PendingDepth};
 use crate::detector::DetectorSpec;
 use crate::dropout::{Dropout, Sensor};
 use crate::pose::PoseSourceSpec;
@@ -85,13 +85,17 @@ pub struct Truth {
 /// An image the camera publishes, with the drone's true box in it (the oracle's input).
 pub struct Image {
     pub color: ColorImage,
-    pub depth: DepthImage,
+    pub depth: PendingDepth,
     pub truth_box: Option<BBox>,
 }
 
+/// Makes a capture's depth image, valid at least within a region of the colour image: stereo
+/// depth is computed only where the tracker reads it.
+pub type ResolveDepth<'a> = dyn FnMut(&PendingDepth, &BBox) -> Result<DepthImage> + 'a;
+
 struct Captured {
     stamp_s: f64,
-    depth: DepthImage,
+    depth: PendingDepth,
     color: ColorImage,
     truth_box: Option<BBox>,
 }
@@ -100,7 +104,7 @@ struct Captured {
 struct Delivery {
     at_s: f64,
     image_stamp_s: f64,
-    depth: DepthImage,
+    depth: PendingDepth,
 }
 
 /// One LiDAR frame of the tracker, for `tracker.csv`.
@@ -150,6 +154,10 @@ pub struct Perception {
     detector: SimDetector,
     detector_rate: f64,
     latency_s: f64,
+    latency_jitter_s: f64,
+    /// The colour frames' stamps.
+    clock: crate::clock::ClockSpec,
+    seed: u64,
     confidence_gate: f64,
     next_tick: u64,
     latest: Option<Captured>,
@@ -205,6 +213,9 @@ impl Perception {
             detector: setup.detector,
             detector_rate: setup.schedule.rate_hz,
             latency_s: setup.schedule.latency_s,
+            latency_jitter_s: setup.schedule.latency_jitter_s,
+            clock: spec.clock.clone(),
+            seed: setup.seed,
             confidence_gate: setup.schedule.confidence_gate,
             next_tick: 0,
             latest: None,
@@ -261,10 +272,12 @@ impl Perception {
                 self.latest = None; // nothing published: the detector has no image
             } else if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
                 let f = self.stages.time(|s| &mut s.render, capture)?;
-                if let Some(r) = rec.as_deref_mut() {
-                    self.stages.time(|s| &mut s.logging, || r.camera(t, &f.color, &f.depth, t_world_cam));
+                if let (Some(r), PendingDepth::Ready(depth)) = (rec.as_deref_mut(), &f.depth) {
+                    self.stages.time(|s| &mut s.logging, || r.camera(t, &f.color, depth, t_world_cam));
                 }
-                self.latest = Some(Captured { stamp_s: t, depth: f.depth, color: f.color, truth_box: f.truth_box });
+                // The camera's clock stamps the frame; the tracker knows no other time for it.
+                let stamp_s = self.clock.stamp(t, self.seed ^ 0xC10C_CA3E, self.next_frame);
+                self.latest = Some(Captured { stamp_s, depth: f.depth, color: f.color, truth_box: f.truth_box });
             }
             self.next_frame += 1;
         }
@@ -273,14 +286,16 @@ impl Perception {
             if let Some(img) = &self.latest {
                 let detector = &mut self.detector;
                 self.stages.time(|s| &mut s.detector, || detector.submit(&img.color, img.truth_box));
-                self.queue.push_back(Delivery { at_s: t + self.latency_s, image_stamp_s: img.stamp_s, depth: img.depth.clone() });
+                let jitter = if self.latency_jitter_s > 0.0 { self.latency_jitter_s * crate::hash::gaussian(self.seed ^ 0x1A7E, self.next_tick) } else { 0.0 };
+                self.queue.push_back(Delivery { at_s: t + (self.latency_s + jitter).max(0.0), image_stamp_s: img.stamp_s, depth: img.depth.clone() });
             }
         }
         Ok(())
     }
 
     /// A finished LiDAR frame at time t: deliver due boxes, step the tracker, score, follow.
-    pub fn on_lidar(&mut self, t: f64, cloud: &PointCloud, truth: &Truth, t_world_cam: &Isometry3<f64>, mut rec: Option<&mut (dyn Recorder + '_)>) {
+    /// `resolve` makes each delivered box's depth image.
+    pub fn on_lidar(&mut self, t: f64, cloud: &PointCloud, truth: &Truth, t_world_cam: &Isometry3<f64>, resolve: &mut ResolveDepth, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
         let mut rois = Vec::new();
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
@@ -291,8 +306,13 @@ impl Perception {
                 self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection.bbox, &roi));
             }
             rois.push(roi);
+            // LiDAR-only tracking never reads the depth image: do not make it.
+            let depth = match self.fusion.cfg.mode {
+                Mode::LidarOnly => None,
+                _ => Some(self.stages.time(|s| &mut s.stereo, || resolve(&d.depth, &roi))?),
+            };
             let fusion = &mut self.fusion;
-            self.stages.time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, Some(d.depth)));
+            self.stages.time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, depth));
             self.stats.detections += 1;
         }
         let wall = Instant::now();
@@ -337,6 +357,7 @@ impl Perception {
         }
         let in_view = self.k.project(&truth_cam).is_some_and(|uv| truth_cam.z > 0.3 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.k.width as f64 && uv.y < self.k.height as f64);
         self.stats.in_fov += in_view as u64;
+        Ok(())
     }
 
     fn score(&mut self, t: f64, est: &Estimate, truth_cam: &Point3<f64>, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) {
@@ -513,7 +534,7 @@ mod tests {
         let truth_box = BBox { u0: centre.x - half, v0: centre.y - half / 3.0, u1: centre.x + half, v1: centre.y + half / 3.0 };
         Image {
             color: ColorImage { stamp_s: t, width: w, height: h, rgb: vec![0; (w * h * 3) as usize] },
-            depth: DepthImage { stamp_s: t, width: w, height: h, depth_mm: vec![(DRONE.z * 1000.0) as u16; (w * h) as usize] },
+            depth: PendingDepth::Ready(DepthImage { stamp_s: t, width: w, height: h, depth_mm: vec![(DRONE.z * 1000.0) as u16; (w * h) as usize] }),
             truth_box: Some(truth_box),
         }
     }
@@ -544,7 +565,11 @@ mod tests {
             };
             b.perception.sense(t, &cam, &mut capture, None).unwrap();
             if step > 0 && step % 10 == 0 {
-                b.perception.on_lidar(t, &cloud(t), &truth, &cam, None);
+                let mut ready = |d: &PendingDepth, _: &BBox| match d {
+                    PendingDepth::Ready(d) => Ok(d.clone()),
+                    PendingDepth::Stereo(_) => unreachable!("the bench's images come with depth"),
+                };
+                b.perception.on_lidar(t, &cloud(t), &truth, &cam, &mut ready, None).unwrap();
             }
         }
         b.perception.tracker_score("fusion", seconds)

@@ -51,6 +51,8 @@ pub struct Stages {
     /// MuJoCo's step, the flight controller and the drive.
     pub physics: Duration,
     pub render: Duration,
+    /// The stereo matcher's IR pair and SGM, where boxes are read.
+    pub stereo: Duration,
     pub ray_casting: Duration,
     pub detector: Duration,
     pub tracker: Duration,
@@ -68,16 +70,17 @@ impl Stages {
     }
 
     pub fn total(&self) -> Duration {
-        self.physics + self.render + self.ray_casting + self.detector + self.tracker + self.logging
+        self.physics + self.render + self.stereo + self.ray_casting + self.detector + self.tracker + self.logging
     }
 
     /// Each stage's share of their total, in the order of the fields.
-    pub fn shares(&self) -> [(&'static str, f64); 6] {
+    pub fn shares(&self) -> [(&'static str, f64); 7] {
         let total = self.total().as_secs_f64().max(1e-12);
         let s = |d: Duration| d.as_secs_f64() / total;
         [
             ("physics", s(self.physics)),
             ("render", s(self.render)),
+            ("stereo", s(self.stereo)),
             ("ray_casting", s(self.ray_casting)),
             ("detector", s(self.detector)),
             ("tracker", s(self.tracker)),

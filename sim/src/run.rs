@@ -11,8 +11,11 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
-use crate::camera::{BodyOutline, D435i};
+use crate::camera::{BodyOutline, D435i, Motion, PendingDepth};
 use crate::perception::{Image, Perception, TrackSample, Truth};
+
+/// Points this close to the drone's centre move with it (an F330 with its propellers), m.
+const DRONE_RADIUS_M: f64 = 0.3;
 use crate::record::{Poses, Recorder, Stages};
 use crate::rig::Handheld;
 use crate::scenario::{Scenario, Sensor};
@@ -210,7 +213,7 @@ impl<'a> Simulation<'a> {
         let mut s = self.stages;
         if let Some(p) = &self.perception {
             let q = p.stages;
-            (s.render, s.detector, s.tracker, s.logging) = (q.render, q.detector, q.tracker + s.tracker, q.logging + s.logging);
+            (s.render, s.stereo, s.detector, s.tracker, s.logging) = (q.render, q.stereo, q.detector, q.tracker + s.tracker, q.logging + s.logging);
         }
         s
     }
@@ -220,13 +223,30 @@ impl<'a> Simulation<'a> {
         let head = self.sense();
         let (t, dt) = (self.time(), self.dt);
         let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
+        // The camera's motion over the last step, for the exposure's blur.
+        let camera_motion = match (self.perception.as_ref(), self.head, t_world_cam) {
+            (Some(p), Some((t_prev, head_then)), Some(now)) if t > t_prev => {
+                let then = p.camera_pose(&head_then);
+                let w = (now.rotation * then.rotation.inverse()).scaled_axis() / (t - t_prev);
+                (Some((now.translation.vector - then.translation.vector) / (t - t_prev)), w)
+            }
+            _ => (None, Vector3::zeros()),
+        };
         let mut sensing = Duration::ZERO;
         if let (Some(p), Some(cam), Some((camera, outline))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
             let from = Instant::now();
             p.on_pose(t, &cam, &self.world.ugv_state());
             let world = &self.world;
             let k = camera.spec.intrinsics;
-            let mut capture = || camera.capture(world, t, &cam).map(|f| Image { color: f.color, depth: f.depth, truth_box: outline.image_box(world, &k, &cam) });
+            let motion = Motion { camera_v: camera_motion.0.unwrap_or_default(), camera_w: camera_motion.1, drone: world.uav_state(), drone_radius_m: DRONE_RADIUS_M };
+            // A recording shows the whole depth image; otherwise stereo depth waits for the box.
+            let recording = self.recorder.is_some();
+            let mut capture = || {
+                let truth_box = outline.image_box(world, &k, &cam);
+                let (color, _, depth) = camera.capture_deferred(world, t, &cam, Some(&motion))?;
+                let depth = if recording { PendingDepth::Ready(camera.resolve(&depth, &camera.full_frame())?) } else { depth };
+                Ok(Image { color, depth, truth_box })
+            };
             p.sense(t, &cam, &mut capture, self.recorder.as_deref_mut())?;
             sensing += from.elapsed();
         }
@@ -236,17 +256,17 @@ impl<'a> Simulation<'a> {
             let frames = self.stages.time(|s| &mut s.ray_casting, || avia.scan(world, t_prev, t, &head_then, &head));
             for f in frames {
                 // A silent LiDAR still turns (its pattern keeps its phase) but publishes nothing.
-                if self.sc.silent(Sensor::Lidar, f.cloud.stamp_s + f.cloud.duration_s) {
+                if self.sc.silent(Sensor::Lidar, f.start_s + f.cloud.duration_s) {
                     continue;
                 }
                 let body = self.world.uav_body();
                 self.stats.lidar_frames += 1;
                 self.stats.lidar_points += f.cloud.points.len() as u64;
                 self.stats.drone_points += f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
-                if let (Some(p), Some(cam)) = (self.perception.as_mut(), t_world_cam) {
+                if let (Some(p), Some(cam), Some((camera, _))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
                     let from = Instant::now();
                     let truth = Truth { drone: self.world.uav_state().p_world, ugv: self.world.ugv_state() };
-                    p.on_lidar(t, &f.cloud, &truth, &cam, self.recorder.as_deref_mut());
+                    p.on_lidar(t, &f.cloud, &truth, &cam, &mut |d, region| camera.resolve(d, region), self.recorder.as_deref_mut())?;
                     sensing += from.elapsed();
                 }
                 self.last_lidar = Some(f);

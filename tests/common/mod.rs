@@ -3,7 +3,9 @@
 
 use std::path::PathBuf;
 
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use sim::run::{RunOutput, run};
+use sim::world::World;
 use sim::scenario::Scenario;
 
 pub fn repo() -> PathBuf {
@@ -36,4 +38,29 @@ pub fn authors_flight() -> PathBuf {
         p.display()
     );
     p
+}
+
+/// A test room: the vehicles parked behind the camera, the sensor head at (0, 0, 1) facing +x,
+/// `extra` geoms in the world body.
+pub fn scene(dir: &std::path::Path, extra: &str) -> World {
+    let models = repo().join("scenes/models");
+    let xml = format!(
+        r#"<mujoco><compiler angle="degree"/>
+        <include file="{m}/f330.xml"/><include file="{m}/scout_mini.xml"/><include file="{m}/sensor_head.xml"/>
+        <worldbody><light directional="true" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>{extra}</worldbody></mujoco>"#,
+        m = models.display()
+    );
+    let file = dir.join("scene.xml");
+    std::fs::write(&file, xml).unwrap();
+    let mut w = World::load(&file).unwrap_or_else(|e| panic!("{e}"));
+    w.set_ugv_pose(-6.0, 0.0, 0.0);
+    w.set_uav_pose(&Vector3::new(-6.0, 2.0, 1.0), 0.0);
+    w.set_sensor_head_pose(&Vector3::new(0.0, 0.0, 1.0), &UnitQuaternion::identity());
+    w.data.forward();
+    w
+}
+
+pub fn camera_pose(w: &World) -> Isometry3<f64> {
+    let (p, q) = w.sensor_head_pose();
+    Isometry3::from_parts(p.into(), q) * w.sensor_mounts().unwrap().head_cam
 }

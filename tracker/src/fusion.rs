@@ -130,7 +130,8 @@ pub enum MeasurementNoise {
         /// Plus `depth_image_range_per_m2`·z² (default 0.01).
         #[serde(default = "default_depth_range")]
         depth_image_range_m: f64,
-        /// The stereo depth's growth with range, 1/m (default 0.004).
+        /// The stereo depth's growth with range, 1/m (default 0.004; the `stereo` depth model's
+        /// ROI depth is noisier: σ 0.13 m at 3.5 m and 0.6 m at 7 m, about 0.012).
         #[serde(default = "default_depth_range_per_m2")]
         depth_image_range_per_m2: f64,
         /// A LiDAR cluster between boxes (default 0.1: its measured error is 5 cm, but it is

@@ -54,6 +54,10 @@ pub struct RoiConfig {
     /// Sorted depths more than this apart start a new group (foreground vs background), m
     /// (default 0.15).
     pub depth_gap_m: f64,
+    /// In the depth image the gap grows by this times z², 1/m (default 0.0042, the D435i's
+    /// per-pixel σ_z = z²·s/(f·B) with s = 0.08): a stereo matcher's depths of one surface
+    /// 7 m out spread over half a metre, and a fixed gap splits them.
+    pub depth_gap_per_m2: f64,
     /// Pushes the measurement this far along the viewing ray: LiDAR and depth see the airframe's
     /// near surface, not its centre (paper-notes), m (default 0 = the paper's plain mean).
     pub surface_offset_m: f64,
@@ -61,7 +65,7 @@ pub struct RoiConfig {
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, surface_offset_m: 0.0 }
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0 }
     }
 }
 
@@ -79,6 +83,9 @@ impl RoiConfig {
         }
         if !(self.depth_gap_m.is_finite() && self.depth_gap_m > 0.0) {
             return Err(("roi.depth_gap_m", format!("expected a positive distance, found {}", self.depth_gap_m)));
+        }
+        if !(self.depth_gap_per_m2.is_finite() && self.depth_gap_per_m2 >= 0.0) {
+            return Err(("roi.depth_gap_per_m2", format!("expected a non-negative number, found {}", self.depth_gap_per_m2)));
         }
         if !(self.surface_offset_m.is_finite() && self.surface_offset_m.abs() <= 0.5) {
             return Err(("roi.surface_offset_m", format!("expected at most 0.5 m either way, found {}", self.surface_offset_m)));
@@ -109,13 +116,13 @@ pub fn robust_mean(samples: &mut [f64], mads: f64) -> Option<(f64, usize)> {
     (!kept.is_empty()).then(|| (kept.iter().sum::<f64>() / kept.len() as f64, kept.len()))
 }
 
-/// The nearest group of at least `min_count` depths (consecutive sorted depths closer than `gap`),
-/// then its robust mean.
-pub fn foreground_mean(samples: &mut [f64], gap: f64, min_count: usize, mads: f64) -> Option<(f64, usize)> {
+/// The nearest group of at least `min_count` depths (consecutive sorted depths closer than
+/// `gap(z)` at the nearer one), then its robust mean.
+pub fn foreground_mean(samples: &mut [f64], gap: impl Fn(f64) -> f64, min_count: usize, mads: f64) -> Option<(f64, usize)> {
     samples.sort_by(f64::total_cmp);
     let mut start = 0;
     for i in 1..=samples.len() {
-        if i == samples.len() || samples[i] - samples[i - 1] > gap {
+        if i == samples.len() || samples[i] - samples[i - 1] > gap(samples[i - 1]) {
             if i - start >= min_count.max(1) {
                 return robust_mean(&mut samples[start..i], mads);
             }
@@ -135,7 +142,7 @@ pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig) -> Option
     let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).collect();
     // Depth noise grows as z², so a foreground group needs a few pixels, not a fixed count.
     let min = (z.len() / 10).max(3);
-    foreground_mean(&mut z, cfg.depth_gap_m, min, cfg.outlier_mads)
+    foreground_mean(&mut z, |z| cfg.depth_gap_m + cfg.depth_gap_per_m2 * z * z, min, cfg.outlier_mads)
 }
 
 /// The cloud's points in the camera frame.
@@ -151,7 +158,7 @@ pub fn points_in_roi<'a>(points_cam: &'a [Point3<f64>], k: &'a CameraIntrinsics,
 /// Depth (camera z) in the ROI from LiDAR points already in the camera frame.
 pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, cfg: &RoiConfig) -> Option<(f64, usize)> {
     let mut z: Vec<f64> = points_in_roi(points_cam, k, r).map(|i| points_cam[i].z).collect();
-    foreground_mean(&mut z, cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
+    foreground_mean(&mut z, |_| cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
 }
 
 /// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
@@ -206,10 +213,10 @@ mod tests {
     fn the_foreground_wins_even_when_the_background_outnumbers_it() {
         // 4 returns on the airframe at ~3 m, 10 on the wall 0.3 m behind it.
         let mut z = vec![3.00, 3.01, 3.02, 2.99, 3.30, 3.31, 3.29, 3.30, 3.32, 3.28, 3.30, 3.31, 3.29, 3.30];
-        let (d, n) = foreground_mean(&mut z, 0.15, 2, 3.0).unwrap();
+        let (d, n) = foreground_mean(&mut z, |_| 0.15, 2, 3.0).unwrap();
         assert!((d - 3.005).abs() < 1e-9 && n == 4, "{d} from {n}");
         let mut lone = vec![2.0, 3.3, 3.31, 3.29];
-        assert!((foreground_mean(&mut lone, 0.15, 2, 3.0).unwrap().0 - 3.3).abs() < 0.01, "one stray point is not a foreground");
+        assert!((foreground_mean(&mut lone, |_| 0.15, 2, 3.0).unwrap().0 - 3.3).abs() < 0.01, "one stray point is not a foreground");
     }
 
     #[test]

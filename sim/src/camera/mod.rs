@@ -1,10 +1,14 @@
-//! The Intel RealSense D435i: the colour stream rendered with wgpu, and depth aligned to it with
-//! the D435i error model: σ_z = z²·s/(f·B) (subpixel s = 0.08, baseline B = 50 mm, f the depth
-//! imager's focal length), no data nearer than the minimum range or beyond the maximum, the left
-//! invalid band f·B/z pixels wide (the region the right imager does not see; drawn in the aligned
-//! image's columns), and dropouts at depth edges. Noise is seeded; z16 millimetres, 0 = no data.
+//! The Intel RealSense D435i: the colour stream rendered with wgpu, and depth aligned to it. The
+//! depth is made as the camera makes it (`stereo`: the IR pair and the emitter's dots rendered
+//! and matched, see `stereo`), or drawn from Intel's error model (`noise`, the default):
+//! σ_z = z²·s/(f·B) (subpixel s = 0.08, baseline B = 50 mm, f the depth imager's focal length),
+//! no data nearer than the minimum range or beyond the maximum, the left invalid band f·B/z pixels
+//! wide (the region the right imager does not see; drawn in the aligned image's columns), and
+//! dropouts at depth edges. Noise is seeded; z16 millimetres, 0 = no data.
+pub mod blur;
 pub mod mesh;
 pub mod render;
+pub mod stereo;
 
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{RngExt, SeedableRng};
@@ -14,14 +18,33 @@ use rayon::prelude::*;
 use tracker::detect::BBox;
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage};
 
+use crate::clock::ClockSpec;
 use crate::error::Result;
 use crate::world::World;
+pub use blur::Motion;
 pub use render::Renderer;
+pub use stereo::{ActiveStereo, StereoOutput, StereoShot, StereoSpec};
+
+/// How the depth image is made: the scenario's `camera.depth.model`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum DepthKind {
+    /// The IR pair rendered with the emitter's pattern and matched by SGM (`[camera.stereo]`).
+    Stereo,
+    /// The true depth with Intel's error model added (the keys below; the default until the
+    /// tracker holds against the stereo depth everywhere, see docs/SENSORS.md).
+    #[default]
+    Noise,
+    /// The true depth, exact (for error budgets).
+    Ideal,
+}
 
 /// The D435i's depth error model: the scenario's `[camera.depth]` table. Defaults: Intel's figures.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DepthModel {
+    /// `noise` (default), `stereo` or `ideal`.
+    pub model: DepthKind,
     /// s in σ_z = z²·s/(f·B): the stereo matcher's subpixel accuracy (default 0.08).
     pub subpixel: f64,
     /// B, the stereo baseline, m (default 0.05).
@@ -41,7 +64,7 @@ pub struct DepthModel {
 
 impl Default for DepthModel {
     fn default() -> Self {
-        DepthModel { subpixel: 0.08, baseline_m: 0.05, depth_focal_px: 382.7, min_range_m: 0.3, max_range_m: 10.0, edge_jump: 0.05, edge_dropout: 0.5 }
+        DepthModel { model: DepthKind::Noise, subpixel: 0.08, baseline_m: 0.05, depth_focal_px: 382.7, min_range_m: 0.3, max_range_m: 10.0, edge_jump: 0.05, edge_dropout: 0.5 }
     }
 }
 
@@ -54,6 +77,11 @@ impl DepthModel {
     /// Width in pixels of the left band without data for a surface at range z.
     pub fn invalid_band_px(&self, z: f64) -> f64 {
         self.depth_focal_px * self.baseline_m / z
+    }
+
+    /// True camera z as a depth image within the range limits, without error (`ideal`).
+    pub fn exact(&self, z_true: &[f32]) -> Vec<u16> {
+        z_true.iter().map(|&z| z as f64).map(|z| if z > 0.0 && z >= self.min_range_m && z <= self.max_range_m { (z * 1000.0).round().clamp(1.0, 65535.0) as u16 } else { 0 }).collect()
     }
 
     /// Turns true camera z (m, 0 = nothing) into a D435i depth image (mm, 0 = no data). Rows are
@@ -99,8 +127,15 @@ pub struct CameraSpec {
     pub intrinsics: CameraIntrinsics,
     /// Frames a second (default 30).
     pub rate_hz: f64,
-    /// `[camera.depth]`: the depth error model.
+    /// `[camera.depth]`: how depth is made, and Intel's error model.
     pub depth: DepthModel,
+    /// `[camera.stereo]`: the IR pair, the emitter and the matcher of the `stereo` depth.
+    pub stereo: StereoSpec,
+    /// `[camera.clock]`: the frames' stamps (default exact).
+    pub clock: ClockSpec,
+    /// The colour sensor's exposure, s: a moving drone (and a moving camera) blur over it
+    /// (default 0: sharp; 0.01 is an indoor auto exposure).
+    pub exposure_s: f64,
 }
 
 impl CameraSpec {
@@ -121,13 +156,16 @@ impl CameraSpec {
         check(d.min_range_m.is_finite() && d.min_range_m >= 0.0, "depth.min_range_m", "expected a non-negative range")?;
         check(d.max_range_m.is_finite() && d.max_range_m > d.min_range_m && d.max_range_m <= 65.0, "depth.max_range_m", "expected a range above min_range_m, at most 65 m (z16 mm)")?;
         check(d.edge_jump.is_finite() && d.edge_jump > 0.0, "depth.edge_jump", "expected a positive fraction")?;
-        check((0.0..=1.0).contains(&d.edge_dropout), "depth.edge_dropout", "expected a probability in [0, 1]")
+        check((0.0..=1.0).contains(&d.edge_dropout), "depth.edge_dropout", "expected a probability in [0, 1]")?;
+        self.stereo.validate()?;
+        self.clock.validate()?;
+        check(self.exposure_s.is_finite() && (0.0..=0.1).contains(&self.exposure_s), "exposure_s", "expected 0 to 0.1 s")
     }
 }
 
 impl Default for CameraSpec {
     fn default() -> Self {
-        CameraSpec { intrinsics: CameraIntrinsics::D435I_640X480, rate_hz: 30.0, depth: DepthModel::default() }
+        CameraSpec { intrinsics: CameraIntrinsics::D435I_640X480, rate_hz: 30.0, depth: DepthModel::default(), stereo: StereoSpec::default(), clock: ClockSpec::default(), exposure_s: 0.0 }
     }
 }
 
@@ -138,32 +176,81 @@ pub struct CameraFrame {
     pub z_true_m: Vec<f32>,
 }
 
+/// A frame's depth, made now or, for stereo, when it is known where it will be read.
+#[derive(Clone)]
+pub enum PendingDepth {
+    Ready(DepthImage),
+    Stereo(Box<StereoShot>),
+}
+
 pub struct D435i {
     pub spec: CameraSpec,
     renderer: Renderer,
+    stereo: ActiveStereo,
     rng: ChaCha8Rng,
 }
 
 impl D435i {
     pub fn new(world: &World, spec: CameraSpec, seed: u64) -> Result<D435i> {
+        let ambient = world.custom_numeric("ir_ambient").unwrap_or(stereo::INDOOR_AMBIENT);
+        let stereo = ActiveStereo::new(spec.stereo.clone(), spec.depth.clone(), spec.intrinsics, ambient);
         let renderer = Renderer::new(world, spec.intrinsics)?;
-        Ok(D435i { spec, renderer, rng: ChaCha8Rng::seed_from_u64(seed) })
+        Ok(D435i { spec, renderer, stereo, rng: ChaCha8Rng::seed_from_u64(seed) })
     }
 
     pub fn adapter(&self) -> &str {
         &self.renderer.adapter
     }
 
-    /// Captures the world as it is now from the colour optical frame at `t_world_cam`.
+    /// Captures the world as it is now from the colour optical frame at `t_world_cam`, with the
+    /// whole frame's depth.
     pub fn capture(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<CameraFrame> {
-        let frame = self.renderer.render(world, t_world_cam)?;
+        let (color, z_true_m, pending) = self.capture_deferred(world, stamp_s, t_world_cam, None)?;
+        let depth = self.resolve(&pending, &self.full_frame())?;
+        Ok(CameraFrame { color, depth, z_true_m })
+    }
+
+    /// Captures the colour image now (blurred over the exposure by `motion`, when given); the
+    /// depth is made by `resolve` where it is needed.
+    pub fn capture_deferred(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>, motion: Option<&Motion>) -> Result<(ColorImage, Vec<f32>, PendingDepth)> {
+        let mut frame = self.renderer.render(world, t_world_cam)?;
+        if let (Some(m), true) = (motion, self.spec.exposure_s > 0.0) {
+            blur::blur(&mut frame.rgb, &frame.z_m, &self.spec.intrinsics, t_world_cam, m, self.spec.exposure_s);
+        }
         let k = &self.spec.intrinsics;
-        let depth_mm = self.spec.depth.apply(&frame.z_m, k.width, k.height, &mut self.rng);
-        Ok(CameraFrame {
-            color: ColorImage { stamp_s, width: k.width, height: k.height, rgb: frame.rgb },
-            depth: DepthImage { stamp_s, width: k.width, height: k.height, depth_mm },
-            z_true_m: frame.z_m,
-        })
+        let image = |depth_mm| DepthImage { stamp_s, width: k.width, height: k.height, depth_mm };
+        let pending = match self.spec.depth.model {
+            DepthKind::Noise => PendingDepth::Ready(image(self.spec.depth.apply(&frame.z_m, k.width, k.height, &mut self.rng))),
+            DepthKind::Ideal => PendingDepth::Ready(image(self.spec.depth.exact(&frame.z_m))),
+            DepthKind::Stereo => {
+                let gain = self.stereo.exposure(&frame.rgb, &frame.z_m);
+                PendingDepth::Stereo(Box::new(StereoShot { state: self.renderer.scene_state(world), t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain }))
+            }
+        };
+        Ok((ColorImage { stamp_s, width: k.width, height: k.height, rgb: frame.rgb }, frame.z_m, pending))
+    }
+
+    /// The whole colour image as a region.
+    pub fn full_frame(&self) -> BBox {
+        let k = &self.spec.intrinsics;
+        BBox { u0: 0.0, v0: 0.0, u1: k.width as f64 - 1.0, v1: k.height as f64 - 1.0 }
+    }
+
+    /// The depth image of a capture, valid at least within `region` of the colour image.
+    pub fn resolve(&mut self, pending: &PendingDepth, region: &BBox) -> Result<DepthImage> {
+        match pending {
+            PendingDepth::Ready(d) => Ok(d.clone()),
+            PendingDepth::Stereo(shot) => Ok(self.stereo.depth(&mut self.renderer, shot, region)?.depth),
+        }
+    }
+
+    /// The stereo depth of the whole frame now, with the IR pair that made it.
+    pub fn stereo_snapshot(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<StereoOutput> {
+        let frame = self.renderer.render(world, t_world_cam)?;
+        let gain = self.stereo.exposure(&frame.rgb, &frame.z_m);
+        let shot = StereoShot { state: self.renderer.scene_state(world), t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain };
+        let full = self.full_frame();
+        self.stereo.depth(&mut self.renderer, &shot, &full)
     }
 }
 
@@ -250,7 +337,7 @@ mod tests {
 
     #[test]
     fn depth_noise_follows_intels_formula_and_the_band_its_width() {
-        let m = DepthModel { edge_dropout: 0.0, ..Default::default() };
+        let m = DepthModel { model: DepthKind::Noise, edge_dropout: 0.0, ..Default::default() };
         assert!((m.sigma_m(1.0) - 0.00418).abs() < 1e-4 && (m.sigma_m(4.0) - 0.0669).abs() < 1e-3);
         let (w, h) = (640, 480);
         let mut rng = ChaCha8Rng::seed_from_u64(1);

@@ -1,7 +1,9 @@
 //! The Livox Avia, ray-cast: 240,000 points/s in frames of a set rate (50 Hz in the paper), each
 //! point at its own time, cast from where the sensor is at that time (interpolated within the
-//! physics step) against the scene's visible geometry, the moving drone included. Range and angle
-//! noise, blind zone and maximum range as specified; a ray that hits nothing gives no point.
+//! physics step) against the scene's visible geometry, the moving drone included. The beam's
+//! footprint, mixed returns at edges and the detection probability are `beam`'s; range and angle
+//! noise, blind zone and maximum range as specified; a shot that returns nothing gives no point.
+pub mod beam;
 pub mod pattern;
 pub mod raycast;
 
@@ -12,8 +14,12 @@ use rand_distr::{Distribution, StandardNormal};
 use tracker::sensors::{LidarPoint, PointCloud};
 
 use crate::world::World;
+pub use beam::BeamSpec;
 pub use pattern::{Rosette, ScanPattern};
 pub use raycast::{Hit, RayBackend, RayScene};
+use beam::Return;
+use crate::clock::ClockSpec;
+use crate::hash::{mix, unit};
 
 /// Which scan pattern the Avia replays.
 #[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
@@ -55,6 +61,10 @@ pub struct LidarSpec {
     pub pattern_file: Option<String>,
     /// Ray casting: `bvh` (default, faster) or `mujoco` (mj_ray).
     pub backend: RayBackend,
+    /// `[lidar.beam]`: the footprint, echo merging and detection.
+    pub beam: BeamSpec,
+    /// `[lidar.clock]`: the frames' stamps (default exact).
+    pub clock: ClockSpec,
 }
 
 impl Default for LidarSpec {
@@ -71,6 +81,8 @@ impl Default for LidarSpec {
             pattern: PatternKind::Auto,
             pattern_file: None,
             backend: RayBackend::Bvh,
+            beam: BeamSpec::default(),
+            clock: ClockSpec::default(),
         }
     }
 }
@@ -88,15 +100,20 @@ impl LidarSpec {
         check(self.range_noise_m.is_finite() && self.range_noise_m >= 0.0, "range_noise_m", "expected a non-negative length".into())?;
         check(self.angular_noise_deg.is_finite() && self.angular_noise_deg >= 0.0, "angular_noise_deg", "expected a non-negative angle".into())?;
         check(self.blind_zone_m.is_finite() && self.blind_zone_m >= 0.0, "blind_zone_m", "expected a non-negative length".into())?;
-        check(self.max_range_m.is_finite() && self.max_range_m > self.blind_zone_m, "max_range_m", "expected a range beyond the blind zone".into())
+        check(self.max_range_m.is_finite() && self.max_range_m > self.blind_zone_m, "max_range_m", "expected a range beyond the blind zone".into())?;
+        self.beam.validate()?;
+        self.clock.validate()
     }
 }
 
 /// A finished frame with, per point, the geom it came from (ground truth, not for the tracker).
 #[derive(Clone, Debug)]
 pub struct LidarFrame {
+    /// Stamped by the sensor's clock.
     pub cloud: PointCloud,
     pub hit_geoms: Vec<usize>,
+    /// When the frame began, true time.
+    pub start_s: f64,
 }
 
 pub struct Avia {
@@ -104,6 +121,10 @@ pub struct Avia {
     pattern: ScanPattern,
     scene: RayScene,
     rng: ChaCha8Rng,
+    /// Keys each shot's detection draw (by its index, so the noise stream does not depend on it).
+    detection_seed: u64,
+    /// The beam's sub-rays: angle off the axis, weight.
+    subs: Vec<(f64, f64)>,
     /// Global index of the next point to measure (point k is measured at k / points_per_s).
     next: u64,
     frame: LidarFrame,
@@ -112,8 +133,10 @@ pub struct Avia {
 
 impl Avia {
     pub fn new(world: &World, spec: LidarSpec, pattern: ScanPattern, seed: u64) -> Self {
-        let frame = LidarFrame { cloud: PointCloud { stamp_s: 0.0, duration_s: 1.0 / spec.frame_hz, points: vec![] }, hit_geoms: vec![] };
-        Avia { scene: RayScene::new(world, spec.backend), spec, pattern, rng: ChaCha8Rng::seed_from_u64(seed), next: 0, frame, frame_index: 0 }
+        let detection_seed = seed ^ 0xDE7E_C7ED;
+        let frame = LidarFrame { cloud: PointCloud { stamp_s: spec.clock.stamp(0.0, detection_seed ^ 0xC10C, 0), duration_s: 1.0 / spec.frame_hz, points: vec![] }, hit_geoms: vec![], start_s: 0.0 };
+        let subs = spec.beam.sub_rays();
+        Avia { scene: RayScene::new(world, spec.backend), spec, pattern, rng: ChaCha8Rng::seed_from_u64(seed), detection_seed, subs, next: 0, frame, frame_index: 0 }
     }
 
     pub fn pattern(&self) -> &ScanPattern {
@@ -130,22 +153,30 @@ impl Avia {
         let end = (t1 * pps - 1e-6).ceil().max(0.0) as u64;
         // Two passes, casting first: the tight casting loop runs faster than one interleaved with
         // the noise draws (measured: 15.7× vs 11.5× real time on outdoor_drive).
-        let rays: Vec<(u64, Point3<f64>, Vector3<f64>, Vector3<f64>)> = (self.next..end)
+        // Per shot: index, origin, direction in the sensor and in the world, the footprint's axis.
+        let rays: Vec<(u64, Point3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>)> = (self.next..end)
             .map(|k| {
                 let s = ((k as f64 / pps - t0) / (t1 - t0)).clamp(0.0, 1.0);
                 let origin = pose0.translation.vector.lerp(&pose1.translation.vector, s);
                 let dir_sensor = self.pattern.direction(k + self.spec.start_offset);
-                (k, Point3::from(origin), dir_sensor, pose0.rotation.slerp(&pose1.rotation, s) * dir_sensor)
+                // The footprint's wide axis: the sensor's vertical, square to the beam.
+                let up = Vector3::z();
+                let across_sensor = (up - dir_sensor * up.dot(&dir_sensor)).normalize();
+                let rot = pose0.rotation.slerp(&pose1.rotation, s);
+                (k, Point3::from(origin), dir_sensor, rot * dir_sensor, rot * across_sensor)
             })
             .collect();
         let max = self.spec.max_range_m;
-        let scene = &self.scene;
-        let hits: Vec<Option<Hit>> = rays.iter().map(|(_, o, _, d)| scene.cast(world, o, d, max)).collect();
+        let (scene, beam, subs, seed) = (&self.scene, &self.spec.beam, &self.subs, self.detection_seed);
+        let hits: Vec<Option<Return>> = rays
+            .iter()
+            .map(|(k, o, _, d, across)| beam::shoot(scene, world, beam, subs, o, d, across, max, |echo| unit(mix(seed ^ mix(k.wrapping_mul(64) + echo as u64)))))
+            .collect();
         self.next = end;
 
         let mut done = Vec::new();
         let sigma_ang = self.spec.angular_noise_deg.to_radians();
-        for ((k, _, dir_sensor, dir_world), hit) in rays.iter().zip(hits) {
+        for ((k, _, dir_sensor, _, _), hit) in rays.iter().zip(hits) {
             let t = *k as f64 / pps;
             while t >= (self.frame_index + 1) as f64 / self.spec.frame_hz - 1e-12 {
                 done.push(self.finish_frame());
@@ -157,9 +188,8 @@ impl Avia {
                 continue;
             }
             let p = UnitQuaternion::from_scaled_axis(jitter) * dir_sensor * range;
-            let incidence = hit.normal.dot(dir_world).abs();
-            let intensity = (100.0 * self.scene.reflectivity(hit.geom) * incidence).round().clamp(0.0, 150.0) as u8;
-            let offset_s = (t - self.frame.cloud.stamp_s) as f32;
+            let intensity = (100.0 * hit.strength).round().clamp(0.0, 150.0) as u8;
+            let offset_s = (t - self.frame.start_s) as f32;
             self.frame.cloud.points.push(LidarPoint { p: Point3::new(p.x as f32, p.y as f32, p.z as f32), offset_s, intensity });
             self.frame.hit_geoms.push(hit.geom);
         }
@@ -172,7 +202,7 @@ impl Avia {
     fn finish_frame(&mut self) -> LidarFrame {
         self.frame_index += 1;
         let stamp = self.frame_index as f64 / self.spec.frame_hz;
-        let next = LidarFrame { cloud: PointCloud { stamp_s: stamp, duration_s: 1.0 / self.spec.frame_hz, points: vec![] }, hit_geoms: vec![] };
+        let next = LidarFrame { cloud: PointCloud { stamp_s: self.spec.clock.stamp(stamp, self.detection_seed ^ 0xC10C, self.frame_index), duration_s: 1.0 / self.spec.frame_hz, points: vec![] }, hit_geoms: vec![], start_s: stamp };
         std::mem::replace(&mut self.frame, next)
     }
 }

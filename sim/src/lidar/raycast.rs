@@ -23,6 +23,7 @@ pub enum RayBackend {
     Mujoco,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
     pub distance_m: f64,
     pub geom: usize,
@@ -67,6 +68,7 @@ pub struct RayScene {
     geomgroup: [u8; 6],
     exclude_body: usize,
     reflectivity: Vec<f64>,
+    opacity: Vec<f64>,
     parts: Vec<Part>,
     statics: Vec<usize>,
     static_bvh: Bvh,
@@ -180,13 +182,10 @@ impl RayScene {
     pub fn new(world: &World, backend: RayBackend) -> Self {
         let m = world.model();
         let ngeom = m.ffi().ngeom as usize;
-        let lum = |c: [f32; 4]| (0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]) as f64;
-        let reflectivity = (0..ngeom)
-            .map(|g| match m.geom_matid()[g] {
-                id if id >= 0 => lum(world.geom_color(g)) * world.material_texture_mean(id as usize),
-                _ => lum(world.geom_color(g)),
-            })
-            .collect();
+        let reflectivity = (0..ngeom).map(|g| world.geom_reflectivity(g)).collect();
+        // A translucent geom (the propeller discs) is a partial surface: its alpha is the share
+        // of the beam it returns.
+        let opacity = (0..ngeom).map(|g| world.geom_color(g)[3] as f64).collect();
         let exclude_body = world.sensor_head_body();
         let mut parts = Vec::new();
         for g in world.sensed_geoms() {
@@ -232,7 +231,7 @@ impl RayScene {
         let aabbs: Vec<Aabb> = statics.iter().map(|&i| Self::aabb(&parts[i])).collect();
         let static_bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
         let geomgroup = [1, 1, 1, 0, 0, 0];
-        let mut scene = RayScene { backend, geomgroup, exclude_body, reflectivity, parts, statics, static_bvh, planes, moving };
+        let mut scene = RayScene { backend, geomgroup, exclude_body, reflectivity, opacity, parts, statics, static_bvh, planes, moving };
         scene.update(world);
         scene
     }
@@ -377,7 +376,13 @@ impl RayScene {
         (geom >= 0 && d >= 0.0 && d <= max_m).then(|| Hit { distance_m: d, geom: geom as usize, normal: Vector3::from(normal) })
     }
 
+    /// The geom's NIR reflectivity (`World::geom_reflectivity`).
     pub fn reflectivity(&self, geom: usize) -> f64 {
         self.reflectivity[geom]
+    }
+
+    /// The share of a beam the geom stops: 1 but for translucent parts.
+    pub fn opacity(&self, geom: usize) -> f64 {
+        self.opacity[geom]
     }
 }
