@@ -101,13 +101,18 @@ struct FragOut {
     @location(1) z: u32,
 };
 
+// The surface's colour: its geom's or material's, times its texture.
+fn base_color(in: VertexOut) -> vec4<f32> {
+    let g = geoms[in.geom];
+    if (g.material.z > 0.5) {
+        return g.color * textureSample(tex, tex_sampler, in.uv);
+    }
+    return g.color;
+}
+
 @fragment
 fn fs_geom(in: VertexOut) -> FragOut {
-    let g = geoms[in.geom];
-    var base = g.color;
-    if (g.material.z > 0.5) {
-        base = base * textureSample(tex, tex_sampler, in.uv);
-    }
+    let base = base_color(in);
     let rgb = base.rgb * in.diffuse + in.specular;
     var out: FragOut;
     out.color = vec4<f32>(clamp(rgb, vec3<f32>(0.0), vec3<f32>(1.0)), base.a);
@@ -121,10 +126,7 @@ fn fs_geom(in: VertexOut) -> FragOut {
 @fragment
 fn fs_ir(in: VertexOut) -> FragOut {
     let g = geoms[in.geom];
-    var base = g.color;
-    if (g.material.z > 0.5) {
-        base = base * textureSample(tex, tex_sampler, in.uv);
-    }
+    let base = base_color(in);
     let grey = vec3<f32>(0.299, 0.587, 0.114);
     let lit = clamp(dot(base.rgb * in.diffuse, grey) * g.material.w, 0.0, 1.0);
     var out: FragOut;
