@@ -42,6 +42,10 @@ pub enum Bench {
         /// The scenario's seed; default: a new one each run (printed), so no cache has seen it.
         #[arg(long)]
         seed: Option<u64>,
+        /// Run the loop twice, with the `stereo` and with the `noise` depth model (same seed,
+        /// one after the other), and report both and their wall-time ratio.
+        #[arg(long)]
+        compare_depth: bool,
     },
     /// The tracker alone: the boxes, depth images and LiDAR frames of a closed-loop run are taped,
     /// then replayed through a fresh tracker several times; per-update time p50/p99/max.
@@ -61,7 +65,21 @@ pub fn run(b: Bench) -> Result<(), CliError> {
         Bench::Sensors { rays: 0, .. } => Err(CliError::BadInput(anyhow::anyhow!("--rays: expected at least 1 ray"))),
         Bench::Tracker { repeats: 0, .. } => Err(CliError::BadInput(anyhow::anyhow!("--repeats: expected at least 1 replay"))),
         Bench::Sensors { scenes, rays } => sensors(scenes, rays),
-        Bench::Loop { scenario, seconds, seed } => closed_loop(&scenario, seconds, seed),
+        Bench::Loop { scenario, seconds, seed, compare_depth } => {
+            // A seed never run before unless one is given: the renderer's and the driver's caches
+            // must not flatter the figure (see tests/render_cache.rs).
+            let seed = seed.unwrap_or_else(|| std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64 % 1_000_000_000));
+            let report = if compare_depth {
+                let stereo = closed_loop(&scenario, seconds, seed, Some("stereo"))?;
+                let noise = closed_loop(&scenario, seconds, seed, Some("noise"))?;
+                let ratio = stereo["wall_seconds"].as_f64().unwrap_or(f64::NAN) / noise["wall_seconds"].as_f64().unwrap_or(f64::NAN);
+                json!({ "stereo": stereo, "noise": noise, "stereo_over_noise_wall": ratio })
+            } else {
+                closed_loop(&scenario, seconds, seed, None)?
+            };
+            println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
+            Ok(())
+        }
         Bench::Tracker { scenario, seconds, repeats } => tracker_alone(&scenario, seconds, repeats),
     }
 }
@@ -73,12 +91,11 @@ fn seconds_set(seconds: f64) -> Result<Vec<String>, CliError> {
     Ok(vec![format!("duration_s={seconds}")])
 }
 
-fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: Option<u64>) -> Result<(), CliError> {
-    // A seed never run before unless one is given: the renderer's and the driver's caches
-    // must not flatter the figure (see tests/render_cache.rs).
-    let seed = seed.unwrap_or_else(|| std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64 % 1_000_000_000));
+/// One closed-loop run's report; `depth_model` overrides `camera.depth.model`.
+fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: u64, depth_model: Option<&str>) -> Result<serde_json::Value, CliError> {
     let mut sets = seconds_set(seconds)?;
     sets.push(format!("seed={seed}"));
+    sets.extend(depth_model.map(|m| format!("camera.depth.model=\"{m}\"")));
     let sc = sim::scenario::Scenario::load(scenario, &sets)?;
     let mut sim = sim::run::Simulation::new(&sc)?;
     let dt = 1.0 / sc.cfg.physics_hz;
@@ -124,6 +141,7 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: Option<u64>) -> R
         "realtime_factor_after_first_second": (steps - first) as f64 * dt / warm_wall.max(1e-9),
         "windows": windows,
         "detector": format!("{:?}", sc.cfg.detector.kind).to_lowercase(),
+        "depth_model": format!("{:?}", sc.cfg.camera.depth.model).to_lowercase(),
         "camera_hz": sc.cfg.camera.rate_hz,
         "detector_hz": sc.cfg.detector.rate_hz,
         "lidar_hz": sc.cfg.lidar.frame_hz,
@@ -132,8 +150,7 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: Option<u64>) -> R
         "tracker_update_us_p50": t.tracker_update_us_p50,
         "tracker_update_us_p99": t.tracker_update_us_p99,
     });
-    println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
-    Ok(())
+    Ok(report)
 }
 
 /// This process's resident memory (VmRSS), MB; None where /proc is not there.

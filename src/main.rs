@@ -6,6 +6,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod budget;
 mod calibrate;
 mod dataset;
 mod eval_detector;
@@ -204,6 +205,10 @@ enum Command {
     /// outdoor following past trees and the building) and prints per flight the tracker's 3D
     /// RMSE, p95, false-lock share and RMSE within 5 m (stderr, as they finish; JSON on stdout).
     Stress(stress::StressArgs),
+    /// The tracker's error budget: the scenario with every error source on, with each one off
+    /// alone (ideal depth, LiDAR, detector, extrinsic, timing, UGV pose) and with all off, in
+    /// parallel processes; prints the 3D and per-axis RMSE of each and writes them as JSON.
+    Budget(budget::BudgetArgs),
     /// Benchmarks, printed as JSON.
     Bench {
         #[command(subcommand)]
@@ -427,6 +432,7 @@ fn main() -> ExitCode {
         Command::EvalDetector { data, model, sizes, threads, gate, split } => eval_detector::eval_detector(&data, &model, &sizes, threads, gate, &split),
         Command::Schema => schema(),
         Command::Stress(args) => stress::stress(args),
+        Command::Budget(args) => budget::budget(args),
         Command::Bench { what } => bench::run(what),
     };
     match result {

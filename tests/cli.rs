@@ -181,3 +181,24 @@ fn a_missing_or_malformed_extrinsic_file_is_a_clear_error() {
     assert_bad_input(&tandem(&["run", "scenes/indoor_tracking.toml", "--set", &format!("perception.extrinsic={bad}")]), &["perception.extrinsic", "bad.toml", "unit quaternion"]);
     assert_bad_input(&tandem(&["calibrate", "scenes/indoor_tracking.toml"]), &["indoor_tracking.toml", "`calibration`", "required"]);
 }
+
+#[test]
+fn the_error_budget_runs_every_source_off_alone_and_all_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_file = dir.path().join("budget.json");
+    let out = common::tandem(&["budget", "scenes/indoor_tracking.toml", "--set", "duration_s=2", "--jobs", "2", "--out", &out_file.display().to_string()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let table = String::from_utf8_lossy(&out.stdout);
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out_file).unwrap()).unwrap();
+    let variants = report["variants"].as_array().unwrap();
+    let names: Vec<&str> = variants.iter().map(|v| v["variant"].as_str().unwrap()).collect();
+    assert_eq!(names, ["all on", "depth off", "lidar off", "detector off", "extrinsic off", "timing off", "pose off", "all off"]);
+    for v in variants {
+        assert!(v["rmse_3d_m"].as_f64().is_some_and(|e| e > 0.0 && e < 0.3) && v["rmse_xyz_m"].as_array().unwrap().len() == 3, "{v}");
+        assert!(table.contains(v["variant"].as_str().unwrap()), "{table}");
+    }
+    // Turning a source off changes the run: the LiDAR's noise is in every measurement.
+    assert_ne!(variants[0]["rmse_3d_m"], variants[2]["rmse_3d_m"]);
+    let bad = common::tandem(&["budget", "scenes/indoor_tracking.toml", "--set", "camera.depth.model=\"sonar\""]);
+    assert_eq!(bad.status.code(), Some(2), "{}", String::from_utf8_lossy(&bad.stderr));
+}

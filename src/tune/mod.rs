@@ -6,7 +6,7 @@
 //! where it stopped (trials that failed are run again). The best becomes an overlay TOML that
 //! `tandem run --config` applies; baseline and best are then scored on held-out seeds; history.png
 //! and params.png show the search.
-mod executor;
+pub mod executor;
 mod optimizer;
 mod plots;
 
