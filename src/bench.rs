@@ -32,7 +32,7 @@ pub enum Bench {
         rays: u64,
     },
     /// The closed loop with every sensor at its paper rate: real-time factor and the share of wall
-    /// time per stage (physics, render, ray casting, detector, tracker, logging).
+    /// time per stage (physics, render, stereo depth, ray casting, detector, tracker, logging).
     Loop {
         #[arg(long, default_value = "scenes/outdoor_follow.toml")]
         scenario: PathBuf,
