@@ -589,7 +589,7 @@ impl Renderer {
             encoder.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
                 wgpu::TexelCopyBufferInfo { buffer: buf, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row as u32), rows_per_image: Some(th) } },
-                wgpu::Extent3d { width: tw as u32, height: th, depth_or_array_layers: 1 },
+                wgpu::Extent3d { width: tw, height: th, depth_or_array_layers: 1 },
             );
         }
         self.queue.submit([encoder.finish()]);

@@ -159,37 +159,6 @@ fn dots(a: f64, b: f64, f: f64, spec: &StereoSpec) -> f64 {
     sum.min(1.0)
 }
 
-/// One IR image (grey levels, 8-bit) of a window from what the renderer saw and the emitter.
-/// `imager` is this imager's origin in the left imager's frame; `view` and `seed` key its noise.
-fn ir_image(frame: &IrFrame, win: &Window, k: &CameraIntrinsics, imager: &Vector3<f64>, spec: &StereoSpec, ambient: f64, shot: &StereoShot, view: u64) -> Vec<f32> {
-    let (gain, seed) = (shot.gain, shot.seed);
-    let emitter = Vector3::from(spec.emitter_m);
-    let (w, h) = (win.width(), win.height());
-    let mut out = vec![0f32; w * h];
-    for y in 0..h {
-        for x in 0..w {
-            let i = y * w + x;
-            let px = &frame.rgba[i * 4..i * 4 + 4];
-            let z = frame.z_m[i] as f64;
-            let radiance = if z <= 0.0 {
-                ambient * (0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64) / 255.0
-            } else {
-                let (lit, albedo, facing) = (px[0] as f64 / 255.0, px[1] as f64 / 255.0, px[2] as f64 / 255.0);
-                let p = Vector3::new((x as f64 - k.cx) / k.fx * z, (y as f64 - k.cy) / k.fy * z, z) + imager - emitter;
-                let pattern = if p.z > 0.0 { dots(p.x / p.z, p.y / p.z, k.fx, spec) } else { 0.0 };
-                ambient * lit + albedo * facing * spec.emitter_power * pattern / p.norm_squared()
-            };
-            let dn = gain * radiance;
-            // Keyed by the pixel's place in the imager, not in the window.
-            let (au, av) = ((x as i64 + win.u0) as u64, (y as i64 + win.v0) as u64);
-            let n = gaussian(seed ^ mix(view), au | (av << 32));
-            let sigma = (spec.read_noise_dn.powi(2) + spec.shot_noise * dn).sqrt();
-            out[i] = (dn + sigma * n).round().clamp(0.0, 255.0) as f32;
-        }
-    }
-    out
-}
-
 /// Census transform (window CENSUS², centre excluded; clamped at the borders) and the window's
 /// grey-level standard deviation (the texture measure).
 fn census(img: &[f32], w: usize, h: usize) -> (Vec<u64>, Vec<f32>) {
@@ -472,6 +441,38 @@ impl ActiveStereo {
         }
     }
 
+    /// One IR image (grey levels, 8-bit) of a window from what the renderer saw and the emitter.
+    /// `imager` is this imager's origin in the left imager's frame; `view` and `seed` key its noise.
+    fn ir_image(&self, frame: &IrFrame, win: &Window, k: &CameraIntrinsics, imager: &Vector3<f64>, shot: &StereoShot, view: u64) -> Vec<f32> {
+        let (spec, ambient) = (&self.spec, self.ambient);
+        let (gain, seed) = (shot.gain, shot.seed);
+        let emitter = Vector3::from(spec.emitter_m);
+        let (w, h) = (win.width(), win.height());
+        let mut out = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let px = &frame.rgba[i * 4..i * 4 + 4];
+                let z = frame.z_m[i] as f64;
+                let radiance = if z <= 0.0 {
+                    ambient * (0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64) / 255.0
+                } else {
+                    let (lit, albedo, facing) = (px[0] as f64 / 255.0, px[1] as f64 / 255.0, px[2] as f64 / 255.0);
+                    let p = Vector3::new((x as f64 - k.cx) / k.fx * z, (y as f64 - k.cy) / k.fy * z, z) + imager - emitter;
+                    let pattern = if p.z > 0.0 { dots(p.x / p.z, p.y / p.z, k.fx, spec) } else { 0.0 };
+                    ambient * lit + albedo * facing * spec.emitter_power * pattern / p.norm_squared()
+                };
+                let dn = gain * radiance;
+                // Keyed by the pixel's place in the imager, not in the window.
+                let (au, av) = ((x as i64 + win.u0) as u64, (y as i64 + win.v0) as u64);
+                let n = gaussian(seed ^ mix(view), au | (av << 32));
+                let sigma = (spec.read_noise_dn.powi(2) + spec.shot_noise * dn).sqrt();
+                out[i] = (dn + sigma * n).round().clamp(0.0, 255.0) as f32;
+            }
+        }
+        out
+    }
+
     /// Depth aligned to colour for the colour-image `region` of `shot` (zero elsewhere).
     pub fn depth(&self, renderer: &mut Renderer, shot: &StereoShot, region: &BBox) -> Result<StereoOutput> {
         let k_ir = self.spec.ir_intrinsics(&self.depth);
@@ -490,8 +491,8 @@ impl ActiveStereo {
         let (kl, kr) = (lw.intrinsics(&k_ir), rw.intrinsics(&k_ir));
         // Both imagers in one pass: on a CPU rasteriser a pass has a fixed cost.
         let frames = renderer.render_ir(&shot.state, &[(t_world_left, kl), (t_world_right, kr)])?;
-        let left = ir_image(&frames[0], &lw, &kl, &Vector3::zeros(), &self.spec, self.ambient, shot, 0);
-        let right = ir_image(&frames[1], &rw, &kr, &baseline, &self.spec, self.ambient, shot, 1);
+        let left = self.ir_image(&frames[0], &lw, &kl, &Vector3::zeros(), shot, 0);
+        let right = self.ir_image(&frames[1], &rw, &kr, &baseline, shot, 1);
         let disp = sgm(&left, &right, w, rw.width(), h, (lw.u0 - rw.u0) as usize, &self.spec);
         // Align to colour: each depth pixel's footprint, projected, is filled nearest-first.
         let fb = k_ir.fx * self.depth.baseline_m;
