@@ -91,7 +91,7 @@ pub struct Image {
 
 /// Makes a capture's depth image, valid at least within a region of the colour image: stereo
 /// depth is computed only where the tracker reads it.
-pub type ResolveDepth<'a> = dyn FnMut(&PendingDepth, &BBox) -> Result<DepthImage> + 'a;
+pub type ResolveDepth<'a> = dyn FnMut(PendingDepth, &BBox) -> Result<DepthImage> + 'a;
 
 struct Captured {
     stamp_s: f64,
@@ -309,7 +309,7 @@ impl Perception {
             // LiDAR-only tracking never reads the depth image: do not make it.
             let depth = match self.fusion.cfg.mode {
                 Mode::LidarOnly => None,
-                _ => Some(self.stages.time(|s| &mut s.stereo, || resolve(&d.depth, &roi))?),
+                _ => Some(self.stages.time(|s| &mut s.stereo, || resolve(d.depth, &roi))?),
             };
             let fusion = &mut self.fusion;
             self.stages.time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, depth));
@@ -565,8 +565,8 @@ mod tests {
             };
             b.perception.sense(t, &cam, &mut capture, None).unwrap();
             if step > 0 && step % 10 == 0 {
-                let mut ready = |d: &PendingDepth, _: &BBox| match d {
-                    PendingDepth::Ready(d) => Ok(d.clone()),
+                let mut ready = |d: PendingDepth, _: &BBox| match d {
+                    PendingDepth::Ready(d) => Ok(d),
                     PendingDepth::Stereo(_) => unreachable!("the bench's images come with depth"),
                 };
                 b.perception.on_lidar(t, &cloud(t), &truth, &cam, &mut ready, None).unwrap();

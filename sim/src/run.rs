@@ -223,28 +223,25 @@ impl<'a> Simulation<'a> {
         let head = self.sense();
         let (t, dt) = (self.time(), self.dt);
         let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
-        // The camera's motion over the last step, for the exposure's blur.
-        let camera_motion = match (self.perception.as_ref(), self.head, t_world_cam) {
-            (Some(p), Some((t_prev, head_then)), Some(now)) if t > t_prev => {
-                let then = p.camera_pose(&head_then);
-                let w = (now.rotation * then.rotation.inverse()).scaled_axis() / (t - t_prev);
-                (Some((now.translation.vector - then.translation.vector) / (t - t_prev)), w)
-            }
-            _ => (None, Vector3::zeros()),
-        };
+        // Where the camera was a step ago: its motion blurs a frame over the exposure.
+        let cam_then = self.head.zip(self.perception.as_ref()).map(|((t_prev, head_then), p)| (t_prev, p.camera_pose(&head_then)));
         let mut sensing = Duration::ZERO;
         if let (Some(p), Some(cam), Some((camera, outline))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
             let from = Instant::now();
             p.on_pose(t, &cam, &self.world.ugv_state());
             let world = &self.world;
             let k = camera.spec.intrinsics;
-            let motion = Motion { camera_v: camera_motion.0.unwrap_or_default(), camera_w: camera_motion.1, drone: world.uav_state(), drone_radius_m: DRONE_RADIUS_M };
             // A recording shows the whole depth image; otherwise stereo depth waits for the box.
             let recording = self.recorder.is_some();
             let mut capture = || {
                 let truth_box = outline.image_box(world, &k, &cam);
+                let (camera_v, camera_w) = match cam_then {
+                    Some((t_prev, then)) if t > t_prev => ((cam.translation.vector - then.translation.vector) / (t - t_prev), (cam.rotation * then.rotation.inverse()).scaled_axis() / (t - t_prev)),
+                    _ => (Vector3::zeros(), Vector3::zeros()),
+                };
+                let motion = Motion { camera_v, camera_w, drone: world.uav_state(), drone_radius_m: DRONE_RADIUS_M };
                 let (color, _, depth) = camera.capture_deferred(world, t, &cam, Some(&motion))?;
-                let depth = if recording { PendingDepth::Ready(camera.resolve(&depth, &camera.full_frame())?) } else { depth };
+                let depth = if recording { PendingDepth::Ready(camera.resolve(depth, &camera.full_frame())?) } else { depth };
                 Ok(Image { color, depth, truth_box })
             };
             p.sense(t, &cam, &mut capture, self.recorder.as_deref_mut())?;

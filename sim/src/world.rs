@@ -394,7 +394,13 @@ impl World {
         {
             return r;
         }
+        self.geom_grey(g)
+    }
+
+    /// A geom's grey level as drawn: its colour's, times its texture's mean.
+    pub fn geom_grey(&self, g: usize) -> f64 {
         let c = self.geom_color(g);
+        let mat = self.model().geom_matid()[g];
         let tex = if mat >= 0 { self.material_texture_mean(mat as usize) } else { 1.0 };
         (0.299 * c[0] as f64 + 0.587 * c[1] as f64 + 0.114 * c[2] as f64) * tex
     }

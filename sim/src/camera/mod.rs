@@ -206,14 +206,16 @@ impl D435i {
     /// whole frame's depth.
     pub fn capture(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<CameraFrame> {
         let (color, z_true_m, pending) = self.capture_deferred(world, stamp_s, t_world_cam, None)?;
-        let depth = self.resolve(&pending, &self.full_frame())?;
+        let depth = self.resolve(pending, &self.full_frame())?;
         Ok(CameraFrame { color, depth, z_true_m })
     }
 
     /// Captures the colour image now (blurred over the exposure by `motion`, when given); the
     /// depth is made by `resolve` where it is needed.
     pub fn capture_deferred(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>, motion: Option<&Motion>) -> Result<(ColorImage, Vec<f32>, PendingDepth)> {
-        let mut frame = self.renderer.render(world, t_world_cam)?;
+        // One scene state for the colour frame and, for stereo, the IR pair made later.
+        let state = self.renderer.scene_state(world);
+        let mut frame = self.renderer.render_state(&state, t_world_cam)?;
         if let (Some(m), true) = (motion, self.spec.exposure_s > 0.0) {
             blur::blur(&mut frame.rgb, &frame.z_m, &self.spec.intrinsics, t_world_cam, m, self.spec.exposure_s);
         }
@@ -224,7 +226,7 @@ impl D435i {
             DepthKind::Ideal => PendingDepth::Ready(image(self.spec.depth.exact(&frame.z_m))),
             DepthKind::Stereo => {
                 let gain = self.stereo.exposure(&frame.rgb, &frame.z_m);
-                PendingDepth::Stereo(Box::new(StereoShot { state: self.renderer.scene_state(world), t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain }))
+                PendingDepth::Stereo(Box::new(StereoShot { state, t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain }))
             }
         };
         Ok((ColorImage { stamp_s, width: k.width, height: k.height, rgb: frame.rgb }, frame.z_m, pending))
@@ -237,18 +239,19 @@ impl D435i {
     }
 
     /// The depth image of a capture, valid at least within `region` of the colour image.
-    pub fn resolve(&mut self, pending: &PendingDepth, region: &BBox) -> Result<DepthImage> {
+    pub fn resolve(&mut self, pending: PendingDepth, region: &BBox) -> Result<DepthImage> {
         match pending {
-            PendingDepth::Ready(d) => Ok(d.clone()),
-            PendingDepth::Stereo(shot) => Ok(self.stereo.depth(&mut self.renderer, shot, region)?.depth),
+            PendingDepth::Ready(d) => Ok(d),
+            PendingDepth::Stereo(shot) => Ok(self.stereo.depth(&mut self.renderer, &shot, region)?.depth),
         }
     }
 
     /// The stereo depth of the whole frame now, with the IR pair that made it.
     pub fn stereo_snapshot(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<StereoOutput> {
-        let frame = self.renderer.render(world, t_world_cam)?;
+        let state = self.renderer.scene_state(world);
+        let frame = self.renderer.render_state(&state, t_world_cam)?;
         let gain = self.stereo.exposure(&frame.rgb, &frame.z_m);
-        let shot = StereoShot { state: self.renderer.scene_state(world), t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain };
+        let shot = StereoShot { state, t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain };
         let full = self.full_frame();
         self.stereo.depth(&mut self.renderer, &shot, &full)
     }

@@ -260,11 +260,9 @@ impl Renderer {
                 texture,
                 transparent: world.geom_color(g)[3] < 0.999,
                 radius: mesh.vertices.iter().map(|v| (v.pos[0] * v.pos[0] + v.pos[1] * v.pos[1] + v.pos[2] * v.pos[2]).sqrt()).fold(0.0, f32::max),
-                nir_scale: {
-                    let c = world.geom_color(g);
-                    let tex = if mat >= 0 { world.material_texture_mean(mat as usize) } else { 1.0 };
-                    let grey = (0.299 * c[0] as f64 + 0.587 * c[1] as f64 + 0.114 * c[2] as f64) * tex;
-                    if grey > 1e-6 { (world.geom_reflectivity(g) / grey) as f32 } else { 0.0 }
+                nir_scale: match world.geom_grey(g) {
+                    grey if grey > 1e-6 => (world.geom_reflectivity(g) / grey) as f32,
+                    _ => 0.0,
                 },
             });
             vertices.extend_from_slice(&mesh.vertices);
@@ -487,8 +485,13 @@ impl Renderer {
     /// Renders the world as it is now from the camera pose `t_world_cam` (optical frame).
     pub fn render(&mut self, world: &World, t_world_cam: &Isometry3<f64>) -> Result<Frame> {
         let state = self.scene_state(world);
+        self.render_state(&state, t_world_cam)
+    }
+
+    /// Renders the scene `state` from the camera pose `t_world_cam`.
+    pub fn render_state(&mut self, state: &SceneState, t_world_cam: &Isometry3<f64>) -> Result<Frame> {
         let k = self.intrinsics;
-        let (rgba, z_m) = self.draw(&state, &[(*t_world_cam, k)], false)?.pop().expect("one view");
+        let (rgba, z_m) = self.draw(state, &[(*t_world_cam, k)], false)?.pop().expect("one view");
         Ok(Frame { rgb: rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(), z_m })
     }
 
