@@ -346,10 +346,7 @@ impl Perception {
                 Some(p) => Some(p.xy().coords),
                 None => est.p_cam.map(|p| (believed_camera(ugv, &believed, t_world_cam) * p).xy().coords),
             };
-            self.twist = match waypoint {
-                Some(w) => follower.command(&w, &believed, 1.0 / self.lidar_hz),
-                None => Twist::default(), // searching: stand still and wait for a box
-            };
+            self.twist = follower.step(waypoint, &believed, 1.0 / self.lidar_hz);
             if let Some(r) = rec.as_deref_mut() {
                 r.command(t, waypoint, &self.twist);
             }

@@ -34,6 +34,11 @@ pub struct FollowConfig {
     pub max_speed_mps: f64,
     /// Yaw-rate limit, rad/s (default 1.0).
     pub max_yaw_rate_radps: f64,
+    /// With the track lost, once the UGV stands where the drone was last estimated and faces
+    /// it, it turns in place at this rate, the way it last turned after the drone, until the
+    /// detector finds it again, rad/s (default 0.5; 0: wait there, as the authors' code, which
+    /// never finds a drone that left the view).
+    pub search_yaw_rate_radps: f64,
 }
 
 impl Default for FollowConfig {
@@ -49,6 +54,7 @@ impl Default for FollowConfig {
             turn_in_place_deg: 36.0,
             max_speed_mps: 0.3,
             max_yaw_rate_radps: 1.0,
+            search_yaw_rate_radps: 0.5,
         }
     }
 }
@@ -66,6 +72,9 @@ impl FollowConfig {
                 return Err((key, format!("expected a non-negative number, found {v}")));
             }
         }
+        if !(self.search_yaw_rate_radps >= 0.0 && self.search_yaw_rate_radps <= self.max_yaw_rate_radps) {
+            return Err(("search_yaw_rate_radps", format!("expected 0 to max_yaw_rate_radps ({}), found {}", self.max_yaw_rate_radps, self.search_yaw_rate_radps)));
+        }
         Ok(())
     }
 }
@@ -81,6 +90,10 @@ pub struct Follower {
     pub cfg: FollowConfig,
     integral_distance: f64,
     integral_yaw: f64,
+    /// Where the drone was last estimated: the waypoint while the track is lost.
+    last_waypoint: Option<Vector2<f64>>,
+    /// The sign of the last turn made after the drone: the way to search.
+    last_turn: f64,
 }
 
 fn wrap(a: f64) -> f64 {
@@ -89,10 +102,29 @@ fn wrap(a: f64) -> f64 {
 
 impl Follower {
     pub fn new(cfg: FollowConfig) -> Self {
-        Follower { cfg, integral_distance: 0.0, integral_yaw: 0.0 }
+        Follower { cfg, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0 }
     }
 
     /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call.
+    /// The twist toward the drone's estimate. Without one (the track lost): toward where it was
+    /// last estimated, so that a drone that left the view is looked for where it left, then,
+    /// there, turning in place the way the UGV last turned after it; before any estimate,
+    /// standing still.
+    pub fn step(&mut self, estimate: Option<Vector2<f64>>, ugv: &Pose2, dt: f64) -> Twist {
+        if let Some(w) = estimate {
+            self.last_waypoint = Some(w);
+            let t = self.command(&w, ugv, dt);
+            if t.w_radps != 0.0 {
+                self.last_turn = t.w_radps.signum();
+            }
+            return t;
+        }
+        let Some(w) = self.last_waypoint else { return Twist::default() };
+        let t = self.command(&w, ugv, dt);
+        let search = self.cfg.search_yaw_rate_radps;
+        if t.v_mps == 0.0 && t.w_radps.abs() < search { Twist { v_mps: 0.0, w_radps: self.last_turn * search } } else { t }
+    }
+
     pub fn command(&mut self, waypoint: &Vector2<f64>, ugv: &Pose2, dt: f64) -> Twist {
         let c = &self.cfg;
         let to = waypoint - ugv.p;
@@ -138,6 +170,22 @@ mod tests {
         assert_eq!(t.v_mps, 0.0, "inside the stop radius of the stand-off");
         let t = f.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
         assert!(t.v_mps < 0.0, "too close: back off");
+    }
+
+    #[test]
+    fn a_lost_track_is_followed_to_where_it_was_last_estimated() {
+        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, ..Default::default() });
+        assert_eq!(f.step(None, &at(0.0, 0.0, 0.0), 0.02), Twist::default(), "nothing seen yet: stand still");
+        let seen = f.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
+        let lost = f.step(None, &at(0.0, 0.0, 0.0), 0.02);
+        assert!(lost.v_mps > 0.0 && lost.w_radps > 0.0 && (lost.v_mps - seen.v_mps).abs() < 0.01, "{seen:?} then {lost:?}");
+        // There, facing it, and still nothing: turn the way it last turned after the drone.
+        let there = f.step(None, &at(3.0, 1.0, 0.0), 0.02);
+        assert_eq!(there, Twist { v_mps: 0.0, w_radps: 0.5 });
+        let mut wait = Follower::new(FollowConfig { standoff_m: 2.0, search_yaw_rate_radps: 0.0, ..Default::default() });
+        wait.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
+        assert_eq!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).v_mps, 0.0);
+        assert!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).w_radps.abs() < 1e-9, "search off: it waits there");
     }
 
     #[test]
