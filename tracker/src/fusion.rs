@@ -22,15 +22,21 @@
 //!   foliage, never the drone;
 //! - in the world frame, returns in the static map (voxels that returned points in earlier frames
 //!   while the track was elsewhere) are the scene: they are neither clustered nor taken in an ROI;
-//! - in the ROI the nearest compact group of depths is taken (roi.rs).
+//! - in the ROI the nearest compact group of depths is taken (roi.rs);
+//! - a track no box has confirmed for `max_box_gap_s` is dropped: clusters alone hold a track on
+//!   a post or a trunk for good, since the static map never learns what the track sits on;
+//! - a track whose predicted 1σ passes `lost_sigma_m`, or whose prediction has been outside the
+//!   camera's image for `max_out_of_view_s`, is dropped rather than reported where the drone
+//!   might be (a drone that left the view).
 //!
 //! R per source: a box's measurement has its bearing from the box and its range from LiDAR (or
 //! the depth image, whose error grows as z²); a cluster's centroid is off the airframe's centre
 //! across the ray by more. Each R is diagonal in (across, across, along) the viewing ray.
 //!
 //! The paper applies a box to the next LiDAR frame after it arrives; `latency_aware` instead
-//! applies it at its image's timestamp, against the LiDAR frame nearest that time, by rolling the
-//! filter back and replaying the frames since.
+//! applies its bearing at its image's timestamp, against the LiDAR frame nearest that time, by
+//! rolling the filter back and replaying the frames since, and its range (from LiDAR, which
+//! does not lag) at the next frame.
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, Point3, Vector3};
@@ -257,12 +263,25 @@ pub struct FusionConfig {
     /// Frames in a row without a measurement before the track is dropped (default 100).
     pub max_failures: u32,
     /// The track is dropped, too, when its predicted position's largest 1σ grows past this, m
-    /// (default `inf`: only `max_failures`, as the paper). 0.3–0.5 keeps a drone that left the
-    /// view from being reported where it might be for two seconds; it must exceed √p0_pos.
+    /// (default 0.45; `inf` leaves only `max_failures`, as the paper). Without it a drone that
+    /// left the view is reported where it might be for two seconds, metres off (the stress
+    /// suite's coasting false locks); 0.3 drops a drone in view between the learned detector's
+    /// boxes at 5 m (ci/outdoor_follow: 97 % locked), 0.45 does not. It must exceed √p0_pos.
     pub lost_sigma_m: f64,
     /// Apply a box at its image's time by rolling the filter back, instead of at the next LiDAR
     /// frame as the paper does (default false).
     pub latency_aware: bool,
+    /// The track is dropped when no box has confirmed it for this long, s (default 1.0; `inf`:
+    /// never, as the paper). LiDAR clusters alone can hold a track on a post, a trunk or a
+    /// bush for good: once the track sits on it, the static map never learns it (it counts
+    /// only returns away from the track). A drone in view at ≤ 8 m gets a box well within a
+    /// second; a drone lost is found again by the next box.
+    pub max_box_gap_s: f64,
+    /// The track is dropped when its prediction has been outside the camera's image for this
+    /// long, s (default 0.1; `inf`: never, as the paper). Out there no box can confirm it, and a
+    /// drone that left the view at speed is metres from a constant-velocity prediction within a
+    /// few tenths of a second, before its 1σ tells.
+    pub max_out_of_view_s: f64,
 }
 
 impl Default for FusionConfig {
@@ -283,8 +302,10 @@ impl Default for FusionConfig {
             gate: Gate::default(),
             static_map: StaticMapConfig::default(),
             max_failures: 100,
-            lost_sigma_m: f64::INFINITY,
+            lost_sigma_m: 0.45,
             latency_aware: false,
+            max_box_gap_s: 1.0,
+            max_out_of_view_s: 0.1,
         }
     }
 }
@@ -301,6 +322,8 @@ impl FusionConfig {
             static_map: StaticMapConfig { enabled: false, ..Default::default() },
             cluster_max_extent_m: f64::INFINITY,
             lost_sigma_m: f64::INFINITY,
+            max_box_gap_s: f64::INFINITY,
+            max_out_of_view_s: f64::INFINITY,
             ..Default::default()
         }
     }
@@ -315,8 +338,8 @@ impl FusionConfig {
             Gate::Mahalanobis { chi2 } => (chi2, "gate.chi2"),
             Gate::Distance { m2 } => (m2, "gate.m2"),
         };
-        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), gate] {
-            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m")) {
+        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), (self.max_box_gap_s, "max_box_gap_s"), (self.max_out_of_view_s, "max_out_of_view_s"), gate] {
+            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m" | "max_box_gap_s" | "max_out_of_view_s")) {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
@@ -375,7 +398,25 @@ struct PendingBox {
     image_stamp_s: f64,
     bbox: BBox,
     depth: Option<DepthImage>,
+    /// Which part of its measurement the box gives at the next frame.
+    part: Part,
 }
+
+/// What of a box's measurement the filter takes. The latency-aware mode splits it: the bearing
+/// lags by the detector's latency and is taken at the image's time, the range does not (the
+/// ROI still holds the drone's returns in the current frame) and is taken now, so that neither
+/// the range is extrapolated over the latency with a velocity known worse than it, nor the
+/// bearing is taken as current.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Part {
+    Whole,
+    Bearing,
+    Range,
+}
+
+/// The 1σ given to the part of a measurement that is not taken, m: large against any error,
+/// small enough to keep S well conditioned.
+const UNTAKEN_M: f64 = 100.0;
 
 /// A measurement in the filter's frame, with its R there.
 #[derive(Clone, Copy)]
@@ -410,6 +451,10 @@ pub struct Fusion {
     /// T_world_cam over time (world frame).
     poses: PoseBuffer,
     map: Option<StaticMap>,
+    /// When a box last confirmed the track (its image's time when latency-aware).
+    last_box_s: f64,
+    /// Since when the track's prediction has been outside the camera's image.
+    out_of_view_since: Option<f64>,
     /// Latency-aware: how far a box's measurement lies from the cluster of the same instant,
     /// smoothed; added to the clusters between boxes (filter frame).
     cluster_offset: Option<Vector3<f64>>,
@@ -439,6 +484,8 @@ impl Fusion {
             poses: PoseBuffer::new(2.0 * HISTORY_S),
             map,
             cluster_offset: None,
+            last_box_s: f64::NEG_INFINITY,
+            out_of_view_since: None,
         }
     }
 
@@ -468,27 +515,45 @@ impl Fusion {
     /// A gated box for the image taken at `image_stamp_s`, with the depth image aligned to it.
     pub fn on_box(&mut self, bbox: BBox, image_stamp_s: f64, depth: Option<DepthImage>) {
         let depth = depth.filter(|_| self.cfg.mode != Mode::LidarOnly);
-        let pending = PendingBox { image_stamp_s, bbox, depth };
         if self.cfg.latency_aware && self.kf.is_some() && !self.history.is_empty() {
-            self.apply_late(pending);
+            let range_now = PendingBox { image_stamp_s, bbox, depth: depth.clone(), part: Part::Range };
+            if self.apply_late(PendingBox { image_stamp_s, bbox, depth, part: Part::Bearing }) {
+                self.pending = Some(range_now);
+            }
         } else {
-            self.pending = Some(pending);
+            self.pending = Some(PendingBox { image_stamp_s, bbox, depth, part: Part::Whole });
         }
     }
 
-    /// A measurement in the camera frame at time t, taken into the filter's frame with its R.
-    fn take(&self, m: Measurement, t: f64) -> Taken {
+    /// A measurement in the camera frame at time t, taken into the filter's frame with its R
+    /// (for a part of it, R is opened along the rest). A range alone is placed along the ray to
+    /// the prediction `toward` (filter frame), not along its box's stale ray: there it would
+    /// carry the drone's motion across the ray since the image into the range.
+    fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<&Point3<f64>>) -> Taken {
         let pose = self.t_f_cam(t);
+        if let (Part::Range, Some(toward)) = (part, toward) {
+            let at_cam = pose.map_or(*toward, |p| p.inverse() * toward);
+            m.p_cam = Point3::from(at_cam.coords.normalize() * m.p_cam.coords.norm());
+        }
         let (z, rot) = match pose {
             Some(p) => ((p * m.p_cam).coords, *p.rotation.to_rotation_matrix().matrix()),
             None => (m.p_cam.coords, Matrix3::identity()),
         };
-        Taken { m, z, r: self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot) }
+        let r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot);
+        let ray = rot * m.p_cam.coords.normalize();
+        let along = ray * ray.transpose();
+        let open = UNTAKEN_M * UNTAKEN_M;
+        let r = match part {
+            Part::Whole => r,
+            Part::Bearing => r + along * open,
+            Part::Range => r + (Matrix3::identity() - along) * open,
+        };
+        Taken { m, z, r }
     }
 
     /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
     /// at `view_s`.
-    fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64) -> Option<Taken> {
+    fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64, prediction: Option<&KalmanFilter>) -> Option<Taken> {
         let lidar = match (self.cfg.mode, self.t_f_cam(view_s)) {
             (Mode::CameraOnly, _) => None,
             (_, Some(pose)) => {
@@ -497,7 +562,7 @@ impl Fusion {
             }
             (_, None) => Some(std::borrow::Cow::Borrowed(points)),
         };
-        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s))
+        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s, b.part, prediction.map(|kf| Point3::from(kf.position())).as_ref()))
     }
 
     /// The strict criterion for (re)initialising: the depth must come from the sensor the mode
@@ -533,7 +598,7 @@ impl Fusion {
         let at_cam = self.t_f_cam(stamp_s).map_or(best, |p| p.inverse() * best);
         let ray: Vector3<f64> = at_cam.coords.normalize();
         let m = Measurement { p_cam: at_cam + ray * self.cfg.roi.surface_offset_m, source: Source::Cluster, samples: members.len() };
-        Some(self.take(m, stamp_s))
+        Some(self.take(m, stamp_s, Part::Whole, None))
     }
 
     /// The cluster measurement with the offset learned from the boxes (latency-aware only: there
@@ -562,25 +627,28 @@ impl Fusion {
 
     /// One step of the filter at `stamp_s`; returns what it did.
     fn advance(&mut self, stamp_s: f64, points: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Taken>) {
-        let from_box = fresh.and_then(|b| self.box_measurement(b, points, stamp_s));
         self.last_cluster.clear();
         let Some(mut kf) = self.kf.take() else {
-            return match from_box.filter(|t| self.strict(&t.m)) {
+            return match fresh.and_then(|b| self.box_measurement(b, points, stamp_s, None)).filter(|t| self.strict(&t.m)) {
                 Some(t) => {
                     self.kf = Some(KalmanFilter::new(&t.z, self.cfg.noise, self.cfg.p0_pos, self.cfg.p0_vel));
                     self.failures = 0;
+                    self.last_box_s = stamp_s;
                     (Step::Initialised(t.m.source), Some(t))
                 }
                 None => (Step::Searching, None),
             };
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
-        let mut taken = from_box.filter(|t| self.gated(&kf, t));
+        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(&kf))).filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
             if taken.is_none() {
                 self.last_cluster.clear();
             }
+        }
+        if taken.is_some_and(|t| t.m.source != Source::Cluster) {
+            self.last_box_s = stamp_s;
         }
         let step = match &taken {
             Some(t) => {
@@ -590,18 +658,29 @@ impl Fusion {
             }
             None => {
                 self.failures += 1;
-                let sigma2 = kf.position_covariance().symmetric_eigenvalues().max();
-                if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m {
-                    self.reinit_count += 1;
-                    self.failures = 0;
-                    self.cluster_offset = None;
-                    return (Step::Lost, None);
-                }
                 Step::Predicted
             }
         };
+        let sigma2 = kf.position_covariance().symmetric_eigenvalues().max();
+        let out_since = if self.in_view(&Point3::from(kf.position()), stamp_s) { None } else { Some(self.out_of_view_since.unwrap_or(stamp_s)) };
+        self.out_of_view_since = out_since;
+        let out_too_long = out_since.is_some_and(|t0| stamp_s - t0 > self.cfg.max_out_of_view_s);
+        if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m || stamp_s - self.last_box_s > self.cfg.max_box_gap_s || out_too_long {
+            self.reinit_count += 1;
+            self.failures = 0;
+            self.cluster_offset = None;
+            self.out_of_view_since = None;
+            self.last_cluster.clear();
+            return (Step::Lost, None);
+        }
         self.kf = Some(kf);
         (step, taken)
+    }
+
+    /// Whether a point of the filter's frame is inside the camera's image at time t.
+    fn in_view(&self, p: &Point3<f64>, t: f64) -> bool {
+        let p_cam = self.t_f_cam(t).map_or(*p, |pose| pose.inverse() * p);
+        self.k.project(&p_cam).is_some_and(|uv| uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.k.width as f64 && uv.y < self.k.height as f64)
     }
 
     /// The frame's points in the filter's frame: each from the camera's pose at its own time in
@@ -681,31 +760,33 @@ impl Fusion {
 
     /// Applies a box at its image's time: back to the filter before the first frame after that
     /// time, the box's measurement (from the frame nearest the image) at the image time, then the
-    /// later frames' measurements again.
-    fn apply_late(&mut self, b: PendingBox) {
+    /// later frames' measurements again. True when it took the box's bearing: its range is then
+    /// for the next frame.
+    fn apply_late(&mut self, b: PendingBox) -> bool {
         let t = b.image_stamp_s;
         let Some(first_after) = self.history.iter().position(|r| r.stamp_s > t) else {
-            self.pending = Some(b); // newer than every frame: the next frame takes it
-            return;
+            self.pending = Some(PendingBox { part: Part::Whole, ..b }); // newer than every frame: the next frame takes it whole
+            return false;
         };
         let nearest = (0..self.history.len()).min_by(|&x, &y| (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())).expect("history is not empty");
         let points = std::mem::take(&mut self.history[nearest].points);
-        let m = self.box_measurement(&b, &points, t);
+        let m = self.box_measurement(&b, &points, t, None);
         let Some((t_before, mut kf)) = self.history[first_after].before.clone() else {
             self.history[nearest].points = points;
-            return;
+            return false;
         };
         kf.predict((t - t_before).max(0.0));
         // The cluster of the same instant, to learn its offset from the box.
         let stamp = self.history[nearest].stamp_s;
         let cluster = m.filter(|_| self.cfg.mode != Mode::CameraOnly).and_then(|_| self.cluster_measurement(&kf, &points, stamp));
         self.history[nearest].points = points;
-        let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return };
+        let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return false };
         if let Some(c) = cluster {
             let sample = m.z - c.z;
             self.cluster_offset = Some(self.cluster_offset.map_or(sample, |o| o + (sample - o) * OFFSET_GAIN));
         }
         kf.update(&m.z, &m.r);
+        self.last_box_s = self.last_box_s.max(t);
         // The frames since: a box's measurement stands as it was; a cluster is associated again
         // with the corrected prediction (the one taken then leaned on the uncorrected one).
         let mut history = std::mem::take(&mut self.history);
@@ -724,6 +805,7 @@ impl Fusion {
         self.history = history;
         self.kf = Some(kf);
         self.failures = 0;
+        true
     }
 }
 
@@ -837,7 +919,10 @@ mod tests {
                 worst = worst.max((e.p_cam.unwrap() - at(t + 0.02)).norm());
             }
         }
-        assert!(worst < 0.002, "estimate off the moving target by {worst:.4} m");
+        // (The depth image's range is taken at the next frame, 45 ms after its image: the
+        // target's range has grown by up to 5 mm by then. Propagating twice would put the
+        // estimate 20 mm ahead.)
+        assert!(worst < 0.007, "estimate off the moving target by {worst:.4} m");
     }
 
     #[test]
@@ -869,6 +954,83 @@ mod tests {
             errors[i] /= n;
         }
         assert!(errors[1] < 0.5 * errors[0], "latency-aware {:.3} m vs paper {:.3} m", errors[1], errors[0]);
+    }
+
+    #[test]
+    fn a_drone_that_left_the_view_is_dropped_before_its_prediction_is_metres_off() {
+        // A drone crossing at 2 m/s vanishes from both sensors. The prediction's 1σ passes
+        // lost_sigma_m within half a second; without that rule, the prediction leaves the image
+        // 0.6 s later and is dropped 0.1 s after; with neither (the paper), the track coasts for
+        // max_failures' 2 s.
+        let k = CameraIntrinsics::D435I_640X480;
+        let at = |t: f64| Point3::new(-0.4 + 2.0 * t, 0.0, 3.0);
+        let inf = f64::INFINITY;
+        let coasted = |lost_sigma_m: f64, max_out_of_view_s: f64| {
+            let mut f = Fusion::new(FusionConfig { lost_sigma_m, max_out_of_view_s, max_box_gap_s: inf, ..Default::default() }, k, t_cam_lidar());
+            let mut coasted = 0.0;
+            for step in 0..150 {
+                let t = 0.02 * step as f64;
+                if step < 20 && step % 3 == 0 {
+                    f.on_box(box_around(&k, &at(t)), t, None);
+                }
+                let e = f.on_lidar(&frame(t, (step < 20).then(|| at(t)), 8));
+                if step >= 20 && e.p_cam.is_some() {
+                    coasted += 0.02;
+                }
+            }
+            coasted
+        };
+        let by_sigma = coasted(0.45, inf);
+        assert!(by_sigma > 0.1 && by_sigma < 0.5, "lost_sigma_m: coasted {by_sigma:.2} s");
+        let by_view = coasted(inf, 0.1);
+        assert!(by_view > 0.5 && by_view < 0.9, "max_out_of_view_s: coasted {by_view:.2} s");
+        let paper = coasted(inf, inf);
+        assert!(paper > 1.9, "max_failures alone: coasted {paper:.2} s");
+    }
+
+    #[test]
+    fn a_track_no_box_confirms_is_dropped_though_clusters_hold_it() {
+        // One box starts a track on a compact group of returns (a post, say); from then on only
+        // LiDAR clusters come. The paper's setting keeps it for good; max_box_gap_s drops it.
+        let k = CameraIntrinsics::D435I_640X480;
+        let post = Point3::new(0.2, 0.1, 4.0);
+        for (gap, dropped) in [(1.0, true), (f64::INFINITY, false)] {
+            let mut f = Fusion::new(FusionConfig { max_box_gap_s: gap, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..Default::default() }, k, t_cam_lidar());
+            f.on_box(box_around(&k, &post), 0.0, None);
+            let steps: Vec<Step> = (0..100).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(post), 8)).step).collect();
+            let lost = steps.iter().position(|s| *s == Step::Lost);
+            if dropped {
+                assert!(lost.is_some_and(|i| (49..=52).contains(&i)), "dropped at frame {lost:?}");
+            } else {
+                assert!(lost.is_none() && steps[99] == Step::Updated(Source::Cluster), "{:?}", &steps[95..]);
+            }
+        }
+    }
+
+    #[test]
+    fn a_late_box_gives_its_bearing_at_its_image_time_and_its_range_now() {
+        // The drone recedes along the optical axis at 1 m/s; its boxes come 60 ms late. Taken
+        // whole at the image's time, the range would be extrapolated by the velocity; split, the
+        // range is the current frame's and the track stays on the drone in range.
+        let k = CameraIntrinsics::D435I_640X480;
+        let at = |t: f64| Point3::new(0.0, 0.0, 3.0 + t);
+        let cfg = FusionConfig { latency_aware: true, ..Default::default() };
+        let mut f = Fusion::new(cfg, k, t_cam_lidar());
+        let mut worst: f64 = 0.0;
+        let mut ranges = 0;
+        for step in 0..60 {
+            let t = 0.02 * step as f64;
+            if step % 4 == 0 && t >= 0.06 {
+                f.on_box(box_around(&k, &at(t - 0.06)), t - 0.06, None);
+            }
+            let e = f.on_lidar(&frame(t, Some(at(t)), 8));
+            ranges += (e.step == Step::Updated(Source::Lidar)) as usize;
+            if t > 0.6 {
+                worst = worst.max((e.p_cam.unwrap().z - at(t).z).abs());
+            }
+        }
+        assert!(ranges > 5, "the range of each late box is taken at the next frame: {ranges}");
+        assert!(worst < 0.05, "range off by {worst:.3} m");
     }
 
     /// A wall of returns 0.5 m behind a drone at 3 m, in the camera frame (z forward).
@@ -965,7 +1127,8 @@ mod tests {
         let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
         let mut worst = [0.0f64; 2];
         for (i, frame_kind) in [Frame::Camera, Frame::World].into_iter().enumerate() {
-            let mut f = Fusion::new(FusionConfig { frame: frame_kind, ..Default::default() }, k, t_cam_lidar());
+            // (lost_sigma_m off: the point is the prediction, which would be dropped after 0.4 s.)
+            let mut f = Fusion::new(FusionConfig { frame: frame_kind, lost_sigma_m: f64::INFINITY, ..Default::default() }, k, t_cam_lidar());
             f.on_pose(0.0, head(0.0));
             f.on_box(box_around(&k, &(head(0.0).inverse() * drone_world)), 0.0, None);
             f.on_lidar(&frame(0.0, Some(drone_world), 8));
