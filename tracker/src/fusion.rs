@@ -35,8 +35,9 @@
 //!
 //! The paper applies a box to the next LiDAR frame after it arrives; `latency_aware` instead
 //! applies its bearing at its image's timestamp, against the LiDAR frame nearest that time, by
-//! rolling the filter back and replaying the frames since, and its range (from LiDAR, which
-//! does not lag) at the next frame.
+//! rolling the filter back and replaying the frames since, and its range from its ROI in the
+//! next frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's
+//! velocity, it would).
 use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, Point3, Vector3};
@@ -403,10 +404,9 @@ struct PendingBox {
 }
 
 /// What of a box's measurement the filter takes. The latency-aware mode splits it: the bearing
-/// lags by the detector's latency and is taken at the image's time, the range does not (the
-/// ROI still holds the drone's returns in the current frame) and is taken now, so that neither
-/// the range is extrapolated over the latency with a velocity known worse than it, nor the
-/// bearing is taken as current.
+/// lags by the detector's latency and is taken at the image's time; the range changes little
+/// over it (the ROI still holds the drone's returns in the current frame) and is taken now, so
+/// that it is not extrapolated over the latency by a velocity known worse than it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Part {
     Whole,
