@@ -15,16 +15,11 @@ type Row = (f64, [f64; 3], [f64; 3]);
 /// (t, estimate, truth) for the frames with an estimate, camera frame, in runs of consecutive
 /// frames: a line drawn across the frames without one would show a track that was not there.
 fn tracked(samples: &[TrackSample]) -> Vec<Vec<Row>> {
-    let mut runs: Vec<Vec<Row>> = vec![Vec::new()];
-    for s in samples {
-        match s.estimate {
-            Some(e) => runs.last_mut().expect("one run at least").push((s.t, [e.x, e.y, e.z], [s.truth.x, s.truth.y, s.truth.z])),
-            None if !runs.last().expect("one run at least").is_empty() => runs.push(Vec::new()),
-            None => {}
-        }
-    }
-    runs.retain(|r| !r.is_empty());
-    runs
+    samples
+        .split(|s| s.estimate.is_none())
+        .filter(|run| !run.is_empty())
+        .map(|run| run.iter().filter_map(|s| s.estimate.map(|e| (s.t, [e.x, e.y, e.z], [s.truth.x, s.truth.y, s.truth.z]))).collect())
+        .collect()
 }
 
 /// One line per run, as one series.

@@ -352,7 +352,7 @@ impl Perception {
             }
             self.stats.distance_err.push((drone.xy() - ugv.p_world.xy()).norm() - *standoff);
         }
-        let in_view = self.k.project(&truth_cam).is_some_and(|uv| truth_cam.z > 0.3 && uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.k.width as f64 && uv.y < self.k.height as f64);
+        let in_view = truth_cam.z > 0.3 && self.k.sees(&truth_cam);
         self.stats.in_fov += in_view as u64;
         Ok(())
     }

@@ -414,6 +414,16 @@ enum Part {
     Range,
 }
 
+/// What became of a late box.
+enum Late {
+    /// Its bearing was taken at its image's time: its range is for the next frame.
+    Applied,
+    /// Newer than every frame kept: the next frame takes it whole.
+    Newer,
+    /// Outside the gate, or no filter then to apply it to.
+    Refused,
+}
+
 /// The 1σ given to the part of a measurement that is not taken, m: large against any error,
 /// small enough to keep S well conditioned.
 const UNTAKEN_M: f64 = 100.0;
@@ -516,10 +526,12 @@ impl Fusion {
     pub fn on_box(&mut self, bbox: BBox, image_stamp_s: f64, depth: Option<DepthImage>) {
         let depth = depth.filter(|_| self.cfg.mode != Mode::LidarOnly);
         if self.cfg.latency_aware && self.kf.is_some() && !self.history.is_empty() {
-            let range_now = PendingBox { image_stamp_s, bbox, depth: depth.clone(), part: Part::Range };
-            if self.apply_late(PendingBox { image_stamp_s, bbox, depth, part: Part::Bearing }) {
-                self.pending = Some(range_now);
-            }
+            let b = PendingBox { image_stamp_s, bbox, depth, part: Part::Bearing };
+            self.pending = match self.apply_late(&b) {
+                Late::Applied => Some(PendingBox { part: Part::Range, ..b }),
+                Late::Newer => Some(PendingBox { part: Part::Whole, ..b }),
+                Late::Refused => return,
+            };
         } else {
             self.pending = Some(PendingBox { image_stamp_s, bbox, depth, part: Part::Whole });
         }
@@ -529,31 +541,29 @@ impl Fusion {
     /// (for a part of it, R is opened along the rest). A range alone is placed along the ray to
     /// the prediction `toward` (filter frame), not along its box's stale ray: there it would
     /// carry the drone's motion across the ray since the image into the range.
-    fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<&Point3<f64>>) -> Taken {
+    fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<Point3<f64>>) -> Taken {
         let pose = self.t_f_cam(t);
         if let (Part::Range, Some(toward)) = (part, toward) {
-            let at_cam = pose.map_or(*toward, |p| p.inverse() * toward);
+            let at_cam = pose.map_or(toward, |p| p.inverse() * toward);
             m.p_cam = Point3::from(at_cam.coords.normalize() * m.p_cam.coords.norm());
         }
         let (z, rot) = match pose {
             Some(p) => ((p * m.p_cam).coords, *p.rotation.to_rotation_matrix().matrix()),
             None => (m.p_cam.coords, Matrix3::identity()),
         };
-        let r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot);
-        let ray = rot * m.p_cam.coords.normalize();
-        let along = ray * ray.transpose();
-        let open = UNTAKEN_M * UNTAKEN_M;
-        let r = match part {
-            Part::Whole => r,
-            Part::Bearing => r + along * open,
-            Part::Range => r + (Matrix3::identity() - along) * open,
-        };
+        let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot);
+        if part != Part::Whole {
+            let ray = rot * m.p_cam.coords.normalize();
+            let along = ray * ray.transpose();
+            let untaken = if part == Part::Bearing { along } else { Matrix3::identity() - along };
+            r += untaken * (UNTAKEN_M * UNTAKEN_M);
+        }
         Taken { m, z, r }
     }
 
     /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
     /// at `view_s`.
-    fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64, prediction: Option<&KalmanFilter>) -> Option<Taken> {
+    fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64, prediction: Option<Point3<f64>>) -> Option<Taken> {
         let lidar = match (self.cfg.mode, self.t_f_cam(view_s)) {
             (Mode::CameraOnly, _) => None,
             (_, Some(pose)) => {
@@ -562,7 +572,7 @@ impl Fusion {
             }
             (_, None) => Some(std::borrow::Cow::Borrowed(points)),
         };
-        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s, b.part, prediction.map(|kf| Point3::from(kf.position())).as_ref()))
+        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s, b.part, prediction))
     }
 
     /// The strict criterion for (re)initialising: the depth must come from the sensor the mode
@@ -640,7 +650,7 @@ impl Fusion {
             };
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
-        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(&kf))).filter(|t| self.gated(&kf, t));
+        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(Point3::from(kf.position())))).filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
             if taken.is_none() {
@@ -680,7 +690,7 @@ impl Fusion {
     /// Whether a point of the filter's frame is inside the camera's image at time t.
     fn in_view(&self, p: &Point3<f64>, t: f64) -> bool {
         let p_cam = self.t_f_cam(t).map_or(*p, |pose| pose.inverse() * p);
-        self.k.project(&p_cam).is_some_and(|uv| uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.k.width as f64 && uv.y < self.k.height as f64)
+        self.k.sees(&p_cam)
     }
 
     /// The frame's points in the filter's frame: each from the camera's pose at its own time in
@@ -760,27 +770,25 @@ impl Fusion {
 
     /// Applies a box at its image's time: back to the filter before the first frame after that
     /// time, the box's measurement (from the frame nearest the image) at the image time, then the
-    /// later frames' measurements again. True when it took the box's bearing: its range is then
-    /// for the next frame.
-    fn apply_late(&mut self, b: PendingBox) -> bool {
+    /// later frames' measurements again.
+    fn apply_late(&mut self, b: &PendingBox) -> Late {
         let t = b.image_stamp_s;
         let Some(first_after) = self.history.iter().position(|r| r.stamp_s > t) else {
-            self.pending = Some(PendingBox { part: Part::Whole, ..b }); // newer than every frame: the next frame takes it whole
-            return false;
+            return Late::Newer;
         };
         let nearest = (0..self.history.len()).min_by(|&x, &y| (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())).expect("history is not empty");
         let points = std::mem::take(&mut self.history[nearest].points);
-        let m = self.box_measurement(&b, &points, t, None);
+        let m = self.box_measurement(b, &points, t, None);
         let Some((t_before, mut kf)) = self.history[first_after].before.clone() else {
             self.history[nearest].points = points;
-            return false;
+            return Late::Refused;
         };
         kf.predict((t - t_before).max(0.0));
         // The cluster of the same instant, to learn its offset from the box.
         let stamp = self.history[nearest].stamp_s;
         let cluster = m.filter(|_| self.cfg.mode != Mode::CameraOnly).and_then(|_| self.cluster_measurement(&kf, &points, stamp));
         self.history[nearest].points = points;
-        let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return false };
+        let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return Late::Refused };
         if let Some(c) = cluster {
             let sample = m.z - c.z;
             self.cluster_offset = Some(self.cluster_offset.map_or(sample, |o| o + (sample - o) * OFFSET_GAIN));
@@ -805,7 +813,7 @@ impl Fusion {
         self.history = history;
         self.kf = Some(kf);
         self.failures = 0;
-        true
+        Late::Applied
     }
 }
 

@@ -40,6 +40,11 @@ impl CameraIntrinsics {
         (p_cam.z > 0.0).then(|| Vector2::new(self.fx * p_cam.x / p_cam.z + self.cx, self.fy * p_cam.y / p_cam.z + self.cy))
     }
 
+    /// Whether a point in the camera frame falls inside the image.
+    pub fn sees(&self, p_cam: &Point3<f64>) -> bool {
+        self.project(p_cam).is_some_and(|uv| uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.width as f64 && uv.y < self.height as f64)
+    }
+
     /// The point at depth z (m) seen at pixel (u, v).
     pub fn back_project(&self, u: f64, v: f64, z: f64) -> Point3<f64> {
         Point3::new((u - self.cx) / self.fx * z, (v - self.cy) / self.fy * z, z)
