@@ -111,7 +111,8 @@ pub fn shoot(scene: &RayScene, world: &World, spec: &BeamSpec, subs: &[(f64, f64
             let (a, b) = (&echoes[0], &echoes[1]);
             let range = 0.5 * (a.range + b.range);
             let strength = scene.reflectivity(a.hit.geom) * 0.5 * (a.hit.normal.dot(dir).abs() + b.hit.normal.dot(dir).abs());
-            echoes = vec![Echo { range, strength, hit: a.hit }];
+            echoes[0] = Echo { range, strength, hit: a.hit };
+            echoes.truncate(1);
         } else {
             for &(a, w) in &subs[1..subs.len() - 1] {
                 echoes_of(scene, world, origin, &sub_dir(a), w, max_m, &mut echoes);
