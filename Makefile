@@ -2,7 +2,7 @@
 CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/tandem-runtime
 
-.PHONY: setup build demo test scenarios bench clean-runs ray-env
+.PHONY: setup build demo test scenarios bench clean-runs ray-env mcap-env
 
 setup:
 	@bash scripts/setup.sh
@@ -14,8 +14,8 @@ build: setup
 demo: build
 	./target/release/tandem run scenes/outdoor_follow.toml --out runs/demo
 
-# The Ray executor's test needs the Ray environment.
-test: setup ray-env
+# The Ray executor's test needs the Ray environment; the MCAP test, the Python MCAP readers.
+test: setup ray-env mcap-env
 	$(CARGO) test --release --locked --workspace
 
 # Every shipped scenario against its own [expect] with the learned detector at the paper's 0.9 gate.
@@ -29,6 +29,14 @@ ray-env: $(RAY_VENV)/.installed
 $(RAY_VENV)/.installed: scripts/ray-requirements.txt
 	python3 -m venv $(RAY_VENV)
 	$(RAY_VENV)/bin/pip install -q --disable-pip-version-check -r scripts/ray-requirements.txt
+	touch $@
+
+# The Python MCAP readers (PyPI, pinned) that tests/mcap.rs checks tandem's bags with.
+MCAP_VENV ?= .venv-mcap
+mcap-env: $(MCAP_VENV)/.installed
+$(MCAP_VENV)/.installed: scripts/mcap-requirements.txt
+	python3 -m venv $(MCAP_VENV)
+	$(MCAP_VENV)/bin/pip install -q --disable-pip-version-check -r scripts/mcap-requirements.txt
 	touch $@
 
 bench: build

@@ -172,18 +172,19 @@ enum Input {
 #[derive(Default)]
 struct Tape {
     inputs: std::rc::Rc<std::cell::RefCell<(Vec<Input>, Option<nalgebra::Isometry3<f64>>)>>,
-    depth: Vec<tracker::sensors::DepthImage>,
+    /// Depth images by their capture's stamp.
+    depth: Vec<(f64, tracker::sensors::DepthImage)>,
 }
 
 impl sim::record::Recorder for Tape {
     fn poses(&mut self, _: f64, _: &sim::record::Poses) {}
-    fn camera(&mut self, _: f64, _: &tracker::sensors::ColorImage, depth: &tracker::sensors::DepthImage, _: &nalgebra::Isometry3<f64>) {
-        self.depth.retain(|d| d.stamp_s > depth.stamp_s - 1.0);
-        self.depth.push(depth.clone());
+    fn camera(&mut self, _: f64, stamp_s: f64, _: &tracker::sensors::ColorImage, depth: &tracker::sensors::DepthImage, _: &nalgebra::Isometry3<f64>) {
+        self.depth.retain(|(s, _)| *s > stamp_s - 1.0);
+        self.depth.push((stamp_s, depth.clone()));
     }
-    fn detection(&mut self, _: f64, image_stamp_s: f64, bbox: &tracker::detect::BBox, _: &tracker::detect::BBox) {
-        if let Some(depth) = self.depth.iter().find(|d| d.stamp_s == image_stamp_s) {
-            self.inputs.borrow_mut().0.push(Input::Box { bbox: *bbox, image_stamp_s, depth: depth.clone() });
+    fn detection(&mut self, _: f64, image_stamp_s: f64, detection: &tracker::detect::Detection, _: &tracker::detect::BBox) {
+        if let Some((_, depth)) = self.depth.iter().find(|(s, _)| *s == image_stamp_s) {
+            self.inputs.borrow_mut().0.push(Input::Box { bbox: detection.bbox, image_stamp_s, depth: depth.clone() });
         }
     }
     fn lidar(&mut self, _: f64, v: &sim::record::TrackerView) {

@@ -10,11 +10,14 @@ mod budget;
 mod calibrate;
 mod dataset;
 mod eval_detector;
+mod mcap_record;
 mod output;
 mod plots;
 mod recording;
+mod ros2;
 mod snapshot;
 mod stress;
+mod track;
 mod tune;
 
 #[derive(Parser)]
@@ -50,6 +53,26 @@ enum Command {
         /// Stream the run to a Rerun viewer spawned for it (needs `rerun` on PATH).
         #[arg(long, conflicts_with = "rerun")]
         spawn: bool,
+        /// Write the run as a ROS 2 bag (MCAP, CDR) with the robot's drivers' topics, for
+        /// Foxglove, `ros2 bag play` or `tandem track`.
+        #[arg(long, value_name = "FILE.mcap")]
+        mcap: Option<PathBuf>,
+    },
+    /// Run the tracker on a recorded ROS 2 bag (MCAP, CDR): a `tandem run --mcap` file or the
+    /// robot's own recording. Writes OUT/score.json (the tracker's score, with truth topics),
+    /// OUT/tracker.csv and the plots, as `run` does.
+    ///
+    /// Exit status: 0 done, 2 bad input (the file, a topic, the topics file).
+    Track {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Which topic holds what, the frames, the tracker's settings (TOML; every key optional,
+        /// defaults: the topics `tandem run --mcap` writes). See docs/SCENARIOS.md.
+        #[arg(long, value_name = "TOPICS.toml")]
+        topics: Option<PathBuf>,
+        /// Output folder (default: runs/track-<file name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Runs a scenario headless and prints its score (what `run` writes to score.json) on stdout,
     /// writing no files: for scripts and optimisers. `tandem tune` runs each trial's runs so.
@@ -230,7 +253,7 @@ fn write_trace(path: &Path, trace: &[sim::run::Sample]) -> anyhow::Result<()> {
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
-fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) -> anyhow::Result<()> {
+fn write_tracker_trace(path: &Path, samples: &[sim::scorer::TrackSample]) -> anyhow::Result<()> {
     use std::fmt::Write;
     let mut s = String::from("t_s,step,est_x,est_y,est_z,truth_x,truth_y,truth_z\n");
     for r in samples {
@@ -239,6 +262,37 @@ fn write_tracker_trace(path: &Path, samples: &[sim::perception::TrackSample]) ->
         writeln!(s, "{:.3},{step},{ex},{ey},{ez},{:.5},{:.5},{:.5}", r.t, r.truth.x, r.truth.y, r.truth.z)?;
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+/// What `track` may write into its folder.
+const TRACK_FILES: [&str; 5] = ["score.json", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
+
+fn track(file: &Path, topics: Option<&Path>, out: Option<PathBuf>) -> Result<(), CliError> {
+    let stem = file.file_stem().map_or("mcap".into(), |s| s.to_string_lossy().to_string());
+    let out = output::OutDir::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(format!("track-{stem}"))), "--out")?;
+    let r = track::track(file, topics)?;
+    let staged = out.staging();
+    let mut written = vec![];
+    if let Some(score) = &r.score {
+        let json = serde_json::json!({ "file": file.display().to_string(), "tracker": score });
+        std::fs::write(staged.join("score.json"), serde_json::to_string_pretty(&json).context("serialising the score")? + "\n").context("writing score.json")?;
+        write_tracker_trace(&staged.join("tracker.csv"), &r.samples)?;
+        written.extend(["score.json", "tracker.csv"]);
+        written.extend(plots::write(staged, &r.samples)?);
+    }
+    let out_dir = out.dir().to_path_buf();
+    out.commit(&written, &TRACK_FILES)?;
+    println!("tracked {}: {} LiDAR frames, {} boxes from {}", file.display(), r.frames, r.boxes, r.source);
+    match &r.score {
+        Some(t) => {
+            for (k, v) in [("tracker.rmse_3d_m", t.rmse_3d_m.unwrap_or(f64::NAN)), ("tracker.p95_error_m", t.p95_error_m.unwrap_or(f64::NAN)), ("tracker.false_lock_fraction", t.false_lock_fraction), ("tracker.locked_fraction", t.locked_fraction), ("tracker.output_rate_hz", t.output_rate_hz)] {
+                println!("  {k:<34} {v:>10.4}");
+            }
+            println!("wrote {}/{{{}}}", out_dir.display(), written.join(","));
+        }
+        None => println!("no truth topics in the file: nothing to score, nothing written"),
+    }
+    Ok(())
 }
 
 fn schema() -> Result<(), CliError> {
@@ -261,19 +315,35 @@ fn score(scenario: &Path, config: &[PathBuf], set: &[String], no_expect: bool) -
 const RUN_FILES: [&str; 7] = ["score.json", "timing.json", "trace.csv", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
 
 /// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
-fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>) -> Result<(), CliError> {
+fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>, mcap: Option<PathBuf>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     let out = output::OutDir::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name)), "--out")?;
     let rrd = match &recording {
         Some(Some(file)) => Some(output::OutFile::prepare(file, "--rerun")?),
         _ => None,
     };
+    let bag = mcap.as_deref().map(|f| output::OutFile::prepare(f, "--mcap")).transpose()?;
+    if bag.is_some() && !sc.cfg.perception.enabled {
+        return Err(CliError::BadInput(anyhow::anyhow!("--mcap: {} has no sensors to record (perception.enabled = false)", scenario.display())));
+    }
     let mut sim = sim::run::Simulation::new(&sc)?;
+    let mut recorders: Vec<Box<dyn sim::record::Recorder>> = Vec::new();
     if recording.is_some() {
-        let recorder = recording::RerunRecorder::create(rrd.as_ref().map(output::OutFile::partial), &sim.world, sc.cfg.camera.intrinsics)?;
-        sim.set_recorder(Box::new(recorder));
+        recorders.push(Box::new(recording::RerunRecorder::create(rrd.as_ref().map(output::OutFile::partial), &sim.world, sc.cfg.camera.intrinsics)?));
+    }
+    if let Some(bag) = &bag {
+        let metadata = mcap_record::run_metadata(&sc, sim.end_time());
+        recorders.push(Box::new(mcap_record::McapRecorder::create(bag.partial(), sc.cfg.camera.intrinsics, sim.world.sensor_mounts()?.head_cam, metadata)?));
+    }
+    if !recorders.is_empty() {
+        sim.set_recorder(Box::new(recorders));
     }
     let result = sim::run::run_with(sim)?;
+    if let Some(bag) = bag {
+        let file = bag.path().display().to_string();
+        bag.commit()?;
+        println!("wrote the ROS 2 bag {file} (open it in Foxglove, or: ros2 bag play {file}; tandem track {file})");
+    }
     if let Some(rrd) = rrd {
         let (chunks, entities) = recording::read_back(rrd.partial())?;
         let file = rrd.path().display().to_string();
@@ -415,7 +485,7 @@ fn main() -> ExitCode {
     ensure_runtime_dir();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { scenario, set, config, out, rerun, spawn } => run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun)),
+        Command::Run { scenario, set, config, out, rerun, spawn, mcap } => run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun), mcap),
         Command::Tune { scenarios, params, trials, optimizer, startup, batch, executor, jobs, ray_address, ray_python, ray_cpus_per_run, seeds, holdout_seeds, weights, config, set, seed, out, resume } => {
             let executor = match executor {
                 Executor::Local => tune::ExecutorArgs::Local { jobs },
@@ -423,6 +493,7 @@ fn main() -> ExitCode {
             };
             tune::tune(tune::TuneArgs { scenarios, params, trials, optimizer, startup, batch, executor, seeds, holdout_seeds, weights, config, set, seed, out, resume })
         }
+        Command::Track { file, topics, out } => track(&file, topics.as_deref(), out),
         Command::Score { scenario, set, config, no_expect } => score(&scenario, &config, &set, no_expect),
         Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
         Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result, anyhow};
 use plotters::prelude::*;
-use sim::perception::TrackSample;
+use sim::scorer::TrackSample;
 
 const AXES: [&str; 3] = ["x", "y", "z"];
 const COLORS: [RGBColor; 3] = [RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(31, 119, 180)];

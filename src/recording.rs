@@ -13,7 +13,7 @@ use rerun::RecordingStream;
 use sim::camera::mesh::Mesh;
 use sim::record::{Poses, Recorder, TrackerView};
 use sim::world::World;
-use tracker::detect::BBox;
+use tracker::detect::{BBox, Detection};
 use tracker::follow::Twist;
 use tracker::roi::Source;
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage};
@@ -186,7 +186,7 @@ impl Recorder for RerunRecorder {
         self.ugv_path.push(f3(&p.ugv.translation.vector));
     }
 
-    fn camera(&mut self, t: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>) {
+    fn camera(&mut self, t: f64, _stamp_s: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>) {
         self.at(t);
         self.log("world/camera", &transform(t_world_cam));
         let mut jpeg = Vec::new();
@@ -204,8 +204,9 @@ impl Recorder for RerunRecorder {
         }
     }
 
-    fn detection(&mut self, t: f64, image_stamp_s: f64, bbox: &BBox, roi: &BBox) {
+    fn detection(&mut self, t: f64, image_stamp_s: f64, detection: &Detection, roi: &BBox) {
         self.at(t);
+        let bbox = &detection.bbox;
         let (min, size) = box2d(bbox);
         self.log("world/camera/image/box", &rerun::Boxes2D::from_mins_and_sizes([min], [size]).with_labels([format!("uav (image at {image_stamp_s:.3} s)")]).with_colors([rerun::Color::from_rgb(40, 220, 40)]));
         let (min, size) = box2d(roi);

@@ -123,7 +123,7 @@ fn outdoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
     (format!("outdoor-{what}"), vec![format!("uav.flight={flight}"), format!("ugv.start={}", arr(&[start[0], start[1], facing.to_degrees()])), format!("follow.standoff_m={standoff:.1}")])
 }
 
-fn rmse_within(trace: &[sim::perception::TrackSample], max_range: f64) -> (Option<f64>, usize) {
+fn rmse_within(trace: &[sim::scorer::TrackSample], max_range: f64) -> (Option<f64>, usize) {
     let errs: Vec<f64> = trace.iter().filter(|s| s.truth.coords.norm() <= max_range).filter_map(|s| s.estimate.map(|e| (e - s.truth).norm_squared())).collect();
     let n = trace.iter().filter(|s| s.truth.coords.norm() <= max_range).count();
     ((!errs.is_empty()).then(|| (errs.iter().sum::<f64>() / errs.len() as f64).sqrt()), n)

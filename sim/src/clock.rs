@@ -25,8 +25,9 @@ impl ClockSpec {
         Ok(())
     }
 
-    /// The stamp written at true time `t` on the sensor's `index`-th message.
+    /// The stamp written at true time `t` on the sensor's `index`-th message, in whole
+    /// nanoseconds as a ROS 2 driver writes it.
     pub fn stamp(&self, t: f64, seed: u64, index: u64) -> f64 {
-        t + self.offset_s + if self.jitter_s > 0.0 { self.jitter_s * gaussian(seed, index) } else { 0.0 }
+        tracker::stamp::on_grid(t + self.offset_s + if self.jitter_s > 0.0 { self.jitter_s * gaussian(seed, index) } else { 0.0 })
     }
 }

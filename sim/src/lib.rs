@@ -18,6 +18,7 @@ pub mod rig;
 pub mod run;
 pub mod scenario;
 pub mod score;
+pub mod scorer;
 pub mod uav;
 pub mod ugv;
 pub mod world;

@@ -9,8 +9,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
 use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
-use tracker::fusion::{Estimate, Fusion, FusionConfig, Frame, Mode, Step};
-use tracker::roi::Source;
+use tracker::fusion::{Fusion, FusionConfig, Frame, Mode};
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
 use crate::error::Result;
@@ -21,7 +20,8 @@ use crate::camera::{CameraSpec, PendingDepth};
 use crate::detector::DetectorSpec;
 use crate::dropout::{Dropout, Sensor};
 use crate::pose::PoseSourceSpec;
-use crate::score::{FollowScore, MeasurementError, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
+use crate::score::{FollowScore, TrackerScore, percentile};
+use crate::scorer::{TrackSample, TrackerScorer};
 use crate::world::{RigidState, SensorMounts};
 
 /// The tracker in the loop as the simulator runs it: the scenario's `[perception]`. These are the
@@ -107,42 +107,11 @@ struct Delivery {
     depth: PendingDepth,
 }
 
-/// One LiDAR frame of the tracker, for `tracker.csv`.
-#[derive(Clone, Debug)]
-pub struct TrackSample {
-    pub t: f64,
-    pub step: Step,
-    /// Estimate and truth in the camera frame; the estimate is None while searching.
-    pub estimate: Option<Point3<f64>>,
-    pub truth: Point3<f64>,
-}
-
 #[derive(Default)]
 struct Stats {
-    err_cam: Vec<[f64; 3]>,
-    err_world: Vec<[f64; 3]>,
-    /// Per range band: LiDAR frames, and the squared 3D errors' sum and count.
-    band_frames: [u64; RANGE_BANDS_M.len()],
-    band_err: [(f64, u64); RANGE_BANDS_M.len()],
-    /// LiDAR frames with an estimate farther than the false-lock distance, and within it.
-    false_locks: u64,
-    true_locks: u64,
-    frames_after_lock: u64,
-    outputs: u64,
-    lidar_frames: u64,
-    detections: u64,
-    first_lock_s: Option<f64>,
-    /// Time of the last output, and the longest gap between outputs so far.
-    last_output_s: Option<f64>,
-    longest_outage_s: f64,
-    locked_now: bool,
-    sources: [u64; 3],
-    /// Per source: count, sum of squared lateral errors, sum and sum of squares of range errors.
-    measurement_err: [(u64, f64, f64, f64); 3],
     update_us: Vec<f64>,
     distance_err: Vec<f64>,
     in_fov: u64,
-    samples: Vec<TrackSample>,
 }
 
 pub struct Perception {
@@ -166,8 +135,6 @@ pub struct Perception {
     /// The LiDAR's frame rate: the follower is stepped on each frame, so its PI terms integrate
     /// over the frame period.
     lidar_hz: f64,
-    /// An estimate farther than this from the drone is a false lock.
-    false_lock_m: f64,
     queue: VecDeque<Delivery>,
     fusion: Fusion,
     follower: Option<(Follower, f64)>,
@@ -177,15 +144,8 @@ pub struct Perception {
     believed: Option<Pose2>,
     twist: Twist,
     stats: Stats,
+    scorer: TrackerScorer,
     pub stages: Stages,
-}
-
-fn source_index(s: Source) -> usize {
-    match s {
-        Source::Lidar => 0,
-        Source::DepthImage => 1,
-        Source::Cluster => 2,
-    }
 }
 
 /// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
@@ -221,7 +181,6 @@ impl Perception {
             latest: None,
             dropouts: setup.dropouts,
             lidar_hz: setup.lidar_hz,
-            false_lock_m: setup.false_lock_m,
             queue: VecDeque::new(),
             fusion,
             follower,
@@ -230,6 +189,7 @@ impl Perception {
             believed: None,
             twist: Twist::default(),
             stats: Stats::default(),
+            scorer: TrackerScorer::new(setup.false_lock_m),
             stages: Stages::default(),
         }
     }
@@ -241,18 +201,22 @@ impl Perception {
 
     /// The sensor's pose at time t for the world-frame tracker: the camera's true pose and the
     /// UGV's true state, of which the tracker is given what the platform's pose source reports.
-    pub fn on_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>, ugv: &RigidState) {
+    /// Returns the pose given, on the stamp grid, if the tracker takes one.
+    pub fn on_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>, ugv: &RigidState) -> Option<(f64, Isometry3<f64>)> {
         if self.fusion.cfg.frame != Frame::World {
-            return;
+            return None;
         }
-        if self.handheld {
-            self.fusion.on_pose(t, *t_world_cam);
-            return;
-        }
-        let (_, _, yaw) = ugv.q_world_body.euler_angles();
-        let believed = self.pose_source.observe(&Pose2 { p: ugv.p_world.xy(), yaw });
-        self.believed = Some(believed);
-        self.fusion.on_pose(t, believed_camera(ugv, &believed, t_world_cam));
+        let t = tracker::stamp::on_grid(t);
+        let given = if self.handheld {
+            *t_world_cam
+        } else {
+            let (_, _, yaw) = ugv.q_world_body.euler_angles();
+            let believed = self.pose_source.observe(&Pose2 { p: ugv.p_world.xy(), yaw });
+            self.believed = Some(believed);
+            believed_camera(ugv, &believed, t_world_cam)
+        };
+        self.fusion.on_pose(t, given);
+        Some((t, given))
     }
 
     /// The follower's twist, when following.
@@ -272,11 +236,11 @@ impl Perception {
                 self.latest = None; // nothing published: the detector has no image
             } else if next_tick_t < frame_t(self.next_frame + 1) - 1e-9 {
                 let f = self.stages.time(|s| &mut s.render, capture)?;
-                if let (Some(r), PendingDepth::Ready(depth)) = (rec.as_deref_mut(), &f.depth) {
-                    self.stages.time(|s| &mut s.logging, || r.camera(t, &f.color, depth, t_world_cam));
-                }
                 // The camera's clock stamps the frame; the tracker knows no other time for it.
                 let stamp_s = self.clock.stamp(t, self.seed ^ 0xC10C_CA3E, self.next_frame);
+                if let (Some(r), PendingDepth::Ready(depth)) = (rec.as_deref_mut(), &f.depth) {
+                    self.stages.time(|s| &mut s.logging, || r.camera(t, stamp_s, &f.color, depth, t_world_cam));
+                }
                 self.latest = Some(Captured { stamp_s, depth: f.depth, color: f.color, truth_box: f.truth_box });
             }
             self.next_frame += 1;
@@ -296,6 +260,8 @@ impl Perception {
     /// A finished LiDAR frame at time t: deliver due boxes, step the tracker, score, follow.
     /// `resolve` makes each delivered box's depth image.
     pub fn on_lidar(&mut self, t: f64, cloud: &PointCloud, truth: &Truth, t_world_cam: &Isometry3<f64>, resolve: &mut ResolveDepth, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
+        // The tracker and the score see the time a driver would stamp.
+        let t = tracker::stamp::on_grid(t);
         let mut rois = Vec::new();
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
@@ -303,7 +269,7 @@ impl Perception {
             let Some(detection) = self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at)) else { continue };
             let roi = tracker::roi::roi(&detection.bbox, self.fusion.cfg.roi.tau);
             if let Some(r) = rec.as_deref_mut() {
-                self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection.bbox, &roi));
+                self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection, &roi));
             }
             rois.push(roi);
             // LiDAR-only tracking never reads the depth image: do not make it.
@@ -313,23 +279,22 @@ impl Perception {
             };
             let fusion = &mut self.fusion;
             self.stages.time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, depth));
-            self.stats.detections += 1;
+            self.scorer.detection();
         }
         let wall = Instant::now();
         let est = self.fusion.on_lidar(cloud);
         let took = wall.elapsed();
         self.stages.tracker += took;
         self.stats.update_us.push(took.as_secs_f64() * 1e6);
-        self.stats.lidar_frames += 1;
         let logging = Instant::now();
         let drone = truth.drone;
         let truth_cam = t_world_cam.inverse() * Point3::from(drone);
-        self.score(t, &est, &truth_cam, t_world_cam, &drone);
+        self.scorer.frame(t, &est, t_world_cam, &drone);
         if let Some(r) = rec.as_deref_mut() {
             let t_cam_lidar = self.fusion.extrinsic();
             let points_cam = tracker::roi::to_camera(cloud, &t_cam_lidar);
             let roi_points = rois.iter().flat_map(|roi| tracker::roi::points_in_roi(&points_cam, &self.k, roi).collect::<Vec<_>>()).collect();
-            let view = TrackerView { cloud, t_world_lidar: t_world_cam * t_cam_lidar, t_world_cam: *t_world_cam, roi_points, cluster_points: self.fusion.cluster_points(), estimate: &est, truth_cam };
+            let view = TrackerView { cloud, t_world_lidar: t_world_cam * t_cam_lidar, t_world_cam: *t_world_cam, t_cam_lidar, roi_points, cluster_points: self.fusion.cluster_points(), estimate: &est, truth_cam, truth_world: drone };
             r.lidar(t, &view);
         }
         self.stages.logging += logging.elapsed();
@@ -357,120 +322,20 @@ impl Perception {
         Ok(())
     }
 
-    fn score(&mut self, t: f64, est: &Estimate, truth_cam: &Point3<f64>, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) {
-        let s = &mut self.stats;
-        s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: *truth_cam });
-        if matches!(est.step, Step::Initialised(_)) && s.first_lock_s.is_none() {
-            s.first_lock_s = Some(t);
-        }
-        if let Step::Updated(src) | Step::Initialised(src) = est.step {
-            let i = source_index(src);
-            s.sources[i] += 1;
-            if let Some(m) = est.measurement {
-                let ray = truth_cam.coords.normalize();
-                let e = m.p_cam - truth_cam;
-                let along = e.dot(&ray);
-                let across2 = (e - ray * along).norm_squared();
-                let acc = &mut s.measurement_err[i];
-                *acc = (acc.0 + 1, acc.1 + across2, acc.2 + along, acc.3 + along * along);
-            }
-        }
-        let range = truth_cam.coords.norm();
-        let band = RANGE_BANDS_M.iter().position(|&(lo, hi)| lo <= range && range < hi).unwrap_or(RANGE_BANDS_M.len() - 1);
-        s.band_frames[band] += 1;
-        if let Some(p) = est.p_cam {
-            let e = (p - truth_cam).norm();
-            s.band_err[band].0 += e * e;
-            s.band_err[band].1 += 1;
-            if e > self.false_lock_m {
-                s.false_locks += 1;
-            } else {
-                s.true_locks += 1;
-            }
-        }
-        if s.first_lock_s.is_none() {
-            return;
-        }
-        s.frames_after_lock += 1;
-        s.locked_now = est.p_cam.is_some();
-        if let Some(p) = est.p_cam {
-            let since = s.last_output_s.unwrap_or(t);
-            s.longest_outage_s = s.longest_outage_s.max(t - since);
-            s.last_output_s = Some(t);
-            s.outputs += 1;
-            let e = p - truth_cam;
-            s.err_cam.push([e.x, e.y, e.z]);
-            let w = t_world_cam * p - Point3::from(*drone);
-            s.err_world.push([w.x, w.y, w.z]);
-        }
-    }
-
     pub fn tracker_score(&self, mode: &str, sim_seconds: f64) -> TrackerScore {
-        let s = &self.stats;
-        // None without a single estimate: no error to report (and a threshold on it fails).
-        let per_axis = |e: &[[f64; 3]], f: &dyn Fn(&[[f64; 3]], usize) -> f64| (!e.is_empty()).then(|| [f(e, 0), f(e, 1), f(e, 2)]);
-        let rmse = |e: &[[f64; 3]], k: usize| (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len() as f64).sqrt();
-        let median_abs = |e: &[[f64; 3]], k: usize| percentile(&e.iter().map(|x| x[k].abs()).collect::<Vec<_>>(), 50.0);
-        let tracked_s = s.first_lock_s.map_or(0.0, |t0| (sim_seconds - t0).max(1e-9));
-        let updates = s.sources.iter().sum::<u64>().max(1) as f64;
-        let frames = s.lidar_frames.max(1) as f64;
-        let rx = per_axis(&s.err_cam, &rmse);
-        let errors_3d: Vec<f64> = s.err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
-        TrackerScore {
-            mode: mode.into(),
-            rmse_3d_m: rx.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()),
-            rmse_xyz_m: rx,
-            median_abs_xyz_m: per_axis(&s.err_cam, &median_abs),
-            world_rmse_xyz_m: per_axis(&s.err_world, &rmse),
-            world_median_abs_xyz_m: per_axis(&s.err_world, &median_abs),
-            p95_error_m: (!errors_3d.is_empty()).then(|| percentile(&errors_3d, 95.0)),
-            output_rate_hz: if tracked_s > 0.0 { s.outputs as f64 / tracked_s } else { 0.0 },
-            lidar_rate_hz: s.lidar_frames as f64 / sim_seconds.max(1e-9),
-            detection_rate_hz: s.detections as f64 / sim_seconds.max(1e-9),
-            time_to_lock_s: s.first_lock_s,
-            locked_fraction: s.outputs as f64 / s.frames_after_lock.max(1) as f64,
-            false_lock_fraction: s.false_locks as f64 / frames,
-            true_lock_fraction: s.true_locks as f64 / frames,
-            reinit_count: self.fusion.reinit_count,
-            // A gap still open at the end counts too; without any estimate, the whole run.
-            longest_outage_s: match s.last_output_s {
-                Some(t) => s.longest_outage_s.max(sim_seconds - t),
-                None => sim_seconds,
-            },
-            locked_at_end: s.locked_now,
-            source_fraction: s.sources.map(|n| n as f64 / updates),
-            range_bands: RANGE_BANDS_M
-                .iter()
-                .enumerate()
-                .map(|(i, &b)| {
-                    let (sq, n) = s.band_err[i];
-                    (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 / self.lidar_hz, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
-                })
-                .collect(),
-            measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]
-                .into_iter()
-                .filter_map(|src| {
-                    let (n, across2, sum, sum2) = s.measurement_err[source_index(src)];
-                    let mean = sum / n.max(1) as f64;
-                    (n > 0).then(|| {
-                        let e = MeasurementError { count: n, lateral_rms_m: (across2 / (2 * n) as f64).sqrt(), range_bias_m: mean, range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt() };
-                        (src.name().to_string(), e)
-                    })
-                })
-                .collect(),
-        }
+        self.scorer.score(mode, sim_seconds, self.lidar_hz, self.fusion.reinit_count)
     }
 
     pub fn follow_score(&self) -> Option<FollowScore> {
         let s = &self.stats;
         self.follower.as_ref().map(|_| FollowScore {
             distance_error_rmse_m: (s.distance_err.iter().map(|e| e * e).sum::<f64>() / s.distance_err.len().max(1) as f64).sqrt(),
-            in_fov_fraction: s.in_fov as f64 / s.lidar_frames.max(1) as f64,
+            in_fov_fraction: s.in_fov as f64 / self.scorer.lidar_frames().max(1) as f64,
         })
     }
 
     pub fn samples(&self) -> &[TrackSample] {
-        &self.stats.samples
+        self.scorer.samples()
     }
 
     /// Wall time the detector worked on the images delivered so far.

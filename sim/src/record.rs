@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Point3, Vector2, Vector3};
-use tracker::detect::BBox;
+use tracker::detect::{BBox, Detection};
 use tracker::follow::Twist;
 use tracker::fusion::Estimate;
 use tracker::sensors::{ColorImage, DepthImage, PointCloud};
@@ -23,26 +23,57 @@ pub struct TrackerView<'a> {
     pub cloud: &'a PointCloud,
     pub t_world_lidar: Isometry3<f64>,
     pub t_world_cam: Isometry3<f64>,
+    /// The extrinsic the tracker is given (T_cam_lidar).
+    pub t_cam_lidar: Isometry3<f64>,
     /// Indices of the points that fell in the ROI of a box applied this frame.
     pub roi_points: Vec<usize>,
     /// Indices of the points of the cluster the filter took, if it took one.
     pub cluster_points: &'a [usize],
     pub estimate: &'a Estimate,
-    /// The drone's true centre in the camera frame.
+    /// The drone's true centre in the camera frame and in the world.
     pub truth_cam: Point3<f64>,
+    pub truth_world: Vector3<f64>,
 }
 
 pub trait Recorder {
     fn poses(&mut self, t: f64, poses: &Poses);
-    /// A frame the camera captured, with its world pose.
-    fn camera(&mut self, t: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>);
+    /// A frame the camera captured at t and stamped `stamp_s` on its clock, with its world pose.
+    fn camera(&mut self, t: f64, stamp_s: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>);
+    /// The camera's world pose as the platform's pose source gives it to the world-frame tracker.
+    fn tracker_pose(&mut self, _t: f64, _t_world_cam: &Isometry3<f64>) {}
     /// A gated box reaching the tracker (for the image taken at `image_stamp_s`) and its ROI.
-    fn detection(&mut self, t: f64, image_stamp_s: f64, bbox: &BBox, roi: &BBox);
+    fn detection(&mut self, t: f64, image_stamp_s: f64, detection: &Detection, roi: &BBox);
     fn lidar(&mut self, t: f64, view: &TrackerView);
     /// The follower's waypoint (world, believed pose) and the twist it commands.
     fn command(&mut self, t: f64, waypoint: Option<Vector2<f64>>, twist: &Twist);
     /// The run is over: write everything out.
     fn finish(&mut self) -> Result<(), String>;
+}
+
+/// Several recorders (a Rerun file and an MCAP file, say), each called in turn.
+impl Recorder for Vec<Box<dyn Recorder + '_>> {
+    fn poses(&mut self, t: f64, poses: &Poses) {
+        self.iter_mut().for_each(|r| r.poses(t, poses));
+    }
+    fn camera(&mut self, t: f64, stamp_s: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>) {
+        self.iter_mut().for_each(|r| r.camera(t, stamp_s, color, depth, t_world_cam));
+    }
+    fn tracker_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>) {
+        self.iter_mut().for_each(|r| r.tracker_pose(t, t_world_cam));
+    }
+    fn detection(&mut self, t: f64, image_stamp_s: f64, detection: &Detection, roi: &BBox) {
+        self.iter_mut().for_each(|r| r.detection(t, image_stamp_s, detection, roi));
+    }
+    fn lidar(&mut self, t: f64, view: &TrackerView) {
+        self.iter_mut().for_each(|r| r.lidar(t, view));
+    }
+    fn command(&mut self, t: f64, waypoint: Option<Vector2<f64>>, twist: &Twist) {
+        self.iter_mut().for_each(|r| r.command(t, waypoint, twist));
+    }
+    /// Finishes every one; the first error is reported.
+    fn finish(&mut self) -> Result<(), String> {
+        self.iter_mut().map(|r| r.finish()).fold(Ok(()), |acc, r| acc.and(r))
+    }
 }
 
 /// Wall time per stage of the loop.

@@ -12,7 +12,8 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
 use crate::camera::{BodyOutline, D435i, Motion, PendingDepth};
-use crate::perception::{Image, Perception, TrackSample, Truth};
+use crate::perception::{Image, Perception, Truth};
+use crate::scorer::TrackSample;
 
 /// Points this close to the drone's centre move with it (an F330 with its propellers), m.
 const DRONE_RADIUS_M: f64 = 0.3;
@@ -177,7 +178,12 @@ impl<'a> Simulation<'a> {
     /// Memory held by what the run keeps for its outputs (the 100 Hz trace and the tracker's
     /// samples), which grows with the run by design: a soak tells it apart from a leak.
     pub fn trace_bytes(&self) -> usize {
-        self.trace.len() * std::mem::size_of::<Sample>() + self.perception.as_ref().map_or(0, |p| p.samples().len() * std::mem::size_of::<crate::perception::TrackSample>())
+        self.trace.len() * std::mem::size_of::<Sample>() + self.perception.as_ref().map_or(0, |p| p.samples().len() * std::mem::size_of::<crate::scorer::TrackSample>())
+    }
+
+    /// The time at the scenario's end (what the score calls `sim_seconds`).
+    pub fn end_time(&self) -> f64 {
+        self.total_steps() as f64 * self.dt
     }
 
     pub fn time(&self) -> f64 {
@@ -228,7 +234,9 @@ impl<'a> Simulation<'a> {
         let mut sensing = Duration::ZERO;
         if let (Some(p), Some(cam), Some((camera, outline))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
             let from = Instant::now();
-            p.on_pose(t, &cam, &self.world.ugv_state());
+            if let (Some((stamp, pose)), Some(r)) = (p.on_pose(t, &cam, &self.world.ugv_state()), self.recorder.as_deref_mut()) {
+                r.tracker_pose(stamp, &pose);
+            }
             let world = &self.world;
             let k = camera.spec.intrinsics;
             // A recording shows the whole depth image; otherwise stereo depth waits for the box.
@@ -352,7 +360,8 @@ impl<'a> Simulation<'a> {
     }
 }
 
-fn mode_name(m: tracker::fusion::Mode) -> &'static str {
+/// The tracker mode's name in the score.
+pub fn mode_name(m: tracker::fusion::Mode) -> &'static str {
     match m {
         tracker::fusion::Mode::Fusion => "fusion",
         tracker::fusion::Mode::CameraOnly => "camera-only",

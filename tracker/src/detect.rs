@@ -29,6 +29,19 @@ impl BBox {
         let union = self.area() + o.area() - i;
         if union > 0.0 { i / union } else { 0.0 }
     }
+
+    /// The box with its corners on a 1/256 px grid, on which the centre-and-size form of a
+    /// ROS 2 detection (vision_msgs) converts back to the same corners exactly. Gated boxes are
+    /// taken so, live or from a recording.
+    pub fn on_grid(&self) -> BBox {
+        let g = |x: f64| (x * 256.0).round() / 256.0;
+        BBox { u0: g(self.u0), v0: g(self.v0), u1: g(self.u1), v1: g(self.v1) }
+    }
+
+    /// The corners from a centre and size, as vision_msgs carries a box.
+    pub fn from_center_size(cu: f64, cv: f64, w: f64, h: f64) -> BBox {
+        BBox { u0: cu - w / 2.0, v0: cv - h / 2.0, u1: cu + w / 2.0, v1: cv + h / 2.0 }
+    }
 }
 
 /// Object classes of the paper's detector.
@@ -51,13 +64,14 @@ pub trait Detector {
     fn detect(&mut self, image: &crate::sensors::ColorImage) -> Vec<Detection>;
 }
 
-/// The paper's gate: the most confident UAV box above the threshold (paper 0.9, code 0.93).
+/// The paper's gate: the most confident UAV box above the threshold (paper 0.9, code 0.93),
+/// its corners on the grid a recorded detection keeps exactly (`BBox::on_grid`).
 pub fn gate(detections: &[Detection], min_confidence: f64) -> Option<Detection> {
     detections
         .iter()
         .filter(|d| d.class == Class::Uav && d.confidence > min_confidence)
         .max_by(|a, b| a.confidence.total_cmp(&b.confidence))
-        .copied()
+        .map(|d| Detection { bbox: d.bbox.on_grid(), ..*d })
 }
 
 #[cfg(test)]
@@ -73,6 +87,16 @@ mod tests {
         let d = [det(Class::Uav, 0.95, 0.0), det(Class::Ball, 0.99, 50.0), det(Class::Uav, 0.97, 100.0), det(Class::Uav, 0.5, 200.0)];
         assert_eq!(gate(&d, 0.93).unwrap().bbox.u0, 100.0);
         assert!(gate(&d, 0.98).is_none(), "the ball does not count");
+    }
+
+    #[test]
+    fn a_box_on_the_grid_survives_the_centre_and_size_form() {
+        for b in [BBox { u0: 100.123456, v0: 7.77, u1: 333.3333, v1: 479.999 }, BBox { u0: -3.1, v0: 0.0, u1: 639.9, v1: 12.5 }] {
+            let g = b.on_grid();
+            let (cu, cv) = g.center();
+            assert_eq!(BBox::from_center_size(cu, cv, g.width(), g.height()), g);
+            assert!((g.u0 - b.u0).abs() <= 1.0 / 512.0 && g.on_grid() == g);
+        }
         assert!(gate(&[], 0.9).is_none());
     }
 

@@ -10,6 +10,7 @@ pub mod kalman;
 pub mod poses;
 pub mod roi;
 pub mod sensors;
+pub mod stamp;
 pub mod static_map;
 pub mod voxel;
 pub mod yolo;

@@ -1,0 +1,181 @@
+//! The tracker scored against the truth, one LiDAR frame at a time: the same scorer for the
+//! live loop (`perception`) and for a recorded run tracked again (`tandem track`).
+use nalgebra::{Isometry3, Point3, Vector3};
+use tracker::fusion::{Estimate, Step};
+use tracker::roi::Source;
+
+use crate::score::{MeasurementError, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
+
+/// One LiDAR frame of the tracker, for `tracker.csv`.
+#[derive(Clone, Debug)]
+pub struct TrackSample {
+    pub t: f64,
+    pub step: Step,
+    /// Estimate and truth in the camera frame; the estimate is None while searching.
+    pub estimate: Option<Point3<f64>>,
+    pub truth: Point3<f64>,
+}
+
+/// The tracker's errors against the truth, accumulated one LiDAR frame at a time.
+#[derive(Default)]
+pub struct TrackerScorer {
+    false_lock_m: f64,
+    err_cam: Vec<[f64; 3]>,
+    err_world: Vec<[f64; 3]>,
+    /// Per range band: LiDAR frames, and the squared 3D errors' sum and count.
+    band_frames: [u64; RANGE_BANDS_M.len()],
+    band_err: [(f64, u64); RANGE_BANDS_M.len()],
+    /// LiDAR frames with an estimate farther than the false-lock distance, and within it.
+    false_locks: u64,
+    true_locks: u64,
+    frames_after_lock: u64,
+    outputs: u64,
+    lidar_frames: u64,
+    detections: u64,
+    first_lock_s: Option<f64>,
+    /// Time of the last output, and the longest gap between outputs so far.
+    last_output_s: Option<f64>,
+    longest_outage_s: f64,
+    locked_now: bool,
+    sources: [u64; 3],
+    /// Per source: count, sum of squared lateral errors, sum and sum of squares of range errors.
+    measurement_err: [(u64, f64, f64, f64); 3],
+    samples: Vec<TrackSample>,
+}
+
+fn source_index(s: Source) -> usize {
+    match s {
+        Source::Lidar => 0,
+        Source::DepthImage => 1,
+        Source::Cluster => 2,
+    }
+}
+
+impl TrackerScorer {
+    /// An estimate farther than `false_lock_m` from the drone is a false lock.
+    pub fn new(false_lock_m: f64) -> TrackerScorer {
+        TrackerScorer { false_lock_m, ..Default::default() }
+    }
+
+    /// A LiDAR frame's estimate at time t, against the drone's true centre (world) and the
+    /// camera's true pose.
+    pub fn frame(&mut self, t: f64, est: &Estimate, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) {
+        let truth_cam = &(t_world_cam.inverse() * Point3::from(*drone));
+        let s = self;
+        s.lidar_frames += 1;
+        s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: *truth_cam });
+        if matches!(est.step, Step::Initialised(_)) && s.first_lock_s.is_none() {
+            s.first_lock_s = Some(t);
+        }
+        if let Step::Updated(src) | Step::Initialised(src) = est.step {
+            let i = source_index(src);
+            s.sources[i] += 1;
+            if let Some(m) = est.measurement {
+                let ray = truth_cam.coords.normalize();
+                let e = m.p_cam - truth_cam;
+                let along = e.dot(&ray);
+                let across2 = (e - ray * along).norm_squared();
+                let acc = &mut s.measurement_err[i];
+                *acc = (acc.0 + 1, acc.1 + across2, acc.2 + along, acc.3 + along * along);
+            }
+        }
+        let range = truth_cam.coords.norm();
+        let band = RANGE_BANDS_M.iter().position(|&(lo, hi)| lo <= range && range < hi).unwrap_or(RANGE_BANDS_M.len() - 1);
+        s.band_frames[band] += 1;
+        if let Some(p) = est.p_cam {
+            let e = (p - truth_cam).norm();
+            s.band_err[band].0 += e * e;
+            s.band_err[band].1 += 1;
+            if e > s.false_lock_m {
+                s.false_locks += 1;
+            } else {
+                s.true_locks += 1;
+            }
+        }
+        if s.first_lock_s.is_none() {
+            return;
+        }
+        s.frames_after_lock += 1;
+        s.locked_now = est.p_cam.is_some();
+        if let Some(p) = est.p_cam {
+            let since = s.last_output_s.unwrap_or(t);
+            s.longest_outage_s = s.longest_outage_s.max(t - since);
+            s.last_output_s = Some(t);
+            s.outputs += 1;
+            let e = p - truth_cam;
+            s.err_cam.push([e.x, e.y, e.z]);
+            let w = t_world_cam * p - Point3::from(*drone);
+            s.err_world.push([w.x, w.y, w.z]);
+        }
+    }
+
+    /// A gated box reached the tracker.
+    pub fn detection(&mut self) {
+        self.detections += 1;
+    }
+
+    pub fn lidar_frames(&self) -> u64 {
+        self.lidar_frames
+    }
+
+    pub fn samples(&self) -> &[TrackSample] {
+        &self.samples
+    }
+
+    /// The score over a run of `sim_seconds` whose LiDAR ran at `lidar_hz`.
+    pub fn score(&self, mode: &str, sim_seconds: f64, lidar_hz: f64, reinit_count: u32) -> TrackerScore {
+        let s = self;
+        // None without a single estimate: no error to report (and a threshold on it fails).
+        let per_axis = |e: &[[f64; 3]], f: &dyn Fn(&[[f64; 3]], usize) -> f64| (!e.is_empty()).then(|| [f(e, 0), f(e, 1), f(e, 2)]);
+        let rmse = |e: &[[f64; 3]], k: usize| (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len() as f64).sqrt();
+        let median_abs = |e: &[[f64; 3]], k: usize| percentile(&e.iter().map(|x| x[k].abs()).collect::<Vec<_>>(), 50.0);
+        let tracked_s = s.first_lock_s.map_or(0.0, |t0| (sim_seconds - t0).max(1e-9));
+        let updates = s.sources.iter().sum::<u64>().max(1) as f64;
+        let frames = s.lidar_frames.max(1) as f64;
+        let rx = per_axis(&s.err_cam, &rmse);
+        let errors_3d: Vec<f64> = s.err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
+        TrackerScore {
+            mode: mode.into(),
+            rmse_3d_m: rx.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()),
+            rmse_xyz_m: rx,
+            median_abs_xyz_m: per_axis(&s.err_cam, &median_abs),
+            world_rmse_xyz_m: per_axis(&s.err_world, &rmse),
+            world_median_abs_xyz_m: per_axis(&s.err_world, &median_abs),
+            p95_error_m: (!errors_3d.is_empty()).then(|| percentile(&errors_3d, 95.0)),
+            output_rate_hz: if tracked_s > 0.0 { s.outputs as f64 / tracked_s } else { 0.0 },
+            lidar_rate_hz: s.lidar_frames as f64 / sim_seconds.max(1e-9),
+            detection_rate_hz: s.detections as f64 / sim_seconds.max(1e-9),
+            time_to_lock_s: s.first_lock_s,
+            locked_fraction: s.outputs as f64 / s.frames_after_lock.max(1) as f64,
+            false_lock_fraction: s.false_locks as f64 / frames,
+            true_lock_fraction: s.true_locks as f64 / frames,
+            reinit_count,
+            // A gap still open at the end counts too; without any estimate, the whole run.
+            longest_outage_s: match s.last_output_s {
+                Some(t) => s.longest_outage_s.max(sim_seconds - t),
+                None => sim_seconds,
+            },
+            locked_at_end: s.locked_now,
+            source_fraction: s.sources.map(|n| n as f64 / updates),
+            range_bands: RANGE_BANDS_M
+                .iter()
+                .enumerate()
+                .map(|(i, &b)| {
+                    let (sq, n) = s.band_err[i];
+                    (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 / lidar_hz, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
+                })
+                .collect(),
+            measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]
+                .into_iter()
+                .filter_map(|src| {
+                    let (n, across2, sum, sum2) = s.measurement_err[source_index(src)];
+                    let mean = sum / n.max(1) as f64;
+                    (n > 0).then(|| {
+                        let e = MeasurementError { count: n, lateral_rms_m: (across2 / (2 * n) as f64).sqrt(), range_bias_m: mean, range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt() };
+                        (src.name().to_string(), e)
+                    })
+                })
+                .collect(),
+        }
+    }
+}
