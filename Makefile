@@ -22,21 +22,14 @@ test: setup ray-env mcap-env
 scenarios: build
 	@bash scripts/scenarios.sh
 
-# Ray (PyPI, pinned) in a project-local virtual environment, for `tandem tune --executor ray`;
-# idempotent: nothing is fetched when the pinned set is installed.
-RAY_VENV ?= .venv-ray
-ray-env: $(RAY_VENV)/.installed
-$(RAY_VENV)/.installed: scripts/ray-requirements.txt
-	python3 -m venv $(RAY_VENV)
-	$(RAY_VENV)/bin/pip install -q --disable-pip-version-check -r scripts/ray-requirements.txt
-	touch $@
-
-# The Python MCAP readers (PyPI, pinned) that tests/mcap.rs checks tandem's bags with.
-MCAP_VENV ?= .venv-mcap
-mcap-env: $(MCAP_VENV)/.installed
-$(MCAP_VENV)/.installed: scripts/mcap-requirements.txt
-	python3 -m venv $(MCAP_VENV)
-	$(MCAP_VENV)/bin/pip install -q --disable-pip-version-check -r scripts/mcap-requirements.txt
+# Pinned PyPI sets in project-local virtual environments, each from scripts/NAME-requirements.txt
+# into .venv-NAME; idempotent: nothing is fetched when the pinned set is installed. Ray for
+# `tandem tune --executor ray`; the Python MCAP readers tests/mcap.rs checks tandem's bags with.
+ray-env: .venv-ray/.installed
+mcap-env: .venv-mcap/.installed
+.venv-%/.installed: scripts/%-requirements.txt
+	python3 -m venv .venv-$*
+	.venv-$*/bin/pip install -q --disable-pip-version-check -r $<
 	touch $@
 
 bench: build

@@ -67,7 +67,7 @@ enum Command {
         /// The MCAP file.
         file: PathBuf,
         /// Which topic holds what, the frames, the tracker's settings (TOML; every key optional,
-        /// defaults: the topics `tandem run --mcap` writes). See docs/SCENARIOS.md.
+        /// defaults: the topics `tandem run --mcap` writes). See the README's "ROS 2 bags".
         #[arg(long, value_name = "TOPICS.toml")]
         topics: Option<PathBuf>,
         /// Output folder (default: runs/track-<file name>).
@@ -264,6 +264,23 @@ fn write_tracker_trace(path: &Path, samples: &[sim::scorer::TrackSample]) -> any
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
+/// The tracker's headline numbers, as `run` and `track` print them.
+fn print_tracker(t: &sim::score::TrackerScore) {
+    let rows = [
+        ("tracker.rmse_3d_m", t.rmse_3d_m.unwrap_or(f64::NAN)),
+        ("tracker.p95_error_m", t.p95_error_m.unwrap_or(f64::NAN)),
+        ("tracker.false_lock_fraction", t.false_lock_fraction),
+        ("tracker.output_rate_hz", t.output_rate_hz),
+        ("tracker.detection_rate_hz", t.detection_rate_hz),
+        ("tracker.locked_fraction", t.locked_fraction),
+        ("tracker.time_to_lock_s", t.time_to_lock_s.unwrap_or(f64::NAN)),
+        ("tracker.reinit_count", t.reinit_count as f64),
+    ];
+    for (k, v) in rows {
+        println!("  {k:<34} {v:>10.4}");
+    }
+}
+
 /// What `track` may write into its folder.
 const TRACK_FILES: [&str; 5] = ["score.json", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
 
@@ -283,11 +300,12 @@ fn track(file: &Path, topics: Option<&Path>, out: Option<PathBuf>) -> Result<(),
     let out_dir = out.dir().to_path_buf();
     out.commit(&written, &TRACK_FILES)?;
     println!("tracked {}: {} LiDAR frames, {} boxes from {}", file.display(), r.frames, r.boxes, r.source);
+    if r.without_depth > 0 {
+        eprintln!("{} boxes dropped: no depth image within 16 ms of their image's stamp", r.without_depth);
+    }
     match &r.score {
         Some(t) => {
-            for (k, v) in [("tracker.rmse_3d_m", t.rmse_3d_m.unwrap_or(f64::NAN)), ("tracker.p95_error_m", t.p95_error_m.unwrap_or(f64::NAN)), ("tracker.false_lock_fraction", t.false_lock_fraction), ("tracker.locked_fraction", t.locked_fraction), ("tracker.output_rate_hz", t.output_rate_hz)] {
-                println!("  {k:<34} {v:>10.4}");
-            }
+            print_tracker(t);
             println!("wrote {}/{{{}}}", out_dir.display(), written.join(","));
         }
         None => println!("no truth topics in the file: nothing to score, nothing written"),
@@ -388,19 +406,7 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
         println!("  {k:<34} {v:>10.4}");
     }
     if let Some(t) = &s.tracker {
-        let rows = [
-            ("tracker.rmse_3d_m", t.rmse_3d_m.unwrap_or(f64::NAN)),
-            ("tracker.p95_error_m", t.p95_error_m.unwrap_or(f64::NAN)),
-            ("tracker.false_lock_fraction", t.false_lock_fraction),
-            ("tracker.output_rate_hz", t.output_rate_hz),
-            ("tracker.detection_rate_hz", t.detection_rate_hz),
-            ("tracker.locked_fraction", t.locked_fraction),
-            ("tracker.time_to_lock_s", t.time_to_lock_s.unwrap_or(f64::NAN)),
-            ("tracker.reinit_count", t.reinit_count as f64),
-        ];
-        for (k, v) in rows {
-            println!("  {k:<34} {v:>10.4}");
-        }
+        print_tracker(t);
     }
     if let Some(f) = &s.follow {
         println!("  {:<34} {:>10.4}\n  {:<34} {:>10.4}", "follow.distance_error_rmse_m", f.distance_error_rmse_m, "follow.in_fov_fraction", f.in_fov_fraction);

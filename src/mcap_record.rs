@@ -60,15 +60,15 @@ pub fn run_metadata(sc: &sim::scenario::Scenario, end_time_s: f64) -> BTreeMap<S
 }
 
 /// The Livox driver's point layout (`livox_ros_driver2`, xfer_format 0): 26 bytes a point.
-pub const POINT_STEP: u32 = 26;
+const POINT_STEP: u32 = 26;
 
-pub fn livox_fields() -> Vec<ros2::PointField> {
+fn livox_fields() -> Vec<ros2::PointField> {
     let f = |name: &str, offset, datatype| ros2::PointField { name: name.into(), offset, datatype, count: 1 };
     vec![f("x", 0, ros2::FLOAT32), f("y", 4, ros2::FLOAT32), f("z", 8, ros2::FLOAT32), f("intensity", 12, ros2::FLOAT32), f("tag", 16, ros2::UINT8), f("line", 17, ros2::UINT8), f("timestamp", 18, ros2::FLOAT64)]
 }
 
 /// A transform as ROS 2 carries it.
-pub fn transform(t: &Isometry3<f64>) -> ros2::Transform {
+fn transform(t: &Isometry3<f64>) -> ros2::Transform {
     let (p, q) = (t.translation.vector, t.rotation);
     ros2::Transform { translation: ros2::Vector3 { x: p.x, y: p.y, z: p.z }, rotation: ros2::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
 }
@@ -169,7 +169,7 @@ fn header(stamp_ns: i64, frame: &str) -> Header {
 }
 
 /// A LiDAR frame as the Livox driver publishes it: each point's time in ns, absolute.
-pub fn point_cloud(cloud: &PointCloud) -> ros2::PointCloud2 {
+fn point_cloud(cloud: &PointCloud) -> ros2::PointCloud2 {
     let base_ns = to_ns(cloud.stamp_s);
     let mut data = Vec::with_capacity(cloud.points.len() * POINT_STEP as usize);
     for p in &cloud.points {

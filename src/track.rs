@@ -2,7 +2,7 @@
 //! run's or the robot's. Messages are taken in log-time order, every time from their stamps:
 //! the camera's intrinsics from its CameraInfo, the extrinsic from `/tf_static` (or a file),
 //! boxes from a Detection2DArray topic or from the learned detector on the colour images, the
-//! depth image matched to each box by its image's stamp, each LiDAR frame with its points'
+//! depth image matched to each box by the nearest stamp, each LiDAR frame with its points'
 //! times, the camera's world pose for the world-frame tracker, and the truth for the score.
 //! Writes score.json, tracker.csv and the plots as `tandem run` does.
 use std::borrow::Cow;
@@ -26,7 +26,7 @@ use crate::ros2;
 /// The topics file: which topic holds what. Every key has tandem's own name as its default; a
 /// topic named here must be in the file, a default one that is absent is done without where it
 /// can be (boxes, pose, truth).
-#[derive(Debug, Default, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TopicsFile {
     pub topics: Topics,
@@ -47,7 +47,7 @@ pub struct TopicsFile {
     pub false_lock_m: Option<f64>,
 }
 
-#[derive(Debug, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Topics {
     pub color: String,
@@ -80,7 +80,7 @@ impl Default for Topics {
     }
 }
 
-#[derive(Debug, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Frames {
     pub camera: String,
@@ -93,7 +93,7 @@ impl Default for Frames {
     }
 }
 
-#[derive(Debug, Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackDetector {
     /// The ONNX model, relative to the topics file (default: the shipped models/uav_detector.onnx).
@@ -135,6 +135,9 @@ struct Bag<'a> {
     topics: BTreeMap<String, String>,
     metadata: BTreeMap<String, String>,
 }
+
+/// How far a depth image's stamp may be from its colour image's, ns (half a 30 Hz frame).
+const DEPTH_MATCH_NS: i64 = 16_000_000;
 
 /// How far behind the latest message one may be logged: rosbag2 writes in arrival order, so
 /// log times rise but for what threads interleave.
@@ -285,6 +288,11 @@ fn color_image(m: &ros2::Image) -> Result<ColorImage, String> {
     Ok(ColorImage { stamp_s: to_s(m.header.stamp.ns()), width: m.width, height: m.height, rgb })
 }
 
+/// The item stamped nearest `stamp_ns`, if within `within_ns`.
+fn nearest<T>(items: &VecDeque<(i64, T)>, stamp_ns: i64, within_ns: i64) -> Option<&T> {
+    items.iter().min_by_key(|(s, _)| (s - stamp_ns).abs()).filter(|(s, _)| (s - stamp_ns).abs() <= within_ns).map(|(_, x)| x)
+}
+
 /// The truth at time t: the sample stamped t, else linear between its neighbours.
 fn truth_at(samples: &[(i64, Isometry3<f64>)], t_ns: i64) -> Option<Isometry3<f64>> {
     let i = samples.partition_point(|(s, _)| *s < t_ns);
@@ -304,21 +312,41 @@ pub struct Tracked {
     pub score: Option<sim::score::TrackerScore>,
     pub samples: Vec<sim::scorer::TrackSample>,
     pub frames: u64,
+    /// Boxes applied, and boxes dropped for want of a depth image near their image's stamp.
     pub boxes: u64,
+    pub without_depth: u64,
     pub source: &'static str,
 }
 
-pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliError> {
-    // The topic keys the file names: those topics must be there.
-    let (cfg, named): (TopicsFile, Vec<String>) = match topics_file {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
-            let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-            let table: toml::Table = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-            (cfg, table.get("topics").and_then(|t| t.as_table()).map_or(vec![], |t| t.keys().cloned().collect()))
+/// The topics file, and the topic keys it names (those topics must be in the bag).
+fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<String>), CliError> {
+    let Some(p) = path else { return Ok((TopicsFile::default(), vec![])) };
+    let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
+    let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    Ok((cfg, table.get("topics").and_then(|t| t.as_table()).map_or(vec![], |t| t.keys().cloned().collect())))
+}
+
+/// T_cam_lidar: the topics file's extrinsic file, else from /tf_static.
+fn bag_extrinsic(bag: &Bag, cfg: &TopicsFile, base: &Path) -> Result<RigidTransform, CliError> {
+    if let Some(f) = &cfg.extrinsic {
+        let f = base.join(f);
+        return tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|e| bad(format!("extrinsic {}: {e}", f.display())));
+    }
+    let mut edges = HashMap::new();
+    for m in bag.kept.iter().filter(|m| m.topic == cfg.topics.tf_static) {
+        let tf: ros2::TfMessage = bag.decode(m)?;
+        for e in tf.transforms {
+            let tr = e.transform;
+            edges.insert(e.child_frame_id, (e.header.frame_id, iso(&ros2::Pose { position: tr.translation, orientation: tr.rotation })));
         }
-        None => (TopicsFile::default(), vec![]),
-    };
+    }
+    let (cam, lidar) = (&cfg.frames.camera, &cfg.frames.lidar);
+    extrinsic(&edges, cam, lidar).ok_or_else(|| bad(format!("{}: no transform between {cam} and {lidar} (frames.camera, frames.lidar) in {} (topics.tf_static); give `extrinsic = FILE` in the topics file", bag.path.display(), cfg.topics.tf_static)))
+}
+
+pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliError> {
+    let (cfg, named) = read_topics_file(topics_file)?;
     let named = |key: &str| named.iter().any(|k| k == key);
     let base = topics_file.and_then(Path::parent).unwrap_or(Path::new("."));
     let bytes = std::fs::read(file).map_err(|e| bad(format!("{}: cannot read the MCAP file ({e})", file.display())))?;
@@ -355,25 +383,7 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     // Intrinsics and the extrinsic come first: the tracker cannot start without them.
     let info: ros2::CameraInfo = bag.decode(bag.kept.iter().find(|m| m.topic == t.camera_info).expect("checked above"))?;
     let k = CameraIntrinsics { width: info.width, height: info.height, fx: info.k[0], fy: info.k[4], cx: info.k[2], cy: info.k[5] };
-    let t_cam_lidar = match &cfg.extrinsic {
-        Some(f) => {
-            let f = base.join(f);
-            tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|e| bad(format!("extrinsic {}: {e}", f.display())))?
-        }
-        None => {
-            let mut edges = HashMap::new();
-            for m in bag.kept.iter().filter(|m| m.topic == t.tf_static) {
-                let tf: ros2::TfMessage = bag.decode(m)?;
-                for e in tf.transforms {
-                    let tr = e.transform;
-                    edges.insert(e.child_frame_id, (e.header.frame_id, iso(&ros2::Pose { position: tr.translation, orientation: tr.rotation })));
-                }
-            }
-            extrinsic(&edges, &cfg.frames.camera, &cfg.frames.lidar).ok_or_else(|| {
-                bad(format!("{}: no transform between {} and {} (frames.camera, frames.lidar) in {} (topics.tf_static); give `extrinsic = FILE` in the topics file", file.display(), cfg.frames.camera, cfg.frames.lidar, t.tf_static))
-            })?
-        }
-    };
+    let t_cam_lidar = bag_extrinsic(&bag, &cfg, base)?;
     let truth = |name: &str| -> Result<Vec<(i64, Isometry3<f64>)>, CliError> {
         let mut v = Vec::new();
         for m in bag.kept.iter().filter(|m| has_truth && m.topic == name) {
@@ -398,13 +408,16 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     // The learned detector's boxes, due at a log time: (due, image stamp, box).
     let mut due: VecDeque<(u64, i64, Detection)> = VecDeque::new();
     let mut next_image_ns = 0u64;
-    let (mut frames, mut boxes) = (0u64, 0u64);
+    let (mut frames, mut boxes, mut without_depth) = (0u64, 0u64, 0u64);
     let mut apply = |fusion: &mut Fusion, scorer: &mut TrackerScorer, depth: &VecDeque<(i64, DepthImage)>, stamp_ns: i64, d: Detection| {
-        let image_depth = needs_depth.then(|| depth.iter().find(|(s, _)| *s == stamp_ns).map(|(_, d)| d.clone())).flatten();
+        // The depth image of the box's image: the one nearest its stamp (aligned depth may be
+        // stamped by the depth sensor, a few ms off the colour frame).
+        let image_depth = nearest(depth, stamp_ns, DEPTH_MATCH_NS);
         if needs_depth && image_depth.is_none() {
-            return; // no depth image was recorded for this box's image
+            without_depth += 1;
+            return;
         }
-        fusion.on_box(d.bbox, to_s(stamp_ns), image_depth);
+        fusion.on_box(d.bbox, to_s(stamp_ns), image_depth.filter(|_| needs_depth).cloned());
         scorer.detection();
         boxes += 1;
     };
@@ -437,10 +450,11 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
                 apply(&mut fusion, &mut scorer, &depth, a.header.stamp.ns(), d);
             }
         } else if topic == t.color && !has_boxes && m.log_time >= next_image_ns {
-            let img = color_image(&bag.decode(m)?).map_err(|e| bad(format!("{}: topic {}: {e}", file.display(), t.color)))?;
+            let image: ros2::Image = bag.decode(m)?;
+            let img = color_image(&image).map_err(|e| bad(format!("{}: topic {}: {e}", file.display(), t.color)))?;
             let yolo = detector.as_mut().expect("made when no boxes are recorded");
             if let Some(d) = gate(&yolo.detect(&img), confidence_gate) {
-                due.push_back((m.log_time + tracker::stamp::to_ns(cfg.detector.latency_s) as u64, tracker::stamp::to_ns(img.stamp_s), d));
+                due.push_back((m.log_time + tracker::stamp::to_ns(cfg.detector.latency_s) as u64, image.header.stamp.ns(), d));
             }
             if cfg.detector.rate_hz > 0.0 {
                 next_image_ns = m.log_time + (1e9 / cfg.detector.rate_hz) as u64;
@@ -463,7 +477,7 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     let duration_s = bag.meta("duration_s")?.unwrap_or(to_s((last - first.unwrap_or(0)) as i64));
     let source = if has_boxes { "recorded boxes" } else { "the learned detector" };
     let scored = scorer.lidar_frames() > 0;
-    Ok(Tracked { score: scored.then(|| scorer.score(sim::run::mode_name(mode), duration_s, lidar_hz, fusion.reinit_count)), samples: scorer.samples().to_vec(), frames, boxes, source })
+    Ok(Tracked { score: scored.then(|| scorer.score(sim::run::mode_name(mode), duration_s, lidar_hz, fusion.reinit_count)), samples: scorer.samples().to_vec(), frames, boxes, without_depth, source })
 }
 
 #[cfg(test)]
@@ -504,6 +518,14 @@ mod tests {
         assert_eq!(order(&bag_bytes(&[0, 30, 10, 20, 20, 1500, 1200, 2600])).unwrap(), [0, 10, 20, 20, 30, 1200, 1500, 2600]);
         let late = order(&bag_bytes(&[0, 1500, 3000, 1000])).unwrap_err();
         assert!(late.contains("message at 1000000000 ns is logged over 1 s after a later one"), "{late}");
+    }
+
+    #[test]
+    fn a_box_takes_the_depth_image_stamped_nearest_its_image() {
+        let depth: VecDeque<(i64, &str)> = [(0, "a"), (33_000_000, "b"), (66_000_000, "c")].into();
+        assert_eq!(nearest(&depth, 33_000_000, DEPTH_MATCH_NS), Some(&"b"), "the same stamp");
+        assert_eq!(nearest(&depth, 36_000_000, DEPTH_MATCH_NS), Some(&"b"), "3 ms off");
+        assert_eq!(nearest(&depth, 120_000_000, DEPTH_MATCH_NS), None, "none near");
     }
 
     #[test]

@@ -6,7 +6,7 @@
 use std::collections::VecDeque;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
 use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
 use tracker::fusion::{Fusion, FusionConfig, Frame, Mode};
@@ -288,8 +288,7 @@ impl Perception {
         self.stats.update_us.push(took.as_secs_f64() * 1e6);
         let logging = Instant::now();
         let drone = truth.drone;
-        let truth_cam = t_world_cam.inverse() * Point3::from(drone);
-        self.scorer.frame(t, &est, t_world_cam, &drone);
+        let truth_cam = self.scorer.frame(t, &est, t_world_cam, &drone);
         if let Some(r) = rec.as_deref_mut() {
             let t_cam_lidar = self.fusion.extrinsic();
             let points_cam = tracker::roi::to_camera(cloud, &t_cam_lidar);

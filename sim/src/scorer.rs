@@ -58,12 +58,12 @@ impl TrackerScorer {
     }
 
     /// A LiDAR frame's estimate at time t, against the drone's true centre (world) and the
-    /// camera's true pose.
-    pub fn frame(&mut self, t: f64, est: &Estimate, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) {
-        let truth_cam = &(t_world_cam.inverse() * Point3::from(*drone));
+    /// camera's true pose; returns the drone's true centre in the camera frame.
+    pub fn frame(&mut self, t: f64, est: &Estimate, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) -> Point3<f64> {
+        let truth_cam = t_world_cam.inverse() * Point3::from(*drone);
         let s = self;
         s.lidar_frames += 1;
-        s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: *truth_cam });
+        s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: truth_cam });
         if matches!(est.step, Step::Initialised(_)) && s.first_lock_s.is_none() {
             s.first_lock_s = Some(t);
         }
@@ -92,21 +92,22 @@ impl TrackerScorer {
                 s.true_locks += 1;
             }
         }
-        if s.first_lock_s.is_none() {
-            return;
+        // The outputs and their errors count from the first lock on.
+        if s.first_lock_s.is_some() {
+            s.frames_after_lock += 1;
+            s.locked_now = est.p_cam.is_some();
+            if let Some(p) = est.p_cam {
+                let since = s.last_output_s.unwrap_or(t);
+                s.longest_outage_s = s.longest_outage_s.max(t - since);
+                s.last_output_s = Some(t);
+                s.outputs += 1;
+                let e = p - truth_cam;
+                s.err_cam.push([e.x, e.y, e.z]);
+                let w = t_world_cam * p - Point3::from(*drone);
+                s.err_world.push([w.x, w.y, w.z]);
+            }
         }
-        s.frames_after_lock += 1;
-        s.locked_now = est.p_cam.is_some();
-        if let Some(p) = est.p_cam {
-            let since = s.last_output_s.unwrap_or(t);
-            s.longest_outage_s = s.longest_outage_s.max(t - since);
-            s.last_output_s = Some(t);
-            s.outputs += 1;
-            let e = p - truth_cam;
-            s.err_cam.push([e.x, e.y, e.z]);
-            let w = t_world_cam * p - Point3::from(*drone);
-            s.err_world.push([w.x, w.y, w.z]);
-        }
+        truth_cam
     }
 
     /// A gated box reached the tracker.

@@ -105,7 +105,6 @@ impl Follower {
         Follower { cfg, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0 }
     }
 
-    /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call.
     /// The twist toward the drone's estimate. Without one (the track lost): toward where it was
     /// last estimated, so that a drone that left the view is looked for where it left, then,
     /// there, turning in place the way the UGV last turned after it; before any estimate,
@@ -125,6 +124,7 @@ impl Follower {
         if t.v_mps == 0.0 && t.w_radps.abs() < search { Twist { v_mps: 0.0, w_radps: self.last_turn * search } } else { t }
     }
 
+    /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call.
     pub fn command(&mut self, waypoint: &Vector2<f64>, ugv: &Pose2, dt: f64) -> Twist {
         let c = &self.cfg;
         let to = waypoint - ugv.p;
