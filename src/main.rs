@@ -335,15 +335,15 @@ const RUN_FILES: [&str; 7] = ["score.json", "timing.json", "trace.csv", "tracker
 /// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
 fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>, mcap: Option<PathBuf>) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
+    if mcap.is_some() && !sc.cfg.perception.enabled {
+        return Err(CliError::BadInput(anyhow::anyhow!("--mcap: {} has no sensors to record (perception.enabled = false)", scenario.display())));
+    }
     let out = output::OutDir::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name)), "--out")?;
     let rrd = match &recording {
         Some(Some(file)) => Some(output::OutFile::prepare(file, "--rerun")?),
         _ => None,
     };
     let bag = mcap.as_deref().map(|f| output::OutFile::prepare(f, "--mcap")).transpose()?;
-    if bag.is_some() && !sc.cfg.perception.enabled {
-        return Err(CliError::BadInput(anyhow::anyhow!("--mcap: {} has no sensors to record (perception.enabled = false)", scenario.display())));
-    }
     let mut sim = sim::run::Simulation::new(&sc)?;
     let mut recorders: Vec<Box<dyn sim::record::Recorder>> = Vec::new();
     if recording.is_some() {

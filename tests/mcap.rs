@@ -136,6 +136,11 @@ fn truncated_files_wrong_schemas_and_missing_topics_are_bad_input() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("topics.toml") && stderr(&o).contains("lidr"), "{}", stderr(&o));
 
+    let o = tandem(&["run", "scenes/indoor_figure8.toml", "--out", dir.path().join("nothing").to_str().unwrap(), "--mcap", dir.path().join("nothing.mcap").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--mcap: scenes/indoor_figure8.toml has no sensors to record"), "{}", stderr(&o));
+    assert!(!dir.path().join("nothing").exists() && !dir.path().join("nothing.mcap").exists(), "no output from a refused run");
+
     let o = track(dir.path(), &dir.path().join("absent.mcap"), None);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("absent.mcap: cannot read the MCAP file"), "{}", stderr(&o));
