@@ -18,7 +18,11 @@ APT_PACKAGES=(build-essential pkg-config mesa-vulkan-drivers libvulkan1 libfontc
 say() { printf 'setup: %s\n' "$*"; }
 tmp=$(mktemp -d); trap 'rm -rf "$tmp"' EXIT
 
-command -v python3 >/dev/null || APT_PACKAGES+=(python3 python3-pip python3-venv)
+# Python for the wheels below and the test environments (`make ray-env`, `make mcap-env`):
+# Debian's python3 comes without pip and without the venv module's ensurepip.
+command -v python3 >/dev/null || APT_PACKAGES+=(python3)
+python3 -m pip --version >/dev/null 2>&1 || APT_PACKAGES+=(python3-pip)
+python3 -c 'import ensurepip' 2>/dev/null || APT_PACKAGES+=(python3-venv)
 
 # 1. Debian packages (skipped when all are installed).
 missing=()
