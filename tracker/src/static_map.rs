@@ -61,16 +61,18 @@ pub struct StaticMap {
     cfg: StaticMapConfig,
     cells: VoxelMap<Voxel, Cell>,
     frame: u64,
+    /// 1 / `voxel_m`: a product a coordinate instead of a division.
+    per_m: f64,
 }
 
 impl StaticMap {
     pub fn new(cfg: StaticMapConfig) -> Self {
-        StaticMap { cfg, cells: VoxelMap::default(), frame: 0 }
+        StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, cells: VoxelMap::default(), frame: 0 }
     }
 
     fn voxel(&self, p: &Point3<f64>) -> Voxel {
-        let v = self.cfg.voxel_m;
-        (floor_i32(p.x / v), floor_i32(p.y / v), floor_i32(p.z / v))
+        let s = self.per_m;
+        (floor_i32(p.x * s), floor_i32(p.y * s), floor_i32(p.z * s))
     }
 
     fn is_static_voxel(&self, k: &Voxel) -> bool {
