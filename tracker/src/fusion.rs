@@ -27,7 +27,11 @@
 //!   a post or a trunk for good, since the static map never learns what the track sits on;
 //! - a track whose predicted 1σ passes `lost_sigma_m`, or whose prediction has been outside the
 //!   camera's image for `max_out_of_view_s`, is dropped rather than reported where the drone
-//!   might be (a drone that left the view).
+//!   might be (a drone that left the view);
+//! - a track whose prediction, in view, has had no admissible LiDAR return near it for
+//!   `max_unseen_s` is dropped: the beams pass through where it says the drone is;
+//! - a box's ROI depth at which the box would be wider than the airframe can be (`roi.max_span_m`)
+//!   is the background seen past a drone the ROI missed, and is refused (roi.rs).
 //!
 //! R per source: a box's measurement has its bearing from the box and its range from LiDAR (or
 //! the depth image, whose error grows as z²); a cluster's centroid is off the airframe's centre
@@ -40,7 +44,7 @@
 //! velocity, it would).
 use std::collections::VecDeque;
 
-use nalgebra::{Matrix3, Point3, Vector3};
+use nalgebra::{IsometryMatrix3, Matrix3, Point3, Vector3};
 
 use crate::cluster::{centroid, euclidean_clusters};
 use crate::detect::BBox;
@@ -283,6 +287,14 @@ pub struct FusionConfig {
     /// drone that left the view at speed is metres from a constant-velocity prediction within a
     /// few tenths of a second, before its 1σ tells.
     pub max_out_of_view_s: f64,
+    /// The track is dropped when its prediction, inside the camera's image and beyond the
+    /// Avia's 1 m blind zone, has had no admissible LiDAR return within `search_radius_m` (nor a
+    /// LiDAR measurement) for this long, s (default 0.1; `inf`: never, as the paper). The drone
+    /// there returns points in nearly every frame; when none come the beams pass through the
+    /// place, so the drone has left it (or the track sits on the static scene, whose returns
+    /// are refused). Requiring a whole cluster instead drops drones in view at 5 m (measured:
+    /// the stress suite's mean locked share 0.83 → 0.73).
+    pub max_unseen_s: f64,
 }
 
 impl Default for FusionConfig {
@@ -307,6 +319,7 @@ impl Default for FusionConfig {
             latency_aware: false,
             max_box_gap_s: 1.0,
             max_out_of_view_s: 0.1,
+            max_unseen_s: 0.1,
         }
     }
 }
@@ -325,6 +338,8 @@ impl FusionConfig {
             lost_sigma_m: f64::INFINITY,
             max_box_gap_s: f64::INFINITY,
             max_out_of_view_s: f64::INFINITY,
+            max_unseen_s: f64::INFINITY,
+            roi: RoiConfig { max_span_m: f64::INFINITY, ..Default::default() },
             ..Default::default()
         }
     }
@@ -339,8 +354,8 @@ impl FusionConfig {
             Gate::Mahalanobis { chi2 } => (chi2, "gate.chi2"),
             Gate::Distance { m2 } => (m2, "gate.m2"),
         };
-        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), (self.max_box_gap_s, "max_box_gap_s"), (self.max_out_of_view_s, "max_out_of_view_s"), gate] {
-            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m" | "max_box_gap_s" | "max_out_of_view_s")) {
+        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), (self.max_box_gap_s, "max_box_gap_s"), (self.max_out_of_view_s, "max_out_of_view_s"), (self.max_unseen_s, "max_unseen_s"), gate] {
+            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m" | "max_box_gap_s" | "max_out_of_view_s" | "max_unseen_s")) {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
@@ -465,6 +480,8 @@ pub struct Fusion {
     last_box_s: f64,
     /// Since when the track's prediction has been outside the camera's image.
     out_of_view_since: Option<f64>,
+    /// Since when the prediction, in view, has had no LiDAR return near it.
+    unseen_since: Option<f64>,
     /// Latency-aware: how far a box's measurement lies from the cluster of the same instant,
     /// smoothed; added to the clusters between boxes (filter frame).
     cluster_offset: Option<Vector3<f64>>,
@@ -476,6 +493,14 @@ const HISTORY_S: f64 = 0.5;
 const OFFSET_GAIN: f64 = 0.3;
 /// A LiDAR frame is de-skewed in this many slices of time, each with its own sensor pose.
 const DESKEW_SLICES: usize = 8;
+/// The Avia's blind zone, m: no return comes from nearer.
+const LIDAR_BLIND_M: f64 = 1.0;
+
+/// A rigid transform with its rotation as a matrix, for moving whole frames of points: a
+/// matrix–vector product a point, where a quaternion rotation costs about twice that.
+fn matrix_form(t: &RigidTransform) -> IsometryMatrix3<f64> {
+    IsometryMatrix3::from_parts(t.translation, t.rotation.to_rotation_matrix())
+}
 
 impl Fusion {
     pub fn new(cfg: FusionConfig, k: CameraIntrinsics, t_cam_lidar: RigidTransform) -> Self {
@@ -496,6 +521,7 @@ impl Fusion {
             cluster_offset: None,
             last_box_s: f64::NEG_INFINITY,
             out_of_view_since: None,
+            unseen_since: None,
         }
     }
 
@@ -567,7 +593,7 @@ impl Fusion {
         let lidar = match (self.cfg.mode, self.t_f_cam(view_s)) {
             (Mode::CameraOnly, _) => None,
             (_, Some(pose)) => {
-                let inv = pose.inverse();
+                let inv = matrix_form(&pose.inverse());
                 Some(std::borrow::Cow::Owned(points.iter().map(|p| inv * p).collect::<Vec<_>>()))
             }
             (_, None) => Some(std::borrow::Cow::Borrowed(points)),
@@ -592,7 +618,7 @@ impl Fusion {
         let pred = Point3::from(kf.position());
         let margin = if self.cfg.cluster_max_extent_m.is_finite() { self.cfg.cluster_max_extent_m / 2.0 } else { 0.0 };
         let reach = self.cfg.search_radius_m + margin;
-        let index: Vec<usize> = (0..points.len()).filter(|&i| (points[i] - pred).norm() <= reach).collect();
+        let index: Vec<usize> = (0..points.len()).filter(|&i| (points[i] - pred).norm_squared() <= reach * reach).collect();
         let near: Vec<Point3<f64>> = index.iter().map(|&i| points[i]).collect();
         let clusters = euclidean_clusters(&near, self.cfg.cluster_tolerance_m, self.cfg.cluster_min_points, self.cfg.cluster_max_points);
         let extent = |c: &[usize], at: &Point3<f64>| 2.0 * c.iter().map(|&i| (near[i] - at).norm()).fold(0.0, f64::max);
@@ -650,6 +676,8 @@ impl Fusion {
             };
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
+        let prediction = Point3::from(kf.position());
+        let prediction_range = self.t_f_cam(stamp_s).map_or(prediction, |p| p.inverse() * prediction).coords.norm();
         let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(Point3::from(kf.position())))).filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
@@ -672,14 +700,21 @@ impl Fusion {
             }
         };
         let sigma2 = kf.position_covariance().symmetric_eigenvalues().max();
-        let out_since = if self.in_view(&Point3::from(kf.position()), stamp_s) { None } else { Some(self.out_of_view_since.unwrap_or(stamp_s)) };
+        let in_view = self.in_view(&Point3::from(kf.position()), stamp_s);
+        let out_since = if in_view { None } else { Some(self.out_of_view_since.unwrap_or(stamp_s)) };
         self.out_of_view_since = out_since;
         let out_too_long = out_since.is_some_and(|t0| stamp_s - t0 > self.cfg.max_out_of_view_s);
-        if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m || stamp_s - self.last_box_s > self.cfg.max_box_gap_s || out_too_long {
+        let radius2 = self.cfg.search_radius_m * self.cfg.search_radius_m;
+        let lidar_saw = taken.is_some_and(|t| t.m.source != Source::DepthImage) || points.iter().any(|p| (p - prediction).norm_squared() <= radius2);
+        let unseen = in_view && !lidar_saw && self.cfg.mode != Mode::CameraOnly && prediction_range > LIDAR_BLIND_M;
+        self.unseen_since = if unseen { Some(self.unseen_since.unwrap_or(stamp_s)) } else { None };
+        let unseen_too_long = self.unseen_since.is_some_and(|t0| stamp_s - t0 > self.cfg.max_unseen_s);
+        if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m || stamp_s - self.last_box_s > self.cfg.max_box_gap_s || out_too_long || unseen_too_long {
             self.reinit_count += 1;
             self.failures = 0;
             self.cluster_offset = None;
             self.out_of_view_since = None;
+            self.unseen_since = None;
             self.last_cluster.clear();
             return (Step::Lost, None);
         }
@@ -697,18 +732,20 @@ impl Fusion {
     /// the world frame (in slices of the frame's duration), by the extrinsic alone in the camera
     /// frame.
     fn frame_points(&self, cloud: &PointCloud) -> Vec<Point3<f64>> {
-        let to_cam = |p: &crate::sensors::LidarPoint| self.t_cam_lidar * Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64);
+        let lidar = |p: &crate::sensors::LidarPoint| Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64);
+        // Each slice's LiDAR-to-filter transform composed into one matrix.
         if self.t_f_cam(cloud.stamp_s).is_none() {
-            return cloud.points.iter().map(to_cam).collect();
+            let m = matrix_form(&self.t_cam_lidar);
+            return cloud.points.iter().map(|p| m * lidar(p)).collect();
         }
         let slice_s = cloud.duration_s.max(1e-9) / DESKEW_SLICES as f64;
-        let poses: Vec<RigidTransform> = (0..DESKEW_SLICES).map(|i| self.t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s).expect("a pose exists")).collect();
+        let slices: Vec<IsometryMatrix3<f64>> = (0..DESKEW_SLICES).map(|i| matrix_form(&(self.t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s).expect("a pose exists") * self.t_cam_lidar))).collect();
         cloud
             .points
             .iter()
             .map(|p| {
                 let slice = ((p.offset_s as f64 / slice_s) as usize).min(DESKEW_SLICES - 1);
-                poses[slice] * to_cam(p)
+                slices[slice] * lidar(p)
             })
             .collect()
     }
@@ -908,7 +945,7 @@ mod tests {
         // estimate ahead of the target.
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
-        let cfg = FusionConfig { latency_aware: true, noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, measurement_noise: MeasurementNoise::Paper { r: 0.0004 }, ..Default::default() };
+        let cfg = FusionConfig { latency_aware: true, noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, measurement_noise: MeasurementNoise::Paper { r: 0.0004 }, max_unseen_s: f64::INFINITY, ..Default::default() };
         let mut f = Fusion::new(cfg, k, t_cam_lidar());
         let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
         f.on_box(box_around(&k, &at(0.0)), 0.0, None);
@@ -966,15 +1003,16 @@ mod tests {
 
     #[test]
     fn a_drone_that_left_the_view_is_dropped_before_its_prediction_is_metres_off() {
-        // A drone crossing at 2 m/s vanishes from both sensors. The prediction's 1σ passes
-        // lost_sigma_m within half a second; without that rule, the prediction leaves the image
-        // 0.6 s later and is dropped 0.1 s after; with neither (the paper), the track coasts for
-        // max_failures' 2 s.
+        // A drone crossing at 2 m/s vanishes from both sensors. With no LiDAR return where the
+        // prediction is, the track is dropped 0.1 s on; without that rule, the prediction's 1σ
+        // passes lost_sigma_m within half a second; without that either, the prediction leaves
+        // the image 0.6 s later and is dropped 0.1 s after; with none (the paper), the track
+        // coasts for max_failures' 2 s.
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-0.4 + 2.0 * t, 0.0, 3.0);
         let inf = f64::INFINITY;
-        let coasted = |lost_sigma_m: f64, max_out_of_view_s: f64| {
-            let mut f = Fusion::new(FusionConfig { lost_sigma_m, max_out_of_view_s, max_box_gap_s: inf, ..Default::default() }, k, t_cam_lidar());
+        let coasted = |max_unseen_s: f64, lost_sigma_m: f64, max_out_of_view_s: f64| {
+            let mut f = Fusion::new(FusionConfig { max_unseen_s, lost_sigma_m, max_out_of_view_s, max_box_gap_s: inf, ..Default::default() }, k, t_cam_lidar());
             let mut coasted = 0.0;
             for step in 0..150 {
                 let t = 0.02 * step as f64;
@@ -988,11 +1026,13 @@ mod tests {
             }
             coasted
         };
-        let by_sigma = coasted(0.45, inf);
+        let by_unseen = coasted(0.1, inf, inf);
+        assert!(by_unseen > 0.05 && by_unseen < 0.15, "max_unseen_s: coasted {by_unseen:.2} s");
+        let by_sigma = coasted(inf, 0.45, inf);
         assert!(by_sigma > 0.1 && by_sigma < 0.5, "lost_sigma_m: coasted {by_sigma:.2} s");
-        let by_view = coasted(inf, 0.1);
+        let by_view = coasted(inf, inf, 0.1);
         assert!(by_view > 0.5 && by_view < 0.9, "max_out_of_view_s: coasted {by_view:.2} s");
-        let paper = coasted(inf, inf);
+        let paper = coasted(inf, inf, inf);
         assert!(paper > 1.9, "max_failures alone: coasted {paper:.2} s");
     }
 
@@ -1135,8 +1175,9 @@ mod tests {
         let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
         let mut worst = [0.0f64; 2];
         for (i, frame_kind) in [Frame::Camera, Frame::World].into_iter().enumerate() {
-            // (lost_sigma_m off: the point is the prediction, which would be dropped after 0.4 s.)
-            let mut f = Fusion::new(FusionConfig { frame: frame_kind, lost_sigma_m: f64::INFINITY, ..Default::default() }, k, t_cam_lidar());
+            // (lost_sigma_m and max_unseen_s off: the point is the prediction, which would be
+            // dropped after 0.4 s, or 0.1 s without a return where it is.)
+            let mut f = Fusion::new(FusionConfig { frame: frame_kind, lost_sigma_m: f64::INFINITY, max_unseen_s: f64::INFINITY, ..Default::default() }, k, t_cam_lidar());
             f.on_pose(0.0, head(0.0));
             f.on_box(box_around(&k, &(head(0.0).inverse() * drone_world)), 0.0, None);
             f.on_lidar(&frame(0.0, Some(drone_world), 8));

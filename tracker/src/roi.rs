@@ -61,11 +61,16 @@ pub struct RoiConfig {
     /// Pushes the measurement this far along the viewing ray: LiDAR and depth see the airframe's
     /// near surface, not its centre (paper-notes), m (default 0 = the paper's plain mean).
     pub surface_offset_m: f64,
+    /// A depth at which the box would be wider or taller than this is refused, m: the drone
+    /// cannot be that far, so the depth is the background seen past it (default 0.8: the
+    /// F330's 0.53 m from prop tip to prop tip, and half again for a loose box; `inf` = the
+    /// paper, which takes any depth).
+    pub max_span_m: f64,
 }
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0 }
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, max_span_m: 0.8 }
     }
 }
 
@@ -89,6 +94,9 @@ impl RoiConfig {
         }
         if !(self.surface_offset_m.is_finite() && self.surface_offset_m.abs() <= 0.5) {
             return Err(("roi.surface_offset_m", format!("expected at most 0.5 m either way, found {}", self.surface_offset_m)));
+        }
+        if !(self.max_span_m > 0.0) {
+            return Err(("roi.max_span_m", format!("expected a positive distance or inf, found {}", self.max_span_m)));
         }
         Ok(())
     }
@@ -164,11 +172,13 @@ pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BB
 /// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
 pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Option<&[Point3<f64>]>, depth: Option<&DepthImage>) -> Option<Measurement> {
     let r = roi(b, cfg.tau);
-    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg)).filter(|(_, n)| *n >= cfg.min_lidar_points);
+    // The largest depth at which the box is no wider or taller than the airframe can be.
+    let z_max = cfg.max_span_m * (k.fx / b.width()).min(k.fy / b.height());
+    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg)).filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
     let (z, samples, source) = match lidar {
         Some((z, n)) => (z, n, Source::Lidar),
         None => {
-            let (z, n) = depth_from_image(depth?, &r, cfg)?;
+            let (z, n) = depth_from_image(depth?, &r, cfg).filter(|&(z, _)| z <= z_max)?;
             (z, n, Source::DepthImage)
         }
     };
@@ -240,5 +250,25 @@ mod tests {
         assert!(((pushed.p_cam - from_lidar.p_cam).norm() - 0.1).abs() < 1e-9, "pushed 0.1 m along the ray");
         assert!((pushed.p_cam.coords.normalize() - from_lidar.p_cam.coords.normalize()).norm() < 1e-12);
         assert!(measure(&b, &cfg, &k, Some(&[]), None).is_none());
+    }
+
+    #[test]
+    fn a_depth_at_which_the_box_is_wider_than_the_airframe_is_the_background() {
+        // A 60 px box: the F330 (0.53 m) at 5.4 m. The ROI missed the drone and holds only the
+        // wall 9 m out, at which the box would be 0.89 m wide; the depth image has the drone.
+        let k = k();
+        let b = BBox { u0: 290.0, v0: 225.0, u1: 350.0, v1: 255.0 };
+        let (cu, cv) = roi(&b, 0.25).center();
+        let wall: Vec<Point3<f64>> = (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv, 9.0)).collect();
+        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![5400; 640 * 480] };
+        let cfg = RoiConfig::default();
+        let m = measure(&b, &cfg, &k, Some(&wall), Some(&depth)).unwrap();
+        assert_eq!(m.source, Source::DepthImage, "the wall's depth is refused");
+        assert!((m.p_cam.z - 5.4).abs() < 1e-9);
+        assert!(measure(&b, &cfg, &k, Some(&wall), None).is_none(), "nothing else to take");
+        let far = DepthImage { depth_mm: vec![9000; 640 * 480], ..depth };
+        assert!(measure(&b, &cfg, &k, None, Some(&far)).is_none(), "the depth image's wall neither");
+        let paper = RoiConfig { max_span_m: f64::INFINITY, ..cfg };
+        assert_eq!(measure(&b, &paper, &k, Some(&wall), None).map(|m| m.source), Some(Source::Lidar), "the paper takes it");
     }
 }
