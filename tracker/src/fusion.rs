@@ -19,7 +19,9 @@
 //!   source's R (χ², 3 degrees of freedom), so it is tight when the track is sure and opens when
 //!   it is not; the authors' fixed squared distance stays as `gate = { kind = "distance" }`;
 //! - a cluster wider than the airframe (`cluster_max_extent_m`) is a patch of wall, floor or
-//!   foliage, never the drone;
+//!   foliage, never the drone; the measurement is then every admissible return within half that
+//!   extent of the cluster, since the airframe's own returns fall apart into fragments whose
+//!   centroids are off its centre;
 //! - in the world frame, returns in the static map (voxels that returned points in earlier frames
 //!   while the track was elsewhere) are the scene: they are neither clustered nor taken in an ROI;
 //! - in the ROI the nearest compact group of depths is taken (roi.rs);
@@ -610,10 +612,11 @@ impl Fusion {
         }
     }
 
-    /// The admissible LiDAR cluster nearest the prediction (filter frame); its points' indices
-    /// go to `last_cluster`. A cluster counts when one of its points is within the search
-    /// radius, and is grown from all points within half an airframe beyond it: cut at the
-    /// radius, a cluster would lean toward a prediction that is off, and hold it there.
+    /// The admissible LiDAR cluster nearest the prediction (filter frame), with the returns
+    /// within half an airframe of it; their indices go to `last_cluster`. A cluster counts when
+    /// one of its points is within the search radius, and is grown from all points within half an
+    /// airframe beyond it: cut at the radius, a cluster would lean toward a prediction that is
+    /// off, and hold it there.
     fn cluster_measurement(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
         let pred = Point3::from(kf.position());
         let margin = if self.cfg.cluster_max_extent_m.is_finite() { self.cfg.cluster_max_extent_m / 2.0 } else { 0.0 };
@@ -629,6 +632,17 @@ impl Fusion {
             .map(|c| (c, centroid(&near, c)))
             .filter(|(c, at)| extent(c, at) <= self.cfg.cluster_max_extent_m)
             .min_by(|a, b| (a.1 - pred).norm().total_cmp(&(b.1 - pred).norm()))?;
+        // The airframe's returns fall apart into arms and plates at the clustering's tolerance,
+        // and a fragment's centroid is off the drone's centre by up to its half-span: the
+        // measurement is all returns within half an airframe of the nearest cluster.
+        let (members, best) = if self.cfg.cluster_max_extent_m.is_finite() {
+            let r2 = (self.cfg.cluster_max_extent_m / 2.0).powi(2);
+            let airframe: Vec<usize> = (0..near.len()).filter(|&i| (near[i] - best).norm_squared() <= r2).collect();
+            let at = centroid(&near, &airframe);
+            (airframe, at)
+        } else {
+            (members.clone(), best)
+        };
         self.last_cluster = members.iter().map(|&j| index[j]).collect();
         // The centroid back in the camera frame: the near surface seen along the ray.
         let at_cam = self.t_f_cam(stamp_s).map_or(best, |p| p.inverse() * best);
@@ -917,6 +931,29 @@ mod tests {
         // Re-initialised by the strict criterion: a box with LiDAR behind it.
         f.on_box(box_around(&k, &target), 0.23, None);
         assert_eq!(f.on_lidar(&frame(0.24, Some(target), 8)).step, Step::Initialised(Source::Lidar));
+    }
+
+    #[test]
+    fn a_cluster_measurement_takes_the_whole_airframe_not_its_nearest_fragment() {
+        // The drone's returns fall into two fragments 0.2 m apart (two arms); the prediction is
+        // nearer the left one. The measurement is their common centre, not the left arm.
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.0, 0.0, 3.0);
+        let arms = |t: f64| {
+            let mut f = frame(t, Some(target - Vector3::new(0.1, 0.0, 0.0)), 8);
+            f.points.extend(frame(t, Some(target + Vector3::new(0.1, 0.0, 0.0)), 8).points);
+            f
+        };
+        for (extent, off) in [(0.5, 0.0), (f64::INFINITY, 0.1)] {
+            let cfg = FusionConfig { cluster_max_extent_m: extent, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..Default::default() };
+            let mut f = Fusion::new(cfg, k, t_cam_lidar());
+            f.on_box(box_around(&k, &(target - Vector3::new(0.05, 0.0, 0.0))), 0.0, None);
+            f.on_lidar(&arms(0.0));
+            let e = f.on_lidar(&arms(0.02));
+            assert_eq!(e.step, Step::Updated(Source::Cluster));
+            let m = e.measurement.unwrap().p_cam;
+            assert!((m.x - (target.x - off)).abs() < 0.02, "extent {extent}: measured x {:.3}", m.x);
+        }
     }
 
     #[test]
