@@ -498,6 +498,12 @@ const DESKEW_SLICES: usize = 8;
 /// The Avia's blind zone, m: no return comes from nearer.
 const LIDAR_BLIND_M: f64 = 1.0;
 
+/// Whether `condition` has held for longer than `limit_s` at `t`; `since` keeps when it began.
+fn held_for(since: &mut Option<f64>, condition: bool, t: f64, limit_s: f64) -> bool {
+    *since = if condition { Some(since.unwrap_or(t)) } else { None };
+    since.is_some_and(|t0| t - t0 > limit_s)
+}
+
 /// A rigid transform with its rotation as a matrix, for moving whole frames of points: a
 /// matrix–vector product a point, where a quaternion rotation costs about twice that.
 fn matrix_form(t: &RigidTransform) -> IsometryMatrix3<f64> {
@@ -691,8 +697,7 @@ impl Fusion {
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
         let prediction = Point3::from(kf.position());
-        let prediction_range = self.t_f_cam(stamp_s).map_or(prediction, |p| p.inverse() * prediction).coords.norm();
-        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(Point3::from(kf.position())))).filter(|t| self.gated(&kf, t));
+        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(prediction))).filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
             if taken.is_none() {
@@ -715,14 +720,9 @@ impl Fusion {
         };
         let sigma2 = kf.position_covariance().symmetric_eigenvalues().max();
         let in_view = self.in_view(&Point3::from(kf.position()), stamp_s);
-        let out_since = if in_view { None } else { Some(self.out_of_view_since.unwrap_or(stamp_s)) };
-        self.out_of_view_since = out_since;
-        let out_too_long = out_since.is_some_and(|t0| stamp_s - t0 > self.cfg.max_out_of_view_s);
-        let radius2 = self.cfg.search_radius_m * self.cfg.search_radius_m;
-        let lidar_saw = taken.is_some_and(|t| t.m.source != Source::DepthImage) || points.iter().any(|p| (p - prediction).norm_squared() <= radius2);
-        let unseen = in_view && !lidar_saw && self.cfg.mode != Mode::CameraOnly && prediction_range > LIDAR_BLIND_M;
-        self.unseen_since = if unseen { Some(self.unseen_since.unwrap_or(stamp_s)) } else { None };
-        let unseen_too_long = self.unseen_since.is_some_and(|t0| stamp_s - t0 > self.cfg.max_unseen_s);
+        let out_too_long = held_for(&mut self.out_of_view_since, !in_view, stamp_s, self.cfg.max_out_of_view_s);
+        let unseen = in_view && self.cfg.mode != Mode::CameraOnly && !taken.is_some_and(|t| t.m.source != Source::DepthImage) && self.unseen(&prediction, points, stamp_s);
+        let unseen_too_long = held_for(&mut self.unseen_since, unseen, stamp_s, self.cfg.max_unseen_s);
         if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m || stamp_s - self.last_box_s > self.cfg.max_box_gap_s || out_too_long || unseen_too_long {
             self.reinit_count += 1;
             self.failures = 0;
@@ -734,6 +734,14 @@ impl Fusion {
         }
         self.kf = Some(kf);
         (step, taken)
+    }
+
+    /// Whether the LiDAR should have returns from a predicted drone (beyond its blind zone) but
+    /// has none within the search radius of it.
+    fn unseen(&self, prediction: &Point3<f64>, points: &[Point3<f64>], t: f64) -> bool {
+        let range = self.t_f_cam(t).map_or(*prediction, |pose| pose.inverse() * prediction).coords.norm();
+        let radius2 = self.cfg.search_radius_m * self.cfg.search_radius_m;
+        range > LIDAR_BLIND_M && !points.iter().any(|p| (p - prediction).norm_squared() <= radius2)
     }
 
     /// Whether a point of the filter's frame is inside the camera's image at time t.
