@@ -49,6 +49,7 @@ fn values_no_world_can_hold_are_refused_before_the_run() {
     assert_exit(&run(&["uav.start=[0,0,-1]"]), 2, &["--set", "uav.start", "floor"]);
     assert_exit(&run(&["uav.wind.mean_mps=[1e6,0,0]"]), 2, &["--set", "uav.wind.mean_mps", "at most 15"]);
     assert_exit(&run(&["ugv.start=[3.3,0,0]"]), 2, &["--set", "ugv.start", "wall_east"]);
+    assert_exit(&run(&["follow.avoid.max_height_m=0.05"]), 2, &["--set", "follow.avoid.max_height_m", "above min_height_m"]);
     let circle = base().replace(
         "kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n",
         "kind = \"circle\"\ncenter = [0.0, 0.0]\nradius_m = 1.0\nspeed_mps = 1000.0\nheight_m = 1.0\n",

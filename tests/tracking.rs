@@ -66,6 +66,24 @@ fn outdoor_following_keeps_the_drone_in_view() {
 }
 
 #[test]
+fn the_follower_drives_round_the_cones_in_its_way() {
+    // The drone hovers beyond the field's row of traffic cones (capsules of 0.12 m radius at
+    // x = 4, 6, 8 on y = −2), the UGV starts on that row: the straight way runs through them.
+    let sets = ["duration_s=11", "uav.flight={kind=\"hover\",position=[10.0,-2.0,1.2]}", "ugv.start=[0.0,-2.0,0.0]", "follow.standoff_m=2.0", "detector.kind=\"oracle\""];
+    // The UGV's wheel spheres stand out to 0.34 m from its centre line.
+    let clearance = |trace: &[sim::run::Sample]| {
+        let cones = [[4.0, -2.0], [6.0, -2.0]];
+        trace.iter().map(|s| cones.iter().map(|c| (s.ugv.x - c[0]).hypot(s.ugv.y - c[1])).fold(f64::INFINITY, f64::min)).fold(f64::INFINITY, f64::min)
+    };
+    let avoid = fly("outdoor_follow.toml", &sets);
+    let end = avoid.trace.last().unwrap().ugv;
+    assert!(clearance(&avoid.trace) > 0.12 + 0.34, "came within {:.2} m of a cone's axis", clearance(&avoid.trace));
+    assert!(end.x > 6.5, "got past the cones: ended at x = {:.2}", end.x);
+    let blind = fly("outdoor_follow.toml", &[&sets[..], &["follow.avoid.enabled=false"]].concat());
+    assert!(clearance(&blind.trace) < 0.12 + 0.34, "the authors' follower drives into the first cone");
+}
+
+#[test]
 fn expectations_set_the_exit_code() {
     let dir = tempfile::tempdir().unwrap();
     let base = std::fs::read_to_string(repo().join("scenes/indoor_tracking.toml")).unwrap();

@@ -310,6 +310,11 @@ impl Perception {
                 Some(p) => Some(p.xy().coords),
                 None => est.p_cam.map(|p| (believed_camera(ugv, &believed, t_world_cam) * p).xy().coords),
             };
+            // The returns in the UGV's levelled body frame, as the robot has them from its
+            // sensors' mount and its IMU's gravity.
+            let (t_world_lidar, level) = (t_world_cam * self.fusion.extrinsic(), UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw));
+            let points = cloud.points.iter().map(|p| level * (t_world_lidar * p.p.cast::<f64>() - ugv.p_world));
+            follower.observe(t, &believed, points, waypoint);
             self.twist = follower.step(waypoint, &believed, 1.0 / self.lidar_hz);
             if let Some(r) = rec.as_deref_mut() {
                 r.command(t, waypoint, &self.twist);

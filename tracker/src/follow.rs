@@ -1,7 +1,9 @@
 //! Vehicle control (paper §4.5, the authors' scout_ros): the drone's estimate in the world frame
 //! is the UGV's waypoint, and a PID on (distance, yaw) errors drives it there, keeping a stand-off
 //! distance: stop inside the stop radius, turn in place when the bearing error is large.
-use nalgebra::Vector2;
+use nalgebra::{Point3, Vector2};
+
+use crate::avoid::{AvoidConfig, Avoidance};
 
 /// A planar velocity command for a differential or skid-steer base (ROS `cmd_vel`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -39,6 +41,8 @@ pub struct FollowConfig {
     /// detector finds it again, rad/s (default 0.5; 0: wait there, as the authors' code, which
     /// never finds a drone that left the view).
     pub search_yaw_rate_radps: f64,
+    /// Obstacle avoidance on the LiDAR's returns (beyond the paper; `crate::avoid`).
+    pub avoid: AvoidConfig,
 }
 
 impl Default for FollowConfig {
@@ -55,6 +59,7 @@ impl Default for FollowConfig {
             max_speed_mps: 0.3,
             max_yaw_rate_radps: 1.0,
             search_yaw_rate_radps: 0.5,
+            avoid: AvoidConfig::default(),
         }
     }
 }
@@ -75,7 +80,7 @@ impl FollowConfig {
         if !(self.search_yaw_rate_radps >= 0.0 && self.search_yaw_rate_radps <= self.max_yaw_rate_radps) {
             return Err(("search_yaw_rate_radps", format!("expected 0 to max_yaw_rate_radps ({}), found {}", self.max_yaw_rate_radps, self.search_yaw_rate_radps)));
         }
-        Ok(())
+        self.avoid.validate()
     }
 }
 
@@ -88,30 +93,43 @@ pub struct Pose2 {
 
 pub struct Follower {
     pub cfg: FollowConfig,
+    avoidance: Avoidance,
     integral_distance: f64,
     integral_yaw: f64,
     /// Where the drone was last estimated: the waypoint while the track is lost.
     last_waypoint: Option<Vector2<f64>>,
     /// The sign of the last turn made after the drone: the way to search.
     last_turn: f64,
+    /// Turning in place to find the lost drone, until it is found.
+    searching: bool,
 }
 
-fn wrap(a: f64) -> f64 {
+pub(crate) fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 impl Follower {
     pub fn new(cfg: FollowConfig) -> Self {
-        Follower { cfg, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0 }
+        let avoidance = Avoidance::new(cfg.avoid.clone());
+        Follower { cfg, avoidance, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0, searching: false }
+    }
+
+    /// A LiDAR frame at time t, for the obstacle avoidance: `points` in the UGV's levelled body
+    /// frame (x forward, z up from the ground under it), the drone estimated at `drone`.
+    pub fn observe(&mut self, t: f64, ugv: &Pose2, points: impl Iterator<Item = Point3<f64>>, drone: Option<Vector2<f64>>) {
+        if self.cfg.avoid.enabled {
+            self.avoidance.observe(t, ugv, points, drone);
+        }
     }
 
     /// The twist toward the drone's estimate. Without one (the track lost): toward where it was
     /// last estimated, so that a drone that left the view is looked for where it left, then,
-    /// there, turning in place the way the UGV last turned after it; before any estimate,
-    /// standing still.
+    /// there (or as near as the stand-off and the obstacles let it go), turning in place the way
+    /// the UGV last turned after it until it is found; before any estimate, standing still.
     pub fn step(&mut self, estimate: Option<Vector2<f64>>, ugv: &Pose2, dt: f64) -> Twist {
         if let Some(w) = estimate {
             self.last_waypoint = Some(w);
+            self.searching = false;
             let t = self.command(&w, ugv, dt);
             if t.w_radps != 0.0 {
                 self.last_turn = t.w_radps.signum();
@@ -119,17 +137,34 @@ impl Follower {
             return t;
         }
         let Some(w) = self.last_waypoint else { return Twist::default() };
-        let t = self.command(&w, ugv, dt);
         let search = self.cfg.search_yaw_rate_radps;
-        if t.v_mps == 0.0 && t.w_radps.abs() < search { Twist { v_mps: 0.0, w_radps: self.last_turn * search } } else { t }
+        if !self.searching {
+            let t = self.command(&w, ugv, dt);
+            // There, or as near as it may go, and facing it: search from now on. Latched, so
+            // that the turn toward the waypoint and the search's turn do not hold each other.
+            self.searching = search > 0.0 && t.v_mps == 0.0 && t.w_radps.abs() < search;
+            if !self.searching {
+                return t;
+            }
+        }
+        Twist { v_mps: 0.0, w_radps: self.last_turn * search }
     }
 
-    /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call.
+    /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call,
+    /// round the obstacles seen (`crate::avoid`).
     pub fn command(&mut self, waypoint: &Vector2<f64>, ugv: &Pose2, dt: f64) -> Twist {
         let c = &self.cfg;
         let to = waypoint - ugv.p;
         let e_d = to.norm() - c.standoff_m;
-        let e_yaw = wrap(to.y.atan2(to.x) - ugv.yaw);
+        let bearing = to.y.atan2(to.x);
+        // Closing in, round what is in the way; boxed in, stand.
+        let heading = if e_d > c.stop_radius_m { self.avoidance.heading(ugv, bearing) } else { Some(bearing) };
+        let Some(heading) = heading else {
+            self.integral_distance = 0.0;
+            return Twist::default();
+        };
+        let max_speed = if heading == bearing { c.max_speed_mps } else { c.max_speed_mps.min(c.avoid.speed_mps) };
+        let e_yaw = wrap(heading - ugv.yaw);
         let drive = e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
         // The integrals only run while their term acts, so they do not wind up at a stop.
         if drive {
@@ -138,7 +173,10 @@ impl Follower {
             self.integral_distance = 0.0;
         }
         self.integral_yaw = (self.integral_yaw + e_yaw * dt).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
-        let v = if drive { (c.kp_distance * e_d + c.ki_distance * self.integral_distance).clamp(-c.max_speed_mps, c.max_speed_mps) } else { 0.0 };
+        let mut v = if drive { (c.kp_distance * e_d + c.ki_distance * self.integral_distance).clamp(-c.max_speed_mps, max_speed) } else { 0.0 };
+        if v < 0.0 && !self.avoidance.clear_behind(ugv) {
+            v = 0.0;
+        }
         let w = (c.kp_yaw * e_yaw + c.ki_yaw * self.integral_yaw).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
         Twist { v_mps: v, w_radps: w }
     }
@@ -169,7 +207,10 @@ mod tests {
         let t = f.command(&Vector2::new(5.1, 0.0), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(t.v_mps, 0.0, "inside the stop radius of the stand-off");
         let t = f.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
-        assert!(t.v_mps < 0.0, "too close: back off");
+        assert_eq!(t.v_mps, 0.0, "too close, but the ground behind was never seen: stay");
+        let mut blind = Follower::new(FollowConfig { standoff_m: 5.0, avoid: AvoidConfig { enabled: false, ..Default::default() }, ..Default::default() });
+        let t = blind.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
+        assert!(t.v_mps < 0.0, "without avoidance (the authors' code), too close: back off");
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! The method of Luo & Wen (2023), free of any simulator: it takes sensor frames and poses and
 //! returns estimates and commands, so the same code can run on the robot.
+pub mod avoid;
 pub mod calibration;
 pub mod cluster;
 pub mod detect;

@@ -1,0 +1,360 @@
+//! Obstacle avoidance for the follower, beyond the paper: the authors' scout_ros drives straight
+//! at the waypoint, and a long follow in the field ends against a rock. A local costmap, as ROS's
+//! costmap_2d keeps, and a heading chosen on it, as a vector-field-histogram planner does:
+//! - LiDAR returns between `min_height_m` and `max_height_m` above the ground the UGV stands on
+//!   (the band the chassis and the sensor head sweep), within `range_m`, mark cells of a grid in
+//!   the world frame; a cell is an obstacle once it has returned points in two frames, so a
+//!   single stray return stops nothing;
+//! - cells are remembered for `memory_s`: the Avia sees nothing within its 1 m blind zone, nor
+//!   beside or behind the UGV, so what it saw ahead must still be there when the UGV closes on
+//!   it, turns past it or backs toward it. Returns below the band are the ground: cells seen
+//!   free;
+//! - returns near the drone's estimate are not obstacles: the UGV follows the drone;
+//! - the way toward the waypoint is clear when the footprint, grown by `margin_m`, can drive
+//!   `lookahead_m` straight along it without going deeper into an obstacle cell. An obstacle
+//!   already within the margin (one being skirted) blocks only the footprint grown by half of
+//!   it, so the UGV can drive along it and away from it;
+//! - while the way is blocked the follower steers for the clear heading nearest to the
+//!   waypoint's bearing instead, keeping to the side it took, at no more than `speed_mps`, and
+//!   stands when none is clear;
+//! - backing off, it stops unless the way behind is clear and its ground was seen: it backs
+//!   only over what it drove toward before (`back_unseen = true`: blind, as the authors');
+//! - turning in place is not checked: the Scout-mini turns about its centre.
+//!
+//! It is local: an obstacle wider than the lookahead can see round (a wall between the UGV and
+//! the drone) can hold the UGV in front of it. While it steers round, the fixed camera may lose
+//! the drone.
+use nalgebra::{Point3, Vector2};
+
+use crate::follow::{Pose2, wrap};
+use crate::voxel::{VoxelMap, floor_i32};
+
+/// The costmap's cell edge, m: finer than the margin, coarse enough to keep a frame's cells few.
+const CELL_M: f64 = 0.1;
+/// Returns this near the drone's estimate (horizontally) are the drone, m: its 0.23 m half-span
+/// and the estimate's error.
+const CLEAR_M: f64 = 0.5;
+/// The share of the ground behind that must have been seen for the UGV to back over it: the
+/// scan pattern leaves some cells without a return.
+const SEEN_FRACTION: f64 = 0.8;
+/// Headings tried around the UGV when the way to the waypoint is blocked: one per 5°.
+const HEADINGS: usize = 72;
+
+/// The follower's obstacle avoidance: the scenario's `[follow.avoid]`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct AvoidConfig {
+    /// Check each command against the obstacles the LiDAR saw (default true; false: the
+    /// authors' scout_ros, which drives straight at the waypoint).
+    pub enabled: bool,
+    /// The UGV's footprint, length and width, m (default [0.62, 0.68]: the simulated
+    /// Scout-mini's collision geometry, whose wheel spheres stand out of the real one's 0.58 m).
+    pub footprint_m: [f64; 2],
+    /// Clearance kept around the footprint, m (default 0.15).
+    pub margin_m: f64,
+    /// Returns this high above the ground or higher are obstacles, m (default 0.08: below the
+    /// Scout-mini's 0.107 m ground clearance, above the ground's returns).
+    pub min_height_m: f64,
+    /// Returns above this height are not: the UGV passes under them, m (default 0.6, over the
+    /// sensor head at 0.45 m).
+    pub max_height_m: f64,
+    /// Returns farther than this from the UGV are not taken, m (default 4).
+    pub range_m: f64,
+    /// An obstacle cell is forgotten this long after its last return, s (default 30).
+    pub memory_s: f64,
+    /// The way is checked this far ahead (or behind, backing), m (default 1.5).
+    pub lookahead_m: f64,
+    /// Forward speed limit while steering round an obstacle, m/s (default 0.5): the UGV turns
+    /// toward the clear heading as it drives, so its path cuts inside the heading's.
+    pub speed_mps: f64,
+    /// Back off over ground the LiDAR has not seen (default false: only over ground seen, since
+    /// the Avia does not see behind; true: blind, as the authors' code, which keeps the stand-off
+    /// but can back into what it never saw).
+    pub back_unseen: bool,
+}
+
+impl Default for AvoidConfig {
+    fn default() -> Self {
+        AvoidConfig { enabled: true, footprint_m: [0.62, 0.68], margin_m: 0.15, min_height_m: 0.08, max_height_m: 0.6, range_m: 4.0, memory_s: 30.0, lookahead_m: 1.5, speed_mps: 0.5, back_unseen: false }
+    }
+}
+
+impl AvoidConfig {
+    /// The first value out of range, as (key within `[follow]`, what is expected).
+    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+        for (v, key) in [(self.footprint_m[0], "avoid.footprint_m[0]"), (self.footprint_m[1], "avoid.footprint_m[1]"), (self.range_m, "avoid.range_m"), (self.memory_s, "avoid.memory_s"), (self.lookahead_m, "avoid.lookahead_m"), (self.speed_mps, "avoid.speed_mps")] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err((key, format!("expected a positive number, found {v}")));
+            }
+        }
+        for (v, key) in [(self.margin_m, "avoid.margin_m"), (self.min_height_m, "avoid.min_height_m")] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((key, format!("expected a non-negative number, found {v}")));
+            }
+        }
+        if !(self.max_height_m.is_finite() && self.max_height_m > self.min_height_m) {
+            return Err(("avoid.max_height_m", format!("expected a number above min_height_m ({}), found {}", self.min_height_m, self.max_height_m)));
+        }
+        Ok(())
+    }
+}
+
+struct Cell {
+    frames: u32,
+    last_s: f64,
+}
+
+pub struct Avoidance {
+    pub cfg: AvoidConfig,
+    cells: VoxelMap<(i32, i32), Cell>,
+    /// Cells whose ground returned points, and when last: the space seen free.
+    ground: VoxelMap<(i32, i32), f64>,
+    /// The heading last taken round an obstacle (world, rad).
+    last_heading: Option<f64>,
+}
+
+impl Avoidance {
+    pub fn new(cfg: AvoidConfig) -> Self {
+        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None }
+    }
+
+    /// A LiDAR frame at time t: `points` in the UGV's levelled body frame (x forward, z up from
+    /// the ground under it), the UGV at `ugv` in the world, the drone estimated at `drone`.
+    pub fn observe(&mut self, t: f64, ugv: &Pose2, points: impl Iterator<Item = Point3<f64>>, drone: Option<Vector2<f64>>) {
+        let c = &self.cfg;
+        let (s, co) = ugv.yaw.sin_cos();
+        for p in points {
+            if p.z > c.max_height_m || p.xy().coords.norm_squared() > c.range_m * c.range_m {
+                continue;
+            }
+            let w = ugv.p + Vector2::new(co * p.x - s * p.y, s * p.x + co * p.y);
+            let key = (floor_i32(w.x / CELL_M), floor_i32(w.y / CELL_M));
+            if p.z < c.min_height_m {
+                self.ground.insert(key, t);
+                continue;
+            }
+            if drone.is_some_and(|d| (w - d).norm_squared() < CLEAR_M * CLEAR_M) {
+                continue;
+            }
+            let cell = self.cells.entry(key).or_insert(Cell { frames: 0, last_s: f64::NEG_INFINITY });
+            if cell.last_s < t {
+                cell.frames += 1;
+                cell.last_s = t;
+            }
+        }
+        let (memory, forget) = (c.memory_s, 2.0 * c.range_m + c.lookahead_m);
+        let at = ugv.p / CELL_M;
+        let keep = |k: &(i32, i32), last: f64| t - last <= memory && (Vector2::new(k.0 as f64 + 0.5, k.1 as f64 + 0.5) - at).norm() * CELL_M <= forget;
+        self.cells.retain(|k, cell| keep(k, cell.last_s));
+        self.ground.retain(|k, last| keep(k, *last));
+    }
+
+    /// The obstacle cells' centres in the UGV's body frame, those the footprint can reach within
+    /// the lookahead.
+    fn near(&self, ugv: &Pose2) -> Vec<Vector2<f64>> {
+        let c = &self.cfg;
+        let reach = c.lookahead_m + 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]).norm() + c.margin_m + CELL_M;
+        let (s, co) = ugv.yaw.sin_cos();
+        self.cells
+            .iter()
+            .filter(|(_, cell)| cell.frames >= 2)
+            .map(|(k, _)| Vector2::new(k.0 as f64 + 0.5, k.1 as f64 + 0.5) * CELL_M - ugv.p)
+            .filter(|d| d.norm() <= reach)
+            .map(|d| Vector2::new(co * d.x + s * d.y, -s * d.x + co * d.y))
+            .collect()
+    }
+
+    /// How far (m, up to the lookahead) the footprint, turned to `dir` (a unit vector in the body
+    /// frame), can drive straight along it before it would go deeper into an obstacle: into the
+    /// footprint grown by the margin for an obstacle outside that, grown by half the margin for
+    /// one within the margin already (one being skirted).
+    fn reach(&self, obstacles: &[Vector2<f64>], dir: Vector2<f64>) -> f64 {
+        let c = &self.cfg;
+        let half = 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]);
+        let full = c.lookahead_m;
+        obstacles.iter().fold(full, |reach, o| {
+            // The obstacle along the heading (x) and across it (y).
+            let (x, y) = (o.dot(&dir), dir.x * o.y - dir.y * o.x);
+            let inside_margin = (half.x + c.margin_m - x.abs()).min(half.y + c.margin_m - y.abs()) > 0.0;
+            let m = if inside_margin { 0.5 * c.margin_m } else { c.margin_m };
+            // Behind, or clear to the side: driving on never goes deeper. Beside the footprint
+            // (its side the nearer edge) driving on keeps the depth the same.
+            if x <= 0.0 || y.abs() >= half.y + m || half.y + m - y.abs() <= half.x + m - x.abs() {
+                return reach;
+            }
+            reach.min((x - half.x - m).max(0.0))
+        })
+    }
+
+    /// The heading (world, rad) to drive along toward a waypoint at `bearing`: the bearing itself
+    /// while the way is clear for the lookahead; else the clear heading nearest to it, of one per
+    /// 5° around the UGV (of two as near, the nearer to the heading taken last); None when none
+    /// is clear.
+    pub fn heading(&mut self, ugv: &Pose2, bearing: f64) -> Option<f64> {
+        if !self.cfg.enabled {
+            return Some(bearing);
+        }
+        let obstacles = self.near(ugv);
+        let full = self.cfg.lookahead_m;
+        let clear = |a: f64| self.reach(&obstacles, Vector2::new(a.cos(), a.sin())) >= full;
+        let goal = wrap(bearing - ugv.yaw);
+        if obstacles.is_empty() || clear(goal) {
+            self.last_heading = None;
+            return Some(bearing);
+        }
+        let last = self.last_heading.map(|h| wrap(h - ugv.yaw));
+        let cost = |a: f64| (wrap(a - goal).abs(), last.map_or(0.0, |l| wrap(a - l).abs()));
+        let best = (0..HEADINGS).map(|k| std::f64::consts::TAU * k as f64 / HEADINGS as f64).filter(|a| clear(*a)).min_by(|a, b| {
+            let (ca, cb) = (cost(*a), cost(*b));
+            (ca.0 - cb.0).abs().lt(&1e-9).then(|| ca.1.total_cmp(&cb.1)).unwrap_or(ca.0.total_cmp(&cb.0))
+        })?;
+        let h = wrap(ugv.yaw + best);
+        self.last_heading = Some(h);
+        Some(h)
+    }
+
+    /// Whether backing straight is clear for the lookahead: nothing seen in the way, and the
+    /// ground the footprint would sweep seen (the Avia does not see behind: what was not seen
+    /// ahead before is not known to be free).
+    pub fn clear_behind(&self, ugv: &Pose2) -> bool {
+        let c = &self.cfg;
+        if !c.enabled {
+            return true;
+        }
+        let half = 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]);
+        let (nx, ny) = ((c.lookahead_m / CELL_M).ceil() as i32, (2.0 * half.y / CELL_M).ceil() as i32);
+        let (s, co) = ugv.yaw.sin_cos();
+        let seen = (0..nx)
+            .flat_map(|i| (0..=ny).map(move |j| Vector2::new(-half.x - (i as f64 + 0.5) * CELL_M, -half.y + j as f64 * CELL_M)))
+            .filter(|b| {
+                let w = ugv.p + Vector2::new(co * b.x - s * b.y, s * b.x + co * b.y);
+                self.ground.contains_key(&(floor_i32(w.x / CELL_M), floor_i32(w.y / CELL_M)))
+            })
+            .count();
+        (c.back_unseen || seen as f64 >= SEEN_FRACTION * (nx * (ny + 1)) as f64) && self.reach(&self.near(ugv), Vector2::new(-1.0, 0.0)) >= c.lookahead_m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64, yaw: f64) -> Pose2 {
+        Pose2 { p: Vector2::new(x, y), yaw }
+    }
+
+    /// Returns of a standing cylinder (a rock, a trunk) at `c` with radius r, as the Avia would
+    /// see them from `ugv`: only its near side, only within its 70° field of view and beyond its
+    /// 1 m blind zone, 0.1–0.4 m up; in the levelled body frame.
+    fn scan(ugv: &Pose2, c: Vector2<f64>, r: f64) -> Vec<Point3<f64>> {
+        let mut out = Vec::new();
+        for k in 0..72 {
+            let a = k as f64 * std::f64::consts::TAU / 72.0;
+            let w = c + Vector2::new(a.cos(), a.sin()) * r;
+            let rel = w - ugv.p;
+            if rel.dot(&Vector2::new(a.cos(), a.sin())) > 0.0 {
+                continue; // the far side
+            }
+            let (s, co) = ugv.yaw.sin_cos();
+            let b = Vector2::new(co * rel.x + s * rel.y, -s * rel.x + co * rel.y);
+            if b.norm() < 1.0 || b.y.atan2(b.x).abs() > 35.2_f64.to_radians() {
+                continue;
+            }
+            for z in [0.1, 0.25, 0.4] {
+                out.push(Point3::new(b.x, b.y, z));
+            }
+        }
+        out
+    }
+
+    /// Drives a unicycle toward `goal` with the follower's PID and this avoidance, the rock at
+    /// `rock` seen each 0.1 s; returns the closest the footprint's centre came to the rock and
+    /// the distance left to the goal.
+    fn drive(avoid: bool, rock: Vector2<f64>, r: f64, goal: Vector2<f64>) -> (f64, f64) {
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { max_speed_mps: 1.0, avoid: AvoidConfig { enabled: avoid, ..Default::default() }, ..Default::default() });
+        let mut ugv = at(0.0, 0.0, 0.0);
+        let mut closest = f64::INFINITY;
+        for i in 0..400 {
+            let t = i as f64 * 0.1;
+            f.observe(t, &ugv, scan(&ugv, rock, r).into_iter(), None);
+            let cmd = f.step(Some(goal), &ugv, 0.1);
+            for _ in 0..10 {
+                ugv.yaw += cmd.w_radps * 0.01;
+                ugv.p += Vector2::new(ugv.yaw.cos(), ugv.yaw.sin()) * cmd.v_mps * 0.01;
+                closest = closest.min((ugv.p - rock).norm());
+            }
+        }
+        (closest, (goal - ugv.p).norm())
+    }
+
+    #[test]
+    fn the_ugv_drives_around_a_rock_on_its_way_and_still_arrives() {
+        let (rock, r, goal) = (Vector2::new(3.0, 0.1), 0.4, Vector2::new(7.0, 0.0));
+        let (closest, left) = drive(false, rock, r, goal);
+        assert!(closest < r, "without avoidance it drives through the rock: {closest:.2} m");
+        assert!(left < 0.3);
+        let (closest, left) = drive(true, rock, r, goal);
+        // The footprint's half-width is 0.34 m: its side must stay off the rock's surface.
+        assert!(closest > r + 0.34 + 0.03, "came within {closest:.2} m of the rock's centre");
+        assert!(left < 0.3, "stopped {left:.2} m short of the goal");
+    }
+
+    #[test]
+    fn only_returns_in_the_chassis_band_near_the_ugv_and_off_the_drone_are_obstacles() {
+        let mut a = Avoidance::new(AvoidConfig::default());
+        let ugv = at(0.0, 0.0, 0.0);
+        let ahead = |z: f64| (0..5).map(move |k| Point3::new(1.2, -0.2 + 0.1 * k as f64, z));
+        for (t, z) in [(0.0, 0.03), (0.1, 0.9)] {
+            a.observe(t, &ugv, ahead(z), None);
+        }
+        assert_eq!(a.heading(&ugv, 0.0), Some(0.0), "ground and overhead returns");
+        a.observe(0.2, &ugv, ahead(0.3), Some(Vector2::new(1.3, 0.0)));
+        a.observe(0.3, &ugv, ahead(0.3), Some(Vector2::new(1.3, 0.0)));
+        assert_eq!(a.heading(&ugv, 0.0), Some(0.0), "the drone's own returns");
+        a.observe(0.4, &ugv, ahead(0.3), None);
+        assert_eq!(a.heading(&ugv, 0.0), Some(0.0), "one frame is not an obstacle yet");
+        a.observe(0.5, &ugv, ahead(0.3), None);
+        let h = a.heading(&ugv, 0.0).expect("a way round");
+        assert!(h.abs() > 0.3, "a wall segment 1.2 m ahead: heading {h:.2}");
+        assert_eq!(a.heading(&ugv, 0.0), Some(h), "the same side again");
+        // Backing goes only over ground seen, and not into what was seen ahead.
+        let ground = || (0..50).flat_map(|i| (0..12).map(move |j| Point3::new(-2.45 + 0.1 * i as f64, -0.55 + 0.1 * j as f64, 0.01)));
+        assert!(!a.clear_behind(&ugv), "the ground behind not seen");
+        assert!(Avoidance::new(AvoidConfig { back_unseen: true, ..Default::default() }).clear_behind(&ugv), "blind, as the authors'");
+        let turned = at(0.0, 0.0, std::f64::consts::PI);
+        a.observe(1.0, &turned, ground(), None);
+        assert!(a.clear_behind(&ugv));
+        assert!(!a.clear_behind(&turned), "the wall segment, remembered behind");
+        assert!(!a.clear_behind(&at(0.0, 5.0, 0.0)), "ground never seen");
+        // Obstacles are forgotten after memory_s.
+        a.observe(31.0, &turned, ground(), None);
+        assert!(a.clear_behind(&turned));
+    }
+
+    #[test]
+    fn a_ugv_skirting_an_obstacle_may_drive_along_it_and_away_but_not_into_it() {
+        let mut a = Avoidance::new(AvoidConfig::default());
+        let ugv = at(0.0, 0.0, 0.0);
+        // A wall ending beside the UGV, within the margin on its left.
+        let wall = || (0..13).map(|k| Point3::new(-1.0 + 0.1 * k as f64, 0.38, 0.3));
+        a.observe(0.0, &ugv, wall(), None);
+        a.observe(0.1, &ugv, wall(), None);
+        assert_eq!(a.heading(&ugv, 0.0), Some(0.0), "along it");
+        assert_eq!(a.heading(&ugv, -0.5), Some(-0.5), "away from it");
+        let h = a.heading(&ugv, 1.2).expect("a way");
+        assert!(h < 0.3, "into it is blocked: heading {h:.2}");
+    }
+
+    #[test]
+    fn boxed_in_there_is_no_heading() {
+        let mut a = Avoidance::new(AvoidConfig::default());
+        let ugv = at(0.0, 0.0, 0.0);
+        let ring = || (0..64).map(|k| {
+            let b = k as f64 * std::f64::consts::TAU / 64.0;
+            Point3::new(1.0 * b.cos(), 1.0 * b.sin(), 0.3)
+        });
+        a.observe(0.0, &ugv, ring(), None);
+        a.observe(0.1, &ugv, ring(), None);
+        assert_eq!(a.heading(&ugv, 0.3), None);
+    }
+}
