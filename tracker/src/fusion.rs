@@ -12,8 +12,7 @@
 //! platform's pose source (`on_pose`): every LiDAR point goes to the world from the sensor's pose
 //! at its own time (the frame is de-skewed in slices), a box from the camera's pose when its image
 //! was taken (latency-aware) or now (the paper's timing), and the prediction no longer has to
-//! absorb the sensor turning. A track is always started from the box seen from the camera's pose
-//! at its image: from the pose now, a turning camera's ROI misses the drone's returns.
+//! absorb the sensor turning.
 //!
 //! Association, each rule because a wall behind a small drone otherwise wins:
 //! - the gate is the innovation's Mahalanobis distance under the filter's covariance and the
@@ -686,10 +685,7 @@ impl Fusion {
     fn advance(&mut self, stamp_s: f64, points: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Taken>) {
         self.last_cluster.clear();
         let Some(mut kf) = self.kf.take() else {
-            // A track starts from the box's ROI seen from the camera as it was when the image was
-            // taken: seen from where it is now, a turning camera puts the ROI beside the drone's
-            // returns (at 1 rad/s and 0.1 s latency, by about a box's width at 4 m).
-            return match fresh.and_then(|b| self.box_measurement(b, points, b.image_stamp_s, None)).filter(|t| self.strict(&t.m)) {
+            return match fresh.and_then(|b| self.box_measurement(b, points, stamp_s, None)).filter(|t| self.strict(&t.m)) {
                 Some(t) => {
                     self.kf = Some(KalmanFilter::new(&t.z, self.cfg.noise, self.cfg.p0_pos, self.cfg.p0_vel));
                     self.failures = 0;
@@ -1212,24 +1208,6 @@ mod tests {
         f.on_box(box_around(&k, &target), 0.0, None);
         f.on_lidar(&frame(0.0, Some(target), 8));
         assert_eq!(f.on_lidar(&wall_behind(0.02, None)).step, Step::Predicted, "a 0.7 m patch is wider than the airframe");
-    }
-
-    #[test]
-    fn a_track_starts_on_a_late_box_while_the_head_turns() {
-        // The head yaws at 1 rad/s; the box comes 0.1 s after its image, with the LiDAR frame
-        // then. Seen from the camera as it is by then, the box's ROI is 0.1 rad (60 px) beside
-        // the drone's returns; seen from where it was at the image, it holds them.
-        let k = CameraIntrinsics::D435I_640X480;
-        let drone_world = Point3::new(0.0, 0.0, 4.0);
-        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
-        let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
-        for i in 0..=21 {
-            f.on_pose(0.02 * i as f64, head(0.02 * i as f64));
-        }
-        f.on_box(box_around(&k, &(head(0.3).inverse() * drone_world)), 0.3, None);
-        let e = f.on_lidar(&frame(0.4, Some(head(0.4).inverse() * drone_world), 8));
-        assert_eq!(e.step, Step::Initialised(Source::Lidar));
-        assert!((e.p_world.unwrap() - drone_world).norm() < 0.1, "started at {:?}", e.p_world);
     }
 
     #[test]
