@@ -14,6 +14,7 @@ fn changed(key: &str, v: &toml::Value) -> toml::Value {
         toml::Value::Float(x) => toml::Value::Float(if *x == 0.0 { 0.01 } else { x * 0.75 }),
         toml::Value::String(s) if key == "tracker.mode" => toml::Value::String(if s == "fusion" { "lidar-only" } else { "fusion" }.into()),
         toml::Value::String(s) if key == "tracker.frame" => toml::Value::String(if s == "world" { "camera" } else { "world" }.into()),
+        toml::Value::Array(a) => toml::Value::Array(a.iter().map(|x| changed(key, x)).collect()),
         other => panic!("no changed value for {key} = {other}"),
     }
 }

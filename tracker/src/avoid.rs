@@ -17,8 +17,10 @@
 //! - while the way is blocked the follower steers for the clear heading nearest to the
 //!   waypoint's bearing instead, keeping to the side it took, at no more than `speed_mps`, and
 //!   stands when none is clear;
-//! - backing off, it stops unless the way behind is clear and its ground was seen: it backs
-//!   only over what it drove toward before (`back_unseen = true`: blind, as the authors');
+//! - backing off, it stops when what it saw ahead before is in the way; with `back_unseen =
+//!   false` also unless the ground behind was seen: it then backs only over what it drove
+//!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
+//!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
 //! - turning in place is not checked: the Scout-mini turns about its centre.
 //!
 //! It is local: an obstacle wider than the lookahead can see round (a wall between the UGV and
@@ -67,15 +69,15 @@ pub struct AvoidConfig {
     /// Forward speed limit while steering round an obstacle, m/s (default 0.5): the UGV turns
     /// toward the clear heading as it drives, so its path cuts inside the heading's.
     pub speed_mps: f64,
-    /// Back off over ground the LiDAR has not seen (default false: only over ground seen, since
-    /// the Avia does not see behind; true: blind, as the authors' code, which keeps the stand-off
-    /// but can back into what it never saw).
+    /// Back off over ground the LiDAR has not seen (default true: blind, as the authors' code,
+    /// which keeps the stand-off but can back into what it never saw; false: only over ground
+    /// seen, else it stands, and the drone passing over it is lost more often).
     pub back_unseen: bool,
 }
 
 impl Default for AvoidConfig {
     fn default() -> Self {
-        AvoidConfig { enabled: true, footprint_m: [0.62, 0.68], margin_m: 0.15, min_height_m: 0.08, max_height_m: 0.6, range_m: 4.0, memory_s: 30.0, lookahead_m: 1.5, speed_mps: 0.5, back_unseen: false }
+        AvoidConfig { enabled: true, footprint_m: [0.62, 0.68], margin_m: 0.15, min_height_m: 0.08, max_height_m: 0.6, range_m: 4.0, memory_s: 30.0, lookahead_m: 1.5, speed_mps: 0.5, back_unseen: true }
     }
 }
 
@@ -301,7 +303,7 @@ mod tests {
 
     #[test]
     fn only_returns_in_the_chassis_band_near_the_ugv_and_off_the_drone_are_obstacles() {
-        let mut a = Avoidance::new(AvoidConfig::default());
+        let mut a = Avoidance::new(AvoidConfig { back_unseen: false, ..Default::default() });
         let ugv = at(0.0, 0.0, 0.0);
         let ahead = |z: f64| (0..5).map(move |k| Point3::new(1.2, -0.2 + 0.1 * k as f64, z));
         for (t, z) in [(0.0, 0.03), (0.1, 0.9)] {
@@ -320,7 +322,7 @@ mod tests {
         // Backing goes only over ground seen, and not into what was seen ahead.
         let ground = || (0..50).flat_map(|i| (0..12).map(move |j| Point3::new(-2.45 + 0.1 * i as f64, -0.55 + 0.1 * j as f64, 0.01)));
         assert!(!a.clear_behind(&ugv), "the ground behind not seen");
-        assert!(Avoidance::new(AvoidConfig { back_unseen: true, ..Default::default() }).clear_behind(&ugv), "blind, as the authors'");
+        assert!(Avoidance::new(AvoidConfig::default()).clear_behind(&ugv), "blind, as the authors'");
         let turned = at(0.0, 0.0, std::f64::consts::PI);
         a.observe(1.0, &turned, ground(), None);
         assert!(a.clear_behind(&ugv));

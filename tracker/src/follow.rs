@@ -207,10 +207,10 @@ mod tests {
         let t = f.command(&Vector2::new(5.1, 0.0), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(t.v_mps, 0.0, "inside the stop radius of the stand-off");
         let t = f.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
-        assert_eq!(t.v_mps, 0.0, "too close, but the ground behind was never seen: stay");
-        let mut blind = Follower::new(FollowConfig { standoff_m: 5.0, avoid: AvoidConfig { enabled: false, ..Default::default() }, ..Default::default() });
-        let t = blind.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
-        assert!(t.v_mps < 0.0, "without avoidance (the authors' code), too close: back off");
+        assert!(t.v_mps < 0.0, "too close: back off");
+        let mut seen_only = Follower::new(FollowConfig { standoff_m: 5.0, avoid: AvoidConfig { back_unseen: false, ..Default::default() }, ..Default::default() });
+        let t = seen_only.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
+        assert_eq!(t.v_mps, 0.0, "too close, but backing only over ground seen, and none was: stay");
     }
 
     #[test]
