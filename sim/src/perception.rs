@@ -312,8 +312,9 @@ impl Perception {
             };
             // The returns in the UGV's levelled body frame, as the robot has them from its
             // sensors' mount and its IMU's gravity.
-            let (t_world_lidar, level) = (t_world_cam * self.fusion.extrinsic(), UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw));
-            let points = cloud.points.iter().map(|p| level * (t_world_lidar * p.p.cast::<f64>() - ugv.p_world));
+            let level = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw);
+            let t_level_lidar = Isometry3::from_parts(Translation3::from(-(level * ugv.p_world)), level) * t_world_cam * self.fusion.extrinsic();
+            let points = cloud.points.iter().map(|p| t_level_lidar * p.p.cast::<f64>());
             follower.observe(t, &believed, points, waypoint);
             self.twist = follower.step(waypoint, &believed, 1.0 / self.lidar_hz);
             if let Some(r) = rec.as_deref_mut() {

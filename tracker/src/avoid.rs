@@ -26,7 +26,7 @@
 //! It is local: an obstacle wider than the lookahead can see round (a wall between the UGV and
 //! the drone) can hold the UGV in front of it. While it steers round, the fixed camera may lose
 //! the drone.
-use nalgebra::{Point3, Vector2};
+use nalgebra::{Point3, UnitComplex, Vector2};
 
 use crate::follow::{Pose2, wrap};
 use crate::voxel::{VoxelMap, floor_i32};
@@ -106,11 +106,22 @@ struct Cell {
     last_s: f64,
 }
 
+type Key = (i32, i32);
+
+fn key_of(w: &Vector2<f64>) -> Key {
+    (floor_i32(w.x / CELL_M), floor_i32(w.y / CELL_M))
+}
+
+fn centre(k: &Key) -> Vector2<f64> {
+    Vector2::new(k.0 as f64 + 0.5, k.1 as f64 + 0.5) * CELL_M
+}
+
 pub struct Avoidance {
     pub cfg: AvoidConfig,
-    cells: VoxelMap<(i32, i32), Cell>,
-    /// Cells whose ground returned points, and when last: the space seen free.
-    ground: VoxelMap<(i32, i32), f64>,
+    cells: VoxelMap<Key, Cell>,
+    /// Cells whose ground returned points, and when last: the space seen free (kept only for
+    /// `back_unseen = false`, the one thing that reads it).
+    ground: VoxelMap<Key, f64>,
     /// The heading last taken round an obstacle (world, rad).
     last_heading: Option<f64>,
 }
@@ -124,14 +135,18 @@ impl Avoidance {
     /// the ground under it), the UGV at `ugv` in the world, the drone estimated at `drone`.
     pub fn observe(&mut self, t: f64, ugv: &Pose2, points: impl Iterator<Item = Point3<f64>>, drone: Option<Vector2<f64>>) {
         let c = &self.cfg;
-        let (s, co) = ugv.yaw.sin_cos();
+        if !c.enabled {
+            return;
+        }
+        let yaw = UnitComplex::new(ugv.yaw);
         for p in points {
-            if p.z > c.max_height_m || p.xy().coords.norm_squared() > c.range_m * c.range_m {
+            let ground = p.z < c.min_height_m;
+            if p.z > c.max_height_m || (ground && c.back_unseen) || p.xy().coords.norm_squared() > c.range_m * c.range_m {
                 continue;
             }
-            let w = ugv.p + Vector2::new(co * p.x - s * p.y, s * p.x + co * p.y);
-            let key = (floor_i32(w.x / CELL_M), floor_i32(w.y / CELL_M));
-            if p.z < c.min_height_m {
+            let w = ugv.p + yaw * p.xy().coords;
+            let key = key_of(&w);
+            if ground {
                 self.ground.insert(key, t);
                 continue;
             }
@@ -145,8 +160,7 @@ impl Avoidance {
             }
         }
         let (memory, forget) = (c.memory_s, 2.0 * c.range_m + c.lookahead_m);
-        let at = ugv.p / CELL_M;
-        let keep = |k: &(i32, i32), last: f64| t - last <= memory && (Vector2::new(k.0 as f64 + 0.5, k.1 as f64 + 0.5) - at).norm() * CELL_M <= forget;
+        let keep = |k: &Key, last: f64| t - last <= memory && (centre(k) - ugv.p).norm() <= forget;
         self.cells.retain(|k, cell| keep(k, cell.last_s));
         self.ground.retain(|k, last| keep(k, *last));
     }
@@ -156,13 +170,13 @@ impl Avoidance {
     fn near(&self, ugv: &Pose2) -> Vec<Vector2<f64>> {
         let c = &self.cfg;
         let reach = c.lookahead_m + 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]).norm() + c.margin_m + CELL_M;
-        let (s, co) = ugv.yaw.sin_cos();
+        let yaw = UnitComplex::new(ugv.yaw);
         self.cells
             .iter()
             .filter(|(_, cell)| cell.frames >= 2)
-            .map(|(k, _)| Vector2::new(k.0 as f64 + 0.5, k.1 as f64 + 0.5) * CELL_M - ugv.p)
+            .map(|(k, _)| centre(k) - ugv.p)
             .filter(|d| d.norm() <= reach)
-            .map(|d| Vector2::new(co * d.x + s * d.y, -s * d.x + co * d.y))
+            .map(|d| yaw.inverse_transform_vector(&d))
             .collect()
     }
 
@@ -223,17 +237,17 @@ impl Avoidance {
         if !c.enabled {
             return true;
         }
-        let half = 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]);
-        let (nx, ny) = ((c.lookahead_m / CELL_M).ceil() as i32, (2.0 * half.y / CELL_M).ceil() as i32);
-        let (s, co) = ugv.yaw.sin_cos();
-        let seen = (0..nx)
-            .flat_map(|i| (0..=ny).map(move |j| Vector2::new(-half.x - (i as f64 + 0.5) * CELL_M, -half.y + j as f64 * CELL_M)))
-            .filter(|b| {
-                let w = ugv.p + Vector2::new(co * b.x - s * b.y, s * b.x + co * b.y);
-                self.ground.contains_key(&(floor_i32(w.x / CELL_M), floor_i32(w.y / CELL_M)))
-            })
-            .count();
-        (c.back_unseen || seen as f64 >= SEEN_FRACTION * (nx * (ny + 1)) as f64) && self.reach(&self.near(ugv), Vector2::new(-1.0, 0.0)) >= c.lookahead_m
+        let ground_seen = || {
+            let half = 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]);
+            let (nx, ny) = ((c.lookahead_m / CELL_M).ceil() as i32, (2.0 * half.y / CELL_M).ceil() as i32);
+            let yaw = UnitComplex::new(ugv.yaw);
+            let seen = (0..nx)
+                .flat_map(|i| (0..=ny).map(move |j| Vector2::new(-half.x - (i as f64 + 0.5) * CELL_M, -half.y + j as f64 * CELL_M)))
+                .filter(|b| self.ground.contains_key(&key_of(&(ugv.p + yaw * b))))
+                .count();
+            seen as f64 >= SEEN_FRACTION * (nx * (ny + 1)) as f64
+        };
+        (c.back_unseen || ground_seen()) && self.reach(&self.near(ugv), Vector2::new(-1.0, 0.0)) >= c.lookahead_m
     }
 }
 

@@ -117,9 +117,7 @@ impl Follower {
     /// A LiDAR frame at time t, for the obstacle avoidance: `points` in the UGV's levelled body
     /// frame (x forward, z up from the ground under it), the drone estimated at `drone`.
     pub fn observe(&mut self, t: f64, ugv: &Pose2, points: impl Iterator<Item = Point3<f64>>, drone: Option<Vector2<f64>>) {
-        if self.cfg.avoid.enabled {
-            self.avoidance.observe(t, ugv, points, drone);
-        }
+        self.avoidance.observe(t, ugv, points, drone);
     }
 
     /// The twist toward the drone's estimate. Without one (the track lost): toward where it was
@@ -163,7 +161,7 @@ impl Follower {
             self.integral_distance = 0.0;
             return Twist::default();
         };
-        let max_speed = if heading == bearing { c.max_speed_mps } else { c.max_speed_mps.min(c.avoid.speed_mps) };
+        let max_speed = if heading == bearing { c.max_speed_mps } else { c.max_speed_mps.min(self.avoidance.cfg.speed_mps) };
         let e_yaw = wrap(heading - ugv.yaw);
         let drive = e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
         // The integrals only run while their term acts, so they do not wind up at a stop.
