@@ -8,8 +8,9 @@
 //! - outdoors, following: the Scout-mini starts facing a tree or the building 6–16 m away and
 //!   follows a drone flying waypoints around it, so that trunks, crowns and walls stand along the
 //!   line of sight and behind the drone, while the UGV turns after it.
-//! A drawn flight the scene cannot hold (placement, speed), or one that comes within 1.2 m of
-//! the hand-held head (inside the Avia's blind zone), is drawn again. The table gives per
+//! A drawn flight the scene cannot hold (placement, speed), one that comes within 1.2 m of the
+//! hand-held head (inside the Avia's blind zone), or one the drone cannot fly (more than
+//! `FLYABLE_M` off its reference over the run) is drawn again. The table gives per
 //! flight the 3D RMSE, p95, the false-lock share and the RMSE at ranges ≤ 5 m.
 use std::path::PathBuf;
 
@@ -55,7 +56,14 @@ struct FlightResult {
     rmse_within_5m: Option<f64>,
     seconds_within_5m: f64,
     median_range_m: f64,
+    /// How the drone flew its reference: RMSE from it, m, and its largest tilt, degrees.
+    uav_reference_rmse_m: f64,
+    uav_max_tilt_deg: f64,
 }
+
+/// The largest RMSE from its flight's reference at which the drone counts as having flown it, m
+/// (flyable flights stay within centimetres; unflyable ones are metres off).
+const FLYABLE_M: f64 = 0.2;
 
 fn arr(p: &[f64]) -> String {
     format!("[{}]", p.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(","))
@@ -160,6 +168,10 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
                 }
             }
             match sim::run::run(&sc) {
+                // A flight the drone cannot fly (it overshoots its reference by metres, flips,
+                // or strikes the wall: a tight figure-eight at 2.5 m/s) is outside what the
+                // suite stands for, drones flying at up to 3 m/s: draw another.
+                Ok(out) if out.score.uav.reference_rmse_m > FLYABLE_M && attempt < 50 => continue,
                 Ok(out) => break (name, drawn, out),
                 // A flight the scene cannot hold: draw another.
                 Err(e) if e.is_bad_input() && attempt < 50 => continue,
@@ -180,9 +192,11 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             rmse_within_5m: within,
             seconds_within_5m: n5 as f64 / t.lidar_rate_hz.max(1e-9),
             median_range_m: ranges.get(ranges.len() / 2).copied().unwrap_or(f64::NAN),
+            uav_reference_rmse_m: out.score.uav.reference_rmse_m,
+            uav_max_tilt_deg: out.score.uav.max_tilt_deg,
         };
         let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
-        eprintln!("{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} ≤5 m {} ({:.0} s) range {:.1} m", r.name, f(r.rmse_3d_m), f(r.p95_error_m), r.false_lock_fraction, r.locked_fraction, f(r.rmse_within_5m), r.seconds_within_5m, r.median_range_m);
+        eprintln!("{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference", r.name, f(r.rmse_3d_m), f(r.p95_error_m), r.false_lock_fraction, r.locked_fraction, f(r.rmse_within_5m), r.seconds_within_5m, r.median_range_m, r.uav_reference_rmse_m);
         results.push(r);
     }
     let mut within: Vec<f64> = results.iter().filter_map(|r| r.rmse_within_5m).collect();
@@ -204,6 +218,8 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             "rmse_within_5m": r.rmse_within_5m,
             "seconds_within_5m": r.seconds_within_5m,
             "median_range_m": r.median_range_m,
+            "uav_reference_rmse_m": r.uav_reference_rmse_m,
+            "uav_max_tilt_deg": r.uav_max_tilt_deg,
         })).collect::<Vec<_>>(),
     });
     println!("{}", serde_json::to_string_pretty(&summary).context("printing the results")?);

@@ -15,6 +15,8 @@ fn a_generated_indoor_and_outdoor_flight_are_tracked_without_a_false_lock() {
     for r in results {
         assert_eq!(r["false_lock_fraction"].as_f64(), Some(0.0), "{r}");
         assert!(r["rmse_3d_m"].as_f64().is_some_and(|e| e < 0.3), "{r}");
+        // A flight the drone cannot fly is drawn again.
+        assert!(r["uav_reference_rmse_m"].as_f64().is_some_and(|e| e <= 0.2), "{r}");
     }
     // The same seed draws the same flights.
     let again = tandem(&["stress", "--start", "8", "--flights", "2", "--detector", "oracle", "--duration-s", "5"]);
