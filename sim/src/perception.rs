@@ -9,7 +9,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
 use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
-use tracker::fusion::{Fusion, FusionConfig, Frame, Mode};
+use tracker::fusion::{Frame, Fusion, FusionConfig, Mode};
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
 use crate::error::Result;
@@ -316,7 +316,7 @@ impl Perception {
             let t_level_lidar = Isometry3::from_parts(Translation3::from(-(level * ugv.p_world)), level) * t_world_cam * self.fusion.extrinsic();
             let points = cloud.points.iter().map(|p| t_level_lidar * p.p.cast::<f64>());
             follower.observe(t, &believed, points, waypoint);
-            self.twist = follower.step(waypoint, &believed, 1.0 / self.lidar_hz);
+            self.twist = if est.tentative() { follower.hold() } else { follower.step(waypoint, &believed, 1.0 / self.lidar_hz) };
             if let Some(r) = rec.as_deref_mut() {
                 r.command(t, waypoint, &self.twist);
             }
@@ -447,11 +447,18 @@ mod tests {
         let mut b = bench(vec![]);
         let s = fly(&mut b, 2.0);
         // The first image at t = 0 is ticked at once, its box arrives after the 60 ms latency and
-        // is applied on the LiDAR frame that ends then; with a 70 ms latency, on the next one.
-        assert_eq!(s.time_to_lock_s, Some(0.06));
-        let mut late = bench(vec![]);
-        late.perception.latency_s = 0.07;
-        assert_eq!(fly(&mut late, 0.5).time_to_lock_s, Some(0.08));
+        // is applied on the LiDAR frame that ends then, starting a track; the second, of the
+        // image at 62.5 ms, confirms it on the frame ending at 140 ms.
+        assert_eq!(s.time_to_lock_s, Some(0.14));
+        // Reported from the first box, at 60 ms; with a 70 ms latency, on the next frame.
+        let first = |latency_s: f64| {
+            let mut b = bench(vec![]);
+            b.perception.fusion.cfg.confirm_boxes = 1;
+            b.perception.latency_s = latency_s;
+            fly(&mut b, 0.5).time_to_lock_s
+        };
+        assert_eq!(first(0.06), Some(0.06));
+        assert_eq!(first(0.07), Some(0.08));
         assert!(s.locked_fraction > 0.99 && s.false_lock_fraction == 0.0, "{s:?}");
         assert!(s.rmse_3d_m.unwrap() < 0.05, "{s:?}");
         // Frames are rendered only when the detector ticks before the next one: 16 of 30 a second.

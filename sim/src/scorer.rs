@@ -64,7 +64,7 @@ impl TrackerScorer {
         let s = self;
         s.lidar_frames += 1;
         s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: truth_cam });
-        if matches!(est.step, Step::Initialised(_)) && s.first_lock_s.is_none() {
+        if est.p_cam.is_some() && s.first_lock_s.is_none() {
             s.first_lock_s = Some(t);
         }
         if let Step::Updated(src) | Step::Initialised(src) = est.step {

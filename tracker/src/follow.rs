@@ -120,6 +120,12 @@ impl Follower {
         self.avoidance.observe(t, ugv, points, drone);
     }
 
+    /// The twist while a new track awaits the box that confirms it (`Estimate::tentative`): none.
+    /// Turning on to search would carry the candidate out of the view before its second box.
+    pub fn hold(&self) -> Twist {
+        Twist::default()
+    }
+
     /// The twist toward the drone's estimate. Without one (the track lost): toward where it was
     /// last estimated, so that a drone that left the view is looked for where it left, then,
     /// there (or as near as the stand-off and the obstacles let it go), turning in place the way

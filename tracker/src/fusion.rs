@@ -12,7 +12,8 @@
 //! platform's pose source (`on_pose`): every LiDAR point goes to the world from the sensor's pose
 //! at its own time (the frame is de-skewed in slices), a box from the camera's pose when its image
 //! was taken (latency-aware) or now (the paper's timing), and the prediction no longer has to
-//! absorb the sensor turning.
+//! absorb the sensor turning. A track is always started from the box seen from the camera's pose
+//! at its image: from the pose now, a turning camera's ROI misses the drone's returns.
 //!
 //! Association, each rule because a wall behind a small drone otherwise wins:
 //! - the gate is the innovation's Mahalanobis distance under the filter's covariance and the
@@ -33,11 +34,15 @@
 //! - a track whose prediction, in view, has had no admissible LiDAR return near it for
 //!   `max_unseen_s` is dropped: the beams pass through where it says the drone is;
 //! - a box's ROI depth at which the box would be wider than the airframe can be (`roi.max_span_m`)
-//!   is the background seen past a drone the ROI missed, and is refused (roi.rs).
+//!   is the background seen past a drone the ROI missed, and is refused; so is a LiDAR depth
+//!   behind the depth image's of the box's own instant (`roi.check_lidar_with_image`, roi.rs);
+//! - a new track is tentative, filtered but not reported, until `confirm_boxes` boxes have been
+//!   taken into it: one false box on a trunk starts a track the other rules drop only later.
 //!
 //! R per source: a box's measurement has its bearing from the box and its range from LiDAR (or
 //! the depth image, whose error grows as z²); a cluster's centroid is off the airframe's centre
-//! across the ray by more. Each R is diagonal in (across, across, along) the viewing ray.
+//! across the ray by more. Each R is diagonal in (across, across, along) the viewing ray. A box
+//! taken after its image has R grown by the drone's predicted motion over the latency.
 //!
 //! The paper applies a box to the next LiDAR frame after it arrives; `latency_aware` instead
 //! applies its bearing at its image's timestamp, against the LiDAR frame nearest that time, by
@@ -297,6 +302,12 @@ pub struct FusionConfig {
     /// are refused). Requiring a whole cluster instead drops drones in view at 5 m (measured:
     /// the stress suite's mean locked share 0.83 → 0.73).
     pub max_unseen_s: f64,
+    /// A new track is reported once this many boxes have been taken into it, the one that
+    /// started it included (default 2; 1: at once, as the paper). Until then it is tentative:
+    /// filtered, never output. A single false box on a trunk or a wall otherwise starts a track
+    /// that is reported metres off until a rule drops it (measured: the stress suite's flight
+    /// 1, a box on the tree behind, a track 15 m off for 0.3 s).
+    pub confirm_boxes: u32,
 }
 
 impl Default for FusionConfig {
@@ -322,6 +333,7 @@ impl Default for FusionConfig {
             max_box_gap_s: 1.0,
             max_out_of_view_s: 0.1,
             max_unseen_s: 0.1,
+            confirm_boxes: 2,
         }
     }
 }
@@ -341,7 +353,8 @@ impl FusionConfig {
             max_box_gap_s: f64::INFINITY,
             max_out_of_view_s: f64::INFINITY,
             max_unseen_s: f64::INFINITY,
-            roi: RoiConfig { max_span_m: f64::INFINITY, ..Default::default() },
+            roi: RoiConfig { max_span_m: f64::INFINITY, check_lidar_with_image: false, ..Default::default() },
+            confirm_boxes: 1,
             ..Default::default()
         }
     }
@@ -364,6 +377,9 @@ impl FusionConfig {
         if self.cluster_min_points < 1 || self.cluster_max_points < self.cluster_min_points {
             return Err(("cluster_max_points", format!("expected at least cluster_min_points (≥ 1), found {} and {}", self.cluster_max_points, self.cluster_min_points)));
         }
+        if self.confirm_boxes < 1 {
+            return Err(("confirm_boxes", "expected at least 1 box".into()));
+        }
         if self.max_failures < 1 {
             return Err(("max_failures", "expected at least 1 frame".into()));
         }
@@ -377,7 +393,10 @@ impl FusionConfig {
 pub enum Step {
     /// No track, and nothing to start one from.
     Searching,
+    /// A track started from a box (output from now on only with `confirm_boxes = 1`).
     Initialised(Source),
+    /// A track not yet confirmed by `confirm_boxes` boxes: filtered, not output.
+    Tentative,
     Updated(Source),
     /// Tracking without a measurement: the prediction is the output.
     Predicted,
@@ -391,6 +410,7 @@ impl Step {
         match self {
             Step::Searching => "searching".into(),
             Step::Initialised(s) => format!("initialised-{}", s.name()),
+            Step::Tentative => "tentative".into(),
             Step::Updated(s) => format!("updated-{}", s.name()),
             Step::Predicted => "predicted".into(),
             Step::Lost => "lost".into(),
@@ -410,6 +430,13 @@ pub struct Estimate {
     pub step: Step,
     /// The measurement the filter took this frame, if any.
     pub measurement: Option<Measurement>,
+}
+
+impl Estimate {
+    /// A track that awaits the box to confirm it: filtered, not output.
+    pub fn tentative(&self) -> bool {
+        self.p_cam.is_none() && matches!(self.step, Step::Initialised(_) | Step::Tentative)
+    }
 }
 
 struct PendingBox {
@@ -451,6 +478,8 @@ struct Taken {
     m: Measurement,
     z: Vector3<f64>,
     r: Matrix3<f64>,
+    /// The unit viewing ray to it, filter frame.
+    ray: Vector3<f64>,
 }
 
 /// One LiDAR frame as the filter saw it, kept to replay after a late box.
@@ -484,6 +513,8 @@ pub struct Fusion {
     out_of_view_since: Option<f64>,
     /// Since when the prediction, in view, has had no LiDAR return near it.
     unseen_since: Option<f64>,
+    /// Boxes taken into the track since it started.
+    boxes_taken: u32,
     /// Latency-aware: how far a box's measurement lies from the cluster of the same instant,
     /// smoothed; added to the clusters between boxes (filter frame).
     cluster_offset: Option<Vector3<f64>>,
@@ -530,6 +561,7 @@ impl Fusion {
             last_box_s: f64::NEG_INFINITY,
             out_of_view_since: None,
             unseen_since: None,
+            boxes_taken: 0,
         }
     }
 
@@ -586,13 +618,13 @@ impl Fusion {
             None => (m.p_cam.coords, Matrix3::identity()),
         };
         let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot);
+        let ray = rot * m.p_cam.coords.normalize();
         if part != Part::Whole {
-            let ray = rot * m.p_cam.coords.normalize();
             let along = ray * ray.transpose();
             let untaken = if part == Part::Bearing { along } else { Matrix3::identity() - along };
             r += untaken * (UNTAKEN_M * UNTAKEN_M);
         }
-        Taken { m, z, r }
+        Taken { m, z, r, ray }
     }
 
     /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
@@ -607,6 +639,31 @@ impl Fusion {
             (_, None) => Some(std::borrow::Cow::Borrowed(points)),
         };
         measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s, b.part, prediction))
+    }
+
+    /// A box's measurement from the image at `image_s`, taken at `now` with the camera's pose
+    /// then (R per source only: the paper's R is one number). It lies off the drone's position
+    /// now by the drone's motion over the latency less the camera's turning after it, as
+    /// predicted: across the ray in its bearing, and along it too in a depth image's range
+    /// (LiDAR's is the frame's own). R grows by that error's outer product, so that a box of a
+    /// drone flying fast across the view no longer pulls the track back to where it was.
+    fn lagged(&self, mut t: Taken, kf: &KalmanFilter, image_s: f64, now: f64) -> Taken {
+        if !matches!(self.cfg.measurement_noise, MeasurementNoise::PerSource { .. }) {
+            return t;
+        }
+        let x = kf.position();
+        let then = Point3::from(x - kf.velocity() * (now - image_s).max(0.0));
+        let seen = match (self.t_f_cam(image_s), self.t_f_cam(now)) {
+            (Some(img), Some(cur)) => cur * img.inverse() * then,
+            _ => then,
+        };
+        let lag = seen.coords - x;
+        let error = match t.m.source {
+            Source::DepthImage => lag,
+            Source::Lidar | Source::Cluster => lag - t.ray * t.ray.dot(&lag),
+        };
+        t.r += error * error.transpose();
+        t
     }
 
     /// The strict criterion for (re)initialising: the depth must come from the sensor the mode
@@ -685,11 +742,15 @@ impl Fusion {
     fn advance(&mut self, stamp_s: f64, points: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Taken>) {
         self.last_cluster.clear();
         let Some(mut kf) = self.kf.take() else {
-            return match fresh.and_then(|b| self.box_measurement(b, points, stamp_s, None)).filter(|t| self.strict(&t.m)) {
+            // A track starts from the box's ROI seen from the camera as it was when the image was
+            // taken: seen from where it is now, a turning camera puts the ROI beside the drone's
+            // returns (at 1 rad/s and 0.1 s latency, by about a box's width at 4 m).
+            return match fresh.and_then(|b| self.box_measurement(b, points, b.image_stamp_s, None)).filter(|t| self.strict(&t.m)) {
                 Some(t) => {
                     self.kf = Some(KalmanFilter::new(&t.z, self.cfg.noise, self.cfg.p0_pos, self.cfg.p0_vel));
                     self.failures = 0;
                     self.last_box_s = stamp_s;
+                    self.boxes_taken = 1;
                     (Step::Initialised(t.m.source), Some(t))
                 }
                 None => (Step::Searching, None),
@@ -697,7 +758,7 @@ impl Fusion {
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
         let prediction = Point3::from(kf.position());
-        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(prediction))).filter(|t| self.gated(&kf, t));
+        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(prediction)).map(|t| self.lagged(t, &kf, b.image_stamp_s, stamp_s))).filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
             if taken.is_none() {
@@ -706,6 +767,7 @@ impl Fusion {
         }
         if taken.is_some_and(|t| t.m.source != Source::Cluster) {
             self.last_box_s = stamp_s;
+            self.boxes_taken += 1;
         }
         let step = match &taken {
             Some(t) => {
@@ -807,6 +869,8 @@ impl Fusion {
 
     fn estimate(&self, stamp_s: f64, step: Step, measurement: Option<Measurement>) -> Estimate {
         let pose = self.t_f_cam(stamp_s);
+        let kf = self.kf.as_ref().filter(|_| self.boxes_taken >= self.cfg.confirm_boxes);
+        let step = if self.kf.is_some() && kf.is_none() && !matches!(step, Step::Initialised(_)) { Step::Tentative } else { step };
         let to_cam = |kf: &KalmanFilter| match pose {
             Some(p) => {
                 let r = p.rotation.inverse();
@@ -815,13 +879,13 @@ impl Fusion {
             }
             None => (Point3::from(kf.position()), kf.velocity(), kf.position_covariance()),
         };
-        let cam = self.kf.as_ref().map(to_cam);
+        let cam = kf.map(to_cam);
         Estimate {
             stamp_s,
             p_cam: cam.map(|c| c.0),
             v_cam: cam.map(|c| c.1),
             covariance: cam.map(|c| c.2),
-            p_world: pose.and(self.kf.as_ref()).map(|k| Point3::from(k.position())),
+            p_world: pose.and(kf).map(|k| Point3::from(k.position())),
             step,
             measurement,
         }
@@ -854,6 +918,7 @@ impl Fusion {
         }
         kf.update(&m.z, &m.r);
         self.last_box_s = self.last_box_s.max(t);
+        self.boxes_taken += 1;
         // The frames since: a box's measurement stands as it was; a cluster is associated again
         // with the corrected prediction (the one taken then leaned on the uncorrected one).
         let mut history = std::mem::take(&mut self.history);
@@ -904,6 +969,12 @@ mod tests {
         PointCloud { stamp_s: stamp, duration_s: 0.02, points }
     }
 
+    /// The defaults, but a track reported from its first box (the rules tested here are not
+    /// about confirmation).
+    fn immediate() -> FusionConfig {
+        FusionConfig { confirm_boxes: 1, ..Default::default() }
+    }
+
     fn box_around(k: &CameraIntrinsics, p: &Point3<f64>) -> BBox {
         let uv = k.project(p).unwrap();
         BBox { u0: uv.x - 40.0, v0: uv.y - 12.0, u1: uv.x + 40.0, v1: uv.y + 12.0 }
@@ -912,7 +983,7 @@ mod tests {
     #[test]
     fn every_branch_of_algorithm_1() {
         let k = CameraIntrinsics::D435I_640X480;
-        let cfg = FusionConfig { max_failures: 5, ..Default::default() };
+        let cfg = FusionConfig { max_failures: 5, ..immediate() };
         let mut f = Fusion::new(cfg, k, t_cam_lidar());
         let target = Point3::new(0.1, -0.2, 3.0);
         // Searching: no box yet, LiDAR alone does not start a track.
@@ -942,6 +1013,33 @@ mod tests {
     }
 
     #[test]
+    fn a_track_is_reported_once_a_second_box_confirms_it_and_a_lone_box_never_is() {
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.1, -0.2, 3.0);
+        let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
+        f.on_box(box_around(&k, &target), 0.0, None);
+        let e = f.on_lidar(&frame(0.0, Some(target), 8));
+        assert_eq!((e.step, e.p_cam), (Step::Initialised(Source::Lidar), None), "one box is not yet a track");
+        assert_eq!(f.on_lidar(&frame(0.02, Some(target), 8)).step, Step::Tentative);
+        f.on_box(box_around(&k, &target), 0.03, None);
+        let e = f.on_lidar(&frame(0.04, Some(target), 8));
+        assert_eq!(e.step, Step::Updated(Source::Lidar));
+        assert!((e.p_cam.expect("confirmed") - target).norm() < 0.05);
+        // A lone box on a trunk whose returns hold the track: never reported, and dropped when
+        // no box has come for max_box_gap_s.
+        let trunk = Point3::new(-0.5, 0.3, 6.0);
+        let mut f = Fusion::new(FusionConfig { static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..Default::default() }, k, t_cam_lidar());
+        f.on_box(box_around(&k, &trunk), 0.0, None);
+        let steps: Vec<Estimate> = (0..60).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(trunk), 8))).collect();
+        assert!(steps.iter().all(|e| e.p_cam.is_none()), "a lone box is never reported");
+        assert!(steps.iter().any(|e| e.step == Step::Lost));
+        // As the paper, reported from its first box.
+        let mut f = Fusion::new(immediate(), k, t_cam_lidar());
+        f.on_box(box_around(&k, &trunk), 0.0, None);
+        assert!(f.on_lidar(&frame(0.0, Some(trunk), 8)).p_cam.is_some());
+    }
+
+    #[test]
     fn a_cluster_measurement_takes_the_whole_airframe_not_its_nearest_fragment() {
         // The drone's returns fall into two fragments 0.2 m apart (two arms); the prediction is
         // nearer the left one. The measurement is their common centre, not the left arm.
@@ -953,7 +1051,7 @@ mod tests {
             f
         };
         for (extent, off) in [(0.5, 0.0), (f64::INFINITY, 0.1)] {
-            let cfg = FusionConfig { cluster_max_extent_m: extent, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..Default::default() };
+            let cfg = FusionConfig { cluster_max_extent_m: extent, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             f.on_box(box_around(&k, &(target - Vector3::new(0.05, 0.0, 0.0))), 0.0, None);
             f.on_lidar(&arms(0.0));
@@ -967,7 +1065,7 @@ mod tests {
     #[test]
     fn a_cluster_outside_the_gate_is_rejected_and_a_box_without_lidar_uses_the_depth_image() {
         let k = CameraIntrinsics::D435I_640X480;
-        let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
+        let mut f = Fusion::new(immediate(), k, t_cam_lidar());
         let target = Point3::new(0.0, 0.0, 3.0);
         f.on_box(box_around(&k, &target), 0.0, None);
         f.on_lidar(&frame(0.0, Some(target), 8));
@@ -977,7 +1075,7 @@ mod tests {
         f.on_box(box_around(&k, &target), 0.03, Some(depth.clone()));
         assert_eq!(f.on_lidar(&frame(0.04, None, 0)).step, Step::Updated(Source::DepthImage));
         // Camera-only never initialises from LiDAR and never clusters.
-        let mut c = Fusion::new(FusionConfig { mode: Mode::CameraOnly, ..Default::default() }, k, t_cam_lidar());
+        let mut c = Fusion::new(FusionConfig { mode: Mode::CameraOnly, ..immediate() }, k, t_cam_lidar());
         c.on_box(box_around(&k, &target), 0.0, Some(depth.clone()));
         assert_eq!(c.on_lidar(&frame(0.0, Some(target), 8)).step, Step::Initialised(Source::DepthImage));
         assert_eq!(c.on_lidar(&frame(0.02, Some(target), 8)).step, Step::Predicted);
@@ -1024,7 +1122,7 @@ mod tests {
         let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
         let mut errors = [0.0, 0.0];
         for (i, aware) in [false, true].into_iter().enumerate() {
-            let cfg = FusionConfig { latency_aware: aware, noise: ProcessNoise::WhiteAcceleration { sigma_a: 1.0 }, measurement_noise: MeasurementNoise::Paper { r: 0.001 }, ..Default::default() };
+            let cfg = FusionConfig { latency_aware: aware, noise: ProcessNoise::WhiteAcceleration { sigma_a: 1.0 }, measurement_noise: MeasurementNoise::Paper { r: 0.001 }, ..immediate() };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             let mut n = 0.0;
             for step in 0..50 {
@@ -1044,6 +1142,41 @@ mod tests {
             errors[i] /= n;
         }
         assert!(errors[1] < 0.5 * errors[0], "latency-aware {:.3} m vs paper {:.3} m", errors[1], errors[0]);
+    }
+
+    #[test]
+    fn a_late_box_of_a_drone_crossing_the_view_does_not_pull_the_track_back() {
+        // The drone crosses at 2 m/s, 3 m away; LiDAR returns from its 0.4 m airframe every
+        // frame, a box every third frame from an image 80 ms old (its bearing 0.16 m behind the
+        // drone). Taken as current with a box's 1.5 cm across the ray, each box pulls the track
+        // back: 0.19 m off on average; with R grown by the lag, 0.05 m.
+        let k = CameraIntrinsics::D435I_640X480;
+        let at = |t: f64| Point3::new(-0.8 + 2.0 * t, 0.0, 3.0);
+        let airframe = |t: f64| {
+            let inv = t_cam_lidar().inverse();
+            let points = (0..34)
+                .map(|i| {
+                    let q = inv * (at(t) + Vector3::new(-0.2 + 0.025 * (i / 2) as f64, 0.02 * (i % 2) as f64, 0.0));
+                    LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 }
+                })
+                .collect();
+            PointCloud { stamp_s: t, duration_s: 0.02, points }
+        };
+        let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
+        let (mut sum, mut n) = (0.0, 0.0);
+        for step in 0..40 {
+            let t = 0.02 * step as f64;
+            if step % 3 == 0 {
+                let uv = k.project(&at(t - 0.08)).unwrap();
+                f.on_box(BBox { u0: uv.x - 46.0, v0: uv.y - 12.0, u1: uv.x + 46.0, v1: uv.y + 12.0 }, t - 0.08, None);
+            }
+            let e = f.on_lidar(&airframe(t));
+            if t > 0.3 {
+                sum += (e.p_cam.expect("tracking").x - at(t + 0.02).x).abs();
+                n += 1.0;
+            }
+        }
+        assert!(sum / n < 0.08, "mean error across the ray {:.3} m", sum / n);
     }
 
     #[test]
@@ -1088,7 +1221,7 @@ mod tests {
         let k = CameraIntrinsics::D435I_640X480;
         let post = Point3::new(0.2, 0.1, 4.0);
         for (gap, dropped) in [(1.0, true), (f64::INFINITY, false)] {
-            let mut f = Fusion::new(FusionConfig { max_box_gap_s: gap, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..Default::default() }, k, t_cam_lidar());
+            let mut f = Fusion::new(FusionConfig { max_box_gap_s: gap, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() }, k, t_cam_lidar());
             f.on_box(box_around(&k, &post), 0.0, None);
             let steps: Vec<Step> = (0..100).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(post), 8)).step).collect();
             let lost = steps.iter().position(|s| *s == Step::Lost);
@@ -1203,11 +1336,29 @@ mod tests {
     fn a_wide_cluster_is_not_the_drone() {
         let k = CameraIntrinsics::D435I_640X480;
         let target = Point3::new(0.0, 0.0, 3.0);
-        let cfg = FusionConfig { gate: Gate::Distance { m2: 0.8 }, frame: Frame::Camera, search_radius_m: 0.6, cluster_max_points: 400, ..Default::default() };
+        let cfg = FusionConfig { gate: Gate::Distance { m2: 0.8 }, frame: Frame::Camera, search_radius_m: 0.6, cluster_max_points: 400, ..immediate() };
         let mut f = Fusion::new(cfg, k, t_cam_lidar());
         f.on_box(box_around(&k, &target), 0.0, None);
         f.on_lidar(&frame(0.0, Some(target), 8));
         assert_eq!(f.on_lidar(&wall_behind(0.02, None)).step, Step::Predicted, "a 0.7 m patch is wider than the airframe");
+    }
+
+    #[test]
+    fn a_track_starts_on_a_late_box_while_the_head_turns() {
+        // The head yaws at 1 rad/s; the box comes 0.1 s after its image, with the LiDAR frame
+        // then. Seen from the camera as it is by then, the box's ROI is 0.1 rad (60 px) beside
+        // the drone's returns; seen from where it was at the image, it holds them.
+        let k = CameraIntrinsics::D435I_640X480;
+        let drone_world = Point3::new(0.0, 0.0, 4.0);
+        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
+        let mut f = Fusion::new(immediate(), k, t_cam_lidar());
+        for i in 0..=21 {
+            f.on_pose(0.02 * i as f64, head(0.02 * i as f64));
+        }
+        f.on_box(box_around(&k, &(head(0.3).inverse() * drone_world)), 0.3, None);
+        let e = f.on_lidar(&frame(0.4, Some(head(0.4).inverse() * drone_world), 8));
+        assert_eq!(e.step, Step::Initialised(Source::Lidar));
+        assert!((e.p_world.unwrap() - drone_world).norm() < 0.1, "started at {:?}", e.p_world);
     }
 
     #[test]
@@ -1222,7 +1373,7 @@ mod tests {
         for (i, frame_kind) in [Frame::Camera, Frame::World].into_iter().enumerate() {
             // (lost_sigma_m and max_unseen_s off: the point is the prediction, which would be
             // dropped after 0.4 s, or 0.1 s without a return where it is.)
-            let mut f = Fusion::new(FusionConfig { frame: frame_kind, lost_sigma_m: f64::INFINITY, max_unseen_s: f64::INFINITY, ..Default::default() }, k, t_cam_lidar());
+            let mut f = Fusion::new(FusionConfig { frame: frame_kind, lost_sigma_m: f64::INFINITY, max_unseen_s: f64::INFINITY, ..immediate() }, k, t_cam_lidar());
             f.on_pose(0.0, head(0.0));
             f.on_box(box_around(&k, &(head(0.0).inverse() * drone_world)), 0.0, None);
             f.on_lidar(&frame(0.0, Some(drone_world), 8));

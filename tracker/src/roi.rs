@@ -66,11 +66,16 @@ pub struct RoiConfig {
     /// F330's 0.53 m from prop tip to prop tip, and half again for a loose box; `inf` = the
     /// paper, which takes any depth).
     pub max_span_m: f64,
+    /// A LiDAR depth behind the depth image's in the same ROI by more than the image's depth
+    /// gap is refused, and the image's taken (default true; false: the paper). The depth image
+    /// is of the box's own instant, the LiDAR frame of a later one: when the drone has moved
+    /// out of the ROI since, the ROI's returns come from the wall behind it.
+    pub check_lidar_with_image: bool,
 }
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, max_span_m: 0.8 }
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, max_span_m: 0.8, check_lidar_with_image: true }
     }
 }
 
@@ -174,11 +179,15 @@ pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Opti
     let r = roi(b, cfg.tau);
     // The largest depth at which the box is no wider or taller than the airframe can be.
     let z_max = cfg.max_span_m * (k.fx / b.width()).min(k.fy / b.height());
+    let image = || depth.and_then(|d| depth_from_image(d, &r, cfg)).filter(|&(z, _)| z <= z_max);
     let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg)).filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
     let (z, samples, source) = match lidar {
-        Some((z, n)) => (z, n, Source::Lidar),
+        Some((z, n)) => match image().filter(|&(zi, _)| cfg.check_lidar_with_image && z > zi + cfg.depth_gap_m + cfg.depth_gap_per_m2 * zi * zi) {
+            Some((zi, ni)) => (zi, ni, Source::DepthImage),
+            None => (z, n, Source::Lidar),
+        },
         None => {
-            let (z, n) = depth_from_image(depth?, &r, cfg).filter(|&(z, _)| z <= z_max)?;
+            let (z, n) = image()?;
             (z, n, Source::DepthImage)
         }
     };
@@ -270,5 +279,24 @@ mod tests {
         assert!(measure(&b, &cfg, &k, None, Some(&far)).is_none(), "the depth image's wall neither");
         let paper = RoiConfig { max_span_m: f64::INFINITY, ..cfg };
         assert_eq!(measure(&b, &paper, &k, Some(&wall), None).map(|m| m.source), Some(Source::Lidar), "the paper takes it");
+    }
+
+    #[test]
+    fn a_lidar_depth_behind_the_depth_image_of_the_boxs_instant_is_the_wall() {
+        // The drone (5.0 m) has left the ROI since the image: the LiDAR frame's returns there
+        // are the wall 0.5 m behind it; the depth image, of the box's instant, has the drone.
+        let k = k();
+        let b = BBox { u0: 290.0, v0: 225.0, u1: 350.0, v1: 255.0 };
+        let (cu, cv) = roi(&b, 0.25).center();
+        let at = |z: f64| -> Vec<Point3<f64>> { (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv, z)).collect() };
+        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![5000; 640 * 480] };
+        let cfg = RoiConfig::default();
+        let m = measure(&b, &cfg, &k, Some(&at(5.5)), Some(&depth)).unwrap();
+        assert_eq!((m.source, m.p_cam.z), (Source::DepthImage, 5.0));
+        // The drone's own returns agree with the image within its depth gap (0.26 m at 5 m).
+        let m = measure(&b, &cfg, &k, Some(&at(5.1)), Some(&depth)).unwrap();
+        assert_eq!(m.source, Source::Lidar);
+        let paper = RoiConfig { check_lidar_with_image: false, ..cfg };
+        assert_eq!(measure(&b, &paper, &k, Some(&at(5.5)), Some(&depth)).map(|m| m.source), Some(Source::Lidar), "the paper takes the wall");
     }
 }
