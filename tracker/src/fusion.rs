@@ -767,7 +767,10 @@ impl Fusion {
         }
         if taken.is_some_and(|t| t.m.source != Source::Cluster) {
             self.last_box_s = stamp_s;
-            self.boxes_taken += 1;
+            // A late box's range is the second part of a box counted with its bearing.
+            if fresh.is_some_and(|b| b.part != Part::Range) {
+                self.boxes_taken += 1;
+            }
         }
         let step = match &taken {
             Some(t) => {
@@ -1033,6 +1036,17 @@ mod tests {
         let steps: Vec<Estimate> = (0..60).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(trunk), 8))).collect();
         assert!(steps.iter().all(|e| e.p_cam.is_none()), "a lone box is never reported");
         assert!(steps.iter().any(|e| e.step == Step::Lost));
+        // Latency-aware, a box's bearing and its range taken a frame apart are one box.
+        let mut f = Fusion::new(FusionConfig { latency_aware: true, confirm_boxes: 3, ..Default::default() }, k, t_cam_lidar());
+        f.on_box(box_around(&k, &target), 0.0, None);
+        assert_eq!(f.on_lidar(&frame(0.0, Some(target), 8)).step, Step::Initialised(Source::Lidar));
+        f.on_lidar(&frame(0.02, Some(target), 8));
+        f.on_box(box_around(&k, &target), 0.03, None);
+        let e = f.on_lidar(&frame(0.04, Some(target), 8));
+        assert!(e.tentative(), "the second box's range does not count again: {:?}", e.step);
+        f.on_box(box_around(&k, &target), 0.05, None);
+        f.on_lidar(&frame(0.06, Some(target), 8));
+        assert!(f.on_lidar(&frame(0.08, Some(target), 8)).p_cam.is_some(), "the third box confirms");
         // As the paper, reported from its first box.
         let mut f = Fusion::new(immediate(), k, t_cam_lidar());
         f.on_box(box_around(&k, &trunk), 0.0, None);
