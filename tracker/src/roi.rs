@@ -105,6 +105,11 @@ impl RoiConfig {
         }
         Ok(())
     }
+
+    /// The depth image's gap between a foreground group and what is behind it, at depth z.
+    fn image_depth_gap(&self, z: f64) -> f64 {
+        self.depth_gap_m + self.depth_gap_per_m2 * z * z
+    }
 }
 
 /// The ROI: the box scaled by τ about its centre.
@@ -155,7 +160,7 @@ pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig) -> Option
     let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).collect();
     // Depth noise grows as z², so a foreground group needs a few pixels, not a fixed count.
     let min = (z.len() / 10).max(3);
-    foreground_mean(&mut z, |z| cfg.depth_gap_m + cfg.depth_gap_per_m2 * z * z, min, cfg.outlier_mads)
+    foreground_mean(&mut z, |z| cfg.image_depth_gap(z), min, cfg.outlier_mads)
 }
 
 /// The cloud's points in the camera frame.
@@ -181,8 +186,10 @@ pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Opti
     let z_max = cfg.max_span_m * (k.fx / b.width()).min(k.fy / b.height());
     let image = || depth.and_then(|d| depth_from_image(d, &r, cfg)).filter(|&(z, _)| z <= z_max);
     let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg)).filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
+    // The image's depth when the LiDAR's lies behind it (read only when the check is on).
+    let behind = |z: f64| cfg.check_lidar_with_image.then(image).flatten().filter(|&(zi, _)| z > zi + cfg.image_depth_gap(zi));
     let (z, samples, source) = match lidar {
-        Some((z, n)) => match image().filter(|&(zi, _)| cfg.check_lidar_with_image && z > zi + cfg.depth_gap_m + cfg.depth_gap_per_m2 * zi * zi) {
+        Some((z, n)) => match behind(z) {
             Some((zi, ni)) => (zi, ni, Source::DepthImage),
             None => (z, n, Source::Lidar),
         },
