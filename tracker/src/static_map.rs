@@ -48,18 +48,70 @@ impl StaticMapConfig {
     }
 }
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 struct Cell {
+    /// Frames the voxel returned points in; 0: never, or forgotten.
     frames: u32,
-    last_frame: u64,
+    /// The frame counter's low 32 bits when last counted (it only tells this frame from the
+    /// others; 8 bytes a cell keep a block at 512).
+    last_frame: u32,
 }
 
 /// A voxel's integer coordinates.
 pub type Voxel = (i32, i32, i32);
 
+/// Voxels are kept in blocks of 4×4×4 (0.6 m at the default edge): a laser's successive returns
+/// mostly fall in one block, so with the blocks recently found at hand (`Recent`) a frame costs
+/// a hash lookup per block it enters, not one per return.
+const BLOCK_BITS: u32 = 2;
+const BLOCK_MASK: i32 = (1 << BLOCK_BITS) - 1;
+type Block = [Cell; 1 << (3 * BLOCK_BITS)];
+
+/// The block holding a voxel, and the voxel's place in it (the shift floors negative indices too).
+fn block_of(k: &Voxel) -> (Voxel, usize) {
+    let (b, m) = (BLOCK_BITS, BLOCK_MASK);
+    ((k.0 >> b, k.1 >> b, k.2 >> b), (((k.0 & m) << (2 * b)) | ((k.1 & m) << b) | (k.2 & m)) as usize)
+}
+
+/// The voxel at place `i` of a block: `block_of`'s inverse.
+fn voxel_in(key: &Voxel, i: usize) -> Voxel {
+    let (b, m, i) = (BLOCK_BITS, BLOCK_MASK, i as i32);
+    ((key.0 << b) | ((i >> (2 * b)) & m), (key.1 << b) | ((i >> b) & m), (key.2 << b) | (i & m))
+}
+
+/// The blocks a frame's latest lookups found, by their key's hash: the Avia's lasers interleave
+/// their returns, so a frame's runs alternate between a few blocks, not one.
+struct Recent([Option<(Voxel, Option<u32>)>; 16]);
+
+impl Recent {
+    fn new() -> Self {
+        Recent([None; 16])
+    }
+
+    fn slot(key: &Voxel) -> usize {
+        let h = (key.0 as u32).wrapping_mul(0x9E37_79B1) ^ (key.1 as u32).wrapping_mul(0x85EB_CA77) ^ (key.2 as u32).wrapping_mul(0xC2B2_AE3D);
+        (h >> 28) as usize
+    }
+
+    /// The block's place in the map (None: not in it), looked up in `index` unless recent.
+    fn find(&mut self, key: &Voxel, index: impl FnOnce() -> Option<u32>) -> Option<u32> {
+        let slot = &mut self.0[Self::slot(key)];
+        match *slot {
+            Some((k, place)) if k == *key => place,
+            _ => {
+                let place = index();
+                *slot = Some((*key, place));
+                place
+            }
+        }
+    }
+}
+
 pub struct StaticMap {
     cfg: StaticMapConfig,
-    cells: VoxelMap<Voxel, Cell>,
+    /// Each block's key and place in `blocks`.
+    index: VoxelMap<Voxel, u32>,
+    blocks: Vec<(Voxel, Block)>,
     frame: u64,
     /// 1 / `voxel_m`: a product a coordinate instead of a division.
     per_m: f64,
@@ -67,7 +119,7 @@ pub struct StaticMap {
 
 impl StaticMap {
     pub fn new(cfg: StaticMapConfig) -> Self {
-        StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, cells: VoxelMap::default(), frame: 0 }
+        StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, index: VoxelMap::default(), blocks: Vec::new(), frame: 0 }
     }
 
     fn voxel(&self, p: &Point3<f64>) -> Voxel {
@@ -75,35 +127,26 @@ impl StaticMap {
         (floor_i32(p.x * s), floor_i32(p.y * s), floor_i32(p.z * s))
     }
 
-    fn is_static_voxel(&self, k: &Voxel) -> bool {
-        self.cells.get(k).is_some_and(|c| c.frames >= self.cfg.min_frames)
-    }
-
     /// The voxel of each world point.
     pub fn voxels(&self, points: &[Point3<f64>]) -> Vec<Voxel> {
         points.iter().map(|p| self.voxel(p)).collect()
     }
 
-    /// Whether each voxel is static. Neighbouring returns of a scan mostly share a voxel, so a run
-    /// of the same voxel is looked up once.
+    /// Whether each voxel is static.
     pub fn static_voxels(&self, voxels: &[Voxel]) -> Vec<bool> {
-        let mut last: Option<(Voxel, bool)> = None;
+        let mut recent = Recent::new();
         voxels
             .iter()
-            .map(|k| match last {
-                Some((l, s)) if l == *k => s,
-                _ => {
-                    let s = self.is_static_voxel(k);
-                    last = Some((*k, s));
-                    s
-                }
+            .map(|k| {
+                let (key, i) = block_of(k);
+                recent.find(&key, || self.index.get(&key).copied()).is_some_and(|b| self.blocks[b as usize].1[i].frames >= self.cfg.min_frames)
             })
             .collect()
     }
 
     /// Whether a world point lies in a static voxel.
     pub fn is_static(&self, p: &Point3<f64>) -> bool {
-        self.is_static_voxel(&self.voxel(p))
+        self.static_voxels(&[self.voxel(p)])[0]
     }
 
     /// Counts one frame's world points (with their voxels), except those within `clear_m` of the
@@ -111,15 +154,22 @@ impl StaticMap {
     pub fn observe(&mut self, points: &[Point3<f64>], voxels: &[Voxel], track: &Point3<f64>, sensor: &Point3<f64>) {
         self.frame += 1;
         let clear2 = self.cfg.clear_m * self.cfg.clear_m;
-        let frame = self.frame;
-        let mut last = None;
-        for (p, key) in points.iter().zip(voxels) {
-            // A voxel counts a frame once: the rest of a run of it changes nothing.
-            if last == Some(*key) || (p - track).norm_squared() < clear2 {
+        let frame = self.frame as u32;
+        let mut recent = Recent::new();
+        for (p, k) in points.iter().zip(voxels) {
+            if (p - track).norm_squared() < clear2 {
                 continue;
             }
-            last = Some(*key);
-            let c = self.cells.entry(*key).or_insert(Cell { frames: 0, last_frame: 0 });
+            let (key, i) = block_of(k);
+            let (index, blocks) = (&mut self.index, &mut self.blocks);
+            let place = recent.find(&key, || {
+                Some(*index.entry(key).or_insert_with(|| {
+                    blocks.push((key, [Cell::default(); 1 << (3 * BLOCK_BITS)]));
+                    (blocks.len() - 1) as u32
+                }))
+            });
+            // A voxel counts a frame once, whatever the number of its points.
+            let c = &mut self.blocks[place.expect("a block is made when missing") as usize].1[i];
             if c.last_frame != frame {
                 c.frames = c.frames.saturating_add(1);
                 c.last_frame = frame;
@@ -127,16 +177,26 @@ impl StaticMap {
         }
         if self.frame % 256 == 0 {
             let (v, forget2) = (self.cfg.voxel_m, self.cfg.forget_m * self.cfg.forget_m);
-            self.cells.retain(|k, _| (Point3::new(k.0 as f64 * v, k.1 as f64 * v, k.2 as f64 * v) - sensor).norm_squared() < forget2);
+            self.blocks.retain_mut(|(key, block)| {
+                for (i, c) in block.iter_mut().enumerate() {
+                    let k = voxel_in(key, i);
+                    if (Point3::new(k.0 as f64 * v, k.1 as f64 * v, k.2 as f64 * v) - sensor).norm_squared() >= forget2 {
+                        *c = Cell::default();
+                    }
+                }
+                block.iter().any(|c| c.frames > 0)
+            });
+            self.index = self.blocks.iter().enumerate().map(|(place, (key, _))| (*key, place as u32)).collect();
         }
     }
 
+    /// How many voxels have returned points (and are not forgotten).
     pub fn len(&self) -> usize {
-        self.cells.len()
+        self.blocks.iter().map(|(_, b)| b.iter().filter(|c| c.frames > 0).count()).sum()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.cells.is_empty()
+        self.len() == 0
     }
 }
 
@@ -167,6 +227,20 @@ mod tests {
             young.observe(&wall(5.0), &young.voxels(&wall(5.0)), &drone, &Point3::origin());
         }
         assert!(!young.is_static(&Point3::new(5.0, 0.7, 1.5)));
+    }
+
+    #[test]
+    fn each_voxel_has_its_own_place_in_one_block() {
+        let mut places = std::collections::HashSet::new();
+        for x in -9..9 {
+            for y in -9..9 {
+                for z in [-5, -1, 0, 3, i32::MIN, i32::MAX] {
+                    let (key, i) = block_of(&(x, y, z));
+                    assert_eq!(voxel_in(&key, i), (x, y, z));
+                    assert!(places.insert((key, i)), "{x} {y} {z}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -31,16 +31,17 @@ impl Hasher for VoxelHasher {
 pub type VoxelMap<K, V> = HashMap<K, V, BuildHasherDefault<VoxelHasher>>;
 
 /// ⌊x⌋ as an integer, saturating as `x.floor() as i32` does, without the libm call that `floor`
-/// is on a baseline x86-64.
+/// is on a baseline x86-64, and without a branch: a room's coordinates change sign from return
+/// to return, and a branch on it is mispredicted half the time.
 pub fn floor_i32(x: f64) -> i32 {
     let t = x as i32;
-    if (t as f64) > x { t.saturating_sub(1) } else { t }
+    t.saturating_sub(((t as f64) > x) as i32)
 }
 
 /// As `floor_i32`, for `x.floor() as i64`.
 pub fn floor_i64(x: f64) -> i64 {
     let t = x as i64;
-    if (t as f64) > x { t.saturating_sub(1) } else { t }
+    t.saturating_sub(((t as f64) > x) as i64)
 }
 
 #[cfg(test)]
