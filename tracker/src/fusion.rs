@@ -647,7 +647,15 @@ impl Fusion {
     /// predicted: across the ray in its bearing, and along it too in a depth image's range
     /// (LiDAR's is the frame's own). R grows by that error's outer product, so that a box of a
     /// drone flying fast across the view no longer pulls the track back to where it was.
-    fn lagged(&self, mut t: Taken, kf: &KalmanFilter, image_s: f64, now: f64) -> Taken {
+    ///
+    /// A LiDAR range is the frame's own only while the drone is still in the ROI: once it has
+    /// moved across the ray by the ROI's half-width since the image, the ROI's returns may come
+    /// through the airframe's gaps from the background just behind it, up to the depth gap the
+    /// image check lets through. So a LiDAR range behind the prediction has R along the ray grown
+    /// toward that gap's square as the drone leaves the ROI (a range in front of the prediction
+    /// cannot be the background, and keeps its R: grown on both sides, it cost the indoor flights
+    /// their range accuracy).
+    fn lagged(&self, mut t: Taken, b: &BBox, kf: &KalmanFilter, image_s: f64, now: f64) -> Taken {
         if !matches!(self.cfg.measurement_noise, MeasurementNoise::PerSource { .. }) {
             return t;
         }
@@ -663,6 +671,12 @@ impl Fusion {
             Source::Lidar | Source::Cluster => lag - t.ray * t.ray.dot(&lag),
         };
         t.r += error * error.transpose();
+        if t.m.source == Source::Lidar && t.ray.dot(&(t.z - x)) > 0.0 {
+            let z = t.m.p_cam.z;
+            let roi_half_m = b.width().min(b.height()) * self.cfg.roi.tau / 2.0 * z / self.k.fx;
+            let left = (error.norm() / roi_half_m).min(1.0);
+            t.r += t.ray * t.ray.transpose() * (left * self.cfg.roi.image_depth_gap(z)).powi(2);
+        }
         t
     }
 
@@ -758,7 +772,7 @@ impl Fusion {
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
         let prediction = Point3::from(kf.position());
-        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(prediction)).map(|t| self.lagged(t, &kf, b.image_stamp_s, stamp_s))).filter(|t| self.gated(&kf, t));
+        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(prediction)).map(|t| self.lagged(t, &b.bbox, &kf, b.image_stamp_s, stamp_s))).filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
             if taken.is_none() {
@@ -843,8 +857,7 @@ impl Fusion {
         let all = self.frame_points(cloud);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
-        let voxels = self.map.as_ref().map(|map| map.voxels(&all));
-        let kept: Option<Vec<usize>> = self.map.as_ref().zip(voxels.as_ref()).map(|(map, v)| map.static_voxels(v).iter().enumerate().filter_map(|(i, &s)| (!s).then_some(i)).collect());
+        let (voxels, kept) = self.map.as_ref().map(|map| map.classify(&all)).unzip();
         let admissible: Option<Vec<Point3<f64>>> = kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
         let points = admissible.as_deref().unwrap_or(&all);
         let fresh = self.pending.take();
@@ -1271,6 +1284,45 @@ mod tests {
         }
         assert!(ranges > 5, "the range of each late box is taken at the next frame: {ranges}");
         assert!(worst < 0.05, "range off by {worst:.3} m");
+    }
+
+    #[test]
+    fn a_late_box_whose_roi_the_drone_has_left_does_not_take_the_wall_behind_for_its_range() {
+        // The drone crosses at 1.8 m/s, 5.5 m away and 0.27 m in front of a wall (within the
+        // depth gap); LiDAR returns from its 0.12 m body every frame, a box every third frame
+        // from an image 80 ms old (the first from a current one). By the frame, the drone has
+        // moved 0.14 m, more than the ROI's half-width (7 cm at 5.5 m), and the ROI's returns
+        // are the wall's. Taken with a box's 3 cm along the ray, each pulled the track 0.25 m back in
+        // range.
+        let k = CameraIntrinsics::D435I_640X480;
+        let at = |t: f64| Point3::new(-1.0 + 1.8 * t, 0.0, 5.5);
+        let scene = |t: f64| {
+            let inv = t_cam_lidar().inverse();
+            let body = (0..12).map(|i| at(t) + Vector3::new(-0.06 + 0.01 * i as f64, 0.01 * (i % 3) as f64, 0.0));
+            let wall = (0..60).flat_map(|i| (0..9).map(move |j| Point3::new(-1.5 + 0.05 * i as f64, -0.04 + 0.01 * j as f64, 5.77)));
+            let points = body
+                .chain(wall)
+                .map(|p| inv * p)
+                .map(|q| LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 })
+                .collect();
+            PointCloud { stamp_s: t, duration_s: 0.02, points }
+        };
+        let mut f = Fusion::new(FusionConfig { static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() }, k, t_cam_lidar());
+        let (mut sum, mut n) = (0.0, 0.0);
+        for step in 0..40 {
+            let t = 0.02 * step as f64;
+            if step % 3 == 0 {
+                let image_s = if step == 0 { t } else { t - 0.08 };
+                let uv = k.project(&at(image_s)).unwrap();
+                f.on_box(BBox { u0: uv.x - 18.0, v0: uv.y - 9.0, u1: uv.x + 18.0, v1: uv.y + 9.0 }, image_s, None);
+            }
+            let e = f.on_lidar(&scene(t));
+            if t > 0.3 {
+                sum += (e.p_cam.expect("tracking").z - at(t + 0.02).z).abs();
+                n += 1.0;
+            }
+        }
+        assert!(sum / n < 0.05, "mean error in range {:.3} m", sum / n);
     }
 
     /// A wall of returns 0.5 m behind a drone at 3 m, in the camera frame (z forward).

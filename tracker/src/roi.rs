@@ -107,7 +107,7 @@ impl RoiConfig {
     }
 
     /// The depth image's gap between a foreground group and what is behind it, at depth z.
-    fn image_depth_gap(&self, z: f64) -> f64 {
+    pub fn image_depth_gap(&self, z: f64) -> f64 {
         self.depth_gap_m + self.depth_gap_per_m2 * z * z
     }
 }

@@ -132,21 +132,22 @@ impl StaticMap {
         points.iter().map(|p| self.voxel(p)).collect()
     }
 
-    /// Whether each voxel is static.
-    pub fn static_voxels(&self, voxels: &[Voxel]) -> Vec<bool> {
+    fn is_static_in(&self, recent: &mut Recent, k: &Voxel) -> bool {
+        let (key, i) = block_of(k);
+        recent.find(&key, || self.index.get(&key).copied()).is_some_and(|b| self.blocks[b as usize].1[i].frames >= self.cfg.min_frames)
+    }
+
+    /// The voxel of each world point, and the indices of the points outside static voxels.
+    pub fn classify(&self, points: &[Point3<f64>]) -> (Vec<Voxel>, Vec<usize>) {
+        let voxels = self.voxels(points);
         let mut recent = Recent::new();
-        voxels
-            .iter()
-            .map(|k| {
-                let (key, i) = block_of(k);
-                recent.find(&key, || self.index.get(&key).copied()).is_some_and(|b| self.blocks[b as usize].1[i].frames >= self.cfg.min_frames)
-            })
-            .collect()
+        let kept = (0..voxels.len()).filter(|&i| !self.is_static_in(&mut recent, &voxels[i])).collect();
+        (voxels, kept)
     }
 
     /// Whether a world point lies in a static voxel.
     pub fn is_static(&self, p: &Point3<f64>) -> bool {
-        self.static_voxels(&[self.voxel(p)])[0]
+        self.is_static_in(&mut Recent::new(), &self.voxel(p))
     }
 
     /// Counts one frame's world points (with their voxels), except those within `clear_m` of the
