@@ -968,21 +968,21 @@ mod tests {
         Isometry3::from_parts(Default::default(), UnitQuaternion::from_matrix(&Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0)))
     }
 
+    /// A 20 ms LiDAR frame of points given in the camera frame.
+    fn cloud(stamp: f64, points_cam: impl IntoIterator<Item = Point3<f64>>) -> PointCloud {
+        let inv = t_cam_lidar().inverse();
+        let points = points_cam
+            .into_iter()
+            .map(|p| inv * p)
+            .map(|q| LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 })
+            .collect();
+        PointCloud { stamp_s: stamp, duration_s: 0.02, points }
+    }
+
     /// A LiDAR frame with `n` returns on a 10 cm blob around `p_cam` (given in the camera frame).
     fn frame(stamp: f64, p_cam: Option<Point3<f64>>, n: usize) -> PointCloud {
-        let inv = t_cam_lidar().inverse();
-        let points = p_cam
-            .map(|p| {
-                (0..n)
-                    .map(|i| {
-                        let a = i as f64 * 2.4;
-                        let q = inv * (p + Vector3::new(0.04 * a.cos(), 0.02 * a.sin(), 0.0));
-                        LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 }
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
-        PointCloud { stamp_s: stamp, duration_s: 0.02, points }
+        let blob = p_cam.into_iter().flat_map(|p| (0..n).map(move |i| i as f64 * 2.4).map(move |a| p + Vector3::new(0.04 * a.cos(), 0.02 * a.sin(), 0.0)));
+        cloud(stamp, blob)
     }
 
     /// The defaults, but a track reported from its first box (the rules tested here are not
@@ -1179,16 +1179,7 @@ mod tests {
         // back: 0.19 m off on average; with R grown by the lag, 0.05 m.
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-0.8 + 2.0 * t, 0.0, 3.0);
-        let airframe = |t: f64| {
-            let inv = t_cam_lidar().inverse();
-            let points = (0..34)
-                .map(|i| {
-                    let q = inv * (at(t) + Vector3::new(-0.2 + 0.025 * (i / 2) as f64, 0.02 * (i % 2) as f64, 0.0));
-                    LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 }
-                })
-                .collect();
-            PointCloud { stamp_s: t, duration_s: 0.02, points }
-        };
+        let airframe = |t: f64| cloud(t, (0..34).map(|i| at(t) + Vector3::new(-0.2 + 0.025 * (i / 2) as f64, 0.02 * (i % 2) as f64, 0.0)));
         let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
         let (mut sum, mut n) = (0.0, 0.0);
         for step in 0..40 {
@@ -1297,15 +1288,9 @@ mod tests {
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-1.0 + 1.8 * t, 0.0, 5.5);
         let scene = |t: f64| {
-            let inv = t_cam_lidar().inverse();
             let body = (0..12).map(|i| at(t) + Vector3::new(-0.06 + 0.01 * i as f64, 0.01 * (i % 3) as f64, 0.0));
             let wall = (0..60).flat_map(|i| (0..9).map(move |j| Point3::new(-1.5 + 0.05 * i as f64, -0.04 + 0.01 * j as f64, 5.77)));
-            let points = body
-                .chain(wall)
-                .map(|p| inv * p)
-                .map(|q| LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 })
-                .collect();
-            PointCloud { stamp_s: t, duration_s: 0.02, points }
+            cloud(t, body.chain(wall))
         };
         let mut f = Fusion::new(FusionConfig { static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() }, k, t_cam_lidar());
         let (mut sum, mut n) = (0.0, 0.0);
@@ -1327,14 +1312,9 @@ mod tests {
 
     /// A wall of returns 0.5 m behind a drone at 3 m, in the camera frame (z forward).
     fn wall_behind(stamp: f64, drone: Option<Point3<f64>>) -> PointCloud {
-        let inv = t_cam_lidar().inverse();
-        let mut points: Vec<LidarPoint> = (0..15)
-            .flat_map(|i| (0..15).map(move |j| Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5)))
-            .map(|p| inv * p)
-            .map(|q| LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 })
-            .collect();
-        points.extend(frame(stamp, drone, 8).points);
-        PointCloud { stamp_s: stamp, duration_s: 0.02, points }
+        let mut c = cloud(stamp, (0..15).flat_map(|i| (0..15).map(move |j| Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5))));
+        c.points.extend(frame(stamp, drone, 8).points);
+        c
     }
 
     #[test]

@@ -8,7 +8,9 @@
 //! - Voxels far from the sensor are forgotten, so a long drive keeps the map small.
 use nalgebra::Point3;
 
-use crate::voxel::{VoxelMap, floor_i32};
+use std::hash::BuildHasher;
+
+use crate::voxel::{VoxelHasher, VoxelMap, floor_i32};
 
 /// The static map's settings: the scenario's `[tracker.static_map]`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -65,7 +67,8 @@ pub type Voxel = (i32, i32, i32);
 /// a hash lookup per block it enters, not one per return.
 const BLOCK_BITS: u32 = 2;
 const BLOCK_MASK: i32 = (1 << BLOCK_BITS) - 1;
-type Block = [Cell; 1 << (3 * BLOCK_BITS)];
+const BLOCK_CELLS: usize = 1 << (3 * BLOCK_BITS);
+type Block = [Cell; BLOCK_CELLS];
 
 /// The block holding a voxel, and the voxel's place in it (the shift floors negative indices too).
 fn block_of(k: &Voxel) -> (Voxel, usize) {
@@ -89,8 +92,7 @@ impl Recent {
     }
 
     fn slot(key: &Voxel) -> usize {
-        let h = (key.0 as u32).wrapping_mul(0x9E37_79B1) ^ (key.1 as u32).wrapping_mul(0x85EB_CA77) ^ (key.2 as u32).wrapping_mul(0xC2B2_AE3D);
-        (h >> 28) as usize
+        (std::hash::BuildHasherDefault::<VoxelHasher>::default().hash_one(key) >> 60) as usize
     }
 
     /// The block's place in the map (None: not in it), looked up in `index` unless recent.
@@ -165,7 +167,7 @@ impl StaticMap {
             let (index, blocks) = (&mut self.index, &mut self.blocks);
             let place = recent.find(&key, || {
                 Some(*index.entry(key).or_insert_with(|| {
-                    blocks.push((key, [Cell::default(); 1 << (3 * BLOCK_BITS)]));
+                    blocks.push((key, [Cell::default(); BLOCK_CELLS]));
                     (blocks.len() - 1) as u32
                 }))
             });
