@@ -115,6 +115,9 @@ pub struct MeasurementError {
     pub count: u64,
     /// RMS of the error across the ray (both axes together, per axis), m.
     pub lateral_rms_m: f64,
+    /// Mean of the error across the ray along the world's vertical (positive: above the drone),
+    /// m: where a box's centre sits on the airframe (`tracker.roi.outline`).
+    pub vertical_bias_m: f64,
     /// Mean and standard deviation of the error along the ray (positive: behind the drone), m.
     pub range_bias_m: f64,
     pub range_std_m: f64,

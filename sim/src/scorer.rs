@@ -38,8 +38,9 @@ pub struct TrackerScorer {
     longest_outage_s: f64,
     locked_now: bool,
     sources: [u64; 3],
-    /// Per source: count, sum of squared lateral errors, sum and sum of squares of range errors.
-    measurement_err: [(u64, f64, f64, f64); 3],
+    /// Per source: count, sum of squared lateral errors, sum and sum of squares of range errors,
+    /// sum of the errors across the ray on the world's vertical.
+    measurement_err: [(u64, f64, f64, f64, f64); 3],
     samples: Vec<TrackSample>,
 }
 
@@ -74,9 +75,11 @@ impl TrackerScorer {
                 let ray = truth_cam.coords.normalize();
                 let e = m.p_cam - truth_cam;
                 let along = e.dot(&ray);
-                let across2 = (e - ray * along).norm_squared();
+                let across = e - ray * along;
+                let up_cam = t_world_cam.rotation.inverse() * Vector3::z();
+                let up = (up_cam - ray * up_cam.dot(&ray)).try_normalize(1e-9).map_or(0.0, |v| across.dot(&v));
                 let acc = &mut s.measurement_err[i];
-                *acc = (acc.0 + 1, acc.1 + across2, acc.2 + along, acc.3 + along * along);
+                *acc = (acc.0 + 1, acc.1 + across.norm_squared(), acc.2 + along, acc.3 + along * along, acc.4 + up);
             }
         }
         let range = truth_cam.coords.norm();
@@ -169,10 +172,16 @@ impl TrackerScorer {
             measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]
                 .into_iter()
                 .filter_map(|src| {
-                    let (n, across2, sum, sum2) = s.measurement_err[source_index(src)];
+                    let (n, across2, sum, sum2, up) = s.measurement_err[source_index(src)];
                     let mean = sum / n.max(1) as f64;
                     (n > 0).then(|| {
-                        let e = MeasurementError { count: n, lateral_rms_m: (across2 / (2 * n) as f64).sqrt(), range_bias_m: mean, range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt() };
+                        let e = MeasurementError {
+                            count: n,
+                            lateral_rms_m: (across2 / (2 * n) as f64).sqrt(),
+                            vertical_bias_m: up / n as f64,
+                            range_bias_m: mean,
+                            range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt(),
+                        };
                         (src.name().to_string(), e)
                     })
                 })

@@ -61,6 +61,13 @@ pub struct RoiConfig {
     /// Pushes the measurement this far along the viewing ray: LiDAR and depth see the airframe's
     /// near surface, not its centre (paper-notes), m (default 0 = the paper's plain mean).
     pub surface_offset_m: f64,
+    /// The airframe's outline about the point the truth tracks (VICON's), as the extreme points
+    /// of its silhouette: each [horizontal reach, height], m (default none: the box's centre is
+    /// that point, as the paper). A box spans the silhouette, and its centre moves with the view:
+    /// level with an F330, whose legs reach 10 cm below its centre and its GPS mast 6 cm above,
+    /// the box's centre is 1.8 cm low; 20° below it, the propeller disks lift the box's top and
+    /// the centre is within 3 mm (`vertical_bias_m` in score.json's `measurement_errors`).
+    pub outline: Vec<[f64; 2]>,
     /// A depth at which the box would be wider or taller than this is refused, m: the drone
     /// cannot be that far, so the depth is the background seen past it (default 0.8: the
     /// F330's 0.53 m from prop tip to prop tip, and half again for a loose box; `inf` = the
@@ -75,7 +82,7 @@ pub struct RoiConfig {
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, max_span_m: 0.8, check_lidar_with_image: true }
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, outline: Vec::new(), max_span_m: 0.8, check_lidar_with_image: true }
     }
 }
 
@@ -100,10 +107,26 @@ impl RoiConfig {
         if !(self.surface_offset_m.is_finite() && self.surface_offset_m.abs() <= 0.5) {
             return Err(("roi.surface_offset_m", format!("expected at most 0.5 m either way, found {}", self.surface_offset_m)));
         }
+        if let Some([reach, height]) = self.outline.iter().find(|[r, h]| !(r.is_finite() && *r >= 0.0 && *r <= 2.0 && h.is_finite() && h.abs() <= 2.0)) {
+            return Err(("roi.outline", format!("expected [horizontal reach 0 to 2 m, height within 2 m] pairs, found [{reach}, {height}]")));
+        }
         if !(self.max_span_m > 0.0) {
             return Err(("roi.max_span_m", format!("expected a positive distance or inf, found {}", self.max_span_m)));
         }
         Ok(())
+    }
+
+    /// Where a box's centre lies off the tracked point of a drone at `p_cam`, camera frame, with
+    /// the world's up `up_cam`: across the ray, in the vertical plane, half-way between the
+    /// outline's highest and lowest points as seen along the ray (zero without an outline).
+    pub fn box_centre_offset(&self, p_cam: &Vector3<f64>, up_cam: &Vector3<f64>) -> Vector3<f64> {
+        let ray = p_cam.normalize();
+        let (sin_e, across) = (ray.dot(up_cam), up_cam - ray * ray.dot(up_cam));
+        let (Some(u), false) = (across.try_normalize(1e-9), self.outline.is_empty()) else { return Vector3::zeros() };
+        let (cos_e, sin_e) = (across.norm(), sin_e.abs());
+        let top = self.outline.iter().map(|[r, h]| h * cos_e + r * sin_e).fold(f64::NEG_INFINITY, f64::max);
+        let bottom = self.outline.iter().map(|[r, h]| h * cos_e - r * sin_e).fold(f64::INFINITY, f64::min);
+        u * ((top + bottom) / 2.0)
     }
 
     /// The depth image's gap between a foreground group and what is behind it, at depth z.
@@ -305,5 +328,23 @@ mod tests {
         assert_eq!(m.source, Source::Lidar);
         let paper = RoiConfig { check_lidar_with_image: false, ..cfg };
         assert_eq!(measure(&b, &paper, &k, Some(&at(5.5)), Some(&depth)).map(|m| m.source), Some(Source::Lidar), "the paper takes the wall");
+    }
+
+    #[test]
+    fn a_box_centre_is_where_the_silhouette_seen_along_the_ray_is_centred() {
+        // The F330's: propeller tips, GPS mast, leg feet.
+        let cfg = RoiConfig { outline: vec![[0.24, 0.0425], [0.04, 0.062], [0.085, -0.099]], ..Default::default() };
+        let up = -Vector3::y();
+        // Level: from the mast's top (6.2 cm) to the feet (−9.9 cm), 1.85 cm low, straight down.
+        let level = cfg.box_centre_offset(&Vector3::new(0.0, 0.0, 4.0), &up);
+        assert!((level - Vector3::new(0.0, 0.0185, 0.0)).norm() < 1e-9, "{level}");
+        // 20° below it the propeller disks lift the top as much as the feet's reach lowers the
+        // bottom: within 3 mm, across the ray.
+        let ray = Vector3::new(0.0, -20f64.to_radians().sin(), 20f64.to_radians().cos());
+        let below = cfg.box_centre_offset(&(ray * 5.0), &up);
+        assert!(below.norm() < 0.003 && below.dot(&ray).abs() < 1e-12, "{below}");
+        // No outline: the box's centre is the drone's, as the paper.
+        assert_eq!(RoiConfig::default().box_centre_offset(&Vector3::new(0.0, 0.0, 4.0), &up), Vector3::zeros());
+        assert!(RoiConfig { outline: vec![[0.1, f64::NAN]], ..Default::default() }.validate().is_err());
     }
 }
