@@ -48,7 +48,9 @@
 //! applies its bearing at its image's timestamp, against the LiDAR frame nearest that time, by
 //! rolling the filter back and replaying the frames since, and its range from its ROI in the
 //! next frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's
-//! velocity, it would).
+//! velocity, it would). A box and the cluster of its instant teach the clusters between boxes
+//! their offset from the airframe's centre, across the ray. On time, the box's bearing is the best
+//! lateral fix: scenes/overlays/latency_aware.toml also weighs the clusters less across the ray.
 use std::collections::VecDeque;
 
 use nalgebra::{IsometryMatrix3, Matrix3, Point3, Vector3};
@@ -281,7 +283,8 @@ pub struct FusionConfig {
     /// boxes at 5 m (ci/outdoor_follow: 97 % locked), 0.45 does not. It must exceed √p0_pos.
     pub lost_sigma_m: f64,
     /// Apply a box at its image's time by rolling the filter back, instead of at the next LiDAR
-    /// frame as the paper does (default false).
+    /// frame as the paper does (default false; scenes/overlays/latency_aware.toml sets it with
+    /// the cluster R it measured best at).
     pub latency_aware: bool,
     /// The track is dropped when no box has confirmed it for this long, s (default 1.0; `inf`:
     /// never, as the paper). LiDAR clusters alone can hold a track on a post, a trunk or a
@@ -515,8 +518,8 @@ pub struct Fusion {
     unseen_since: Option<f64>,
     /// Boxes taken into the track since it started.
     boxes_taken: u32,
-    /// Latency-aware: how far a box's measurement lies from the cluster of the same instant,
-    /// smoothed; added to the clusters between boxes (filter frame).
+    /// Latency-aware: how far a box's measurement lies from the cluster of the same instant
+    /// across the ray, smoothed; added to the clusters between boxes (filter frame).
     cluster_offset: Option<Vector3<f64>>,
 }
 
@@ -935,7 +938,11 @@ impl Fusion {
         self.history[nearest].points = points;
         let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return Late::Refused };
         if let Some(c) = cluster {
-            let sample = m.z - c.z;
+            // Across the ray only: the box's range here is the nearest frame's, and its own
+            // range is taken in the next frame (measured: along the ray too, outdoor_follow's
+            // range RMSE 0.0233 → 0.0275 m with the oracle).
+            let d = m.z - c.z;
+            let sample = d - c.ray * c.ray.dot(&d);
             self.cluster_offset = Some(self.cluster_offset.map_or(sample, |o| o + (sample - o) * OFFSET_GAIN));
         }
         kf.update(&m.z, &m.r);
@@ -1281,6 +1288,27 @@ mod tests {
         }
         assert!(ranges > 5, "the range of each late box is taken at the next frame: {ranges}");
         assert!(worst < 0.05, "range off by {worst:.3} m");
+    }
+
+    #[test]
+    fn the_cluster_offset_a_late_box_teaches_lies_across_the_ray() {
+        // The ROI sees the airframe's near face at 4 m; its cluster has the arms too, out to 12 cm
+        // either side and 15 cm deeper. Along the ray the box's range at its image is only the
+        // nearest frame's (its own is taken in the next frame), so the offset the clusters learn
+        // from the box is across the ray alone.
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.0, 0.0, 4.0);
+        let airframe = |t: f64| cloud(t, (-4i32..=4).flat_map(|i| [Point3::new(0.03 * i as f64, 0.0, 4.0 + 0.0375 * i.abs() as f64), Point3::new(0.03 * i as f64, 0.01, 4.0)]));
+        let mut f = Fusion::new(FusionConfig { latency_aware: true, ..immediate() }, k, t_cam_lidar());
+        for step in 0..30 {
+            let t = 0.02 * step as f64;
+            if step % 4 == 0 && t >= 0.06 {
+                f.on_box(box_around(&k, &target), t - 0.06, None);
+            }
+            f.on_lidar(&airframe(t));
+        }
+        let offset = f.cluster_offset.expect("boxes and clusters met");
+        assert!(offset.dot(&target.coords.normalize()).abs() < 1e-3, "along the ray: {offset}");
     }
 
     #[test]
