@@ -939,8 +939,8 @@ impl Fusion {
         let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return Late::Refused };
         if let Some(c) = cluster {
             // Across the ray only: the box's range here is the nearest frame's, and its own
-            // range is taken in the next frame (measured: along the ray too, outdoor_follow's
-            // range RMSE 0.0233 → 0.0275 m with the oracle).
+            // range is taken in the next frame (measured with scenes/overlays/latency_aware.toml
+            // and the oracle: along the ray too, outdoor_follow's range RMSE 0.0233 → 0.0275 m).
             let d = m.z - c.z;
             let sample = d - c.ray * c.ray.dot(&d);
             self.cluster_offset = Some(self.cluster_offset.map_or(sample, |o| o + (sample - o) * OFFSET_GAIN));
