@@ -609,15 +609,9 @@ impl Fusion {
     /// A measurement in the camera frame at time t, taken into the filter's frame with its R
     /// (for a part of it, R is opened along the rest). A range alone is placed along the ray to
     /// the prediction `toward` (filter frame), not along its box's stale ray: there it would
-    /// carry the drone's motion across the ray since the image into the range. A box's
-    /// measurement is first moved from the box's centre to the tracked point (`roi.outline`;
-    /// in the camera frame the camera is taken to be level).
+    /// carry the drone's motion across the ray since the image into the range.
     fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<Point3<f64>>) -> Taken {
         let pose = self.t_f_cam(t);
-        if m.source != Source::Cluster {
-            let up_cam = pose.map_or(-Vector3::y(), |p| p.rotation.inverse() * Vector3::z());
-            m.p_cam -= self.cfg.roi.box_centre_offset(&m.p_cam.coords, &up_cam);
-        }
         if let (Part::Range, Some(toward)) = (part, toward) {
             let at_cam = pose.map_or(toward, |p| p.inverse() * toward);
             m.p_cam = Point3::from(at_cam.coords.normalize() * m.p_cam.coords.norm());
@@ -647,7 +641,12 @@ impl Fusion {
             }
             (_, None) => Some(std::borrow::Cow::Borrowed(points)),
         };
-        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref()).map(|m| self.take(m, view_s, b.part, prediction))
+        // From the box's centre to the tracked point (`roi.outline`; in the camera frame the
+        // camera is taken to be level).
+        let up_cam = self.t_f_cam(view_s).map_or(-Vector3::y(), |p| p.rotation.inverse() * Vector3::z());
+        measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref())
+            .map(|m| Measurement { p_cam: m.p_cam - self.cfg.roi.box_centre_offset(&m.p_cam.coords, &up_cam), ..m })
+            .map(|m| self.take(m, view_s, b.part, prediction))
     }
 
     /// A box's measurement from the image at `image_s`, taken at `now` with the camera's pose

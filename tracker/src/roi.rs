@@ -120,9 +120,14 @@ impl RoiConfig {
     /// the world's up `up_cam`: across the ray, in the vertical plane, half-way between the
     /// outline's highest and lowest points as seen along the ray (zero without an outline).
     pub fn box_centre_offset(&self, p_cam: &Vector3<f64>, up_cam: &Vector3<f64>) -> Vector3<f64> {
+        if self.outline.is_empty() {
+            return Vector3::zeros();
+        }
+        // The ray's elevation e, and the unit vector across the ray toward the world's up.
         let ray = p_cam.normalize();
-        let (sin_e, across) = (ray.dot(up_cam), up_cam - ray * ray.dot(up_cam));
-        let (Some(u), false) = (across.try_normalize(1e-9), self.outline.is_empty()) else { return Vector3::zeros() };
+        let sin_e = ray.dot(up_cam);
+        let across = up_cam - ray * sin_e;
+        let Some(u) = across.try_normalize(1e-9) else { return Vector3::zeros() };
         let (cos_e, sin_e) = (across.norm(), sin_e.abs());
         let top = self.outline.iter().map(|[r, h]| h * cos_e + r * sin_e).fold(f64::NEG_INFINITY, f64::max);
         let bottom = self.outline.iter().map(|[r, h]| h * cos_e - r * sin_e).fold(f64::INFINITY, f64::min);
