@@ -17,6 +17,19 @@ pub struct TrackSample {
 }
 
 /// The tracker's errors against the truth, accumulated one LiDAR frame at a time.
+/// One source's measurement errors, summed.
+#[derive(Clone, Copy, Default)]
+struct ErrorSums {
+    count: u64,
+    /// Squared errors across the ray.
+    across2: f64,
+    /// Errors along the ray, and their squares.
+    along: f64,
+    along2: f64,
+    /// Errors across the ray on the world's vertical.
+    up: f64,
+}
+
 #[derive(Default)]
 pub struct TrackerScorer {
     false_lock_m: f64,
@@ -38,9 +51,7 @@ pub struct TrackerScorer {
     longest_outage_s: f64,
     locked_now: bool,
     sources: [u64; 3],
-    /// Per source: count, sum of squared lateral errors, sum and sum of squares of range errors,
-    /// sum of the errors across the ray on the world's vertical.
-    measurement_err: [(u64, f64, f64, f64, f64); 3],
+    measurement_err: [ErrorSums; 3],
     samples: Vec<TrackSample>,
 }
 
@@ -79,7 +90,11 @@ impl TrackerScorer {
                 let up_cam = t_world_cam.rotation.inverse() * Vector3::z();
                 let up = (up_cam - ray * up_cam.dot(&ray)).try_normalize(1e-9).map_or(0.0, |v| across.dot(&v));
                 let acc = &mut s.measurement_err[i];
-                *acc = (acc.0 + 1, acc.1 + across.norm_squared(), acc.2 + along, acc.3 + along * along, acc.4 + up);
+                acc.count += 1;
+                acc.across2 += across.norm_squared();
+                acc.along += along;
+                acc.along2 += along * along;
+                acc.up += up;
             }
         }
         let range = truth_cam.coords.norm();
@@ -172,15 +187,16 @@ impl TrackerScorer {
             measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]
                 .into_iter()
                 .filter_map(|src| {
-                    let (n, across2, sum, sum2, up) = s.measurement_err[source_index(src)];
-                    let mean = sum / n.max(1) as f64;
+                    let e = s.measurement_err[source_index(src)];
+                    let n = e.count;
+                    let mean = e.along / n.max(1) as f64;
                     (n > 0).then(|| {
                         let e = MeasurementError {
                             count: n,
-                            lateral_rms_m: (across2 / (2 * n) as f64).sqrt(),
-                            vertical_bias_m: up / n as f64,
+                            lateral_rms_m: (e.across2 / (2 * n) as f64).sqrt(),
+                            vertical_bias_m: e.up / n as f64,
                             range_bias_m: mean,
-                            range_std_m: (sum2 / n as f64 - mean * mean).max(0.0).sqrt(),
+                            range_std_m: (e.along2 / n as f64 - mean * mean).max(0.0).sqrt(),
                         };
                         (src.name().to_string(), e)
                     })
