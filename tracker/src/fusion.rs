@@ -49,8 +49,10 @@
 //! rolling the filter back and replaying the frames since, and its range from its ROI in the
 //! next frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's
 //! velocity, it would). A box and the cluster of its instant teach the clusters between boxes
-//! their offset from the airframe's centre, across the ray. On time, the box's bearing is the best
-//! lateral fix: scenes/overlays/latency_aware.toml also weighs the clusters less across the ray.
+//! their offset from the airframe's centre, across the ray and level (the box's vertical centre
+//! is the silhouette's). How far the boxes' samples scatter about that offset is the corrected
+//! clusters' error across the ray, and sets their R there: 0.1 m indoors at 2–4 m, where the
+//! airframe returns hundreds of points a frame; 0.35 m outdoors at 5 m, where it returns a dozen.
 use std::collections::VecDeque;
 
 use nalgebra::{IsometryMatrix3, Matrix3, Point3, Vector3};
@@ -156,7 +158,8 @@ pub enum MeasurementNoise {
         depth_image_range_per_m2: f64,
         /// A LiDAR cluster between boxes (default 0.1: its measured error is 5 cm, but it is
         /// the same from frame to frame, as the drone's aspect, so it carries less than a white
-        /// 5 cm would; 0.1 measured best on the indoor scenarios).
+        /// 5 cm would; 0.1 measured best on the indoor scenarios). Latency-aware, the prior
+        /// until the boxes measure the clusters' error across the ray.
         #[serde(default = "default_cluster")]
         cluster_lateral_m: f64,
         /// (default 0.1)
@@ -520,13 +523,27 @@ pub struct Fusion {
     boxes_taken: u32,
     /// Latency-aware: how far a box's measurement lies from the cluster of the same instant
     /// across the ray, smoothed; added to the clusters between boxes (filter frame).
-    cluster_offset: Option<Vector3<f64>>,
+    cluster_offset: Option<ClusterOffset>,
+}
+
+/// The clusters' learned offset from the airframe's centre, and how far each box's sample has
+/// strayed from it (the clusters' error left after the offset, smoothed).
+#[derive(Clone, Copy)]
+struct ClusterOffset {
+    mean: Vector3<f64>,
+    spread_m: f64,
 }
 
 /// How long LiDAR frames are kept for a late box.
 const HISTORY_S: f64 = 0.5;
 /// Each box's sample moves the learned cluster offset this far toward it.
 const OFFSET_GAIN: f64 = 0.3;
+/// Each box's sample moves the clusters' measured spread this far toward its own.
+const SPREAD_GAIN: f64 = 0.1;
+/// A corrected cluster's R across the ray (1σ) per metre of the measured spread: more than one,
+/// since a cluster's error changes slowly with the drone's aspect and each frame repeats much of
+/// the last (2.5 puts indoor_tracking's 3.8 cm spread at the plain mode's 0.1 m).
+const CLUSTER_R_PER_SPREAD: f64 = 2.5;
 /// A LiDAR frame is de-skewed in this many slices of time, each with its own sensor pose.
 const DESKEW_SLICES: usize = 8;
 /// The Avia's blind zone, m: no return comes from nearer.
@@ -743,7 +760,12 @@ impl Fusion {
     fn corrected_cluster(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
         let mut c = self.cluster_measurement(kf, points, stamp_s)?;
         if let Some(o) = self.cluster_offset {
-            c.z += o;
+            c.z += o.mean;
+            // Across the ray a corrected cluster is known as well as the boxes' samples scatter
+            // about the offset, and never better than the box that corrects it.
+            if let MeasurementNoise::PerSource { lidar_lateral_m, cluster_range_m, .. } = self.cfg.measurement_noise {
+                c.r = ray_covariance(&c.ray, (CLUSTER_R_PER_SPREAD * o.spread_m).max(lidar_lateral_m), cluster_range_m);
+            }
         }
         Some(c)
     }
@@ -940,9 +962,26 @@ impl Fusion {
             // Across the ray only: the box's range here is the nearest frame's, and its own
             // range is taken in the next frame (measured with scenes/overlays/latency_aware.toml
             // and the oracle: along the ray too, outdoor_follow's range RMSE 0.0233 → 0.0275 m).
+            // And level only: a box's vertical centre is where the airframe's silhouette puts it
+            // (2 cm below the centre level with it, `roi.outline`), no better than the cluster's.
             let d = m.z - c.z;
-            let sample = d - c.ray * c.ray.dot(&d);
-            self.cluster_offset = Some(self.cluster_offset.map_or(sample, |o| o + (sample - o) * OFFSET_GAIN));
+            let across = d - c.ray * c.ray.dot(&d);
+            let up = self.t_f_cam(t).map_or(-Vector3::y(), |_| Vector3::z());
+            let level = (up - c.ray * c.ray.dot(&up)).try_normalize(1e-9).unwrap_or(up);
+            let sample = across - level * level.dot(&across);
+            self.cluster_offset = Some(match self.cluster_offset {
+                None => {
+                    let prior = match self.cfg.measurement_noise {
+                        MeasurementNoise::PerSource { cluster_lateral_m, .. } => cluster_lateral_m / CLUSTER_R_PER_SPREAD,
+                        MeasurementNoise::Paper { .. } => 0.0,
+                    };
+                    ClusterOffset { mean: sample, spread_m: prior }
+                }
+                Some(o) => {
+                    let spread2 = o.spread_m.powi(2) + ((sample - o.mean).norm_squared() - o.spread_m.powi(2)) * SPREAD_GAIN;
+                    ClusterOffset { mean: o.mean + (sample - o.mean) * OFFSET_GAIN, spread_m: spread2.sqrt() }
+                }
+            });
         }
         kf.update(&m.z, &m.r);
         self.last_box_s = self.last_box_s.max(t);
@@ -1306,8 +1345,41 @@ mod tests {
             }
             f.on_lidar(&airframe(t));
         }
-        let offset = f.cluster_offset.expect("boxes and clusters met");
+        let offset = f.cluster_offset.expect("boxes and clusters met").mean;
         assert!(offset.dot(&target.coords.normalize()).abs() < 1e-3, "along the ray: {offset}");
+    }
+
+    #[test]
+    fn a_cluster_weighs_across_the_ray_as_little_as_its_offset_from_the_boxes_is_steady() {
+        // The airframe hovers 4 m out; its cluster sits 5 cm to one side of it, steadily or
+        // wandering ±6 cm from frame to frame (a sparse cluster's aspect). The offset the boxes
+        // teach is the same; the wandering clusters' R across the ray is the larger, by their
+        // scatter.
+        let k = CameraIntrinsics::D435I_640X480;
+        let target = Point3::new(0.0, 0.0, 4.0);
+        let lateral_r = |wander: f64| {
+            let mut f = Fusion::new(FusionConfig { latency_aware: true, ..immediate() }, k, t_cam_lidar());
+            let cluster = |step: usize| target + Vector3::new(0.05 + wander * (step as f64 * 2.7).sin(), 0.0, 0.0);
+            let mut last = None;
+            for step in 0..80 {
+                let t = 0.02 * step as f64;
+                if step % 4 == 0 && t >= 0.06 {
+                    f.on_box(box_around(&k, &target), t - 0.06, None);
+                }
+                let points = frame(t, Some(cluster(step)), 12);
+                f.on_lidar(&points);
+                last = Some(points);
+            }
+            let kf = f.kf.clone().expect("tracking");
+            let c = f.corrected_cluster(&kf, &f.frame_points(&last.unwrap()), 1.58).expect("a cluster");
+            let across: Vector3<f64> = Vector3::x();
+            (across.dot(&(c.r * across)).sqrt(), f.cluster_offset.expect("learned").mean.x)
+        };
+        let (steady, steady_offset) = lateral_r(0.0);
+        let (wandering, wandering_offset) = lateral_r(0.06);
+        assert!((steady_offset + 0.05).abs() < 0.01 && (wandering_offset + 0.05).abs() < 0.03, "offsets {steady_offset:.3}, {wandering_offset:.3}");
+        assert!(steady < 0.05, "steady clusters: R across {steady:.3} m");
+        assert!(wandering > 2.0 * steady && wandering > 0.08, "wandering clusters: R across {wandering:.3} m against {steady:.3} m");
     }
 
     #[test]
