@@ -16,7 +16,6 @@ pub struct TrackSample {
     pub truth: Point3<f64>,
 }
 
-/// The tracker's errors against the truth, accumulated one LiDAR frame at a time.
 /// One source's measurement errors, summed.
 #[derive(Clone, Copy, Default)]
 struct ErrorSums {
@@ -30,6 +29,7 @@ struct ErrorSums {
     up: f64,
 }
 
+/// The tracker's errors against the truth, accumulated one LiDAR frame at a time.
 #[derive(Default)]
 pub struct TrackerScorer {
     false_lock_m: f64,
@@ -88,7 +88,7 @@ impl TrackerScorer {
                 let along = e.dot(&ray);
                 let across = e - ray * along;
                 let up_cam = t_world_cam.rotation.inverse() * Vector3::z();
-                let up = (up_cam - ray * up_cam.dot(&ray)).try_normalize(1e-9).map_or(0.0, |v| across.dot(&v));
+                let up = tracker::roi::across_toward_up(&ray, &up_cam).map_or(0.0, |v| across.dot(&v));
                 let acc = &mut s.measurement_err[i];
                 acc.count += 1;
                 acc.across2 += across.norm_squared();
@@ -187,16 +187,16 @@ impl TrackerScorer {
             measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]
                 .into_iter()
                 .filter_map(|src| {
-                    let e = s.measurement_err[source_index(src)];
-                    let n = e.count;
-                    let mean = e.along / n.max(1) as f64;
+                    let sums = s.measurement_err[source_index(src)];
+                    let n = sums.count;
+                    let mean = sums.along / n.max(1) as f64;
                     (n > 0).then(|| {
                         let e = MeasurementError {
                             count: n,
-                            lateral_rms_m: (e.across2 / (2 * n) as f64).sqrt(),
-                            vertical_bias_m: e.up / n as f64,
+                            lateral_rms_m: (sums.across2 / (2 * n) as f64).sqrt(),
+                            vertical_bias_m: sums.up / n as f64,
                             range_bias_m: mean,
-                            range_std_m: (e.along2 / n as f64 - mean * mean).max(0.0).sqrt(),
+                            range_std_m: (sums.along2 / n as f64 - mean * mean).max(0.0).sqrt(),
                         };
                         (src.name().to_string(), e)
                     })

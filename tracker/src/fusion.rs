@@ -61,7 +61,7 @@ use crate::cluster::{centroid, euclidean_clusters};
 use crate::detect::BBox;
 use crate::kalman::{KalmanFilter, ProcessNoise};
 use crate::poses::PoseBuffer;
-use crate::roi::{Measurement, RoiConfig, Source, measure};
+use crate::roi::{Measurement, RoiConfig, Source, across_toward_up, measure};
 use crate::sensors::{CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
 use crate::static_map::{StaticMap, StaticMapConfig};
 
@@ -216,6 +216,25 @@ impl MeasurementNoise {
                 };
                 ray_covariance(&(rot * p_cam.coords / z), lateral, range)
             }
+        }
+    }
+
+    /// R of a cluster corrected by the learned offset, whose error across the ray the boxes
+    /// measured as `spread_m` (latency-aware; None for the paper's one R): known as well as the
+    /// boxes' samples scatter about the offset, and never better than the box that corrects it.
+    fn corrected_cluster(&self, ray: &Vector3<f64>, spread_m: f64) -> Option<Matrix3<f64>> {
+        match *self {
+            MeasurementNoise::Paper { .. } => None,
+            MeasurementNoise::PerSource { lidar_lateral_m, cluster_range_m, .. } => Some(ray_covariance(ray, (CLUSTER_R_PER_SPREAD * spread_m).max(lidar_lateral_m), cluster_range_m)),
+        }
+    }
+
+    /// The clusters' spread about their offset before any box has measured it: the one that
+    /// gives them `cluster_lateral_m`.
+    fn cluster_spread_prior_m(&self) -> f64 {
+        match *self {
+            MeasurementNoise::Paper { .. } => 0.0,
+            MeasurementNoise::PerSource { cluster_lateral_m, .. } => cluster_lateral_m / CLUSTER_R_PER_SPREAD,
         }
     }
 
@@ -534,6 +553,14 @@ struct ClusterOffset {
     spread_m: f64,
 }
 
+impl ClusterOffset {
+    /// One more box's sample of the offset taken in.
+    fn learn(self, sample: Vector3<f64>) -> Self {
+        let spread2 = self.spread_m.powi(2) + ((sample - self.mean).norm_squared() - self.spread_m.powi(2)) * SPREAD_GAIN;
+        ClusterOffset { mean: self.mean + (sample - self.mean) * OFFSET_GAIN, spread_m: spread2.sqrt() }
+    }
+}
+
 /// How long LiDAR frames are kept for a late box.
 const HISTORY_S: f64 = 0.5;
 /// Each box's sample moves the learned cluster offset this far toward it.
@@ -650,7 +677,8 @@ impl Fusion {
     /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
     /// at `view_s`.
     fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64, prediction: Option<Point3<f64>>) -> Option<Taken> {
-        let lidar = match (self.cfg.mode, self.t_f_cam(view_s)) {
+        let pose = self.t_f_cam(view_s);
+        let lidar = match (self.cfg.mode, &pose) {
             (Mode::CameraOnly, _) => None,
             (_, Some(pose)) => {
                 let inv = matrix_form(&pose.inverse());
@@ -660,7 +688,7 @@ impl Fusion {
         };
         // From the box's centre to the tracked point (`roi.outline`; in the camera frame the
         // camera is taken to be level).
-        let up_cam = self.t_f_cam(view_s).map_or(-Vector3::y(), |p| p.rotation.inverse() * Vector3::z());
+        let up_cam = pose.map_or(-Vector3::y(), |p| p.rotation.inverse() * Vector3::z());
         measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref())
             .map(|m| Measurement { p_cam: m.p_cam - self.cfg.roi.box_centre_offset(&m.p_cam.coords, &up_cam), ..m })
             .map(|m| self.take(m, view_s, b.part, prediction))
@@ -761,10 +789,8 @@ impl Fusion {
         let mut c = self.cluster_measurement(kf, points, stamp_s)?;
         if let Some(o) = self.cluster_offset {
             c.z += o.mean;
-            // Across the ray a corrected cluster is known as well as the boxes' samples scatter
-            // about the offset, and never better than the box that corrects it.
-            if let MeasurementNoise::PerSource { lidar_lateral_m, cluster_range_m, .. } = self.cfg.measurement_noise {
-                c.r = ray_covariance(&c.ray, (CLUSTER_R_PER_SPREAD * o.spread_m).max(lidar_lateral_m), cluster_range_m);
+            if let Some(r) = self.cfg.measurement_noise.corrected_cluster(&c.ray, o.spread_m) {
+                c.r = r;
             }
         }
         Some(c)
@@ -967,20 +993,10 @@ impl Fusion {
             let d = m.z - c.z;
             let across = d - c.ray * c.ray.dot(&d);
             let up = self.t_f_cam(t).map_or(-Vector3::y(), |_| Vector3::z());
-            let level = (up - c.ray * c.ray.dot(&up)).try_normalize(1e-9).unwrap_or(up);
-            let sample = across - level * level.dot(&across);
+            let sample = across_toward_up(&c.ray, &up).map_or(across, |v| across - v * v.dot(&across));
             self.cluster_offset = Some(match self.cluster_offset {
-                None => {
-                    let prior = match self.cfg.measurement_noise {
-                        MeasurementNoise::PerSource { cluster_lateral_m, .. } => cluster_lateral_m / CLUSTER_R_PER_SPREAD,
-                        MeasurementNoise::Paper { .. } => 0.0,
-                    };
-                    ClusterOffset { mean: sample, spread_m: prior }
-                }
-                Some(o) => {
-                    let spread2 = o.spread_m.powi(2) + ((sample - o.mean).norm_squared() - o.spread_m.powi(2)) * SPREAD_GAIN;
-                    ClusterOffset { mean: o.mean + (sample - o.mean) * OFFSET_GAIN, spread_m: spread2.sqrt() }
-                }
+                None => ClusterOffset { mean: sample, spread_m: self.cfg.measurement_noise.cluster_spread_prior_m() },
+                Some(o) => o.learn(sample),
             });
         }
         kf.update(&m.z, &m.r);

@@ -88,6 +88,12 @@ impl Default for RoiConfig {
     }
 }
 
+/// The unit vector across the viewing ray `ray` (a unit vector) toward the world's `up`; None
+/// when the ray is vertical.
+pub fn across_toward_up(ray: &Vector3<f64>, up: &Vector3<f64>) -> Option<Vector3<f64>> {
+    (up - ray * ray.dot(up)).try_normalize(1e-9)
+}
+
 impl RoiConfig {
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
@@ -125,12 +131,10 @@ impl RoiConfig {
         if self.outline.is_empty() {
             return Vector3::zeros();
         }
-        // The ray's elevation e, and the unit vector across the ray toward the world's up.
+        // The unit vector across the ray toward the world's up, and the ray's elevation e.
         let ray = p_cam.normalize();
-        let sin_e = ray.dot(up_cam);
-        let across = up_cam - ray * sin_e;
-        let Some(u) = across.try_normalize(1e-9) else { return Vector3::zeros() };
-        let (cos_e, sin_e) = (across.norm(), sin_e.abs());
+        let Some(u) = across_toward_up(&ray, up_cam) else { return Vector3::zeros() };
+        let (cos_e, sin_e) = (u.dot(up_cam), ray.dot(up_cam).abs());
         let top = self.outline.iter().map(|[r, h]| h * cos_e + r * sin_e).fold(f64::NEG_INFINITY, f64::max);
         let bottom = self.outline.iter().map(|[r, h]| h * cos_e - r * sin_e).fold(f64::INFINITY, f64::min);
         u * ((top + bottom) / 2.0)
