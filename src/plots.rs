@@ -22,9 +22,11 @@ fn tracked(samples: &[TrackSample]) -> Vec<Vec<Row>> {
         .collect()
 }
 
-/// One line per run, as one series.
-fn lines<'a>(runs: &'a [Vec<Row>], y: impl Fn(&Row) -> f64 + Copy + 'a, style: ShapeStyle) -> impl Iterator<Item = PathElement<(f64, f64)>> + 'a {
-    runs.iter().map(move |run| PathElement::new(run.iter().map(|r| (r.0, y(r))).collect::<Vec<_>>(), style))
+/// One line per run, as one series, 1 px wide: plotters strokes a wider line's steep segments
+/// past their ends, out of the chart (plotters-rs/plotters#549: a one-frame jump of 7 cm drew a
+/// spike through the whole of errors.png).
+fn lines<'a>(runs: &'a [Vec<Row>], y: impl Fn(&Row) -> f64 + Copy + 'a, color: RGBColor) -> impl Iterator<Item = PathElement<(f64, f64)>> + 'a {
+    runs.iter().map(move |run| PathElement::new(run.iter().map(|r| (r.0, y(r))).collect::<Vec<_>>(), color.stroke_width(1)))
 }
 
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
@@ -68,7 +70,7 @@ fn errors(path: &Path, rows: &[Row], runs: &[Vec<Row>]) -> Result<()> {
     chart.configure_mesh().x_desc("sim time (s)").y_desc("estimate − truth (m)").label_style(("sans-serif", 18)).draw().map_err(plot_err)?;
     for a in 0..3 {
         chart
-            .draw_series(lines(runs, move |r| r.1[a] - r.2[a], COLORS[a].stroke_width(2)))
+            .draw_series(lines(runs, move |r| r.1[a] - r.2[a], COLORS[a]))
             .map_err(plot_err)?
             .label(AXES[a])
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], COLORS[a].stroke_width(3)));
@@ -122,12 +124,12 @@ fn estimate(path: &Path, rows: &[Row], runs: &[Vec<Row>]) -> Result<()> {
             .map_err(plot_err)?;
         chart.configure_mesh().x_desc("sim time (s)").y_desc(format!("{} (m)", AXES[a])).label_style(("sans-serif", 16)).draw().map_err(plot_err)?;
         chart
-            .draw_series(lines(runs, move |r| r.2[a], BLACK.stroke_width(2)))
+            .draw_series(lines(runs, move |r| r.2[a], BLACK))
             .map_err(plot_err)?
             .label("truth")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.stroke_width(3)));
         chart
-            .draw_series(lines(runs, move |r| r.1[a], COLORS[a].stroke_width(2)))
+            .draw_series(lines(runs, move |r| r.1[a], COLORS[a]))
             .map_err(plot_err)?
             .label("estimate")
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], COLORS[a].stroke_width(3)));
