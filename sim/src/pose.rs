@@ -6,7 +6,7 @@ use nalgebra::Vector2;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use tracker::follow::Pose2;
+use tracker::follow::{Pose2, wrap};
 
 /// The UGV's pose source: the scenario's `[follow.pose_source]` table, tagged by `kind`.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
@@ -95,7 +95,8 @@ impl PoseSource {
             PoseSourceSpec::Lio { drift_per_m, drift_deg_per_rad } => {
                 if let Some(last) = self.last {
                     let moved = (truth.p - last.p).norm();
-                    let turned = (truth.yaw - last.yaw).abs();
+                    // Wrapped: a heading crossing ±π has turned by the small angle, not by 2π.
+                    let turned = wrap(truth.yaw - last.yaw).abs();
                     self.drift_dir += 0.3 * moved.sqrt() * self.normal();
                     self.offset += Vector2::new(self.drift_dir.cos(), self.drift_dir.sin()) * drift_per_m * moved;
                     self.yaw_offset += self.yaw_sign * drift_deg_per_rad.to_radians() * turned;
@@ -130,5 +131,19 @@ mod tests {
             }
         }
         assert!(worst < 0.006, "VICON stays within mm: {worst}");
+    }
+
+    #[test]
+    fn lio_heading_drifts_by_the_angle_turned_across_the_wrap() {
+        // Facing −x, the heading (as the simulator's Euler angles give it) swings ±0.01 rad
+        // across ±π: 0.02 rad turned each step, not 2π.
+        let mut lio = PoseSource::new(PoseSourceSpec::Lio { drift_per_m: 0.01, drift_deg_per_rad: 0.5 }, 4);
+        let mut err = 0.0;
+        for k in 0..100 {
+            let yaw = if k % 2 == 0 { std::f64::consts::PI - 0.01 } else { -std::f64::consts::PI + 0.01 };
+            let truth = Pose2 { p: Vector2::zeros(), yaw };
+            err = wrap(lio.observe(&truth).yaw - yaw).abs().to_degrees();
+        }
+        assert!((err - 0.5 * 99.0 * 0.02).abs() < 1e-6, "heading error {err:.3}° after 99 swings of 0.02 rad");
     }
 }

@@ -1,6 +1,7 @@
 //! Where the sensor head (D435i above Avia) is: on the Scout-mini's mast, or carried by hand along
 //! a scripted path as in the paper's indoor test, where the operator kept the drone in view.
 use nalgebra::{UnitQuaternion, Vector3};
+use tracker::follow::wrap;
 
 use crate::uav::spline::Piecewise;
 
@@ -19,10 +20,6 @@ pub struct Handheld {
     yaw: f64,
     pitch: f64,
     started: bool,
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
 impl Handheld {

@@ -104,7 +104,8 @@ pub struct Follower {
     searching: bool,
 }
 
-pub(crate) fn wrap(a: f64) -> f64 {
+/// An angle wrapped to [−π, π), rad.
+pub fn wrap(a: f64) -> f64 {
     (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
 }
 
