@@ -21,6 +21,11 @@
 //!   false` also unless the ground behind was seen: it then backs only over what it drove
 //!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
 //!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
+//! - driven and not moving (the pose source moved it under a quarter of the commanded distance
+//!   for a quarter of a second), the UGV is against something it did not see, behind it or too
+//!   low: the cells just past the footprint's end it drove toward become obstacles, as a bumper
+//!   marks them, so that it stops pushing into it (a blind back into a parked car wedged it
+//!   there for the rest of a run);
 //! - turning in place is not checked: the Scout-mini turns about its centre.
 //!
 //! It is local: an obstacle wider than the lookahead can see round (a wall between the UGV and
@@ -41,6 +46,12 @@ const CLEAR_M: f64 = 0.5;
 const SEEN_FRACTION: f64 = 0.8;
 /// Headings tried around the UGV when the way to the waypoint is blocked: one per 5°.
 const HEADINGS: usize = 72;
+/// A stall: driven at this speed or more, m/s (the base reaches it within a frame)...
+const STALL_SPEED_MPS: f64 = 0.2;
+/// ...the pose source moved it less than this share of the commanded distance...
+const STALL_SHARE: f64 = 0.25;
+/// ...for this long, s: longer than the base takes to reverse.
+const STALL_S: f64 = 0.25;
 
 /// The follower's obstacle avoidance: the scenario's `[follow.avoid]`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -124,11 +135,16 @@ pub struct Avoidance {
     ground: VoxelMap<Key, f64>,
     /// The heading last taken round an obstacle (world, rad).
     last_heading: Option<f64>,
+    /// The forward speed commanded after the last frame, m/s, and that frame's time and pose.
+    commanded_mps: f64,
+    last_frame: Option<(f64, Pose2)>,
+    /// How long the UGV has stalled, s.
+    stalled_s: f64,
 }
 
 impl Avoidance {
     pub fn new(cfg: AvoidConfig) -> Self {
-        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None }
+        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None, commanded_mps: 0.0, last_frame: None, stalled_s: 0.0 }
     }
 
     /// A LiDAR frame at time t: `points` in the UGV's levelled body frame (x forward, z up from
@@ -159,10 +175,43 @@ impl Avoidance {
                 cell.last_s = t;
             }
         }
+        self.detect_stall(t, ugv);
+        let c = &self.cfg;
         let (memory, forget) = (c.memory_s, 2.0 * c.range_m + c.lookahead_m);
         let keep = |k: &Key, last: f64| t - last <= memory && (centre(k) - ugv.p).norm() <= forget;
         self.cells.retain(|k, cell| keep(k, cell.last_s));
         self.ground.retain(|k, last| keep(k, *last));
+    }
+
+    /// The forward speed the follower commanded after this frame, m/s: what the next frame's
+    /// pose is checked against for a stall.
+    pub fn commanded(&mut self, v_mps: f64) {
+        self.commanded_mps = v_mps;
+    }
+
+    /// Driven and not moving, the UGV is against something the LiDAR did not show (behind it,
+    /// where the Avia does not look, or under the band): the cells just past the footprint's end
+    /// it drove toward become obstacles, so that it does not drive on into it, as a robot's
+    /// bumper (costmap_2d's bumper layer) would mark it.
+    fn detect_stall(&mut self, t: f64, ugv: &Pose2) {
+        let v = self.commanded_mps;
+        if let Some((t0, p0)) = self.last_frame {
+            let dt = t - t0;
+            let moved = (ugv.p - p0.p).dot(&Vector2::new(p0.yaw.cos(), p0.yaw.sin()));
+            let stalled = v.abs() >= STALL_SPEED_MPS && moved * v.signum() < STALL_SHARE * v.abs() * dt;
+            self.stalled_s = if stalled { self.stalled_s + dt } else { 0.0 };
+        }
+        self.last_frame = Some((t, *ugv));
+        if self.stalled_s >= STALL_S {
+            self.stalled_s = 0.0;
+            let half = 0.5 * Vector2::new(self.cfg.footprint_m[0], self.cfg.footprint_m[1]);
+            let yaw = UnitComplex::new(ugv.yaw);
+            let n = (2.0 * half.y / CELL_M).ceil() as i32;
+            for j in 0..=n {
+                let b = Vector2::new(v.signum() * (half.x + 0.5 * CELL_M), -half.y + j as f64 * CELL_M);
+                self.cells.insert(key_of(&(ugv.p + yaw * b)), Cell { frames: 2, last_s: t });
+            }
+        }
     }
 
     /// The obstacle cells' centres in the UGV's body frame, those the footprint can reach within
@@ -359,6 +408,33 @@ mod tests {
         assert_eq!(a.heading(&ugv, -0.5), Some(-0.5), "away from it");
         let h = a.heading(&ugv, 1.2).expect("a way");
         assert!(h < 0.3, "into it is blocked: heading {h:.2}");
+    }
+
+    #[test]
+    fn backing_into_what_it_never_saw_stops_once_it_stalls() {
+        // The drone 3 m ahead, the stand-off 5 m: the UGV backs, blind, toward a wall 0.8 m
+        // behind its centre that no return shows, and the wall stops it.
+        let drive = |wall: Option<f64>| {
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() });
+            let mut ugv = at(0.0, 0.0, 0.0);
+            let mut pushing_s = 0.0;
+            for i in 0..50 {
+                f.observe(i as f64 * 0.1, &ugv, std::iter::empty(), None);
+                let cmd = f.step(Some(Vector2::new(3.0, 0.0)), &ugv, 0.1);
+                let stop = wall.map_or(f64::NEG_INFINITY, |w| w + 0.31);
+                if cmd.v_mps < 0.0 && ugv.p.x <= stop + 1e-9 {
+                    pushing_s += 0.1;
+                }
+                ugv.p.x = (ugv.p.x + cmd.v_mps * 0.1).max(stop);
+            }
+            (pushing_s, ugv.p.x)
+        };
+        let (pushing_s, x) = drive(Some(-0.8));
+        assert!(pushing_s <= 0.31, "pushed against the wall for {pushing_s:.1} s");
+        assert!((x + 0.49).abs() < 1e-9, "stopped against the wall: x {x:.2}");
+        let (pushing_s, x) = drive(None);
+        assert_eq!(pushing_s, 0.0);
+        assert!(x < -1.5, "free, it backs on toward the stand-off: x {x:.2}");
     }
 
     #[test]

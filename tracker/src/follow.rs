@@ -123,7 +123,8 @@ impl Follower {
 
     /// The twist while a new track awaits the box that confirms it (`Estimate::tentative`): none.
     /// Turning on to search would carry the candidate out of the view before its second box.
-    pub fn hold(&self) -> Twist {
+    pub fn hold(&mut self) -> Twist {
+        self.avoidance.commanded(0.0);
         Twist::default()
     }
 
@@ -132,6 +133,12 @@ impl Follower {
     /// there (or as near as the stand-off and the obstacles let it go), turning in place the way
     /// the UGV last turned after it until it is found; before any estimate, standing still.
     pub fn step(&mut self, estimate: Option<Vector2<f64>>, ugv: &Pose2, dt: f64) -> Twist {
+        let t = self.twist(estimate, ugv, dt);
+        self.avoidance.commanded(t.v_mps);
+        t
+    }
+
+    fn twist(&mut self, estimate: Option<Vector2<f64>>, ugv: &Pose2, dt: f64) -> Twist {
         if let Some(w) = estimate {
             self.last_waypoint = Some(w);
             self.searching = false;
