@@ -71,8 +71,10 @@
     <geom name="tree_6_trunk" type="cylinder" size="0.16 1.5" pos="30 2 1.5" material="outdoor_bark"/>
     <geom name="tree_6_crown" type="sphere" size="1.9" pos="30 2 4.3" material="outdoor_leaves"/>
 
-    <!-- Scattered objects: a parked car, traffic cones, barrels, a bench, rocks. -->
-    <geom name="car_body" type="box" size="2.2 0.9 0.45" pos="8 10 0.75" euler="0 0 20" material="outdoor_car"/>
+    <!-- Scattered objects: a parked car, traffic cones, barrels, a bench, rocks. The car's body
+         reaches down to its sills, 0.2 m up: what the Scout-mini (0.245 m high) meets side-on is
+         the car's flank, not a gap it slides under. -->
+    <geom name="car_body" type="box" size="2.2 0.9 0.5" pos="8 10 0.7" euler="0 0 20" material="outdoor_car"/>
     <geom name="car_cabin" type="box" size="1.2 0.8 0.35" pos="7.8 9.93 1.5" euler="0 0 20" material="outdoor_window"/>
     <geom name="cone_1" type="capsule" size="0.12 0.2" pos="4 -2 0.3" material="outdoor_orange"/>
     <geom name="cone_2" type="capsule" size="0.12 0.2" pos="6 -2 0.3" material="outdoor_orange"/>
