@@ -21,8 +21,8 @@
 //!   false` also unless the ground behind was seen: it then backs only over what it drove
 //!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
 //!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
-//! - driven and not moving (the pose source moved it under a quarter of the commanded distance
-//!   for a quarter of a second), the UGV is against something it did not see, behind it or too
+//! - driven and not moving (commanded 0.2 m/s or more, the pose source moved it slower than
+//!   5 cm/s for a quarter of a second), the UGV is against something it did not see, behind it or too
 //!   low: the cells just past the footprint's end it drove toward become obstacles, as a bumper
 //!   marks them, so that it stops pushing into it (a blind back into a parked car wedged it
 //!   there for the rest of a run);
@@ -46,11 +46,13 @@ const CLEAR_M: f64 = 0.5;
 const SEEN_FRACTION: f64 = 0.8;
 /// Headings tried around the UGV when the way to the waypoint is blocked: one per 5°.
 const HEADINGS: usize = 72;
-/// A stall: driven at this speed or more, m/s (the base reaches it within a frame)...
+/// A stall: driven at this speed or more, m/s...
 const STALL_SPEED_MPS: f64 = 0.2;
-/// ...the pose source moved it less than this share of the commanded distance...
-const STALL_SHARE: f64 = 0.25;
-/// ...for this long, s: longer than the base takes to reverse.
+/// ...the pose source moved it slower than this, m/s (an absolute speed, not a share of the
+/// command: the base accelerates at its own limit, 1.5 m/s² in the simulator, so from a stand
+/// it is far behind its command, yet past this within 0.05 s)...
+const STALL_MOVED_MPS: f64 = 0.05;
+/// ...for this long, s: longer than the base takes to reverse through a stand.
 const STALL_S: f64 = 0.25;
 
 /// The follower's obstacle avoidance: the scenario's `[follow.avoid]`.
@@ -198,7 +200,7 @@ impl Avoidance {
         if let Some((t0, p0)) = self.last_frame {
             let dt = t - t0;
             let moved = (ugv.p - p0.p).dot(&Vector2::new(p0.yaw.cos(), p0.yaw.sin()));
-            let stalled = v.abs() >= STALL_SPEED_MPS && moved * v.signum() < STALL_SHARE * v.abs() * dt;
+            let stalled = v.abs() >= STALL_SPEED_MPS && moved * v.signum() < STALL_MOVED_MPS * dt;
             self.stalled_s = if stalled { self.stalled_s + dt } else { 0.0 };
         }
         self.last_frame = Some((t, *ugv));
@@ -435,6 +437,21 @@ mod tests {
         let (pushing_s, x) = drive(None);
         assert_eq!(pushing_s, 0.0);
         assert!(x < -1.5, "free, it backs on toward the stand-off: x {x:.2}");
+    }
+
+    #[test]
+    fn accelerating_from_a_stand_is_not_a_stall() {
+        // The drone 10 m ahead, nothing in the way: the base, limited to 1 m/s², lags its
+        // 1.5 m/s command for 1.5 s and must still drive straight at it.
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.5, ..Default::default() });
+        let (mut ugv, mut v) = (at(0.0, 0.0, 0.0), 0.0_f64);
+        for i in 0..150 {
+            f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
+            let cmd = f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02);
+            assert!(cmd.w_radps.abs() < 1e-9 && cmd.v_mps > 0.0, "at {:.2} s: {cmd:?}", i as f64 * 0.02);
+            v += (cmd.v_mps - v).clamp(-0.02, 0.02);
+            ugv.p.x += v * 0.02;
+        }
     }
 
     #[test]
