@@ -5,6 +5,12 @@
 //! - Points near the track (within `clear_m` of the estimate) are not counted: the drone's own
 //!   returns never make their voxels static, however long it hovers.
 //! - Nothing is counted while searching: without a track the drone could be anywhere.
+//! - A voxel no return has come from for `keep_s` is no longer static, and starts its count
+//!   again: the map is built in the pose source's world, and a drifting one (the LIO outdoors)
+//!   moves the scene's returns across voxels as it drifts. Kept for good, the voxels a building
+//!   filled minutes ago lie a metre in front of it by then, where the drone flies, and its returns
+//!   there are refused: the track is lost and cannot start again. (Measured: the 600 s follow's
+//!   losses at 541 s and 577 s, the learned detector boxing the drone at 0.99 throughout.)
 //! - Voxels far from the sensor are forgotten, so a long drive keeps the map small.
 use nalgebra::Point3;
 
@@ -27,18 +33,22 @@ pub struct StaticMapConfig {
     pub clear_m: f64,
     /// Voxels farther than this from the sensor are forgotten, m (default 40).
     pub forget_m: f64,
+    /// A voxel that has returned no point for this long is not static, s (default 5: the LIO's
+    /// heading drift of 0.5°/rad moves a return 10 m away by a voxel in about that long on the
+    /// follow's turns; the Avia's 70° view sees a wall again within a few frames of facing it).
+    pub keep_s: f64,
 }
 
 impl Default for StaticMapConfig {
     fn default() -> Self {
-        StaticMapConfig { enabled: true, voxel_m: 0.15, min_frames: 3, clear_m: 0.4, forget_m: 40.0 }
+        StaticMapConfig { enabled: true, voxel_m: 0.15, min_frames: 3, clear_m: 0.4, forget_m: 40.0, keep_s: 5.0 }
     }
 }
 
 impl StaticMapConfig {
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        for (v, key) in [(self.voxel_m, "static_map.voxel_m"), (self.clear_m, "static_map.clear_m"), (self.forget_m, "static_map.forget_m")] {
+        for (v, key) in [(self.voxel_m, "static_map.voxel_m"), (self.clear_m, "static_map.clear_m"), (self.forget_m, "static_map.forget_m"), (self.keep_s, "static_map.keep_s")] {
             if !(v.is_finite() && v > 0.0) {
                 return Err((key, format!("expected a positive distance, found {v}")));
             }
@@ -52,11 +62,17 @@ impl StaticMapConfig {
 
 #[derive(Clone, Copy, Default)]
 struct Cell {
-    /// Frames the voxel returned points in; 0: never, or forgotten.
+    /// Frames the voxel returned points in since its count last started; 0: never, or forgotten.
     frames: u32,
-    /// The frame counter's low 32 bits when last counted (it only tells this frame from the
-    /// others; 8 bytes a cell keep a block at 512).
-    last_frame: u32,
+    /// When it was last counted, s since the map's first frame (f32: 8 bytes a cell keep a block
+    /// at 512; at 50 Hz, frames stay distinct for a day).
+    last_s: f32,
+}
+
+impl Cell {
+    fn fresh(&self, now: f32, keep_s: f32) -> bool {
+        self.frames > 0 && now - self.last_s <= keep_s
+    }
 }
 
 /// A voxel's integer coordinates.
@@ -115,13 +131,15 @@ pub struct StaticMap {
     index: VoxelMap<Voxel, u32>,
     blocks: Vec<(Voxel, Block)>,
     frame: u64,
+    /// The first frame's time, s: cells keep theirs from it.
+    origin_s: Option<f64>,
     /// 1 / `voxel_m`: a product a coordinate instead of a division.
     per_m: f64,
 }
 
 impl StaticMap {
     pub fn new(cfg: StaticMapConfig) -> Self {
-        StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, index: VoxelMap::default(), blocks: Vec::new(), frame: 0 }
+        StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, index: VoxelMap::default(), blocks: Vec::new(), frame: 0, origin_s: None }
     }
 
     fn voxel(&self, p: &Point3<f64>) -> Voxel {
@@ -134,30 +152,42 @@ impl StaticMap {
         points.iter().map(|p| self.voxel(p)).collect()
     }
 
-    fn is_static_in(&self, recent: &mut Recent, k: &Voxel) -> bool {
-        let (key, i) = block_of(k);
-        recent.find(&key, || self.index.get(&key).copied()).is_some_and(|b| self.blocks[b as usize].1[i].frames >= self.cfg.min_frames)
+    /// Time `t_s` on the cells' clock.
+    fn clock(&self, t_s: f64) -> f32 {
+        self.origin_s.map_or(0.0, |o| (t_s - o) as f32)
     }
 
-    /// The voxel of each world point, and the indices of the points outside static voxels.
-    pub fn classify(&self, points: &[Point3<f64>]) -> (Vec<Voxel>, Vec<usize>) {
+    fn is_static_in(&self, recent: &mut Recent, k: &Voxel, now: f32) -> bool {
+        let (key, i) = block_of(k);
+        let (min, keep) = (self.cfg.min_frames, self.cfg.keep_s as f32);
+        recent.find(&key, || self.index.get(&key).copied()).is_some_and(|b| {
+            let c = &self.blocks[b as usize].1[i];
+            c.frames >= min && c.fresh(now, keep)
+        })
+    }
+
+    /// The voxel of each world point, and the indices of the points outside static voxels at
+    /// time `t_s`.
+    pub fn classify(&self, points: &[Point3<f64>], t_s: f64) -> (Vec<Voxel>, Vec<usize>) {
         let voxels = self.voxels(points);
-        let mut recent = Recent::new();
-        let kept = (0..voxels.len()).filter(|&i| !self.is_static_in(&mut recent, &voxels[i])).collect();
+        let (mut recent, now) = (Recent::new(), self.clock(t_s));
+        let kept = (0..voxels.len()).filter(|&i| !self.is_static_in(&mut recent, &voxels[i], now)).collect();
         (voxels, kept)
     }
 
-    /// Whether a world point lies in a static voxel.
-    pub fn is_static(&self, p: &Point3<f64>) -> bool {
-        self.is_static_in(&mut Recent::new(), &self.voxel(p))
+    /// Whether a world point lies in a static voxel at time `t_s`.
+    pub fn is_static(&self, p: &Point3<f64>, t_s: f64) -> bool {
+        self.is_static_in(&mut Recent::new(), &self.voxel(p), self.clock(t_s))
     }
 
-    /// Counts one frame's world points (with their voxels), except those within `clear_m` of the
-    /// track; forgets the voxels far from the sensor now and then.
-    pub fn observe(&mut self, points: &[Point3<f64>], voxels: &[Voxel], track: &Point3<f64>, sensor: &Point3<f64>) {
+    /// Counts one frame's world points (with their voxels) at time `t_s`, except those within
+    /// `clear_m` of the track; forgets the voxels far from the sensor or long without a return
+    /// now and then.
+    pub fn observe(&mut self, points: &[Point3<f64>], voxels: &[Voxel], track: &Point3<f64>, sensor: &Point3<f64>, t_s: f64) {
         self.frame += 1;
+        self.origin_s.get_or_insert(t_s);
+        let (now, keep) = (self.clock(t_s), self.cfg.keep_s as f32);
         let clear2 = self.cfg.clear_m * self.cfg.clear_m;
-        let frame = self.frame as u32;
         let mut recent = Recent::new();
         for (p, k) in points.iter().zip(voxels) {
             if (p - track).norm_squared() < clear2 {
@@ -171,11 +201,12 @@ impl StaticMap {
                     (blocks.len() - 1) as u32
                 }))
             });
-            // A voxel counts a frame once, whatever the number of its points.
+            // A voxel counts a frame once, whatever the number of its points; one long without a
+            // return starts again.
             let c = &mut self.blocks[place.expect("a block is made when missing") as usize].1[i];
-            if c.last_frame != frame {
-                c.frames = c.frames.saturating_add(1);
-                c.last_frame = frame;
+            if c.frames == 0 || c.last_s != now {
+                c.frames = if c.fresh(now, keep) { c.frames.saturating_add(1) } else { 1 };
+                c.last_s = now;
             }
         }
         if self.frame % 256 == 0 {
@@ -183,7 +214,7 @@ impl StaticMap {
             self.blocks.retain_mut(|(key, block)| {
                 for (i, c) in block.iter_mut().enumerate() {
                     let k = voxel_in(key, i);
-                    if (Point3::new(k.0 as f64 * v, k.1 as f64 * v, k.2 as f64 * v) - sensor).norm_squared() >= forget2 {
+                    if !c.fresh(now, keep) || (Point3::new(k.0 as f64 * v, k.1 as f64 * v, k.2 as f64 * v) - sensor).norm_squared() >= forget2 {
                         *c = Cell::default();
                     }
                 }
@@ -216,20 +247,20 @@ mod tests {
         let mut m = StaticMap::new(StaticMapConfig::default());
         let drone = Point3::new(4.5, 0.0, 1.0);
         let drone_points: Vec<Point3<f64>> = (0..10).map(|i| drone + nalgebra::Vector3::new(-0.1, 0.02 * i as f64 - 0.1, 0.0)).collect();
-        for _ in 0..100 {
+        for f in 0..100 {
             let mut frame = wall(5.0);
             frame.extend_from_slice(&drone_points);
-            m.observe(&frame, &m.voxels(&frame), &drone, &Point3::origin());
+            m.observe(&frame, &m.voxels(&frame), &drone, &Point3::origin(), f as f64 * 0.02);
         }
-        assert!(m.is_static(&Point3::new(5.0, 0.7, 1.5)), "the wall far from the track");
-        assert!(!m.is_static(&drone_points[3]), "the drone's own returns");
-        assert!(!m.is_static(&Point3::new(2.0, 0.0, 1.0)), "free space");
+        assert!(m.is_static(&Point3::new(5.0, 0.7, 1.5), 2.0), "the wall far from the track");
+        assert!(!m.is_static(&drone_points[3], 2.0), "the drone's own returns");
+        assert!(!m.is_static(&Point3::new(2.0, 0.0, 1.0), 2.0), "free space");
         // Two frames are not enough.
         let mut young = StaticMap::new(StaticMapConfig::default());
-        for _ in 0..2 {
-            young.observe(&wall(5.0), &young.voxels(&wall(5.0)), &drone, &Point3::origin());
+        for f in 0..2 {
+            young.observe(&wall(5.0), &young.voxels(&wall(5.0)), &drone, &Point3::origin(), f as f64 * 0.02);
         }
-        assert!(!young.is_static(&Point3::new(5.0, 0.7, 1.5)));
+        assert!(!young.is_static(&Point3::new(5.0, 0.7, 1.5), 0.04));
     }
 
     #[test]
@@ -249,13 +280,37 @@ mod tests {
     #[test]
     fn voxels_far_from_the_sensor_are_forgotten() {
         let mut m = StaticMap::new(StaticMapConfig { forget_m: 10.0, ..Default::default() });
-        for _ in 0..256 {
-            m.observe(&wall(5.0), &m.voxels(&wall(5.0)), &Point3::new(0.0, 0.0, -9.0), &Point3::origin());
+        for f in 0..256 {
+            m.observe(&wall(5.0), &m.voxels(&wall(5.0)), &Point3::new(0.0, 0.0, -9.0), &Point3::origin(), f as f64 * 0.01);
         }
         let before = m.len();
-        for _ in 0..256 {
-            m.observe(&[], &[], &Point3::origin(), &Point3::new(100.0, 0.0, 0.0));
+        for f in 0..256 {
+            m.observe(&[], &[], &Point3::origin(), &Point3::new(100.0, 0.0, 0.0), 2.56 + f as f64 * 0.01);
         }
         assert!(before > 0 && m.is_empty(), "{before} voxels, then {}", m.len());
+    }
+
+    /// The pose source's world drifts: the same wall's returns land a little nearer each frame.
+    /// The voxels it filled a minute ago must not still be static where the drone now flies in
+    /// front of it, while the wall as it is seen now stays static.
+    #[test]
+    fn voxels_a_drifting_world_has_left_are_not_static_for_long() {
+        let mut m = StaticMap::new(StaticMapConfig::default());
+        let far = Point3::new(0.0, 0.0, -9.0);
+        // 60 s at 50 Hz, the wall seen 1 m nearer by the end: 1.7 cm a second.
+        let at = |f: u32| 5.0 - f as f64 / 3000.0;
+        for f in 0..3000 {
+            let frame = wall(at(f));
+            m.observe(&frame, &m.voxels(&frame), &far, &Point3::origin(), f as f64 * 0.02);
+        }
+        let now = 60.0;
+        assert!(m.is_static(&Point3::new(at(2999), 0.7, 1.5), now), "the wall where it is seen now");
+        for x in [4.6, 4.8, 5.0] {
+            assert!(!m.is_static(&Point3::new(x, 0.7, 1.5), now), "where the wall was seen at {x} m");
+        }
+        // Seen again after that long, a voxel needs its frames again.
+        let back = wall(5.0);
+        m.observe(&back, &m.voxels(&back), &far, &Point3::origin(), now);
+        assert!(!m.is_static(&Point3::new(5.0, 0.7, 1.5), now + 0.02));
     }
 }
