@@ -22,7 +22,7 @@
 //!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
 //!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
 //! - driven and not moving (commanded 0.2 m/s or more, the pose source moved it slower than
-//!   5 cm/s for a quarter of a second), the UGV is against something it did not see, behind it or too
+//!   5 cm/s either way for a quarter of a second), the UGV is against something it did not see, behind it or too
 //!   low: the cells just past the footprint's end it drove toward become obstacles, as a bumper
 //!   marks them, so that it stops pushing into it (a blind back into a parked car wedged it
 //!   there for the rest of a run);
@@ -48,9 +48,9 @@ const SEEN_FRACTION: f64 = 0.8;
 const HEADINGS: usize = 72;
 /// A stall: driven at this speed or more, m/s...
 const STALL_SPEED_MPS: f64 = 0.2;
-/// ...the pose source moved it slower than this, m/s (an absolute speed, not a share of the
-/// command: the base accelerates at its own limit, 1.5 m/s² in the simulator, so from a stand
-/// it is far behind its command, yet past this within 0.05 s)...
+/// ...the pose source moved it slower than this either way, m/s (an absolute speed, not a share
+/// of the command: the base accelerates at its own limit, 1.5 m/s² in the simulator, so from a
+/// stand it is far behind its command, yet past this within 0.05 s)...
 const STALL_MOVED_MPS: f64 = 0.05;
 /// ...for this long, s: longer than the base takes to reverse through a stand.
 const STALL_S: f64 = 0.25;
@@ -200,7 +200,9 @@ impl Avoidance {
         if let Some((t0, p0)) = self.last_frame {
             let dt = t - t0;
             let moved = (ugv.p - p0.p).dot(&Vector2::new(p0.yaw.cos(), p0.yaw.sin()));
-            let stalled = v.abs() >= STALL_SPEED_MPS && moved * v.signum() < STALL_MOVED_MPS * dt;
+            // Either way: a base pushed back against its command, or still running on the other
+            // way as it reverses, has met nothing the way it is driven.
+            let stalled = v.abs() >= STALL_SPEED_MPS && moved.abs() < STALL_MOVED_MPS * dt;
             self.stalled_s = if stalled { self.stalled_s + dt } else { 0.0 };
         }
         self.last_frame = Some((t, *ugv));
@@ -450,6 +452,29 @@ mod tests {
             let cmd = f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02);
             assert!(cmd.w_radps.abs() < 1e-9 && cmd.v_mps > 0.0, "at {:.2} s: {cmd:?}", i as f64 * 0.02);
             v += (cmd.v_mps - v).clamp(-0.02, 0.02);
+            ugv.p.x += v * 0.02;
+        }
+    }
+
+    #[test]
+    fn moving_against_the_command_is_not_a_stall() {
+        // Driven forward at 0.3 m/s while something pushes the base back at 0.5 m/s (against a
+        // car's flank, turning), then commanded back at 1 m/s from 1.5 m/s forward: nothing is
+        // ahead, nor behind, to mark.
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 0.3, ..Default::default() });
+        let mut ugv = at(0.0, 0.0, 0.0);
+        for i in 0..50 {
+            f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
+            assert_eq!(f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02).v_mps, 0.3, "at {:.2} s", i as f64 * 0.02);
+            ugv.p.x -= 0.5 * 0.02;
+        }
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() });
+        let (mut ugv, mut v) = (at(0.0, 0.0, 0.0), 1.5_f64);
+        for i in 0..100 {
+            f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
+            let cmd = f.step(Some(Vector2::new(ugv.p.x + 3.0, 0.0)), &ugv, 0.02);
+            assert!(cmd.v_mps < -0.5, "at {:.2} s: {cmd:?}", i as f64 * 0.02);
+            v += (cmd.v_mps - v).clamp(-0.03, 0.03);
             ugv.p.x += v * 0.02;
         }
     }
