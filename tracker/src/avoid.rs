@@ -25,15 +25,21 @@
 //!   5 cm/s either way for a quarter of a second), the UGV is against something it did not see, behind it or too
 //!   low: the cells just past the footprint's end it drove toward become obstacles, as a bumper
 //!   marks them, so that it stops pushing into it (a blind back into a parked car wedged it
-//!   there for the rest of a run);
-//! - turning in place is not checked: the Scout-mini turns about its centre.
+//!   there for the rest of a run); turning in place and not turning (a turn of 0.2 rad/s or more
+//!   commanded one way for half a second, under a quarter of it made), it is held at a corner,
+//!   and the end it last drove toward is marked so;
+//! - turning in place, the footprint's corners sweep the circle of its half-diagonal: with an
+//!   obstacle cell inside it (a post the UGV backed against, which the bumper marked), the turn
+//!   is made creeping away from it at `CREEP_MPS`, where that way is clear, since in place the
+//!   corner holds against it (the simulated Scout-mini, its rear on a traffic cone, turned at
+//!   0 rad/s for 5 s on a 0.6 rad/s command and lost the drone passing beside it);
 //!
 //! It is local: an obstacle wider than the lookahead can see round (a wall between the UGV and
 //! the drone) can hold the UGV in front of it. While it steers round, the fixed camera may lose
 //! the drone.
 use nalgebra::{Point3, UnitComplex, Vector2};
 
-use crate::follow::{Pose2, wrap};
+use crate::follow::{Pose2, Twist, wrap};
 use crate::voxel::{VoxelMap, floor_i32};
 
 /// The costmap's cell edge, m: finer than the margin, coarse enough to keep a frame's cells few.
@@ -44,6 +50,11 @@ const CLEAR_M: f64 = 0.5;
 /// The share of the ground behind that must have been seen for the UGV to back over it: the
 /// scan pattern leaves some cells without a return.
 const SEEN_FRACTION: f64 = 0.8;
+/// The speed at which a turn in place creeps away from an obstacle inside its sweep, m/s: a
+/// stall's (a creep the obstacle stops is marked as one), slow enough to stay where it is.
+const CREEP_MPS: f64 = STALL_SPEED_MPS;
+/// Turns in place slower than this are left in place, rad/s: a heading trimmed, not a turn.
+pub const CREEP_TURN_RADPS: f64 = 0.2;
 /// Headings tried around the UGV when the way to the waypoint is blocked: one per 5°.
 const HEADINGS: usize = 72;
 /// A stall: driven at this speed or more, m/s...
@@ -54,6 +65,11 @@ const STALL_SPEED_MPS: f64 = 0.2;
 const STALL_MOVED_MPS: f64 = 0.05;
 /// ...for this long, s: longer than the base takes to reverse through a stand.
 const STALL_S: f64 = 0.25;
+/// A turn in place commanded one way for this long, s...
+const TURN_STALL_S: f64 = 0.5;
+/// ...that has turned the UGV less than this, rad, is held (a quarter of the slowest turn that
+/// counts, `CREEP_TURN_RADPS`, over that time).
+const TURN_STALL_RAD: f64 = 0.25 * CREEP_TURN_RADPS * TURN_STALL_S;
 
 /// The follower's obstacle avoidance: the scenario's `[follow.avoid]`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -137,16 +153,20 @@ pub struct Avoidance {
     ground: VoxelMap<Key, f64>,
     /// The heading last taken round an obstacle (world, rad).
     last_heading: Option<f64>,
-    /// The forward speed commanded after the last frame, m/s, and that frame's time and pose.
-    commanded_mps: f64,
+    /// The twist commanded after the last frame, and that frame's time and pose.
+    commanded: Twist,
     last_frame: Option<(f64, Pose2)>,
+    /// Since when, from which heading and which way, a turn in place has been commanded.
+    turn_since: Option<(f64, f64, f64)>,
+    /// The way (+1 forward, −1 back) the UGV was last driven: where a stalled turn is held.
+    last_drive: f64,
     /// How long the UGV has stalled, s.
     stalled_s: f64,
 }
 
 impl Avoidance {
     pub fn new(cfg: AvoidConfig) -> Self {
-        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None, commanded_mps: 0.0, last_frame: None, stalled_s: 0.0 }
+        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None, commanded: Twist::default(), last_frame: None, turn_since: None, last_drive: -1.0, stalled_s: 0.0 }
     }
 
     /// A LiDAR frame at time t: `points` in the UGV's levelled body frame (x forward, z up from
@@ -185,36 +205,59 @@ impl Avoidance {
         self.ground.retain(|k, last| keep(k, *last));
     }
 
-    /// The forward speed the follower commanded after this frame, m/s: what the next frame's
-    /// pose is checked against for a stall.
-    pub fn commanded(&mut self, v_mps: f64) {
-        self.commanded_mps = v_mps;
+    /// The twist the follower commanded after this frame: what the next frame's pose is checked
+    /// against for a stall.
+    pub fn commanded(&mut self, twist: &Twist) {
+        self.commanded = *twist;
     }
 
     /// Driven and not moving, the UGV is against something the LiDAR did not show (behind it,
     /// where the Avia does not look, or under the band): the cells just past the footprint's end
     /// it drove toward become obstacles, so that it does not drive on into it, as a robot's
     /// bumper (costmap_2d's bumper layer) would mark it.
+    ///
+    /// Turning in place and not turning, it is held by something at a corner, which the contact
+    /// jolts too much for the drive's stall to see: the end it last drove toward is marked, so
+    /// that the turn creeps away from it (`turn_creep`).
     fn detect_stall(&mut self, t: f64, ugv: &Pose2) {
-        let v = self.commanded_mps;
-        if let Some((t0, p0)) = self.last_frame {
-            let dt = t - t0;
-            let moved = (ugv.p - p0.p).dot(&Vector2::new(p0.yaw.cos(), p0.yaw.sin()));
-            // Either way: a base pushed back against its command, or still running on the other
-            // way as it reverses, has met nothing the way it is driven.
-            let stalled = v.abs() >= STALL_SPEED_MPS && moved.abs() < STALL_MOVED_MPS * dt;
-            self.stalled_s = if stalled { self.stalled_s + dt } else { 0.0 };
+        let Twist { v_mps: v, w_radps: w } = self.commanded;
+        if v.abs() >= STALL_SPEED_MPS {
+            self.last_drive = v.signum();
         }
-        self.last_frame = Some((t, *ugv));
+        let Some((t0, p0)) = self.last_frame.replace((t, *ugv)) else { return };
+        let dt = t - t0;
+        let moved = (ugv.p - p0.p).dot(&Vector2::new(p0.yaw.cos(), p0.yaw.sin()));
+        // Either way: a base pushed back against its command, or still running on the other
+        // way as it reverses, has met nothing the way it is driven.
+        let stalled = v.abs() >= STALL_SPEED_MPS && moved.abs() < STALL_MOVED_MPS * dt;
+        self.stalled_s = if stalled { self.stalled_s + dt } else { 0.0 };
         if self.stalled_s >= STALL_S {
             self.stalled_s = 0.0;
-            let half = 0.5 * Vector2::new(self.cfg.footprint_m[0], self.cfg.footprint_m[1]);
-            let yaw = UnitComplex::new(ugv.yaw);
-            let n = (2.0 * half.y / CELL_M).ceil() as i32;
-            for j in 0..=n {
-                let b = Vector2::new(v.signum() * (half.x + 0.5 * CELL_M), -half.y + j as f64 * CELL_M);
-                self.cells.insert(key_of(&(ugv.p + yaw * b)), Cell { frames: 2, last_s: t });
+            self.bump(t, ugv, v.signum());
+        }
+        let turning = v.abs() < STALL_SPEED_MPS && w.abs() >= CREEP_TURN_RADPS;
+        self.turn_since = match self.turn_since {
+            Some((s, yaw0, sign)) if turning && sign == w.signum() => {
+                if t - s >= TURN_STALL_S && wrap(ugv.yaw - yaw0).abs() < TURN_STALL_RAD {
+                    self.bump(t, ugv, self.last_drive);
+                    Some((t, ugv.yaw, sign))
+                } else {
+                    Some((s, yaw0, sign))
+                }
             }
+            _ => turning.then_some((t0, p0.yaw, w.signum())),
+        };
+    }
+
+    /// The cells just past the footprint's end toward `side` (+1 ahead, −1 behind) become
+    /// obstacles, as a bumper's hit marks them.
+    fn bump(&mut self, t: f64, ugv: &Pose2, side: f64) {
+        let half = 0.5 * Vector2::new(self.cfg.footprint_m[0], self.cfg.footprint_m[1]);
+        let yaw = UnitComplex::new(ugv.yaw);
+        let n = (2.0 * half.y / CELL_M).ceil() as i32;
+        for j in 0..=n {
+            let b = Vector2::new(side * (half.x + 0.5 * CELL_M), -half.y + j as f64 * CELL_M);
+            self.cells.insert(key_of(&(ugv.p + yaw * b)), Cell { frames: 2, last_s: t });
         }
     }
 
@@ -280,6 +323,24 @@ impl Avoidance {
         let h = wrap(ugv.yaw + best);
         self.last_heading = Some(h);
         Some(h)
+    }
+
+    /// The forward speed (m/s) with which to make a turn in place: 0 while the circle the
+    /// footprint sweeps turning holds no obstacle cell; else `CREEP_MPS` away from the cells
+    /// inside it (forward from those behind the centre, back from those ahead), where the
+    /// footprint can move that way, and 0 where it cannot.
+    pub fn turn_creep(&self, ugv: &Pose2) -> f64 {
+        if !self.cfg.enabled {
+            return 0.0;
+        }
+        let sweep = 0.5 * Vector2::new(self.cfg.footprint_m[0], self.cfg.footprint_m[1]).norm() + 0.5 * CELL_M;
+        let obstacles = self.near(ugv);
+        let inside: Vec<&Vector2<f64>> = obstacles.iter().filter(|o| o.norm() < sweep).collect();
+        if inside.is_empty() {
+            return 0.0;
+        }
+        let away = if inside.iter().map(|o| o.x).sum::<f64>() < 0.0 { 1.0 } else { -1.0 };
+        if self.reach(&obstacles, Vector2::new(away, 0.0)) >= CELL_M { away * CREEP_MPS } else { 0.0 }
     }
 
     /// Whether backing straight is clear for the lookahead: nothing seen in the way, and the
@@ -366,6 +427,25 @@ mod tests {
         // The footprint's half-width is 0.34 m: its side must stay off the rock's surface.
         assert!(closest > r + 0.34 + 0.03, "came within {closest:.2} m of the rock's centre");
         assert!(left < 0.3, "stopped {left:.2} m short of the goal");
+    }
+
+    #[test]
+    fn near_the_standoff_it_stands_facing_the_drone_instead_of_steering_round() {
+        // A rock straight between the UGV and the drone: 1 m beyond the stand-off (inside the
+        // lookahead) the UGV stands and turns to face the drone; 4 m beyond it, it steers round.
+        let (rock, goal) = (Vector2::new(1.6, 0.0), Vector2::new(6.0, 0.0));
+        let cmd = |standoff_m: f64| {
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m, ..Default::default() });
+            let ugv = at(0.0, 0.0, 0.2);
+            for t in [0.0, 0.1] {
+                f.observe(t, &ugv, scan(&ugv, rock, 0.4).into_iter(), None);
+            }
+            f.step(Some(goal), &ugv, 0.1)
+        };
+        let near = cmd(5.0);
+        assert!(near.v_mps == 0.0 && (near.w_radps + 0.2).abs() < 1e-9, "1 m beyond the stand-off: {near:?}");
+        let far = cmd(2.0);
+        assert!(far.w_radps.abs() > 0.3, "4 m beyond it, round the rock: {far:?}");
     }
 
     #[test]
@@ -477,6 +557,61 @@ mod tests {
             v += (cmd.v_mps - v).clamp(-0.03, 0.03);
             ugv.p.x += v * 0.02;
         }
+    }
+
+    #[test]
+    fn a_turn_in_place_with_a_post_inside_its_sweep_creeps_away_from_it() {
+        // A post just behind the rear (as the bumper marks one backed against), the drone off to
+        // the left: the UGV turns toward it creeping forward; with the post ahead instead, it
+        // creeps back; with nothing near, or both ways held, it turns in place.
+        let post = |x: f64| move || (0..8).map(move |j| Point3::new(x, -0.15 + 0.04 * j as f64, 0.3));
+        let turn = |posts: &[f64]| {
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() });
+            let ugv = at(0.0, 0.0, 0.0);
+            for t in [0.0, 0.1] {
+                f.observe(t, &ugv, posts.iter().flat_map(|&x| post(x)()), None);
+            }
+            f.step(Some(Vector2::new(0.0, 3.0)), &ugv, 0.1)
+        };
+        let t = turn(&[-0.4]);
+        assert!(t.v_mps == CREEP_MPS && t.w_radps == 1.0, "post behind: {t:?}");
+        let t = turn(&[0.4]);
+        assert!(t.v_mps == -CREEP_MPS && t.w_radps == 1.0, "post ahead: {t:?}");
+        assert_eq!(turn(&[]).v_mps, 0.0, "nothing near");
+        assert_eq!(turn(&[-0.9]).v_mps, 0.0, "a post outside the sweep");
+        assert_eq!(turn(&[-0.4, 0.45]).v_mps, 0.0, "held both ways");
+    }
+
+    #[test]
+    fn a_turn_held_at_a_corner_creeps_away_from_where_it_last_drove() {
+        // Backed against a post no return showed, the drone off to the left: the turn is held
+        // (the yaw does not change) until the UGV has crept 0.1 m forward. Turning freely, it
+        // never creeps.
+        let run = |held: bool| {
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() });
+            let mut ugv = at(0.0, 0.0, 0.0);
+            f.observe(0.0, &ugv, std::iter::empty(), None);
+            f.step(Some(Vector2::new(-6.0, 0.0)), &ugv, 0.02); // backing, once
+            let mut crept_at = None;
+            for i in 1..100 {
+                let t = i as f64 * 0.02;
+                f.observe(t, &ugv, std::iter::empty(), None);
+                let cmd = f.step(Some(Vector2::new(0.0, 3.0)), &ugv, 0.02);
+                if cmd.v_mps > 0.0 {
+                    crept_at.get_or_insert(t);
+                }
+                ugv.p.x += cmd.v_mps * 0.02;
+                if !held || ugv.p.x > 0.1 {
+                    ugv.yaw += cmd.w_radps * 0.02;
+                }
+            }
+            (crept_at, ugv.yaw)
+        };
+        let (crept_at, yaw) = run(true);
+        assert!(crept_at.is_some_and(|t| t < 0.7), "held: crept at {crept_at:?}");
+        assert!(yaw > 0.8, "and then turned toward the drone: yaw {yaw:.2}");
+        let (crept_at, _) = run(false);
+        assert_eq!(crept_at, None, "free: it turns in place");
     }
 
     #[test]

@@ -124,7 +124,7 @@ impl Follower {
     /// The twist while a new track awaits the box that confirms it (`Estimate::tentative`): none.
     /// Turning on to search would carry the candidate out of the view before its second box.
     pub fn hold(&mut self) -> Twist {
-        self.avoidance.commanded(0.0);
+        self.avoidance.commanded(&Twist::default());
         Twist::default()
     }
 
@@ -133,8 +133,11 @@ impl Follower {
     /// there (or as near as the stand-off and the obstacles let it go), turning in place the way
     /// the UGV last turned after it until it is found; before any estimate, standing still.
     pub fn step(&mut self, estimate: Option<Vector2<f64>>, ugv: &Pose2, dt: f64) -> Twist {
-        let t = self.twist(estimate, ugv, dt);
-        self.avoidance.commanded(t.v_mps);
+        let mut t = self.twist(estimate, ugv, dt);
+        if t.v_mps == 0.0 && t.w_radps.abs() >= crate::avoid::CREEP_TURN_RADPS {
+            t.v_mps = self.avoidance.turn_creep(ugv);
+        }
+        self.avoidance.commanded(&t);
         t
     }
 
@@ -169,11 +172,15 @@ impl Follower {
         let to = waypoint - ugv.p;
         let e_d = to.norm() - c.standoff_m;
         let bearing = to.y.atan2(to.x);
-        // Closing in, round what is in the way; boxed in, stand.
+        // Closing in, round what is in the way; boxed in, stand. Within the lookahead of the
+        // stand-off, a detour is not worth turning the fixed camera off the drone (against a
+        // parked car, 0.4 m from it, the UGV turned 1 rad away and lost the drone): it stands.
+        // Standing, it faces the drone.
         let heading = if e_d > c.stop_radius_m { self.avoidance.heading(ugv, bearing) } else { Some(bearing) };
-        let Some(heading) = heading else {
+        let Some(heading) = heading.filter(|h| *h == bearing || e_d > self.avoidance.cfg.lookahead_m) else {
             self.integral_distance = 0.0;
-            return Twist::default();
+            let w = (c.kp_yaw * wrap(bearing - ugv.yaw)).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
+            return Twist { v_mps: 0.0, w_radps: w };
         };
         let max_speed = if heading == bearing { c.max_speed_mps } else { c.max_speed_mps.min(self.avoidance.cfg.speed_mps) };
         let e_yaw = wrap(heading - ugv.yaw);
