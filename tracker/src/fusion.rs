@@ -24,7 +24,8 @@
 //!   extent of the cluster, since the airframe's own returns fall apart into fragments whose
 //!   centroids are off its centre;
 //! - in the world frame, returns in the static map (voxels that returned points in earlier frames
-//!   while the track was elsewhere) are the scene: they are neither clustered nor taken in an ROI;
+//!   while the track was elsewhere, and in the last few seconds: static_map.rs) are the scene:
+//!   they are neither clustered nor taken in an ROI;
 //! - in the ROI the nearest compact group of depths is taken (roi.rs);
 //! - a track no box has confirmed for `max_box_gap_s` is dropped: clusters alone hold a track on
 //!   a post or a trunk for good, since the static map never learns what the track sits on;
