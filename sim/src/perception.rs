@@ -148,15 +148,10 @@ pub struct Perception {
     pub stages: Stages,
 }
 
-/// The camera as the UGV believes it is: its true mounting on the UGV's believed pose, whose
-/// position and heading are the pose source's and whose roll and pitch are the true ones: a
-/// LiDAR-inertial odometry levels its attitude on the IMU's gravity, which does not drift. (Taken
-/// level, as before, the chassis jolting against a traffic cone in the 600 s follow showed the
-/// track up to 1.1 m off for a quarter of a second: a false lock.)
+/// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
 fn believed_camera(ugv: &RigidState, believed: &Pose2, t_world_cam: &Isometry3<f64>) -> Isometry3<f64> {
     let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
-    let (roll, pitch, _) = ugv.q_world_body.euler_angles();
-    let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(roll, pitch, believed.yaw));
+    let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
     believed_ugv * (t_world_ugv.inverse() * t_world_cam)
 }
 
@@ -362,7 +357,7 @@ impl Perception {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Point3, Vector2};
+    use nalgebra::Point3;
     use tracker::sensors::LidarPoint;
 
     use crate::detector::{DetectorSpec, SimDetector};
@@ -376,20 +371,6 @@ mod tests {
     }
 
     const DRONE: Vector3<f64> = Vector3::new(0.0, 0.0, 3.0);
-
-    #[test]
-    fn the_believed_camera_has_the_chassis_roll_and_pitch_and_the_pose_sources_heading() {
-        // The chassis pitched 2° nose-down and rolled 1°, its camera 0.3 m up and ahead; the
-        // pose source right but for its heading, 3° off.
-        let q = UnitQuaternion::from_euler_angles(1f64.to_radians(), 2f64.to_radians(), 0.5);
-        let ugv = RigidState { p_world: Vector3::new(1.0, 2.0, 0.2), q_world_body: q, v_world: Vector3::zeros(), w_body: Vector3::zeros() };
-        let t_world_cam = Isometry3::from_parts(Translation3::from(ugv.p_world), q) * Isometry3::translation(0.3, 0.0, 0.3);
-        let exact = believed_camera(&ugv, &Pose2 { p: Vector2::new(1.0, 2.0), yaw: 0.5 }, &t_world_cam);
-        assert!((exact.translation.vector - t_world_cam.translation.vector).norm() < 1e-12 && exact.rotation.angle_to(&t_world_cam.rotation) < 1e-12);
-        let off = believed_camera(&ugv, &Pose2 { p: Vector2::new(1.0, 2.0), yaw: 0.5 + 3f64.to_radians() }, &t_world_cam);
-        let (r, p, y) = (off.rotation * t_world_cam.rotation.inverse() * q).euler_angles();
-        assert!((r - 1f64.to_radians()).abs() < 1e-9 && (p - 2f64.to_radians()).abs() < 1e-9 && (y - 0.5 - 3f64.to_radians()).abs() < 1e-9, "{r} {p} {y}");
-    }
 
     fn bench(dropouts: Vec<Dropout>) -> Bench {
         let camera = CameraSpec::default();
