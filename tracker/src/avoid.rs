@@ -22,12 +22,12 @@
 //!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
 //!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
 //! - driven and not moving (commanded 0.2 m/s or more, the pose source moved it slower than
-//!   5 cm/s either way for a quarter of a second), the UGV is against something it did not see, behind it or too
-//!   low: the cells just past the footprint's end it drove toward become obstacles, as a bumper
-//!   marks them, so that it stops pushing into it (a blind back into a parked car wedged it
-//!   there for the rest of a run); turning in place and not turning (a turn of 0.2 rad/s or more
-//!   commanded one way for half a second, under a quarter of it made), it is held at a corner,
-//!   and the end it last drove toward is marked so;
+//!   5 cm/s either way for a quarter of a second), the UGV is against something it did not see,
+//!   behind it or too low: the cells just past the footprint's end it drove toward become
+//!   obstacles, as a bumper marks them, so that it stops pushing into it (a blind back into a
+//!   parked car wedged it there for the rest of a run); turning in place and not turning (a turn
+//!   of 0.2 rad/s or more commanded one way for half a second, under a quarter of it made), it is
+//!   held at a corner, and the end it last drove toward is marked so;
 //! - turning in place, the footprint's corners sweep the circle of its half-diagonal: with an
 //!   obstacle cell inside it (a post the UGV backed against, which the bumper marked), the turn
 //!   is made creeping away from it at `CREEP_MPS`, where that way is clear, since in place the
@@ -158,7 +158,8 @@ pub struct Avoidance {
     last_frame: Option<(f64, Pose2)>,
     /// Since when, from which heading and which way, a turn in place has been commanded.
     turn_since: Option<(f64, f64, f64)>,
-    /// The way (+1 forward, −1 back) the UGV was last driven: where a stalled turn is held.
+    /// The way (+1 forward, −1 back) the UGV was last driven: where a stalled turn is held
+    /// (behind before any drive: the side the Avia does not see).
     last_drive: f64,
     /// How long the UGV has stalled, s.
     stalled_s: f64,

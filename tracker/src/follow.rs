@@ -177,14 +177,12 @@ impl Follower {
         // parked car, 0.4 m from it, the UGV turned 1 rad away and lost the drone): it stands.
         // Standing, it faces the drone.
         let heading = if e_d > c.stop_radius_m { self.avoidance.heading(ugv, bearing) } else { Some(bearing) };
-        let Some(heading) = heading.filter(|h| *h == bearing || e_d > self.avoidance.cfg.lookahead_m) else {
-            self.integral_distance = 0.0;
-            let w = (c.kp_yaw * wrap(bearing - ugv.yaw)).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
-            return Twist { v_mps: 0.0, w_radps: w };
-        };
+        let heading = heading.filter(|h| *h == bearing || e_d > self.avoidance.cfg.lookahead_m);
+        let stand = heading.is_none();
+        let heading = heading.unwrap_or(bearing);
         let max_speed = if heading == bearing { c.max_speed_mps } else { c.max_speed_mps.min(self.avoidance.cfg.speed_mps) };
         let e_yaw = wrap(heading - ugv.yaw);
-        let drive = e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
+        let drive = !stand && e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
         // The integrals only run while their term acts, so they do not wind up at a stop.
         if drive {
             self.integral_distance = (self.integral_distance + e_d * dt).clamp(-c.max_speed_mps, c.max_speed_mps);

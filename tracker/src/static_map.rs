@@ -48,9 +48,9 @@ impl Default for StaticMapConfig {
 impl StaticMapConfig {
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        for (v, key) in [(self.voxel_m, "static_map.voxel_m"), (self.clear_m, "static_map.clear_m"), (self.forget_m, "static_map.forget_m"), (self.keep_s, "static_map.keep_s")] {
+        for (v, key, what) in [(self.voxel_m, "static_map.voxel_m", "distance"), (self.clear_m, "static_map.clear_m", "distance"), (self.forget_m, "static_map.forget_m", "distance"), (self.keep_s, "static_map.keep_s", "time")] {
             if !(v.is_finite() && v > 0.0) {
-                return Err((key, format!("expected a positive distance, found {v}")));
+                return Err((key, format!("expected a positive {what}, found {v}")));
             }
         }
         if self.min_frames < 1 {
