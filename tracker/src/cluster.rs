@@ -5,14 +5,10 @@ use nalgebra::Point3;
 use crate::voxel::{VoxelMap, floor_i64};
 
 /// Clusters as lists of indices into `points`, in order of their first point. Neighbours are
-/// found through a hash grid of tolerance-sized cells, so the cost grows linearly with the points.
+/// found through a grid of tolerance-sized cells, so the cost grows linearly with the points.
 pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usize, max_size: usize) -> Vec<Vec<usize>> {
     let tol2 = tolerance * tolerance;
-    let cell = |p: &Point3<f64>| (floor_i64(p.x / tolerance), floor_i64(p.y / tolerance), floor_i64(p.z / tolerance));
-    let mut grid: VoxelMap<(i64, i64, i64), Vec<usize>> = VoxelMap::default();
-    for (i, p) in points.iter().enumerate() {
-        grid.entry(cell(p)).or_default().push(i);
-    }
+    let grid = Grid::new(points, tolerance);
     let mut seen = vec![false; points.len()];
     let mut clusters = Vec::new();
     for start in 0..points.len() {
@@ -24,11 +20,12 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
         let mut k = 0;
         while k < members.len() {
             let p = points[members[k]];
-            let (cx, cy, cz) = cell(&p);
+            let (cx, cy, cz) = grid.cells[members[k]];
             for dx in -1..=1 {
                 for dy in -1..=1 {
                     for dz in -1..=1 {
-                        for &j in grid.get(&(cx + dx, cy + dy, cz + dz)).map_or(&[][..], Vec::as_slice) {
+                        for &j in grid.run((cx + dx, cy + dy, cz + dz)) {
+                            let j = j as usize;
                             if !seen[j] && (points[j] - p).norm_squared() <= tol2 {
                                 seen[j] = true;
                                 members.push(j);
@@ -44,6 +41,83 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
         }
     }
     clusters
+}
+
+type Cell = (i64, i64, i64);
+
+/// The points by cell: each occupied cell's run of indices, ascending, in `order`. The runs are
+/// found in a dense array over the points' bounds where that is small (the tracker's search
+/// sphere: an index a lookup, where hashing the 27 cells round each point was most of the
+/// clustering's time), in a hash map otherwise (a calibration board's whole scene).
+struct Grid {
+    cells: Vec<Cell>,
+    order: Vec<u32>,
+    runs: Runs,
+}
+
+enum Runs {
+    /// The runs of the cells from `min` (a cell of margin round the points) over `dims`.
+    Dense { min: Cell, dims: Cell, runs: Vec<(u32, u32)> },
+    Sparse(VoxelMap<Cell, (u32, u32)>),
+}
+
+/// The most cells a dense grid may have: a floor, and this many per point.
+const DENSE_CELLS: i64 = 4096;
+const DENSE_CELLS_PER_POINT: i64 = 64;
+
+impl Grid {
+    fn new(points: &[Point3<f64>], tolerance: f64) -> Self {
+        let cells: Vec<Cell> = points.iter().map(|p| (floor_i64(p.x / tolerance), floor_i64(p.y / tolerance), floor_i64(p.z / tolerance))).collect();
+        let (lo, hi) = cells.iter().fold(((i64::MAX, i64::MAX, i64::MAX), (i64::MIN, i64::MIN, i64::MIN)), |(lo, hi), c| ((lo.0.min(c.0), lo.1.min(c.1), lo.2.min(c.2)), (hi.0.max(c.0), hi.1.max(c.1), hi.2.max(c.2))));
+        // Far-off cells (a saturated ⌊∞⌋) would overflow the dense grid's arithmetic.
+        let bounded = !cells.is_empty() && [lo.0, lo.1, lo.2, hi.0, hi.1, hi.2].iter().all(|v| v.abs() < 1 << 40);
+        let dims = (hi.0 - lo.0 + 3, hi.1 - lo.1 + 3, hi.2 - lo.2 + 3);
+        let volume = dims.0.saturating_mul(dims.1).saturating_mul(dims.2);
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        let runs = if bounded && volume <= DENSE_CELLS + DENSE_CELLS_PER_POINT * points.len() as i64 {
+            let min = (lo.0 - 1, lo.1 - 1, lo.2 - 1);
+            let at = |c: &Cell| (((c.0 - min.0) * dims.1 + (c.1 - min.1)) * dims.2 + (c.2 - min.2)) as usize;
+            // A counting sort, stable so that each run stays ascending: the counts, then each
+            // run's start, then each point placed at its run's end.
+            let mut runs = vec![(0u32, 0u32); volume as usize];
+            for c in &cells {
+                runs[at(c)].0 += 1;
+            }
+            let mut next = 0;
+            for r in runs.iter_mut() {
+                let count = r.0;
+                *r = (next, next);
+                next += count;
+            }
+            for (i, c) in cells.iter().enumerate() {
+                let r = &mut runs[at(c)];
+                order[r.1 as usize] = i as u32;
+                r.1 += 1;
+            }
+            Runs::Dense { min, dims, runs }
+        } else {
+            order.sort_by_key(|&i| cells[i as usize]);
+            let mut runs = VoxelMap::default();
+            let mut s = 0;
+            while s < order.len() {
+                let c = cells[order[s] as usize];
+                let e = s + order[s..].iter().take_while(|&&i| cells[i as usize] == c).count();
+                runs.insert(c, (s as u32, e as u32));
+                s = e;
+            }
+            Runs::Sparse(runs)
+        };
+        Grid { cells, order, runs }
+    }
+
+    /// The indices of the points in cell `c` (a point's or its neighbour's), ascending.
+    fn run(&self, c: Cell) -> &[u32] {
+        let (s, e) = match &self.runs {
+            Runs::Dense { min, dims, runs } => runs[(((c.0 - min.0) * dims.1 + (c.1 - min.1)) * dims.2 + (c.2 - min.2)) as usize],
+            Runs::Sparse(runs) => runs.get(&c).copied().unwrap_or((0, 0)),
+        };
+        &self.order[s as usize..e as usize]
+    }
 }
 
 pub fn centroid(points: &[Point3<f64>], members: &[usize]) -> Point3<f64> {
@@ -65,5 +139,49 @@ mod tests {
         assert_eq!((c[0].len(), c[1].len()), (10, 5));
         assert!((centroid(&pts, &c[1]).x - 2.08).abs() < 1e-12);
         assert_eq!(euclidean_clusters(&pts, 0.06, 3, 8).len(), 1, "the 10-point line is too large");
+    }
+
+    /// Every point within the tolerance of a member joins, whichever grid finds the neighbours.
+    #[test]
+    fn both_grids_find_the_clusters_a_brute_force_search_finds() {
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let blob: Vec<Point3<f64>> = (0..300).map(|_| Point3::new(next() * 0.6, next() * 0.6 - 3.0, next() * 0.3)).collect();
+        let brute = |pts: &[Point3<f64>]| {
+            let mut seen = vec![false; pts.len()];
+            let mut out = Vec::new();
+            for s in 0..pts.len() {
+                if seen[s] {
+                    continue;
+                }
+                seen[s] = true;
+                let mut m = vec![s];
+                let mut k = 0;
+                while k < m.len() {
+                    for j in 0..pts.len() {
+                        if !seen[j] && (pts[j] - pts[m[k]]).norm_squared() <= 0.05 * 0.05 {
+                            seen[j] = true;
+                            m.push(j);
+                        }
+                    }
+                    k += 1;
+                }
+                m.sort();
+                out.push(m);
+            }
+            out
+        };
+        // The blob alone fits a dense grid; one far return makes the grid sparse.
+        for far in [None, Some(Point3::new(900.0, -40.0, 7.0))] {
+            let mut pts = blob.clone();
+            pts.extend(far);
+            let mut found = euclidean_clusters(&pts, 0.05, 1, usize::MAX);
+            found.iter_mut().for_each(|c| c.sort());
+            assert_eq!(found, brute(&pts), "far return: {far:?}");
+            assert!(found.len() > 3 && found.iter().any(|c| c.len() > 10), "{} clusters", found.len());
+        }
     }
 }

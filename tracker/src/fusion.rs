@@ -914,7 +914,7 @@ impl Fusion {
         let all = self.frame_points(cloud);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
-        let (voxels, kept) = self.map.as_ref().map(|map| map.classify(&all, stamp)).unzip();
+        let (places, kept) = self.map.as_ref().map(|map| map.classify(&all, stamp)).unzip();
         let admissible: Option<Vec<Point3<f64>>> = kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
         let points = admissible.as_deref().unwrap_or(&all);
         let fresh = self.pending.take();
@@ -927,8 +927,8 @@ impl Fusion {
             }
         }
         // The map counts the whole frame: the points it refused are static still.
-        if let (Some(map), Some(voxels), Some(kf), Some(sensor)) = (self.map.as_mut(), voxels.as_ref(), self.kf.as_ref(), self.poses.at(stamp)) {
-            map.observe(&all, voxels, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector), stamp);
+        if let (Some(map), Some(places), Some(kf), Some(sensor)) = (self.map.as_mut(), places.as_ref(), self.kf.as_ref(), self.poses.at(stamp)) {
+            map.observe(&all, places, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector), stamp);
         }
         if self.cfg.latency_aware {
             let points = admissible.unwrap_or(all);

@@ -14,9 +14,7 @@
 //! - Voxels far from the sensor are forgotten, so a long drive keeps the map small.
 use nalgebra::Point3;
 
-use std::hash::BuildHasher;
-
-use crate::voxel::{VoxelHasher, VoxelMap, floor_i32};
+use crate::voxel::{VoxelMap, floor_i32};
 
 /// The static map's settings: the scenario's `[tracker.static_map]`.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
@@ -76,7 +74,22 @@ impl Cell {
 }
 
 /// A voxel's integer coordinates.
-pub type Voxel = (i32, i32, i32);
+type Voxel = (i32, i32, i32);
+
+/// The voxel of a point, at `per_m` voxels a metre.
+fn voxel(p: &Point3<f64>, per_m: f64) -> Voxel {
+    (floor_i32(p.x * per_m), floor_i32(p.y * per_m), floor_i32(p.z * per_m))
+}
+
+/// Where a return falls in the map: its block's place in `blocks` (`NO_BLOCK`: none yet) and its
+/// cell's in the block.
+#[derive(Clone, Copy)]
+pub struct Place {
+    block: u32,
+    cell: u8,
+}
+
+const NO_BLOCK: u32 = u32::MAX;
 
 /// Voxels are kept in blocks of 4×4×4 (0.6 m at the default edge): a laser's successive returns
 /// mostly fall in one block, so with the blocks recently found at hand (`Recent`) a frame costs
@@ -100,15 +113,22 @@ fn voxel_in(key: &Voxel, i: usize) -> Voxel {
 
 /// The blocks a frame's latest lookups found, by their key's hash: the Avia's lasers interleave
 /// their returns, so a frame's runs alternate between a few blocks, not one.
-struct Recent([Option<(Voxel, Option<u32>)>; 16]);
+struct Recent([Option<(Voxel, Option<u32>)>; RECENT]);
+
+/// Slots in `Recent`: a frame's runs alternate between a few blocks, and its 3600 returns enter
+/// a few hundred.
+const RECENT: usize = 64;
 
 impl Recent {
     fn new() -> Self {
-        Recent([None; 16])
+        Recent([None; RECENT])
     }
 
+    /// A slot from three independent products (not the map's chained hash: this is asked for
+    /// every return, the map only on a miss).
     fn slot(key: &Voxel) -> usize {
-        (std::hash::BuildHasherDefault::<VoxelHasher>::default().hash_one(key) >> 60) as usize
+        let h = (key.0 as u32).wrapping_mul(0x9E37_79B1) ^ (key.1 as u32).wrapping_mul(0x85EB_CA77) ^ (key.2 as u32).wrapping_mul(0xC2B2_AE3D);
+        (h >> (32 - RECENT.trailing_zeros())) as usize
     }
 
     /// The block's place in the map (None: not in it), looked up in `index` unless recent.
@@ -142,68 +162,72 @@ impl StaticMap {
         StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, index: VoxelMap::default(), blocks: Vec::new(), frame: 0, origin_s: None }
     }
 
-    fn voxel(&self, p: &Point3<f64>) -> Voxel {
-        let s = self.per_m;
-        (floor_i32(p.x * s), floor_i32(p.y * s), floor_i32(p.z * s))
-    }
-
-    /// The voxel of each world point.
-    pub fn voxels(&self, points: &[Point3<f64>]) -> Vec<Voxel> {
-        points.iter().map(|p| self.voxel(p)).collect()
-    }
-
     /// Time `t_s` on the cells' clock.
     fn clock(&self, t_s: f64) -> f32 {
         self.origin_s.map_or(0.0, |o| (t_s - o) as f32)
     }
 
-    fn is_static_in(&self, recent: &mut Recent, k: &Voxel, now: f32) -> bool {
-        let (key, i) = block_of(k);
+    fn is_static_cell(&self, block: Option<u32>, cell: usize, now: f32) -> bool {
         let (min, keep) = (self.cfg.min_frames, self.cfg.keep_s as f32);
-        recent.find(&key, || self.index.get(&key).copied()).is_some_and(|b| {
-            let c = &self.blocks[b as usize].1[i];
+        block.is_some_and(|b| {
+            let c = &self.blocks[b as usize].1[cell];
             c.frames >= min && c.fresh(now, keep)
         })
     }
 
-    /// The voxel of each world point, and the indices of the points outside static voxels at
-    /// time `t_s`.
-    pub fn classify(&self, points: &[Point3<f64>], t_s: f64) -> (Vec<Voxel>, Vec<usize>) {
-        let voxels = self.voxels(points);
+    /// Where each world point falls in the map (for `observe`), and the indices of the points
+    /// outside static voxels at time `t_s`: one lookup a return serves both.
+    pub fn classify(&self, points: &[Point3<f64>], t_s: f64) -> (Vec<Place>, Vec<usize>) {
         let (mut recent, now) = (Recent::new(), self.clock(t_s));
-        let kept = (0..voxels.len()).filter(|&i| !self.is_static_in(&mut recent, &voxels[i], now)).collect();
-        (voxels, kept)
+        let mut places = Vec::with_capacity(points.len());
+        let mut kept = Vec::with_capacity(points.len());
+        for (i, p) in points.iter().enumerate() {
+            let (key, cell) = block_of(&voxel(p, self.per_m));
+            let block = recent.find(&key, || self.index.get(&key).copied());
+            if !self.is_static_cell(block, cell, now) {
+                kept.push(i);
+            }
+            places.push(Place { block: block.unwrap_or(NO_BLOCK), cell: cell as u8 });
+        }
+        (places, kept)
     }
 
     /// Whether a world point lies in a static voxel at time `t_s`.
     pub fn is_static(&self, p: &Point3<f64>, t_s: f64) -> bool {
-        self.is_static_in(&mut Recent::new(), &self.voxel(p), self.clock(t_s))
+        let (key, cell) = block_of(&voxel(p, self.per_m));
+        self.is_static_cell(self.index.get(&key).copied(), cell, self.clock(t_s))
     }
 
-    /// Counts one frame's world points (with their voxels) at time `t_s`, except those within
-    /// `clear_m` of the track; forgets the voxels far from the sensor or long without a return
-    /// now and then.
-    pub fn observe(&mut self, points: &[Point3<f64>], voxels: &[Voxel], track: &Point3<f64>, sensor: &Point3<f64>, t_s: f64) {
+    /// Counts one frame's world points (with their places from `classify`, made before this
+    /// frame changed the map) at time `t_s`, except those within `clear_m` of the track; forgets
+    /// the voxels far from the sensor or long without a return now and then.
+    pub fn observe(&mut self, points: &[Point3<f64>], places: &[Place], track: &Point3<f64>, sensor: &Point3<f64>, t_s: f64) {
         self.frame += 1;
         self.origin_s.get_or_insert(t_s);
         let (now, keep) = (self.clock(t_s), self.cfg.keep_s as f32);
         let clear2 = self.cfg.clear_m * self.cfg.clear_m;
         let mut recent = Recent::new();
-        for (p, k) in points.iter().zip(voxels) {
+        for (p, place) in points.iter().zip(places) {
             if (p - track).norm_squared() < clear2 {
                 continue;
             }
-            let (key, i) = block_of(k);
-            let (index, blocks) = (&mut self.index, &mut self.blocks);
-            let place = recent.find(&key, || {
-                Some(*index.entry(key).or_insert_with(|| {
-                    blocks.push((key, [Cell::default(); BLOCK_CELLS]));
-                    (blocks.len() - 1) as u32
-                }))
-            });
+            let block = if place.block != NO_BLOCK {
+                place.block
+            } else {
+                // A block this frame is the first to enter: made once, found again in `recent`.
+                let (key, _) = block_of(&voxel(p, self.per_m));
+                let (index, blocks) = (&mut self.index, &mut self.blocks);
+                let made = recent.find(&key, || {
+                    Some(*index.entry(key).or_insert_with(|| {
+                        blocks.push((key, [Cell::default(); BLOCK_CELLS]));
+                        (blocks.len() - 1) as u32
+                    }))
+                });
+                made.expect("a block is made when missing")
+            };
             // A voxel counts a frame once, whatever the number of its points; one long without a
             // return starts again.
-            let c = &mut self.blocks[place.expect("a block is made when missing") as usize].1[i];
+            let c = &mut self.blocks[block as usize].1[place.cell as usize];
             if c.frames == 0 || c.last_s != now {
                 c.frames = if c.fresh(now, keep) { c.frames.saturating_add(1) } else { 1 };
                 c.last_s = now;
@@ -250,7 +274,7 @@ mod tests {
         for f in 0..100 {
             let mut frame = wall(5.0);
             frame.extend_from_slice(&drone_points);
-            m.observe(&frame, &m.voxels(&frame), &drone, &Point3::origin(), f as f64 * 0.02);
+            m.observe(&frame, &m.classify(&frame, 0.0).0, &drone, &Point3::origin(), f as f64 * 0.02);
         }
         assert!(m.is_static(&Point3::new(5.0, 0.7, 1.5), 2.0), "the wall far from the track");
         assert!(!m.is_static(&drone_points[3], 2.0), "the drone's own returns");
@@ -258,7 +282,7 @@ mod tests {
         // Two frames are not enough.
         let mut young = StaticMap::new(StaticMapConfig::default());
         for f in 0..2 {
-            young.observe(&wall(5.0), &young.voxels(&wall(5.0)), &drone, &Point3::origin(), f as f64 * 0.02);
+            young.observe(&wall(5.0), &young.classify(&wall(5.0), 0.0).0, &drone, &Point3::origin(), f as f64 * 0.02);
         }
         assert!(!young.is_static(&Point3::new(5.0, 0.7, 1.5), 0.04));
     }
@@ -281,7 +305,7 @@ mod tests {
     fn voxels_far_from_the_sensor_are_forgotten() {
         let mut m = StaticMap::new(StaticMapConfig { forget_m: 10.0, ..Default::default() });
         for f in 0..256 {
-            m.observe(&wall(5.0), &m.voxels(&wall(5.0)), &Point3::new(0.0, 0.0, -9.0), &Point3::origin(), f as f64 * 0.01);
+            m.observe(&wall(5.0), &m.classify(&wall(5.0), 0.0).0, &Point3::new(0.0, 0.0, -9.0), &Point3::origin(), f as f64 * 0.01);
         }
         let before = m.len();
         for f in 0..256 {
@@ -301,7 +325,7 @@ mod tests {
         let at = |f: u32| 5.0 - f as f64 / 3000.0;
         for f in 0..3000 {
             let frame = wall(at(f));
-            m.observe(&frame, &m.voxels(&frame), &far, &Point3::origin(), f as f64 * 0.02);
+            m.observe(&frame, &m.classify(&frame, 0.0).0, &far, &Point3::origin(), f as f64 * 0.02);
         }
         let now = 60.0;
         assert!(m.is_static(&Point3::new(at(2999), 0.7, 1.5), now), "the wall where it is seen now");
@@ -310,7 +334,7 @@ mod tests {
         }
         // Seen again after that long, a voxel needs its frames again.
         let back = wall(5.0);
-        m.observe(&back, &m.voxels(&back), &far, &Point3::origin(), now);
+        m.observe(&back, &m.classify(&back, 0.0).0, &far, &Point3::origin(), now);
         assert!(!m.is_static(&Point3::new(5.0, 0.7, 1.5), now + 0.02));
     }
 }
