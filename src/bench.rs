@@ -228,6 +228,9 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     }
     let pct = |p: f64| sim::score::percentile(&us, p);
     let frames = inputs.iter().filter(|i| matches!(i, Input::Lidar(_))).count();
+    // Each frame's fastest replay: its cost with the machine's interruptions (a VM's steal, the
+    // scheduler) taken out, which the plain percentiles include.
+    let best: Vec<f64> = (0..frames).map(|f| us.iter().skip(f).step_by(frames).copied().fold(f64::INFINITY, f64::min)).collect();
     let points = inputs.iter().map(|i| if let Input::Lidar(c) = i { c.points.len() } else { 0 }).sum::<usize>() as f64 / frames.max(1) as f64;
     let report = json!({
         "scenario": scenario.display().to_string(),
@@ -238,6 +241,8 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
         "update_us_p50": pct(50.0),
         "update_us_p99": pct(99.0),
         "update_us_max": us.iter().copied().fold(0.0, f64::max),
+        "best_of_repeats_us_p50": sim::score::percentile(&best, 50.0),
+        "best_of_repeats_us_p99": sim::score::percentile(&best, 99.0),
     });
     println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
     Ok(())

@@ -167,11 +167,13 @@ impl StaticMap {
         self.origin_s.map_or(0.0, |o| (t_s - o) as f32)
     }
 
+    /// Whether a cell of a block (None: no block) is static at `now`; without a branch on the
+    /// cell, whose answer changes from return to return at the drone's and the scene's edges.
     fn is_static_cell(&self, block: Option<u32>, cell: usize, now: f32) -> bool {
         let (min, keep) = (self.cfg.min_frames, self.cfg.keep_s as f32);
         block.is_some_and(|b| {
             let c = &self.blocks[b as usize].1[cell];
-            c.frames >= min && c.fresh(now, keep)
+            (c.frames >= min) & (c.frames > 0) & (now - c.last_s <= keep)
         })
     }
 
@@ -180,15 +182,15 @@ impl StaticMap {
     pub fn classify(&self, points: &[Point3<f64>], t_s: f64) -> (Vec<Place>, Vec<usize>) {
         let (mut recent, now) = (Recent::new(), self.clock(t_s));
         let mut places = Vec::with_capacity(points.len());
-        let mut kept = Vec::with_capacity(points.len());
+        let (mut kept, mut n) = (vec![0; points.len()], 0);
         for (i, p) in points.iter().enumerate() {
             let (key, cell) = block_of(&voxel(p, self.per_m));
             let block = recent.find(&key, || self.index.get(&key).copied());
-            if !self.is_static_cell(block, cell, now) {
-                kept.push(i);
-            }
+            kept[n] = i;
+            n += !self.is_static_cell(block, cell, now) as usize;
             places.push(Place { block: block.unwrap_or(NO_BLOCK), cell: cell as u8 });
         }
+        kept.truncate(n);
         (places, kept)
     }
 
