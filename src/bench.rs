@@ -48,7 +48,9 @@ pub enum Bench {
         compare_depth: bool,
     },
     /// The tracker alone: the boxes, depth images and LiDAR frames of a closed-loop run are taped,
-    /// then replayed through a fresh tracker several times; per-update time p50/p99/max.
+    /// then replayed through a fresh tracker several times; per-update time p50/p99/max, the
+    /// p50/p99 of each frame's fastest replay (the machine's interruptions taken out), and the
+    /// p99 of a fixed loop as long as the p50 (the machine's own spread).
     Tracker {
         #[arg(long, default_value = "scenes/indoor_tracking.toml")]
         scenario: PathBuf,
@@ -243,9 +245,28 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
         "update_us_max": us.iter().copied().fold(0.0, f64::max),
         "best_of_repeats_us_p50": sim::score::percentile(&best, 50.0),
         "best_of_repeats_us_p99": sim::score::percentile(&best, 99.0),
+        "fixed_work_us_p99": fixed_work_p99(pct(50.0), us.len()),
     });
     println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
     Ok(())
+}
+
+/// This machine's own spread: the p99 of `samples` runs of a fixed loop as long as `us` (the
+/// tracker's p50), µs. Where it is far above `us`, the tracker's p99 is as much the machine's.
+fn fixed_work_p99(us: f64, samples: usize) -> f64 {
+    let spin = |n: u64| {
+        let start = Instant::now();
+        let mut x = 1u64;
+        for i in 0..n {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(i));
+        }
+        start.elapsed().as_secs_f64() * 1e6
+    };
+    // Iterations per µs from the fastest of a few long runs.
+    let per_us = (0..5).map(|_| 1e6 / spin(1_000_000)).fold(0.0, f64::max);
+    let n = (us * per_us).max(1.0) as u64;
+    let times: Vec<f64> = (0..samples).map(|_| spin(n)).collect();
+    sim::score::percentile(&times, 99.0)
 }
 
 fn default_scenes(scenes: Vec<PathBuf>) -> Vec<PathBuf> {
