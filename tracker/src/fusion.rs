@@ -51,7 +51,7 @@
 //! next frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's
 //! velocity, it would). A box and the cluster of its instant teach the clusters between boxes
 //! their offset from the airframe's centre, across the ray and level (the box's vertical centre
-//! is the silhouette's). How far the boxes' samples scatter about that offset is the corrected
+//! is the silhouette's), and each cluster takes the part of it across its own ray. How far the boxes' samples scatter about that offset is the corrected
 //! clusters' error across the ray, and sets their R there: 0.1 m indoors at 2–4 m, where the
 //! airframe returns hundreds of points a frame; 0.35 m outdoors at 5 m, where it returns a dozen.
 use std::collections::VecDeque;
@@ -555,6 +555,14 @@ struct ClusterOffset {
 }
 
 impl ClusterOffset {
+    /// The offset for a cluster seen along `ray` (unit): its part across that ray. It was learned
+    /// across the rays of earlier boxes; as the sensor turns, the rest of it would lie along the
+    /// ray and move the cluster's range, which the offset does not know (measured on a taped
+    /// outdoor_follow, docs/PERFORMANCE.md: range bias +1.15 → +1.0 cm).
+    fn across(&self, ray: &Vector3<f64>) -> Vector3<f64> {
+        self.mean - ray * ray.dot(&self.mean)
+    }
+
     /// One more box's sample of the offset taken in.
     fn learn(self, sample: Vector3<f64>) -> Self {
         let spread2 = self.spread_m.powi(2) + ((sample - self.mean).norm_squared() - self.spread_m.powi(2)) * SPREAD_GAIN;
@@ -789,7 +797,7 @@ impl Fusion {
     fn corrected_cluster(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
         let mut c = self.cluster_measurement(kf, points, stamp_s)?;
         if let Some(o) = self.cluster_offset {
-            c.z += o.mean;
+            c.z += o.across(&c.ray);
             if let Some(r) = self.cfg.measurement_noise.corrected_cluster(&c.ray, o.spread_m) {
                 c.r = r;
             }
@@ -1062,6 +1070,18 @@ mod tests {
     fn box_around(k: &CameraIntrinsics, p: &Point3<f64>) -> BBox {
         let uv = k.project(p).unwrap();
         BBox { u0: uv.x - 40.0, v0: uv.y - 12.0, u1: uv.x + 40.0, v1: uv.y + 12.0 }
+    }
+
+    /// An offset learned across one ray, applied to a cluster seen along a ray turned 45° from
+    /// it, moves the cluster across the new ray only: its range stays the LiDAR's.
+    #[test]
+    fn a_learned_offset_moves_a_cluster_across_its_ray_only() {
+        let o = ClusterOffset { mean: Vector3::new(0.0, 0.1, 0.0), spread_m: 0.04 };
+        let turned = Vector3::new(1.0, 1.0, 0.0).normalize();
+        let moved = o.across(&turned);
+        assert!(moved.dot(&turned).abs() < 1e-15, "along the ray: {}", moved.dot(&turned));
+        assert!((moved - Vector3::new(-0.05, 0.05, 0.0)).norm() < 1e-15, "{moved:?}");
+        assert_eq!(o.across(&Vector3::x()), o.mean, "across the ray it was learned on, whole");
     }
 
     #[test]
