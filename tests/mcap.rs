@@ -55,6 +55,27 @@ fn a_following_run_tracked_again_from_its_bag_scores_the_same_bit_for_bit() {
     round_trip("scenes/ci/outdoor_follow.toml", &["duration_s=3"]);
 }
 
+/// A topics file's `[tracker]` is laid over the run's key by key: restating one key as the run
+/// had it keeps the run's other keys (outdoor_follow's cluster and ROI settings), and the score
+/// bit for bit; a table of another kind replaces the run's.
+#[test]
+fn a_topics_files_tracker_keys_lie_over_the_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = run_with_bag(dir.path(), "scenes/ci/outdoor_follow.toml", &["duration_s=2"]);
+    let topics = dir.path().join("topics.toml");
+    std::fs::write(&topics, "[tracker]\nlatency_aware = false\n").unwrap();
+    let o = track(dir.path(), &bag, Some(&topics));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(tracker_score(&dir.path().join("run/score.json")), tracker_score(&dir.path().join("track/score.json")));
+    std::fs::write(&topics, "[tracker.gate]\nkind = \"distance\"\nm2 = 0.5\n").unwrap();
+    let o = track(dir.path(), &bag, Some(&topics));
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(&topics, "[tracker]\nmax_failures = -1\n").unwrap();
+    let o = track(dir.path(), &bag, Some(&topics));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("topics.toml") && stderr(&o).contains("max_failures"), "{}", stderr(&o));
+}
+
 #[test]
 fn a_handheld_camera_frame_run_with_the_learned_detector_round_trips_too() {
     let model = repo().join("models/uav_detector.onnx");
