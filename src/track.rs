@@ -386,7 +386,7 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
             })?
         }
         (Some(c), _, _) => c.clone(),
-        (None, Some(text), _) => toml::from_str(text).map_err(|e| bad(format!("{}: metadata tandem.tracker is not a tracker's settings ({e})", file.display())))?,
+        (None, Some(text), _) => FusionConfig::deserialize(toml::Value::Table(run_tracker(text)?)).map_err(|e| bad(format!("{}: metadata tandem.tracker is not a tracker's settings ({e})", file.display())))?,
         (None, None, _) => FusionConfig::default(),
     };
     tracker_cfg.validate().map_err(|(key, msg)| bad(format!("tracker.{key}: {msg}")))?;

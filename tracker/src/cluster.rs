@@ -65,6 +65,11 @@ enum Runs {
 const DENSE_CELLS: i64 = 4096;
 const DENSE_CELLS_PER_POINT: i64 = 64;
 
+/// Cell `c`'s place in a dense grid from `min` over `dims`.
+fn dense_index(min: &Cell, dims: &Cell, c: &Cell) -> usize {
+    (((c.0 - min.0) * dims.1 + (c.1 - min.1)) * dims.2 + (c.2 - min.2)) as usize
+}
+
 impl Grid {
     fn new(points: &[Point3<f64>], tolerance: f64) -> Self {
         let cells: Vec<Cell> = points.iter().map(|p| (floor_i64(p.x / tolerance), floor_i64(p.y / tolerance), floor_i64(p.z / tolerance))).collect();
@@ -76,7 +81,7 @@ impl Grid {
         let mut order: Vec<u32> = (0..points.len() as u32).collect();
         let runs = if bounded && volume <= DENSE_CELLS + DENSE_CELLS_PER_POINT * points.len() as i64 {
             let min = (lo.0 - 1, lo.1 - 1, lo.2 - 1);
-            let at = |c: &Cell| (((c.0 - min.0) * dims.1 + (c.1 - min.1)) * dims.2 + (c.2 - min.2)) as usize;
+            let at = |c: &Cell| dense_index(&min, &dims, c);
             // A counting sort, stable so that each run stays ascending: the counts, then each
             // run's start, then each point placed at its run's end.
             let mut runs = vec![(0u32, 0u32); volume as usize];
@@ -113,7 +118,7 @@ impl Grid {
     /// The indices of the points in cell `c` (a point's or its neighbour's), ascending.
     fn run(&self, c: Cell) -> &[u32] {
         let (s, e) = match &self.runs {
-            Runs::Dense { min, dims, runs } => runs[(((c.0 - min.0) * dims.1 + (c.1 - min.1)) * dims.2 + (c.2 - min.2)) as usize],
+            Runs::Dense { min, dims, runs } => runs[dense_index(min, dims, &c)],
             Runs::Sparse(runs) => runs.get(&c).copied().unwrap_or((0, 0)),
         };
         &self.order[s as usize..e as usize]

@@ -173,7 +173,8 @@ impl StaticMap {
         let (min, keep) = (self.cfg.min_frames, self.cfg.keep_s as f32);
         block.is_some_and(|b| {
             let c = &self.blocks[b as usize].1[cell];
-            (c.frames >= min) & (c.frames > 0) & (now - c.last_s <= keep)
+            // min_frames ≥ 1 (validated): a counted cell is a fresh one.
+            (c.frames >= min) & (now - c.last_s <= keep)
         })
     }
 
