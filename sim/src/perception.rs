@@ -62,6 +62,9 @@ pub struct PerceptionSetup {
     pub extrinsic_error: Isometry3<f64>,
     /// The follower's gains, when following.
     pub follow: Option<FollowConfig>,
+    /// The base's acceleration limit, m/s²: the follower judges its stalls against the
+    /// commands as the base ramps them.
+    pub base_accel_mps2: f64,
     /// Where the UGV believes it is: the follower's pose, and the world-frame tracker's when the
     /// head rides the UGV.
     pub pose_source: PoseSourceSpec,
@@ -163,7 +166,7 @@ impl Perception {
         let fusion = Fusion::new(setup.tracker, k, setup.extrinsic_error * t_cam_lidar);
         let follower = setup.follow.map(|f| {
             let standoff = f.standoff_m;
-            (Follower::new(f), standoff)
+            (Follower::new(f, setup.base_accel_mps2), standoff)
         });
         Perception {
             t_head_cam: mounts.head_cam,
@@ -383,6 +386,7 @@ mod tests {
             extrinsic: None,
             extrinsic_error: Isometry3::identity(),
             follow: None,
+            base_accel_mps2: crate::ugv::DriveLimits::default().max_accel_mps2,
             pose_source: PoseSourceSpec::default(),
             handheld: true,
             dropouts,

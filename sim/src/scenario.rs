@@ -869,6 +869,7 @@ impl Scenario {
             extrinsic,
             extrinsic_error: Isometry3::from_parts(Translation3::from(Vector3::from(p.extrinsic_translation_error_m)), UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2])),
             follow: c.ugv.follow.then(|| c.follow.clone()),
+            base_accel_mps2: c.ugv.limits.max_accel_mps2,
             pose_source: c.ugv.pose_source.clone(),
             handheld: matches!(c.rig, Rig::Handheld(_)),
             dropouts: c.dropout.clone(),

@@ -21,8 +21,9 @@
 //!   false` also unless the ground behind was seen: it then backs only over what it drove
 //!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
 //!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
-//! - driven and not moving (commanded 0.2 m/s or more, the pose source moved it slower than
-//!   5 cm/s either way for a quarter of a second), the UGV is against something it did not see,
+//! - driven and not moving (the base driving at 0.2 m/s or more, the commands ramped at its
+//!   acceleration limit as it ramps them, the pose source moved it slower than 5 cm/s either
+//!   way for a quarter of a second), the UGV is against something it did not see,
 //!   behind it or too low: the cells just past the footprint's end it drove toward become
 //!   obstacles, as a bumper marks them, so that it stops pushing into it (a blind back into a
 //!   parked car wedged it there for the rest of a run); turning in place and not turning (a turn
@@ -158,6 +159,12 @@ pub struct Avoidance {
     last_frame: Option<(f64, Pose2)>,
     /// Since when, from which heading and which way, a turn in place has been commanded.
     turn_since: Option<(f64, f64, f64)>,
+    /// The base's acceleration limit, m/s²: it ramps each commanded speed at it.
+    base_accel_mps2: f64,
+    /// The forward speed the base is driving at, the commands ramped as the base ramps them, m/s:
+    /// what the stall rules judge. A follower's new command is not yet the base's (backed into
+    /// a cone at 1.5 m/s and told to creep forward, the base still pushes back for a second).
+    driven_mps: f64,
     /// The way (+1 forward, −1 back) the UGV was last driven: where a stalled turn is held
     /// (behind before any drive: the side the Avia does not see).
     last_drive: f64,
@@ -166,8 +173,9 @@ pub struct Avoidance {
 }
 
 impl Avoidance {
-    pub fn new(cfg: AvoidConfig) -> Self {
-        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None, commanded: Twist::default(), last_frame: None, turn_since: None, last_drive: -1.0, stalled_s: 0.0 }
+    /// `base_accel_mps2`: the base's own acceleration limit (the robot's, not a tuning).
+    pub fn new(cfg: AvoidConfig, base_accel_mps2: f64) -> Self {
+        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None, commanded: Twist::default(), last_frame: None, turn_since: None, base_accel_mps2, driven_mps: 0.0, last_drive: -1.0, stalled_s: 0.0 }
     }
 
     /// A LiDAR frame at time t: `points` in the UGV's levelled body frame (x forward, z up from
@@ -221,12 +229,14 @@ impl Avoidance {
     /// jolts too much for the drive's stall to see: the end it last drove toward is marked, so
     /// that the turn creeps away from it (`turn_creep`).
     fn detect_stall(&mut self, t: f64, ugv: &Pose2) {
-        let Twist { v_mps: v, w_radps: w } = self.commanded;
+        let w = self.commanded.w_radps;
+        let Some((t0, p0)) = self.last_frame.replace((t, *ugv)) else { return };
+        let dt = t - t0;
+        self.driven_mps += (self.commanded.v_mps - self.driven_mps).clamp(-self.base_accel_mps2 * dt, self.base_accel_mps2 * dt);
+        let v = self.driven_mps;
         if v.abs() >= STALL_SPEED_MPS {
             self.last_drive = v.signum();
         }
-        let Some((t0, p0)) = self.last_frame.replace((t, *ugv)) else { return };
-        let dt = t - t0;
         let moved = (ugv.p - p0.p).dot(&Vector2::new(p0.yaw.cos(), p0.yaw.sin()));
         // Either way: a base pushed back against its command, or still running on the other
         // way as it reverses, has met nothing the way it is driven.
@@ -370,6 +380,9 @@ impl Avoidance {
 mod tests {
     use super::*;
 
+    /// The simulated Scout-mini's acceleration limit, m/s².
+    const SCOUT_ACCEL: f64 = 1.5;
+
     fn at(x: f64, y: f64, yaw: f64) -> Pose2 {
         Pose2 { p: Vector2::new(x, y), yaw }
     }
@@ -402,7 +415,7 @@ mod tests {
     /// `rock` seen each 0.1 s; returns the closest the footprint's centre came to the rock and
     /// the distance left to the goal.
     fn drive(avoid: bool, rock: Vector2<f64>, r: f64, goal: Vector2<f64>) -> (f64, f64) {
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { max_speed_mps: 1.0, avoid: AvoidConfig { enabled: avoid, ..Default::default() }, ..Default::default() });
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { max_speed_mps: 1.0, avoid: AvoidConfig { enabled: avoid, ..Default::default() }, ..Default::default() }, SCOUT_ACCEL);
         let mut ugv = at(0.0, 0.0, 0.0);
         let mut closest = f64::INFINITY;
         for i in 0..400 {
@@ -436,7 +449,7 @@ mod tests {
         // lookahead) the UGV stands and turns to face the drone; 4 m beyond it, it steers round.
         let (rock, goal) = (Vector2::new(1.6, 0.0), Vector2::new(6.0, 0.0));
         let cmd = |standoff_m: f64| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m, ..Default::default() });
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m, ..Default::default() }, SCOUT_ACCEL);
             let ugv = at(0.0, 0.0, 0.2);
             for t in [0.0, 0.1] {
                 f.observe(t, &ugv, scan(&ugv, rock, 0.4).into_iter(), None);
@@ -451,7 +464,7 @@ mod tests {
 
     #[test]
     fn only_returns_in_the_chassis_band_near_the_ugv_and_off_the_drone_are_obstacles() {
-        let mut a = Avoidance::new(AvoidConfig { back_unseen: false, ..Default::default() });
+        let mut a = Avoidance::new(AvoidConfig { back_unseen: false, ..Default::default() }, SCOUT_ACCEL);
         let ugv = at(0.0, 0.0, 0.0);
         let ahead = |z: f64| (0..5).map(move |k| Point3::new(1.2, -0.2 + 0.1 * k as f64, z));
         for (t, z) in [(0.0, 0.03), (0.1, 0.9)] {
@@ -470,7 +483,7 @@ mod tests {
         // Backing goes only over ground seen, and not into what was seen ahead.
         let ground = || (0..50).flat_map(|i| (0..12).map(move |j| Point3::new(-2.45 + 0.1 * i as f64, -0.55 + 0.1 * j as f64, 0.01)));
         assert!(!a.clear_behind(&ugv), "the ground behind not seen");
-        assert!(Avoidance::new(AvoidConfig::default()).clear_behind(&ugv), "blind, as the authors'");
+        assert!(Avoidance::new(AvoidConfig::default(), SCOUT_ACCEL).clear_behind(&ugv), "blind, as the authors'");
         let turned = at(0.0, 0.0, std::f64::consts::PI);
         a.observe(1.0, &turned, ground(), None);
         assert!(a.clear_behind(&ugv));
@@ -483,7 +496,7 @@ mod tests {
 
     #[test]
     fn a_ugv_skirting_an_obstacle_may_drive_along_it_and_away_but_not_into_it() {
-        let mut a = Avoidance::new(AvoidConfig::default());
+        let mut a = Avoidance::new(AvoidConfig::default(), SCOUT_ACCEL);
         let ugv = at(0.0, 0.0, 0.0);
         // A wall ending beside the UGV, within the margin on its left.
         let wall = || (0..13).map(|k| Point3::new(-1.0 + 0.1 * k as f64, 0.38, 0.3));
@@ -500,7 +513,7 @@ mod tests {
         // The drone 3 m ahead, the stand-off 5 m: the UGV backs, blind, toward a wall 0.8 m
         // behind its centre that no return shows, and the wall stops it.
         let drive = |wall: Option<f64>| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() });
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
             let mut ugv = at(0.0, 0.0, 0.0);
             let mut pushing_s = 0.0;
             for i in 0..50 {
@@ -526,7 +539,7 @@ mod tests {
     fn accelerating_from_a_stand_is_not_a_stall() {
         // The drone 10 m ahead, nothing in the way: the base, limited to 1 m/s², lags its
         // 1.5 m/s command for 1.5 s and must still drive straight at it.
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.5, ..Default::default() });
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.5, ..Default::default() }, SCOUT_ACCEL);
         let (mut ugv, mut v) = (at(0.0, 0.0, 0.0), 0.0_f64);
         for i in 0..150 {
             f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
@@ -542,14 +555,14 @@ mod tests {
         // Driven forward at 0.3 m/s while something pushes the base back at 0.5 m/s (against a
         // car's flank, turning), then commanded back at 1 m/s from 1.5 m/s forward: nothing is
         // ahead, nor behind, to mark.
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 0.3, ..Default::default() });
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 0.3, ..Default::default() }, SCOUT_ACCEL);
         let mut ugv = at(0.0, 0.0, 0.0);
         for i in 0..50 {
             f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
             assert_eq!(f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02).v_mps, 0.3, "at {:.2} s", i as f64 * 0.02);
             ugv.p.x -= 0.5 * 0.02;
         }
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() });
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
         let (mut ugv, mut v) = (at(0.0, 0.0, 0.0), 1.5_f64);
         for i in 0..100 {
             f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
@@ -567,7 +580,7 @@ mod tests {
         // creeps back; with nothing near, or both ways held, it turns in place.
         let post = |x: f64| move || (0..8).map(move |j| Point3::new(x, -0.15 + 0.04 * j as f64, 0.3));
         let turn = |posts: &[f64]| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() });
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
             let ugv = at(0.0, 0.0, 0.0);
             for t in [0.0, 0.1] {
                 f.observe(t, &ugv, posts.iter().flat_map(|&x| post(x)()), None);
@@ -589,7 +602,7 @@ mod tests {
         // (the yaw does not change) until the UGV has crept 0.1 m forward. Turning freely, it
         // never creeps.
         let run = |held: bool| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() });
+            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
             let mut ugv = at(0.0, 0.0, 0.0);
             f.observe(0.0, &ugv, std::iter::empty(), None);
             f.step(Some(Vector2::new(-6.0, 0.0)), &ugv, 0.02); // backing, once
@@ -616,8 +629,36 @@ mod tests {
     }
 
     #[test]
+    fn a_creep_the_base_has_not_yet_ramped_to_is_not_a_stall_ahead() {
+        // Backing blind at up to 1.5 m/s into a post no return shows, 0.8 m behind the centre;
+        // the moment the UGV stops backing, the drone is off to its left. The base ramps its
+        // commands at 1.5 m/s², so it still pushes back for most of a second after the follower
+        // turned to creep forward: that is not something ahead. The corner holds the turn until
+        // the UGV has crept 0.1 m forward; then it must turn toward the drone.
+        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.5, ..Default::default() }, SCOUT_ACCEL);
+        let (mut ugv, mut v, stop) = (at(0.0, 0.0, 0.0), 0.0_f64, -0.8 + 0.31);
+        let mut drone = Vector2::new(3.0, 0.0);
+        let mut backed = false;
+        for i in 0..300 {
+            let dt = 0.02;
+            f.observe(i as f64 * dt, &ugv, std::iter::empty(), None);
+            let cmd = f.step(Some(drone), &ugv, dt);
+            backed |= cmd.v_mps < 0.0;
+            if backed && cmd.v_mps >= 0.0 {
+                drone = Vector2::new(stop, 6.0);
+            }
+            v += (cmd.v_mps - v).clamp(-SCOUT_ACCEL * dt, SCOUT_ACCEL * dt);
+            ugv.p.x = (ugv.p.x + v * dt).max(stop);
+            if ugv.p.x > stop + 0.1 {
+                ugv.yaw += cmd.w_radps * dt;
+            }
+        }
+        assert!(ugv.yaw > 0.8, "held at the post: x {:.2}, yaw {:.2}", ugv.p.x, ugv.yaw);
+    }
+
+    #[test]
     fn boxed_in_there_is_no_heading() {
-        let mut a = Avoidance::new(AvoidConfig::default());
+        let mut a = Avoidance::new(AvoidConfig::default(), SCOUT_ACCEL);
         let ugv = at(0.0, 0.0, 0.0);
         let ring = || (0..64).map(|k| {
             let b = k as f64 * std::f64::consts::TAU / 64.0;

@@ -110,8 +110,9 @@ pub fn wrap(a: f64) -> f64 {
 }
 
 impl Follower {
-    pub fn new(cfg: FollowConfig) -> Self {
-        let avoidance = Avoidance::new(cfg.avoid.clone());
+    /// `base_accel_mps2`: the base's own acceleration limit, m/s² (`Avoidance::new`).
+    pub fn new(cfg: FollowConfig, base_accel_mps2: f64) -> Self {
+        let avoidance = Avoidance::new(cfg.avoid.clone(), base_accel_mps2);
         Follower { cfg, avoidance, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0, searching: false }
     }
 
@@ -203,13 +204,16 @@ impl Follower {
 mod tests {
     use super::*;
 
+    /// The simulated Scout-mini's acceleration limit, m/s².
+    const SCOUT_ACCEL: f64 = 1.5;
+
     fn at(x: f64, y: f64, yaw: f64) -> Pose2 {
         Pose2 { p: Vector2::new(x, y), yaw }
     }
 
     #[test]
     fn drives_at_the_limit_toward_a_far_target_in_front() {
-        let mut f = Follower::new(FollowConfig::default());
+        let mut f = Follower::new(FollowConfig::default(), SCOUT_ACCEL);
         let t = f.command(&Vector2::new(5.0, 0.1), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(t.v_mps, 0.3);
         assert!(t.w_radps > 0.0 && t.w_radps < 0.05);
@@ -217,7 +221,7 @@ mod tests {
 
     #[test]
     fn turns_in_place_when_the_target_is_behind_and_stops_at_the_standoff() {
-        let mut f = Follower::new(FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() });
+        let mut f = Follower::new(FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
         let t = f.command(&Vector2::new(-4.0, 1.0), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(t.v_mps, 0.0);
         assert!(t.w_radps.abs() == 1.0, "full yaw rate toward the target: {t:?}");
@@ -225,14 +229,14 @@ mod tests {
         assert_eq!(t.v_mps, 0.0, "inside the stop radius of the stand-off");
         let t = f.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
         assert!(t.v_mps < 0.0, "too close: back off");
-        let mut seen_only = Follower::new(FollowConfig { standoff_m: 5.0, avoid: AvoidConfig { back_unseen: false, ..Default::default() }, ..Default::default() });
+        let mut seen_only = Follower::new(FollowConfig { standoff_m: 5.0, avoid: AvoidConfig { back_unseen: false, ..Default::default() }, ..Default::default() }, SCOUT_ACCEL);
         let t = seen_only.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(t.v_mps, 0.0, "too close, but backing only over ground seen, and none was: stay");
     }
 
     #[test]
     fn a_lost_track_is_followed_to_where_it_was_last_estimated() {
-        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, ..Default::default() });
+        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, ..Default::default() }, SCOUT_ACCEL);
         assert_eq!(f.step(None, &at(0.0, 0.0, 0.0), 0.02), Twist::default(), "nothing seen yet: stand still");
         let seen = f.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
         let lost = f.step(None, &at(0.0, 0.0, 0.0), 0.02);
@@ -240,7 +244,7 @@ mod tests {
         // There, facing it, and still nothing: turn the way it last turned after the drone.
         let there = f.step(None, &at(3.0, 1.0, 0.0), 0.02);
         assert_eq!(there, Twist { v_mps: 0.0, w_radps: 0.5 });
-        let mut wait = Follower::new(FollowConfig { standoff_m: 2.0, search_yaw_rate_radps: 0.0, ..Default::default() });
+        let mut wait = Follower::new(FollowConfig { standoff_m: 2.0, search_yaw_rate_radps: 0.0, ..Default::default() }, SCOUT_ACCEL);
         wait.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).v_mps, 0.0);
         assert!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).w_radps.abs() < 1e-9, "search off: it waits there");
@@ -249,7 +253,7 @@ mod tests {
     #[test]
     fn closes_on_a_target_in_simulation() {
         // A unicycle following a fixed waypoint ends at the stand-off, facing it.
-        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, max_speed_mps: 1.0, ..Default::default() });
+        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
         let mut ugv = at(0.0, 0.0, 2.5);
         let goal = Vector2::new(6.0, 3.0);
         for _ in 0..3000 {
