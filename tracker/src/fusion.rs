@@ -47,13 +47,15 @@
 //!
 //! The paper applies a box to the next LiDAR frame after it arrives; `latency_aware` instead
 //! applies its bearing at its image's timestamp, against the LiDAR frame nearest that time, by
-//! rolling the filter back and replaying the frames since, and its range from its ROI in the
-//! next frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's
-//! velocity, it would). A box and the cluster of its instant teach the clusters between boxes
-//! their offset from the airframe's centre, across the ray and level (the box's vertical centre
-//! is the silhouette's), and each cluster takes the part of it across its own ray. How far the boxes' samples scatter about that offset is the corrected
-//! clusters' error across the ray, and sets their R there: 0.1 m indoors at 2–4 m, where the
-//! airframe returns hundreds of points a frame; 0.35 m outdoors at 5 m, where it returns a dozen.
+//! rolling the filter back and replaying the frames since, and its range from its ROI in the next
+//! frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's velocity,
+//! it would). A box and the cluster of its instant teach the clusters between boxes their offset
+//! from the airframe's centre, across the ray and level (the box's vertical centre is the
+//! silhouette's), and each cluster takes the part of it across its own ray, shrunk by the share of
+//! it that the noise of its own mean explains (outdoors at 5 m, all of it). How far the boxes'
+//! samples scatter about that offset is the corrected clusters' error across the ray, and sets
+//! their R there: 0.1 m indoors at 2–4 m, where the airframe returns hundreds of points a frame;
+//! 0.35 m outdoors at 5 m, where it returns a dozen.
 use std::collections::VecDeque;
 
 use nalgebra::{IsometryMatrix3, Matrix3, Point3, Vector3};
@@ -559,8 +561,17 @@ impl ClusterOffset {
     /// across the rays of earlier boxes; as the sensor turns, the rest of it would lie along the
     /// ray and move the cluster's range, which the offset does not know (measured on a taped
     /// outdoor_follow, docs/PERFORMANCE.md: range bias +1.15 → +1.0 cm).
+    ///
+    /// Shrunk toward none by the share of it that its own noise explains: the mean of samples
+    /// that scatter by `spread_m`, smoothed with gain g, is itself off by spread·√(g/(2−g)), so
+    /// an offset no larger than that is noise, and taken whole it moves every cluster by it.
+    /// Indoors the offset stands out of its noise (spread 3.8 cm at 2–4 m) and is taken nearly
+    /// whole; outdoors at 5 m the boxes' samples scatter by 13 cm about a 4 cm mean, and adding it
+    /// lost (measured in docs/PERFORMANCE.md).
     fn across(&self, ray: &Vector3<f64>) -> Vector3<f64> {
-        self.mean - ray * ray.dot(&self.mean)
+        let a = self.mean - ray * ray.dot(&self.mean);
+        let noise2 = self.spread_m.powi(2) * OFFSET_GAIN / (2.0 - OFFSET_GAIN);
+        a * (1.0 - noise2 / a.norm_squared().max(f64::MIN_POSITIVE)).max(0.0)
     }
 
     /// One more box's sample of the offset taken in.
@@ -1076,12 +1087,25 @@ mod tests {
     /// it, moves the cluster across the new ray only: its range stays the LiDAR's.
     #[test]
     fn a_learned_offset_moves_a_cluster_across_its_ray_only() {
-        let o = ClusterOffset { mean: Vector3::new(0.0, 0.1, 0.0), spread_m: 0.04 };
+        let o = ClusterOffset { mean: Vector3::new(0.0, 0.1, 0.0), spread_m: 0.0 };
         let turned = Vector3::new(1.0, 1.0, 0.0).normalize();
         let moved = o.across(&turned);
         assert!(moved.dot(&turned).abs() < 1e-15, "along the ray: {}", moved.dot(&turned));
         assert!((moved - Vector3::new(-0.05, 0.05, 0.0)).norm() < 1e-15, "{moved:?}");
         assert_eq!(o.across(&Vector3::x()), o.mean, "across the ray it was learned on, whole");
+    }
+
+    /// An offset no larger than the noise of its own mean is not applied; one that stands out of
+    /// it is, nearly whole.
+    #[test]
+    fn a_learned_offset_within_its_own_noise_moves_no_cluster() {
+        // Outdoors at 5 m: a 4 cm mean of samples scattered by 13 cm (its noise 5.5 cm).
+        let noisy = ClusterOffset { mean: Vector3::new(0.0, 0.04, 0.0), spread_m: 0.13 };
+        assert_eq!(noisy.across(&Vector3::x()), Vector3::zeros());
+        // Indoors: a 10 cm mean of samples scattered by 3.8 cm (its noise 1.6 cm).
+        let steady = ClusterOffset { mean: Vector3::new(0.0, 0.1, 0.0), spread_m: 0.038 };
+        let moved = steady.across(&Vector3::x());
+        assert!(moved.y > 0.097 && moved.y < 0.1 && moved.x == 0.0 && moved.z == 0.0, "{moved:?}");
     }
 
     #[test]
