@@ -41,7 +41,8 @@ enum Command {
         /// Override a scenario key, validated like the file: --set uav.flight.radius_m=3
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Overlay TOML applied key by key before --set (e.g. best.toml from `tandem tune`).
+        /// Overlay TOML applied key by key before --set (e.g. best.toml from `tandem tune`); a
+        /// table given another `kind` replaces the scenario's whole.
         #[arg(long = "config", value_name = "FILE")]
         config: Vec<PathBuf>,
         /// Output folder (default: runs/<scenario name>).

@@ -38,9 +38,9 @@ pub struct TopicsFile {
     /// The learned detector, used when no box topic is recorded.
     pub detector: TrackDetector,
     /// The tracker's settings (a scenario's `[tracker]`), laid key by key over those of the
-    /// tandem run that wrote the file (a table of another `kind` replaces the run's), else over
-    /// the defaults; default: the run's.
-    pub tracker: Option<FusionConfig>,
+    /// tandem run that wrote the file as a scenario's overlay is (`sim::scenario::lay_over`),
+    /// else over the defaults; default: the run's.
+    pub tracker: Option<toml::Table>,
     /// The LiDAR's frame rate, Hz (a frame's duration is its period); default: the tandem run's,
     /// else 10 (the Livox driver's default publish rate).
     pub lidar_hz: Option<f64>,
@@ -319,28 +319,38 @@ pub struct Tracked {
     pub source: &'static str,
 }
 
-/// The topics file, the topic keys it names (those topics must be in the bag), and its
-/// `[tracker]` as written (to lay over the run's).
-fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<String>, Option<toml::Table>), CliError> {
-    let Some(p) = path else { return Ok((TopicsFile::default(), vec![], None)) };
+/// The topics file, and the topic keys it names (those topics must be in the bag).
+fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<String>), CliError> {
+    let Some(p) = path else { return Ok((TopicsFile::default(), vec![])) };
     let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
     let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-    let named = table.get("topics").and_then(|t| t.as_table()).map_or(vec![], |t| t.keys().cloned().collect());
-    Ok((cfg, named, table.get("tracker").and_then(|t| t.as_table()).cloned()))
+    Ok((cfg, table.get("topics").and_then(|t| t.as_table()).map_or(vec![], |t| t.keys().cloned().collect())))
 }
 
-/// `over`'s keys laid over `base`'s, key by key, as a scenario's overlay is. A table whose `kind`
-/// differs from the base's replaces it whole: another kind has other keys.
-fn lay_over(base: &mut toml::Table, over: &toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if o.get("kind").is_none_or(|kind| b.get("kind") == Some(kind)) => lay_over(b, o),
-            _ => {
-                base.insert(k.clone(), v.clone());
-            }
-        }
+/// The tracker's settings: the topics file's `[tracker]` laid over the run's (the bag's metadata
+/// `tandem.tracker`), so that one key changes one thing; either alone; else the defaults.
+fn tracker_settings(file: &Path, metadata: Option<&String>, keys: Option<&toml::Table>, topics_file: Option<&Path>) -> Result<FusionConfig, CliError> {
+    let in_metadata = |msg: String| bad(format!("{}: metadata tandem.tracker is not a tracker's settings ({msg})", file.display()));
+    let mut root = toml::Table::new();
+    if let Some(text) = metadata {
+        root.insert("tracker".into(), toml::Value::Table(toml::from_str(text).map_err(|e| in_metadata(e.to_string()))?));
     }
+    let where_ = topics_file.map_or(String::new(), |p| p.display().to_string());
+    if let Some(keys) = keys {
+        sim::scenario::lay_over(&mut root, &toml::Table::from_iter([("tracker".to_string(), toml::Value::Table(keys.clone()))]))
+            .map_err(|(path, msg)| bad(format!("{where_}: {}: {msg}", sim::scenario::key_string(&path))))?;
+    }
+    let tracker = toml::Value::Table(root.remove("tracker").and_then(|t| t.as_table().cloned()).unwrap_or_default());
+    serde_path_to_error::deserialize(tracker).map_err(|e| {
+        let key = e.path().to_string();
+        let msg = e.into_inner().to_string();
+        match (keys, metadata) {
+            (Some(_), Some(_)) => bad(format!("{where_}: tracker.{key}: {msg} (laid over the run's [tracker])")),
+            (Some(_), None) => bad(format!("{where_}: tracker.{key}: {msg}")),
+            (None, _) => in_metadata(format!("tracker.{key}: {msg}")),
+        }
+    })
 }
 
 /// T_cam_lidar: the topics file's extrinsic file, else from /tf_static.
@@ -362,7 +372,7 @@ fn bag_extrinsic(bag: &Bag, cfg: &TopicsFile, base: &Path) -> Result<RigidTransf
 }
 
 pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliError> {
-    let (cfg, named, tracker_keys) = read_topics_file(topics_file)?;
+    let (cfg, named) = read_topics_file(topics_file)?;
     let named = |key: &str| named.iter().any(|k| k == key);
     let base = topics_file.and_then(Path::parent).unwrap_or(Path::new("."));
     let bytes = std::fs::read(file).map_err(|e| bad(format!("{}: cannot read the MCAP file ({e})", file.display())))?;
@@ -373,22 +383,7 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     let has_boxes = bag.topic("detections", &t.detections, &ros2::DETECTION2D_ARRAY, false, named("detections"))?;
     let has_pose = bag.topic("pose", &t.pose, &ros2::POSE_STAMPED, false, named("pose"))?;
     let has_truth = bag.topic("truth_drone", &t.truth_drone, &ros2::POSE_STAMPED, false, named("truth_drone"))? & bag.topic("truth_camera", &t.truth_camera, &ros2::POSE_STAMPED, false, named("truth_camera"))?;
-    let run_tracker = |text: &str| -> Result<toml::Table, CliError> { toml::from_str(text).map_err(|e| bad(format!("{}: metadata tandem.tracker is not a tracker's settings ({e})", file.display()))) };
-    let tracker_cfg = match (&cfg.tracker, bag.metadata.get("tracker"), &tracker_keys) {
-        // The topics file's keys over the run's settings, so that one key changes one thing.
-        (Some(_), Some(text), Some(keys)) => {
-            let mut t = run_tracker(text)?;
-            lay_over(&mut t, keys);
-            let where_ = topics_file.map_or(String::new(), |p| p.display().to_string());
-            serde_path_to_error::deserialize(toml::Value::Table(t)).map_err(|e| {
-                let key = e.path().to_string();
-                bad(format!("{where_}: tracker.{key}: {} (laid over the run's [tracker])", e.into_inner()))
-            })?
-        }
-        (Some(c), _, _) => c.clone(),
-        (None, Some(text), _) => FusionConfig::deserialize(toml::Value::Table(run_tracker(text)?)).map_err(|e| bad(format!("{}: metadata tandem.tracker is not a tracker's settings ({e})", file.display())))?,
-        (None, None, _) => FusionConfig::default(),
-    };
+    let tracker_cfg = tracker_settings(file, bag.metadata.get("tracker"), cfg.tracker.as_ref(), topics_file)?;
     tracker_cfg.validate().map_err(|(key, msg)| bad(format!("tracker.{key}: {msg}")))?;
     let needs_depth = tracker_cfg.mode != Mode::LidarOnly;
     if needs_depth {

@@ -151,6 +151,20 @@ fn every_shipped_scenario_loads() {
     }
 }
 
+/// An overlay's table of another `kind` replaces the scenario's whole (another kind has other
+/// keys); one of the same kind, or none, is laid on key by key.
+#[test]
+fn an_overlay_of_another_kind_replaces_the_table_it_lands_on() {
+    use tracker::fusion::Gate;
+    let dir = tempfile::tempdir().unwrap();
+    // The first overlay gives the scenario a gate of its own; the second lands on it.
+    let chi2 = write(dir.path(), "chi2.toml", "[tracker.gate]\nchi2 = 20.0\n");
+    let load = |overlay: &str| sim::scenario::Scenario::load_with(&repo().join("scenes/ci/indoor_handheld.toml"), &[chi2.clone().into(), write(dir.path(), "o.toml", overlay).into()], &[]).map(|s| s.cfg.tracker.gate);
+    assert_eq!(load("[tracker.gate]\nkind = \"distance\"\nm2 = 0.5\n").unwrap(), Gate::Distance { m2: 0.5 });
+    assert_eq!(load("[tracker.gate]\nkind = \"mahalanobis\"\n").unwrap(), Gate::Mahalanobis { chi2: 20.0 }, "the default kind, restated");
+    assert_eq!(load("[tracker]\nlatency_aware = true\n").unwrap(), Gate::Mahalanobis { chi2: 20.0 });
+}
+
 #[test]
 fn snapshot_writes_the_sensors_view_and_rejects_a_bad_time() {
     let dir = tempfile::tempdir().unwrap();

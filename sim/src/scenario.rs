@@ -391,6 +391,35 @@ fn leaves(prefix: &[String], v: &toml::Value, out: &mut Vec<(KeyPath, toml::Valu
     }
 }
 
+/// Lays `over` on `table` (both scenario roots) key by key, as an overlay is laid: each of its
+/// leaves set at its path, except that a tagged table given another `kind` (its own, or left out,
+/// its default) replaces the one it lands on whole, since another kind has other keys. The leaf
+/// paths set; on failure, the path that failed and why.
+pub fn lay_over(table: &mut toml::Table, over: &toml::Table) -> std::result::Result<Vec<KeyPath>, (KeyPath, String)> {
+    drop_other_kinds(table, over, &[]);
+    let mut found = Vec::new();
+    leaves(&[], &toml::Value::Table(over.clone()), &mut found);
+    for (path, value) in &found {
+        set_path(table, path, value.clone()).map_err(|msg| (path.clone(), msg))?;
+    }
+    Ok(found.into_iter().map(|(path, _)| path).collect())
+}
+
+/// Removes each table of `table` (at key path `at`) that `over` gives another kind.
+fn drop_other_kinds(table: &mut toml::Table, over: &toml::Table, at: &[String]) {
+    for (k, v) in over {
+        let Some(o) = v.as_table() else { continue };
+        let path = [at, std::slice::from_ref(k)].concat();
+        let kind = |t: &toml::Table| t.get("kind").and_then(toml::Value::as_str).or_else(|| DEFAULT_KINDS.iter().find(|(s, n, _)| path == [*s, *n]).map(|(_, _, kind)| *kind)).map(str::to_owned);
+        let other = matches!(table.get(k), Some(toml::Value::Table(t)) if o.contains_key("kind") && kind(o) != kind(t));
+        if other {
+            table.remove(k);
+        } else if let Some(toml::Value::Table(t)) = table.get_mut(k) {
+            drop_other_kinds(t, o, &path);
+        }
+    }
+}
+
 /// Sets the value at a key path, making the tables on the way.
 pub fn set_path(table: &mut toml::Table, path: &[String], value: toml::Value) -> std::result::Result<(), String> {
     let (last, parents) = path.split_last().ok_or("empty key")?;
@@ -501,13 +530,8 @@ impl Scenario {
         // Where each overridden key came from, for the error messages.
         let mut origins: Vec<(String, PathBuf)> = Vec::new();
         for o in overlays {
-            let mut found = Vec::new();
-            leaves(&[], &toml::Value::Table(read(o, "overlay")?), &mut found);
-            for (path, value) in found {
-                let key = key_string(&path);
-                set_path(&mut table, &path, value).map_err(|msg| Error::Scenario { file: o.clone(), key: key.clone(), msg })?;
-                origins.push((key, o.clone()));
-            }
+            let set = lay_over(&mut table, &read(o, "overlay")?).map_err(|(path, msg)| Error::Scenario { file: o.clone(), key: key_string(&path), msg })?;
+            origins.extend(set.iter().map(|path| (key_string(path), o.clone())));
         }
         for o in overrides {
             let bad = |msg: String| Error::Scenario { file: PathBuf::from("--set"), key: o.clone(), msg };
