@@ -152,6 +152,16 @@ pub enum MeasurementNoise {
         /// A box's measurement from the depth image (default 0.015).
         #[serde(default = "default_lidar_lateral")]
         depth_image_lateral_m: f64,
+        /// A box's bearing taken alone (latency-aware: at its image's time, its range later), its
+        /// error across the ray as an angle, rad (default 0.007): no less than
+        /// `lidar_lateral_m` or `depth_image_lateral_m`, and beyond that this times the range. The
+        /// boxes' error across the ray is an angle, measured 6 mrad at 2–4 m indoors and 4.4 mrad
+        /// at 5 m outdoors (set above both: it repeats from box to box as the silhouette's aspect
+        /// changes slowly). A whole box keeps its length: its R across also opens its gate, which
+        /// then took a range from behind the drone (docs/PERFORMANCE.md); a bearing alone carries
+        /// no range.
+        #[serde(default = "default_bearing")]
+        bearing_rad: f64,
         /// Plus `depth_image_range_per_m2`·z² (default 0.01).
         #[serde(default = "default_depth_range")]
         depth_image_range_m: f64,
@@ -177,6 +187,9 @@ fn default_r() -> f64 {
 fn default_lidar_lateral() -> f64 {
     0.015
 }
+fn default_bearing() -> f64 {
+    0.007
+}
 fn default_lidar_range() -> f64 {
     0.03
 }
@@ -196,6 +209,7 @@ impl Default for MeasurementNoise {
             lidar_lateral_m: default_lidar_lateral(),
             lidar_range_m: default_lidar_range(),
             depth_image_lateral_m: default_lidar_lateral(),
+            bearing_rad: default_bearing(),
             depth_image_range_m: default_depth_range(),
             depth_image_range_per_m2: default_depth_range_per_m2(),
             cluster_lateral_m: default_cluster(),
@@ -206,17 +220,18 @@ impl Default for MeasurementNoise {
 
 impl MeasurementNoise {
     /// R of a measurement from `source` at `p_cam` (camera frame), in the filter's frame, which is
-    /// the camera's rotated by `rot`.
-    fn covariance(&self, source: Source, p_cam: &Point3<f64>, rot: &Matrix3<f64>) -> Matrix3<f64> {
+    /// the camera's rotated by `rot`; `bearing_alone` for a box's bearing taken without its range.
+    fn covariance(&self, source: Source, p_cam: &Point3<f64>, rot: &Matrix3<f64>, bearing_alone: bool) -> Matrix3<f64> {
         match *self {
             MeasurementNoise::Paper { r } => Matrix3::identity() * r,
-            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
+            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
                 let z = p_cam.coords.norm().max(1e-6);
                 let (lateral, range) = match source {
                     Source::Lidar => (lidar_lateral_m, lidar_range_m),
                     Source::DepthImage => (depth_image_lateral_m, depth_image_range_m + depth_image_range_per_m2 * z * z),
                     Source::Cluster => (cluster_lateral_m, cluster_range_m),
                 };
+                let lateral = if bearing_alone && source != Source::Cluster { lateral.max(bearing_rad * z) } else { lateral };
                 ray_covariance(&(rot * p_cam.coords / z), lateral, range)
             }
         }
@@ -245,8 +260,11 @@ impl MeasurementNoise {
         let positive = |v: f64, key: &'static str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err((key, format!("expected a positive number, found {v}"))) };
         match *self {
             MeasurementNoise::Paper { r } => positive(r, "measurement_noise.r"),
-            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
+            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
                 positive(lidar_lateral_m, "measurement_noise.lidar_lateral_m")?;
+                if !(bearing_rad.is_finite() && bearing_rad >= 0.0) {
+                    return Err(("measurement_noise.bearing_rad", format!("expected a non-negative angle, found {bearing_rad}")));
+                }
                 positive(lidar_range_m, "measurement_noise.lidar_range_m")?;
                 positive(depth_image_lateral_m, "measurement_noise.depth_image_lateral_m")?;
                 positive(depth_image_range_m, "measurement_noise.depth_image_range_m")?;
@@ -684,7 +702,7 @@ impl Fusion {
             Some(p) => ((p * m.p_cam).coords, *p.rotation.to_rotation_matrix().matrix()),
             None => (m.p_cam.coords, Matrix3::identity()),
         };
-        let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot);
+        let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot, part == Part::Bearing);
         let ray = rot * m.p_cam.coords.normalize();
         if part != Part::Whole {
             let along = ray * ray.transpose();
@@ -1095,6 +1113,25 @@ mod tests {
         assert_eq!(o.across(&Vector3::x()), o.mean, "across the ray it was learned on, whole");
     }
 
+    /// A box's bearing taken alone has R across the ray as an angle's, the floor near and the
+    /// bearing's error times the range beyond; a whole box keeps its length across the ray (it
+    /// also opens the gate on its range); along the ray each keeps its source's.
+    #[test]
+    fn a_bearing_alone_is_known_as_an_angle_and_a_whole_box_as_a_length() {
+        let noise = MeasurementNoise::default();
+        let sigmas = |z: f64, bearing_alone: bool| {
+            let r = noise.covariance(Source::Lidar, &Point3::new(0.0, 0.0, z), &Matrix3::identity(), bearing_alone);
+            [r[(0, 0)].sqrt(), r[(1, 1)].sqrt(), r[(2, 2)].sqrt()]
+        };
+        let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+        assert!(close(sigmas(1.0, true), [0.015, 0.015, 0.03]), "at 1 m, the floor: {:?}", sigmas(1.0, true));
+        assert!(close(sigmas(5.0, true), [0.035, 0.035, 0.03]), "at 5 m, 7 mrad: {:?}", sigmas(5.0, true));
+        assert!(close(sigmas(5.0, false), [0.015, 0.015, 0.03]), "a whole box at 5 m: {:?}", sigmas(5.0, false));
+        let MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m, .. } = noise else { unreachable!() };
+        let bad = MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad: -0.001, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m };
+        assert_eq!(bad.validate().unwrap_err().0, "measurement_noise.bearing_rad");
+    }
+
     /// An offset no larger than the noise of its own mean is not applied; one that stands out of
     /// it is, nearly whole.
     #[test]
@@ -1495,6 +1532,7 @@ mod tests {
             lidar_lateral_m: 0.015,
             lidar_range_m: 0.03,
             depth_image_lateral_m: 0.015,
+            bearing_rad: 0.007,
             depth_image_range_m: 0.01,
             depth_image_range_per_m2: 0.004,
             cluster_lateral_m: 0.04,
