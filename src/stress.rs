@@ -52,6 +52,10 @@ struct FlightResult {
     p95_error_m: Option<f64>,
     false_lock_fraction: f64,
     locked_fraction: f64,
+    /// Share of the frames with the drone in the camera's image: a flight locked far less than
+    /// this lost a drone it could see; one locked about as much lost it to the geometry (above
+    /// or beside the view, behind a trunk's edge of the image).
+    in_view_fraction: f64,
     /// RMSE over the frames with the drone within 5 m of the camera; null with none.
     rmse_within_5m: Option<f64>,
     seconds_within_5m: f64,
@@ -151,7 +155,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         let indoor_flight = i % 2 == 0;
         let base = repo.join(if indoor_flight { "scenes/indoor_tracking.toml" } else { "scenes/outdoor_follow.toml" });
         let mut attempt = 0;
-        let (name, sets, out) = loop {
+        let (name, sets, out, k) = loop {
             attempt += 1;
             let (name, drawn) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
             let mut sets = drawn.clone();
@@ -172,7 +176,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
                 // or strikes the wall: a tight figure-eight at 2.5 m/s) is outside what the
                 // suite stands for, drones flying at up to 3 m/s: draw another.
                 Ok(out) if out.score.uav.reference_rmse_m > FLYABLE_M && attempt < 50 => continue,
-                Ok(out) => break (name, drawn, out),
+                Ok(out) => break (name, drawn, out, sc.cfg.camera.intrinsics),
                 // A flight the scene cannot hold: draw another.
                 Err(e) if e.is_bad_input() && attempt < 50 => continue,
                 Err(e) => return Err(e).with_context(|| format!("flight {i} ({name})")).map_err(CliError::Failed),
@@ -182,6 +186,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         let (within, n5) = rmse_within(&out.tracker_trace, 5.0);
         let mut ranges: Vec<f64> = out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
         ranges.sort_by(f64::total_cmp);
+        let in_view = out.tracker_trace.iter().filter(|s| sim::perception::drone_in_view(&k, &s.truth)).count() as f64 / out.tracker_trace.len().max(1) as f64;
         let r = FlightResult {
             name: format!("{i:02} {name}"),
             sets,
@@ -189,6 +194,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             p95_error_m: t.p95_error_m,
             false_lock_fraction: t.false_lock_fraction,
             locked_fraction: t.locked_fraction,
+            in_view_fraction: in_view,
             rmse_within_5m: within,
             seconds_within_5m: n5 as f64 / t.lidar_rate_hz.max(1e-9),
             median_range_m: ranges.get(ranges.len() / 2).copied().unwrap_or(f64::NAN),
@@ -196,7 +202,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             uav_max_tilt_deg: out.score.uav.max_tilt_deg,
         };
         let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
-        eprintln!("{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference", r.name, f(r.rmse_3d_m), f(r.p95_error_m), r.false_lock_fraction, r.locked_fraction, f(r.rmse_within_5m), r.seconds_within_5m, r.median_range_m, r.uav_reference_rmse_m);
+        eprintln!("{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference", r.name, f(r.rmse_3d_m), f(r.p95_error_m), r.false_lock_fraction, r.locked_fraction, r.in_view_fraction, f(r.rmse_within_5m), r.seconds_within_5m, r.median_range_m, r.uav_reference_rmse_m);
         results.push(r);
     }
     let mut within: Vec<f64> = results.iter().filter_map(|r| r.rmse_within_5m).collect();
@@ -215,6 +221,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             "p95_error_m": r.p95_error_m,
             "false_lock_fraction": r.false_lock_fraction,
             "locked_fraction": r.locked_fraction,
+            "in_view_fraction": r.in_view_fraction,
             "rmse_within_5m": r.rmse_within_5m,
             "seconds_within_5m": r.seconds_within_5m,
             "median_range_m": r.median_range_m,

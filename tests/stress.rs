@@ -14,6 +14,8 @@ fn a_generated_indoor_and_outdoor_flight_are_tracked_without_a_false_lock() {
     assert!(results[0]["name"].as_str().unwrap().starts_with("08 indoor") && results[1]["name"].as_str().unwrap().contains("outdoor"), "{s}");
     for r in results {
         assert_eq!(r["false_lock_fraction"].as_f64(), Some(0.0), "{r}");
+        // These two keep the drone in the image throughout.
+        assert!(r["in_view_fraction"].as_f64().is_some_and(|v| v > 0.95 && v <= 1.0), "{r}");
         assert!(r["rmse_3d_m"].as_f64().is_some_and(|e| e < 0.3), "{r}");
         // A flight the drone cannot fly is drawn again.
         assert!(r["uav_reference_rmse_m"].as_f64().is_some_and(|e| e <= 0.2), "{r}");

@@ -66,6 +66,17 @@ fn outdoor_following_keeps_the_drone_in_view() {
 }
 
 #[test]
+fn a_drone_hovering_high_is_kept_in_view_from_farther_than_the_standoff() {
+    // 2.6 m up, 7 m ahead: in the image from the start, but from the 2 m stand-off it would be
+    // 45° up, where the camera's image reaches 21.6°.
+    let sets = ["duration_s=8", "uav.flight={kind=\"hover\",position=[7.0,-2.0,2.6]}", "ugv.start=[0.0,-2.0,0.0]", "follow.standoff_m=2.0", "detector.kind=\"oracle\""];
+    let kept = fly("outdoor_follow.toml", &sets).score.follow.unwrap();
+    assert!(kept.in_fov_fraction >= 0.95, "in view {:.3}", kept.in_fov_fraction);
+    let fixed = fly("outdoor_follow.toml", &[&sets[..], &["follow.keep_in_view=false"]].concat()).score.follow.unwrap();
+    assert!(fixed.in_fov_fraction < 0.5, "the fixed stand-off drives under it: in view {:.3}", fixed.in_fov_fraction);
+}
+
+#[test]
 fn the_follower_drives_round_the_cones_in_its_way() {
     // The drone hovers beyond the field's row of traffic cones (capsules of 0.12 m radius at
     // x = 4, 6, 8 on y = −2), the UGV starts on that row: the straight way runs through them.

@@ -140,7 +140,7 @@ pub struct Perception {
     lidar_hz: f64,
     queue: VecDeque<Delivery>,
     fusion: Fusion,
-    follower: Option<(Follower, f64)>,
+    follower: Option<Follower>,
     pose_source: PoseSource,
     handheld: bool,
     /// The UGV's believed pose at the last `on_pose` (world-frame tracker on the UGV).
@@ -152,6 +152,12 @@ pub struct Perception {
 }
 
 /// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
+/// Whether the drone's centre (camera frame) is in the camera's image, 0.3 m or more in front of
+/// it: `follow.in_fov_fraction` counts these frames.
+pub fn drone_in_view(k: &CameraIntrinsics, truth_cam: &nalgebra::Point3<f64>) -> bool {
+    truth_cam.z > 0.3 && k.sees(truth_cam)
+}
+
 fn believed_camera(ugv: &RigidState, believed: &Pose2, t_world_cam: &Isometry3<f64>) -> Isometry3<f64> {
     let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
     let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
@@ -164,10 +170,7 @@ impl Perception {
         let k = spec.intrinsics;
         let t_cam_lidar = setup.extrinsic.unwrap_or_else(|| mounts.cam_lidar());
         let fusion = Fusion::new(setup.tracker, k, setup.extrinsic_error * t_cam_lidar);
-        let follower = setup.follow.map(|f| {
-            let standoff = f.standoff_m;
-            (Follower::new(f, setup.base_accel_mps2), standoff)
-        });
+        let follower = setup.follow.map(|f| Follower::new(f, setup.base_accel_mps2));
         Perception {
             t_head_cam: mounts.head_cam,
             k,
@@ -300,7 +303,7 @@ impl Perception {
             r.lidar(t, &view);
         }
         self.stages.logging += logging.elapsed();
-        if let Some((follower, standoff)) = self.follower.as_mut() {
+        if let Some(follower) = self.follower.as_mut() {
             let ugv = &truth.ugv;
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
             let believed = match self.believed {
@@ -319,14 +322,17 @@ impl Perception {
             let t_level_lidar = Isometry3::from_parts(Translation3::from(-(level * ugv.p_world)), level) * t_world_cam * self.fusion.extrinsic();
             let points = cloud.points.iter().map(|p| t_level_lidar * p.p.cast::<f64>());
             follower.observe(t, &believed, points, waypoint);
+            // The drone's height above the camera, with the camera's attitude from gravity.
+            if let Some(p_cam) = est.p_cam {
+                follower.observe_height((t_world_cam.rotation * p_cam.coords).z, tracker::follow::top_of_view_rad(&self.k, &t_world_cam.rotation));
+            }
             self.twist = if est.tentative() { follower.hold() } else { follower.step(waypoint, &believed, 1.0 / self.lidar_hz) };
             if let Some(r) = rec.as_deref_mut() {
                 r.command(t, waypoint, &self.twist);
             }
-            self.stats.distance_err.push((drone.xy() - ugv.p_world.xy()).norm() - *standoff);
+            self.stats.distance_err.push((drone.xy() - ugv.p_world.xy()).norm() - follower.standoff_m());
         }
-        let in_view = truth_cam.z > 0.3 && self.k.sees(&truth_cam);
-        self.stats.in_fov += in_view as u64;
+        self.stats.in_fov += drone_in_view(&self.k, &truth_cam) as u64;
         Ok(())
     }
 

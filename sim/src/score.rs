@@ -125,7 +125,8 @@ pub struct MeasurementError {
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct FollowScore {
-    /// Horizontal UGV–drone distance against the stand-off.
+    /// Horizontal UGV–drone distance against the stand-off the follower keeps (`follow.standoff_m`,
+    /// or farther to keep a high drone in view: `follow.keep_in_view`).
     pub distance_error_rmse_m: f64,
     /// Frames with the drone's centre inside the camera image.
     pub in_fov_fraction: f64,

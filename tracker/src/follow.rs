@@ -1,9 +1,10 @@
 //! Vehicle control (paper §4.5, the authors' scout_ros): the drone's estimate in the world frame
 //! is the UGV's waypoint, and a PID on (distance, yaw) errors drives it there, keeping a stand-off
 //! distance: stop inside the stop radius, turn in place when the bearing error is large.
-use nalgebra::{Point3, Vector2};
+use nalgebra::{Point3, UnitQuaternion, Vector2, Vector3};
 
 use crate::avoid::{AvoidConfig, Avoidance};
+use crate::sensors::CameraIntrinsics;
 
 /// A planar velocity command for a differential or skid-steer base (ROS `cmd_vel`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -41,6 +42,16 @@ pub struct FollowConfig {
     /// detector finds it again, rad/s (default 0.5; 0: wait there, as the authors' code, which
     /// never finds a drone that left the view).
     pub search_yaw_rate_radps: f64,
+    /// Keep the drone inside the image's top edge (beyond the paper; default true): the stand-off
+    /// is lengthened to the distance at which the drone, at its estimated height above the
+    /// camera, sits `view_margin_deg` below that edge. A ground robot's fixed camera cannot look
+    /// up: a drone flying higher than the stand-off allows leaves the view, and the search, which
+    /// keeps the stand-off too, cannot find it again from beneath it (measured: stress flights
+    /// locked only while in view, 15 % and 45 %, docs/PERFORMANCE.md).
+    pub keep_in_view: bool,
+    /// How far below the image's top edge the drone is kept, degrees (default 3: the airframe's
+    /// half-height at 3 m, and the estimate's error).
+    pub view_margin_deg: f64,
     /// Obstacle avoidance on the LiDAR's returns (beyond the paper; `crate::avoid`).
     pub avoid: AvoidConfig,
 }
@@ -59,6 +70,8 @@ impl Default for FollowConfig {
             max_speed_mps: 0.3,
             max_yaw_rate_radps: 1.0,
             search_yaw_rate_radps: 0.5,
+            keep_in_view: true,
+            view_margin_deg: 3.0,
             avoid: AvoidConfig::default(),
         }
     }
@@ -72,7 +85,7 @@ impl FollowConfig {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
-        for (v, key) in [(self.kp_distance, "kp_distance"), (self.ki_distance, "ki_distance"), (self.kp_yaw, "kp_yaw"), (self.ki_yaw, "ki_yaw"), (self.standoff_m, "standoff_m")] {
+        for (v, key) in [(self.kp_distance, "kp_distance"), (self.ki_distance, "ki_distance"), (self.kp_yaw, "kp_yaw"), (self.ki_yaw, "ki_yaw"), (self.standoff_m, "standoff_m"), (self.view_margin_deg, "view_margin_deg")] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((key, format!("expected a non-negative number, found {v}")));
             }
@@ -102,6 +115,15 @@ pub struct Follower {
     last_turn: f64,
     /// Turning in place to find the lost drone, until it is found.
     searching: bool,
+    /// The stand-off that keeps the drone in the image at its last estimated height, m (0: none).
+    view_standoff_m: f64,
+}
+
+/// The elevation of the image's top edge (its centre column) above the horizontal, rad, for a
+/// camera whose attitude in a z-up world is `r_world_cam` (camera x right, y down, z forward).
+pub fn top_of_view_rad(k: &CameraIntrinsics, r_world_cam: &UnitQuaternion<f64>) -> f64 {
+    let ray = r_world_cam * Vector3::new(0.0, -k.cy / k.fy, 1.0);
+    (ray.z / ray.norm()).asin()
 }
 
 /// An angle wrapped to [−π, π), rad.
@@ -113,7 +135,21 @@ impl Follower {
     /// `base_accel_mps2`: the base's own acceleration limit, m/s² (`Avoidance::new`).
     pub fn new(cfg: FollowConfig, base_accel_mps2: f64) -> Self {
         let avoidance = Avoidance::new(cfg.avoid.clone(), base_accel_mps2);
-        Follower { cfg, avoidance, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0, searching: false }
+        Follower { cfg, avoidance, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0, searching: false, view_standoff_m: 0.0 }
+    }
+
+    /// The drone's estimated height above the camera, m, and the image's top edge's elevation,
+    /// rad (`top_of_view_rad`), at the latest estimate: the stand-off is lengthened so that the
+    /// drone stays `view_margin_deg` below that edge (`keep_in_view`), and kept while the track
+    /// is lost, so that the search backs off from beneath a drone that climbed out of the view.
+    pub fn observe_height(&mut self, above_camera_m: f64, top_of_view_rad: f64) {
+        let limit = top_of_view_rad - self.cfg.view_margin_deg.to_radians();
+        self.view_standoff_m = if self.cfg.keep_in_view && above_camera_m > 0.0 && limit > 0.0 { above_camera_m / limit.tan() } else { 0.0 };
+    }
+
+    /// The distance kept to the drone now, m: `standoff_m`, or farther to keep it in view.
+    pub fn standoff_m(&self) -> f64 {
+        self.cfg.standoff_m.max(self.view_standoff_m)
     }
 
     /// A LiDAR frame at time t, for the obstacle avoidance: `points` in the UGV's levelled body
@@ -169,9 +205,10 @@ impl Follower {
     /// The twist toward `waypoint` (world xy) from `ugv`, after `dt` seconds since the last call,
     /// round the obstacles seen (`crate::avoid`).
     pub fn command(&mut self, waypoint: &Vector2<f64>, ugv: &Pose2, dt: f64) -> Twist {
+        let standoff = self.standoff_m();
         let c = &self.cfg;
         let to = waypoint - ugv.p;
-        let e_d = to.norm() - c.standoff_m;
+        let e_d = to.norm() - standoff;
         let bearing = to.y.atan2(to.x);
         // Closing in, round what is in the way; boxed in, stand. Within the lookahead of the
         // stand-off, a detour is not worth turning the fixed camera off the drone (against a
@@ -248,6 +285,32 @@ mod tests {
         wait.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).v_mps, 0.0);
         assert!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).w_radps.abs() < 1e-9, "search off: it waits there");
+    }
+
+    /// A drone 2 m above a level camera whose image reaches 21.6° up: at the 3 m stand-off it is
+    /// above the view (33.7°), so the UGV backs off to where it sits 3° below the edge (6.0 m),
+    /// and stays there while the track is lost; with `keep_in_view` off it stands at 3 m.
+    #[test]
+    fn a_drone_above_the_view_at_the_standoff_is_followed_from_farther() {
+        let k = CameraIntrinsics::D435I_640X480;
+        // The camera looks along the world's x: its z forward, its y down.
+        let level = UnitQuaternion::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
+        let top = top_of_view_rad(&k, &level);
+        assert!((top - (k.cy / k.fy).atan()).abs() < 1e-12, "a level camera's top edge: {}", top.to_degrees());
+        let pitched = level * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -0.1);
+        assert!((top_of_view_rad(&k, &pitched) - (top - 0.1)).abs() < 1e-9, "pitched down 0.1 rad, the edge is lower by as much");
+        let mut f = Follower::new(FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
+        f.observe_height(2.0, top);
+        let expected = 2.0 / (top - 3f64.to_radians()).tan();
+        assert!((f.standoff_m() - expected).abs() < 1e-12 && (expected - 6.0).abs() < 0.1, "{} m", f.standoff_m());
+        assert!(f.step(Some(Vector2::new(3.5, 0.0)), &at(0.0, 0.0, 0.0), 0.02).v_mps < 0.0, "3.5 m from it: back off");
+        assert!(f.step(None, &at(0.0, 0.0, 0.0), 0.02).v_mps < 0.0, "lost: still backing off from beneath it");
+        f.observe_height(0.5, top);
+        assert_eq!(f.standoff_m(), 3.0, "a drone low enough is seen from the stand-off");
+        let mut paper = Follower::new(FollowConfig { standoff_m: 3.0, keep_in_view: false, ..Default::default() }, SCOUT_ACCEL);
+        paper.observe_height(2.0, top);
+        assert_eq!(paper.standoff_m(), 3.0);
+        assert!(paper.step(Some(Vector2::new(3.5, 0.0)), &at(0.0, 0.0, 0.0), 0.02).v_mps > 0.0, "the fixed stand-off closes in");
     }
 
     #[test]
