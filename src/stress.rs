@@ -52,7 +52,8 @@ struct FlightResult {
     p95_error_m: Option<f64>,
     false_lock_fraction: f64,
     locked_fraction: f64,
-    /// Share of the frames with the drone in the camera's image: a flight locked far less than
+    /// Share of the frames since the first lock (as `locked_fraction`'s) with the drone in the
+    /// camera's image: a flight locked far less than
     /// this lost a drone it could see; one locked about as much lost it to the geometry (above
     /// or beside the view, behind a trunk's edge of the image).
     in_view_fraction: f64,
@@ -186,7 +187,9 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         let (within, n5) = rmse_within(&out.tracker_trace, 5.0);
         let mut ranges: Vec<f64> = out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
         ranges.sort_by(f64::total_cmp);
-        let in_view = out.tracker_trace.iter().filter(|s| sim::perception::drone_in_view(&k, &s.truth)).count() as f64 / out.tracker_trace.len().max(1) as f64;
+        // Over the frames `locked_fraction` counts: from the first lock (the whole flight without one).
+        let since_lock = &out.tracker_trace[out.tracker_trace.iter().position(|s| s.estimate.is_some()).unwrap_or(0)..];
+        let in_view = since_lock.iter().filter(|s| sim::perception::drone_in_view(&k, &s.truth)).count() as f64 / since_lock.len().max(1) as f64;
         let r = FlightResult {
             name: format!("{i:02} {name}"),
             sets,
