@@ -80,7 +80,8 @@ fn a_drone_hovering_high_is_kept_in_view_from_farther_than_the_standoff() {
 fn the_follower_drives_round_the_cones_in_its_way() {
     // The drone hovers beyond the field's row of traffic cones (capsules of 0.12 m radius at
     // x = 4, 6, 8 on y = −2), the UGV starts on that row: the straight way runs through them.
-    let sets = ["duration_s=11", "uav.flight={kind=\"hover\",position=[10.0,-2.0,1.2]}", "ugv.start=[0.0,-2.0,0.0]", "follow.standoff_m=2.0", "detector.kind=\"oracle\""];
+    // The stand-off stays 2 m (kept in view, the drone 1.2 m up would be followed from 2.4 m).
+    let sets = ["duration_s=11", "uav.flight={kind=\"hover\",position=[10.0,-2.0,1.2]}", "ugv.start=[0.0,-2.0,0.0]", "follow.standoff_m=2.0", "follow.keep_in_view=false", "detector.kind=\"oracle\""];
     // The UGV's wheel spheres stand out to 0.34 m from its centre line.
     let clearance = |trace: &[sim::run::Sample]| {
         let cones = [[4.0, -2.0], [6.0, -2.0]];
