@@ -77,6 +77,18 @@ fn a_drone_hovering_high_is_kept_in_view_from_farther_than_the_standoff() {
 }
 
 #[test]
+fn a_drone_beyond_a_traffic_cone_is_never_tracked_on_the_cone() {
+    // The drone hovers 10 m ahead at 0.9 m, the field's first cone 4 m ahead on the same line:
+    // the box's ROI holds the cone's returns in front of the drone's. Taking the nearest group,
+    // the track sat on the cone (97 % of the run more than 0.5 m off the drone).
+    let sets = ["duration_s=4", "uav.flight={kind=\"hover\",position=[10.0,-2.0,0.9]}", "ugv.start=[0.0,-2.0,0.0]", "follow.standoff_m=2.0", "detector.kind=\"oracle\""];
+    let t = fly("outdoor_follow.toml", &sets).score.tracker.unwrap();
+    assert_eq!(t.false_lock_fraction, 0.0, "{t:?}");
+    let paper = fly("outdoor_follow.toml", &[&sets[..], &["tracker.roi.min_span_m=0.0"]].concat()).score.tracker.unwrap();
+    assert!(paper.false_lock_fraction > 0.5, "the nearest group is the cone: {paper:?}");
+}
+
+#[test]
 fn the_follower_drives_round_the_cones_in_its_way() {
     // The drone hovers beyond the field's row of traffic cones (capsules of 0.12 m radius at
     // x = 4, 6, 8 on y = −2), the UGV starts on that row: the straight way runs through them.

@@ -34,6 +34,10 @@
 //!   might be (a drone that left the view);
 //! - a track whose prediction, in view, has had no admissible LiDAR return near it for
 //!   `max_unseen_s` is dropped: the beams pass through where it says the drone is;
+//! - a box's ROI samples nearer than the depth at which the box would be narrower than any view of
+//!   the airframe (`roi.min_span_m`) are something in front of the drone, and are passed over for
+//!   the group behind them: taken, a cone between the UGV and the drone held the track for good,
+//!   each box confirming it;
 //! - a box's ROI depth at which the box would be wider than the airframe can be (`roi.max_span_m`)
 //!   is the background seen past a drone the ROI missed, and is refused; so is a LiDAR depth
 //!   behind the depth image's of the box's own instant (`roi.check_lidar_with_image`, roi.rs);
@@ -399,7 +403,7 @@ impl FusionConfig {
             max_box_gap_s: f64::INFINITY,
             max_out_of_view_s: f64::INFINITY,
             max_unseen_s: f64::INFINITY,
-            roi: RoiConfig { max_span_m: f64::INFINITY, check_lidar_with_image: false, ..Default::default() },
+            roi: RoiConfig { max_span_m: f64::INFINITY, min_span_m: 0.0, check_lidar_with_image: false, ..Default::default() },
             confirm_boxes: 1,
             ..Default::default()
         }

@@ -4,7 +4,8 @@
 //! ROI centre back-projected at that depth is the measurement, in the camera frame.
 //! Outliers: a small airframe lets the background through its gaps, so samples behind it can
 //! outnumber those on it. The depth is the mean of the nearest compact group of samples (the
-//! object in front), after dropping samples far from that group's median.
+//! object in front), after dropping samples far from that group's median, and samples nearer than
+//! the box's size allows the airframe to be (`min_span_m`: an occluder in front of the drone).
 use nalgebra::{Point3, Vector3};
 
 use crate::detect::BBox;
@@ -75,6 +76,14 @@ pub struct RoiConfig {
     /// F330's 0.53 m from prop tip to prop tip, and half again for a loose box; `inf` = the
     /// paper, which takes any depth).
     pub max_span_m: f64,
+    /// Samples nearer than the depth at which the box's wider side would span less than this are
+    /// dropped before the nearest group is taken, m: no airframe is that small, so they are
+    /// something between the camera and the drone (a cone, a branch, a chair's back), and the
+    /// drone's own samples lie behind them (default 0.2: an F330 seen from any side spans 0.33 m
+    /// or more, and a tight box cuts some of it; 0 = the paper, which takes the nearest group).
+    /// Without it, a drone 10 m away beyond a traffic cone was tracked on the cone at 3 m for the
+    /// whole run, every box confirming the track.
+    pub min_span_m: f64,
     /// A LiDAR depth behind the depth image's in the same ROI by more than the image's depth
     /// gap is refused, and the image's taken (default true; false: the paper). The depth image
     /// is of the box's own instant, the LiDAR frame of a later one: when the drone has moved
@@ -84,7 +93,7 @@ pub struct RoiConfig {
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, outline: Vec::new(), max_span_m: 0.8, check_lidar_with_image: true }
+        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, outline: Vec::new(), max_span_m: 0.8, min_span_m: 0.2, check_lidar_with_image: true }
     }
 }
 
@@ -120,6 +129,9 @@ impl RoiConfig {
         }
         if !(self.max_span_m > 0.0) {
             return Err(("roi.max_span_m", format!("expected a positive distance or inf, found {}", self.max_span_m)));
+        }
+        if !(self.min_span_m >= 0.0 && self.min_span_m < self.max_span_m) {
+            return Err(("roi.min_span_m", format!("expected a distance from 0 to below roi.max_span_m ({}), found {}", self.max_span_m, self.min_span_m)));
         }
         Ok(())
     }
@@ -184,14 +196,15 @@ pub fn foreground_mean(samples: &mut [f64], gap: impl Fn(f64) -> f64, min_count:
     None
 }
 
-/// Depth in the ROI from the aligned depth image (0 = no data is dropped).
-pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig) -> Option<(f64, usize)> {
+/// Depth in the ROI from the aligned depth image (0 = no data is dropped), from the samples at
+/// `z_min` or farther.
+pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig, z_min: f64) -> Option<(f64, usize)> {
     let (u0, v0) = (r.u0.ceil().max(0.0) as u32, r.v0.ceil().max(0.0) as u32);
     let (u1, v1) = ((r.u1.floor() as u32).min(depth.width - 1), (r.v1.floor() as u32).min(depth.height - 1));
     if r.u1 < 0.0 || r.v1 < 0.0 || u0 > u1 || v0 > v1 {
         return None;
     }
-    let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).collect();
+    let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).filter(|&z| z >= z_min).collect();
     // Depth noise grows as z², so a foreground group needs a few pixels, not a fixed count.
     let min = (z.len() / 10).max(3);
     foreground_mean(&mut z, |z| cfg.image_depth_gap(z), min, cfg.outlier_mads)
@@ -207,19 +220,22 @@ pub fn points_in_roi<'a>(points_cam: &'a [Point3<f64>], k: &'a CameraIntrinsics,
     points_cam.iter().enumerate().filter_map(|(i, p)| k.project(p).filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1).map(|_| i))
 }
 
-/// Depth (camera z) in the ROI from LiDAR points already in the camera frame.
-pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, cfg: &RoiConfig) -> Option<(f64, usize)> {
-    let mut z: Vec<f64> = points_in_roi(points_cam, k, r).map(|i| points_cam[i].z).collect();
+/// Depth (camera z) in the ROI from LiDAR points already in the camera frame, from the points at
+/// `z_min` or farther.
+pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, cfg: &RoiConfig, z_min: f64) -> Option<(f64, usize)> {
+    let mut z: Vec<f64> = points_in_roi(points_cam, k, r).map(|i| points_cam[i].z).filter(|&z| z >= z_min).collect();
     foreground_mean(&mut z, |_| cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
 }
 
 /// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
 pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Option<&[Point3<f64>]>, depth: Option<&DepthImage>) -> Option<Measurement> {
     let r = roi(b, cfg.tau);
-    // The largest depth at which the box is no wider or taller than the airframe can be.
-    let z_max = cfg.max_span_m * (k.fx / b.width()).min(k.fy / b.height());
-    let image = || depth.and_then(|d| depth_from_image(d, &r, cfg)).filter(|&(z, _)| z <= z_max);
-    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg)).filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
+    // The depths at which the box's wider side spans the airframe's largest and smallest size:
+    // beyond the first it is the background, before the second something in front of the drone.
+    let per_m = (k.fx / b.width()).min(k.fy / b.height());
+    let (z_min, z_max) = (cfg.min_span_m * per_m, cfg.max_span_m * per_m);
+    let image = || depth.and_then(|d| depth_from_image(d, &r, cfg, z_min)).filter(|&(z, _)| z <= z_max);
+    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg, z_min)).filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
     // The image's depth when the LiDAR's lies behind it (read only when the check is on).
     let behind = |z: f64| cfg.check_lidar_with_image.then(image).flatten().filter(|&(zi, _)| z > zi + cfg.image_depth_gap(zi));
     let (z, samples, source) = match lidar {
@@ -264,7 +280,7 @@ mod tests {
                 };
             }
         }
-        let (z, n) = depth_from_image(&d, &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 }, &RoiConfig::default()).unwrap();
+        let (z, n) = depth_from_image(&d, &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 }, &RoiConfig::default(), 0.0).unwrap();
         assert!((z - 3.002).abs() < 0.002, "{z}");
         assert_eq!(n, 320, "zeros and the 9 m outliers are dropped");
     }
@@ -282,7 +298,8 @@ mod tests {
     #[test]
     fn lidar_first_then_the_depth_image_and_back_projection_of_the_roi_centre() {
         let k = k();
-        let b = BBox { u0: 300.0, v0: 220.0, u1: 340.0, v1: 260.0 };
+        // The F330 at 2 m: 160 px wide.
+        let b = BBox { u0: 240.0, v0: 200.0, u1: 400.0, v1: 280.0 };
         let (cu, cv) = roi(&b, 0.25).center();
         let target = k.back_project(cu, cv, 2.0);
         let near: Vec<Point3<f64>> = (0..5).map(|i| target + Vector3::new(0.002 * i as f64, 0.0, 0.01 * i as f64)).collect();
@@ -320,6 +337,32 @@ mod tests {
         assert!(measure(&b, &cfg, &k, None, Some(&far)).is_none(), "the depth image's wall neither");
         let paper = RoiConfig { max_span_m: f64::INFINITY, ..cfg };
         assert_eq!(measure(&b, &paper, &k, Some(&wall), None).map(|m| m.source), Some(Source::Lidar), "the paper takes it");
+    }
+
+    #[test]
+    fn returns_nearer_than_the_box_allows_are_in_front_of_the_drone() {
+        // A 32 px box: the F330 (0.53 m) at 10 m. A traffic cone 3 m out fills the ROI's lower
+        // half (at 3 m the box would be 0.16 m wide: no airframe), the drone's returns lie
+        // behind it at 10 m; the depth image sees the cone too, and the drone past it.
+        let k = k();
+        let b = BBox { u0: 304.0, v0: 232.0, u1: 336.0, v1: 248.0 };
+        let (cu, cv) = roi(&b, 0.25).center();
+        let at = |z: f64, dv: f64| -> Vec<Point3<f64>> { (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv + dv, z)).collect() };
+        let points = [at(3.0, 0.5), at(10.0, -0.5)].concat();
+        let mut depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![10_000; 640 * 480] };
+        for v in 240..480 {
+            depth.depth_mm[v * 640..(v + 1) * 640].fill(3000);
+        }
+        let cfg = RoiConfig::default();
+        let m = measure(&b, &cfg, &k, Some(&points), Some(&depth)).unwrap();
+        assert_eq!(m.source, Source::Lidar);
+        assert!((m.p_cam.z - 10.0).abs() < 1e-9, "the drone behind the cone: {}", m.p_cam.z);
+        let m = measure(&b, &cfg, &k, None, Some(&depth)).unwrap();
+        assert!((m.p_cam.z - 10.0).abs() < 0.05, "the depth image's drone past the cone: {}", m.p_cam.z);
+        assert!(measure(&b, &cfg, &k, Some(&at(3.0, 0.5)), None).is_none(), "the cone alone is not the drone");
+        let paper = RoiConfig { min_span_m: 0.0, ..cfg.clone() };
+        assert!((measure(&b, &paper, &k, Some(&points), None).unwrap().p_cam.z - 3.0).abs() < 1e-9, "the paper takes the cone");
+        assert_eq!(RoiConfig { min_span_m: 0.9, ..cfg }.validate().unwrap_err().0, "roi.min_span_m");
     }
 
     #[test]
