@@ -53,9 +53,8 @@ struct FlightResult {
     false_lock_fraction: f64,
     locked_fraction: f64,
     /// Share of the frames since the first lock (as `locked_fraction`'s) with the drone in the
-    /// camera's image: a flight locked far less than
-    /// this lost a drone it could see; one locked about as much lost it to the geometry (above
-    /// or beside the view, behind a trunk's edge of the image).
+    /// camera's image: a flight locked far less than this lost a drone it could see; one locked
+    /// about as much lost it to the geometry (above or beside the view).
     in_view_fraction: f64,
     /// RMSE over the frames with the drone within 5 m of the camera; null with none.
     rmse_within_5m: Option<f64>,

@@ -151,13 +151,13 @@ pub struct Perception {
     pub stages: Stages,
 }
 
-/// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
 /// Whether the drone's centre (camera frame) is in the camera's image, 0.3 m or more in front of
 /// it: `follow.in_fov_fraction` counts these frames.
 pub fn drone_in_view(k: &CameraIntrinsics, truth_cam: &nalgebra::Point3<f64>) -> bool {
     truth_cam.z > 0.3 && k.sees(truth_cam)
 }
 
+/// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
 fn believed_camera(ugv: &RigidState, believed: &Pose2, t_world_cam: &Isometry3<f64>) -> Isometry3<f64> {
     let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
     let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));

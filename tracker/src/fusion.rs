@@ -235,7 +235,7 @@ impl MeasurementNoise {
                     Source::DepthImage => (depth_image_lateral_m, depth_image_range_m + depth_image_range_per_m2 * z * z),
                     Source::Cluster => (cluster_lateral_m, cluster_range_m),
                 };
-                let lateral = if bearing_alone && source != Source::Cluster { lateral.max(bearing_rad * z) } else { lateral };
+                let lateral = if bearing_alone { lateral.max(bearing_rad * z) } else { lateral };
                 ray_covariance(&(rot * p_cam.coords / z), lateral, range)
             }
         }
@@ -266,11 +266,11 @@ impl MeasurementNoise {
             MeasurementNoise::Paper { r } => positive(r, "measurement_noise.r"),
             MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
                 positive(lidar_lateral_m, "measurement_noise.lidar_lateral_m")?;
+                positive(lidar_range_m, "measurement_noise.lidar_range_m")?;
+                positive(depth_image_lateral_m, "measurement_noise.depth_image_lateral_m")?;
                 if !(bearing_rad.is_finite() && bearing_rad >= 0.0) {
                     return Err(("measurement_noise.bearing_rad", format!("expected a non-negative angle, found {bearing_rad}")));
                 }
-                positive(lidar_range_m, "measurement_noise.lidar_range_m")?;
-                positive(depth_image_lateral_m, "measurement_noise.depth_image_lateral_m")?;
                 positive(depth_image_range_m, "measurement_noise.depth_image_range_m")?;
                 if !(depth_image_range_per_m2.is_finite() && depth_image_range_per_m2 >= 0.0) {
                     return Err(("measurement_noise.depth_image_range_per_m2", format!("expected a non-negative number, found {depth_image_range_per_m2}")));

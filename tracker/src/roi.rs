@@ -196,8 +196,8 @@ pub fn foreground_mean(samples: &mut [f64], gap: impl Fn(f64) -> f64, min_count:
     None
 }
 
-/// Depth in the ROI from the aligned depth image (0 = no data is dropped), from the samples at
-/// `z_min` or farther.
+/// Depth in the ROI from the aligned depth image, from its pixels at `z_min` or farther (0, no
+/// data, is dropped).
 pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig, z_min: f64) -> Option<(f64, usize)> {
     let (u0, v0) = (r.u0.ceil().max(0.0) as u32, r.v0.ceil().max(0.0) as u32);
     let (u1, v1) = ((r.u1.floor() as u32).min(depth.width - 1), (r.v1.floor() as u32).min(depth.height - 1));
