@@ -49,8 +49,9 @@ pub enum Bench {
     },
     /// The tracker alone: the boxes, depth images and LiDAR frames of a closed-loop run are taped,
     /// then replayed through a fresh tracker several times; per-update time p50/p99/max, the
-    /// p50/p99 of each frame's fastest replay (the machine's interruptions taken out), and the
-    /// p99 of a fixed loop as long as the p50 (the machine's own spread).
+    /// p50/p99 of each frame's fastest replay (the machine's interruptions taken out), the p99 of
+    /// a fixed loop as long as the p50 (the machine's own spread), and the fastest replays' p50
+    /// of the frames a box arrived before and of the others.
     Tracker {
         #[arg(long, default_value = "scenes/indoor_tracking.toml")]
         scenario: PathBuf,
@@ -214,16 +215,22 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let (inputs, extrinsic) = std::mem::take(&mut *inputs.borrow_mut());
     let extrinsic = extrinsic.context("the run produced no LiDAR frame")?;
     let mut us = Vec::new();
+    let mut box_frame = Vec::new();
     for _ in 0..repeats.max(1) {
+        let mut boxed = false;
         let mut fusion = tracker::fusion::Fusion::new(sc.cfg.tracker.clone(), sc.cfg.camera.intrinsics, extrinsic);
         for input in &inputs {
             match input {
-                Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),
+                Input::Box { bbox, image_stamp_s, depth } => {
+                    fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone()));
+                    boxed = true;
+                }
                 Input::Pose(t, pose) => fusion.on_pose(*t, *pose),
                 Input::Lidar(cloud) => {
                     let start = Instant::now();
                     std::hint::black_box(fusion.on_lidar(cloud));
                     us.push(start.elapsed().as_secs_f64() * 1e6);
+                    box_frame.push(std::mem::take(&mut boxed));
                 }
             }
         }
@@ -233,6 +240,8 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     // Each frame's fastest replay: its cost with the machine's interruptions (a VM's steal, the
     // scheduler) taken out, which the plain percentiles include.
     let best: Vec<f64> = (0..frames).map(|f| us.iter().skip(f).step_by(frames).copied().fold(f64::INFINITY, f64::min)).collect();
+    // The frames a box arrived before, which measure its ROI, and the others.
+    let best_where = |boxed: bool| best.iter().zip(&box_frame).filter(|(_, b)| **b == boxed).map(|(t, _)| *t).collect::<Vec<f64>>();
     let points = inputs.iter().map(|i| if let Input::Lidar(c) = i { c.points.len() } else { 0 }).sum::<usize>() as f64 / frames.max(1) as f64;
     let report = json!({
         "scenario": scenario.display().to_string(),
@@ -246,6 +255,8 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
         "best_of_repeats_us_p50": sim::score::percentile(&best, 50.0),
         "best_of_repeats_us_p99": sim::score::percentile(&best, 99.0),
         "fixed_work_us_p99": fixed_work_p99(pct(50.0), us.len()),
+        "box_frames_best_us_p50": sim::score::percentile(&best_where(true), 50.0),
+        "other_frames_best_us_p50": sim::score::percentile(&best_where(false), 50.0),
     });
     println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
     Ok(())

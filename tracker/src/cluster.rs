@@ -10,26 +10,25 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
     let tol2 = tolerance * tolerance;
     let grid = Grid::new(points, tolerance);
     let mut seen = vec![false; points.len()];
-    let mut clusters = Vec::new();
+    let (mut clusters, mut members) = (Vec::new(), Vec::new());
     for start in 0..points.len() {
         if seen[start] {
             continue;
         }
         seen[start] = true;
-        let mut members = vec![start];
+        members.clear();
+        members.push(start);
         let mut k = 0;
         while k < members.len() {
             let p = points[members[k]];
             let (cx, cy, cz) = grid.cells[members[k]];
             for dx in -1..=1 {
                 for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        for &j in grid.run((cx + dx, cy + dy, cz + dz)) {
-                            let j = j as usize;
-                            if !seen[j] && (points[j] - p).norm_squared() <= tol2 {
-                                seen[j] = true;
-                                members.push(j);
-                            }
+                    for &j in grid.column((cx + dx, cy + dy, cz)) {
+                        let j = j as usize;
+                        if !seen[j] && (points[j] - p).norm_squared() <= tol2 {
+                            seen[j] = true;
+                            members.push(j);
                         }
                     }
                 }
@@ -37,7 +36,7 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
             k += 1;
         }
         if (min_size..=max_size).contains(&members.len()) {
-            clusters.push(members);
+            clusters.push(members.clone());
         }
     }
     clusters
@@ -45,10 +44,13 @@ pub fn euclidean_clusters(points: &[Point3<f64>], tolerance: f64, min_size: usiz
 
 type Cell = (i64, i64, i64);
 
-/// The points by cell: each occupied cell's run of indices, ascending, in `order`. The runs are
-/// found in a dense array over the points' bounds where that is small (the tracker's search
-/// sphere: an index a lookup, where hashing the 27 cells round each point was most of the
-/// clustering's time), in a hash map otherwise (a calibration board's whole scene).
+/// The points by cell: each occupied cell's run of indices, ascending, in `order`. Where the
+/// points' bounds are small (the tracker's search sphere) the runs are found through a dense
+/// array of columns (x, y), whose points are in order of their cell's z: a neighbour column's
+/// three cells are then one slice of it, found by bisection (hashing the 27 cells round each
+/// point was most of the clustering's time, and a dense array of every cell in the sphere was
+/// mostly empty cells to clear and sum). Otherwise (a calibration board's whole scene) in a hash
+/// map of cells.
 struct Grid {
     cells: Vec<Cell>,
     order: Vec<u32>,
@@ -56,18 +58,19 @@ struct Grid {
 }
 
 enum Runs {
-    /// The runs of the cells from `min` (a cell of margin round the points) over `dims`.
-    Dense { min: Cell, dims: Cell, runs: Vec<(u32, u32)> },
+    /// The runs of the columns from `min` (a column of margin round the points) over `dims`,
+    /// and the z of each point in `order`.
+    Dense { min: (i64, i64), dims: (i64, i64), runs: Vec<(u32, u32)>, z: Vec<i64> },
     Sparse(VoxelMap<Cell, (u32, u32)>),
 }
 
-/// The most cells a dense grid may have: a floor, and this many per point.
-const DENSE_CELLS: i64 = 4096;
-const DENSE_CELLS_PER_POINT: i64 = 64;
+/// The most columns a dense grid may have: a floor, and this many per point.
+const DENSE_COLUMNS: i64 = 1024;
+const DENSE_COLUMNS_PER_POINT: i64 = 16;
 
-/// Cell `c`'s place in a dense grid from `min` over `dims`.
-fn dense_index(min: &Cell, dims: &Cell, c: &Cell) -> usize {
-    (((c.0 - min.0) * dims.1 + (c.1 - min.1)) * dims.2 + (c.2 - min.2)) as usize
+/// Column (x, y) of cell `c`'s place in a dense grid from `min` over `dims`.
+fn dense_index(min: &(i64, i64), dims: &(i64, i64), c: &Cell) -> usize {
+    ((c.0 - min.0) * dims.1 + (c.1 - min.1)) as usize
 }
 
 impl Grid {
@@ -76,15 +79,16 @@ impl Grid {
         let (lo, hi) = cells.iter().fold(((i64::MAX, i64::MAX, i64::MAX), (i64::MIN, i64::MIN, i64::MIN)), |(lo, hi), c| ((lo.0.min(c.0), lo.1.min(c.1), lo.2.min(c.2)), (hi.0.max(c.0), hi.1.max(c.1), hi.2.max(c.2))));
         // Far-off cells (a saturated ⌊∞⌋) would overflow the dense grid's arithmetic.
         let bounded = !cells.is_empty() && [lo.0, lo.1, lo.2, hi.0, hi.1, hi.2].iter().all(|v| v.abs() < 1 << 40);
-        let dims = (hi.0 - lo.0 + 3, hi.1 - lo.1 + 3, hi.2 - lo.2 + 3);
-        let volume = dims.0.saturating_mul(dims.1).saturating_mul(dims.2);
+        let dims = (hi.0 - lo.0 + 3, hi.1 - lo.1 + 3);
+        let area = dims.0.saturating_mul(dims.1);
         let mut order: Vec<u32> = (0..points.len() as u32).collect();
-        let runs = if bounded && volume <= DENSE_CELLS + DENSE_CELLS_PER_POINT * points.len() as i64 {
-            let min = (lo.0 - 1, lo.1 - 1, lo.2 - 1);
+        let runs = if bounded && area <= DENSE_COLUMNS + DENSE_COLUMNS_PER_POINT * points.len() as i64 {
+            let min = (lo.0 - 1, lo.1 - 1);
             let at = |c: &Cell| dense_index(&min, &dims, c);
-            // A counting sort, stable so that each run stays ascending: the counts, then each
-            // run's start, then each point placed at its run's end.
-            let mut runs = vec![(0u32, 0u32); volume as usize];
+            // A counting sort by column, stable so that each column stays ascending: the counts,
+            // then each run's start, then each point placed at its run's end; then each column
+            // sorted by z, stably.
+            let mut runs = vec![(0u32, 0u32); area as usize];
             for c in &cells {
                 runs[at(c)].0 += 1;
             }
@@ -99,7 +103,11 @@ impl Grid {
                 order[r.1 as usize] = i as u32;
                 r.1 += 1;
             }
-            Runs::Dense { min, dims, runs }
+            for r in runs.iter().filter(|r| r.1 - r.0 > 1) {
+                order[r.0 as usize..r.1 as usize].sort_by_key(|&i| cells[i as usize].2);
+            }
+            let z = order.iter().map(|&i| cells[i as usize].2).collect();
+            Runs::Dense { min, dims, runs, z }
         } else {
             order.sort_by_key(|&i| cells[i as usize]);
             let mut runs = VoxelMap::default();
@@ -115,11 +123,24 @@ impl Grid {
         Grid { cells, order, runs }
     }
 
-    /// The indices of the points in cell `c` (a point's or its neighbour's), ascending.
-    fn run(&self, c: Cell) -> &[u32] {
+    /// The indices of the points in the cells `c` − z, `c` and `c` + z (a point's or its
+    /// neighbours' column), cell after cell, each ascending: in either layout the three cells'
+    /// points lie next to each other in `order`.
+    fn column(&self, c: Cell) -> &[u32] {
         let (s, e) = match &self.runs {
-            Runs::Dense { min, dims, runs } => runs[dense_index(min, dims, &c)],
-            Runs::Sparse(runs) => runs.get(&c).copied().unwrap_or((0, 0)),
+            Runs::Dense { min, dims, runs, z } => {
+                let (s, e) = runs[dense_index(min, dims, &c)];
+                let column = &z[s as usize..e as usize];
+                (s + column.partition_point(|&z| z < c.2 - 1) as u32, s + column.partition_point(|&z| z <= c.2 + 1) as u32)
+            }
+            Runs::Sparse(runs) => {
+                let cells = [(c.0, c.1, c.2 - 1), c, (c.0, c.1, c.2 + 1)].map(|c| runs.get(&c).copied());
+                let mut found = cells.iter().flatten();
+                match (found.next(), found.next_back()) {
+                    (Some(first), last) => (first.0, last.unwrap_or(first).1),
+                    (None, _) => (0, 0),
+                }
+            }
         };
         &self.order[s as usize..e as usize]
     }
