@@ -68,7 +68,7 @@ enum Runs {
 const DENSE_COLUMNS: i64 = 1024;
 const DENSE_COLUMNS_PER_POINT: i64 = 16;
 
-/// Column (x, y) of cell `c`'s place in a dense grid from `min` over `dims`.
+/// The place of cell `c`'s column (x, y) in a dense grid from `min` over `dims`.
 fn dense_index(min: &(i64, i64), dims: &(i64, i64), c: &Cell) -> usize {
     ((c.0 - min.0) * dims.1 + (c.1 - min.1)) as usize
 }
