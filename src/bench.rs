@@ -215,22 +215,16 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let (inputs, extrinsic) = std::mem::take(&mut *inputs.borrow_mut());
     let extrinsic = extrinsic.context("the run produced no LiDAR frame")?;
     let mut us = Vec::new();
-    let mut box_frame = Vec::new();
     for _ in 0..repeats.max(1) {
-        let mut boxed = false;
         let mut fusion = tracker::fusion::Fusion::new(sc.cfg.tracker.clone(), sc.cfg.camera.intrinsics, extrinsic);
         for input in &inputs {
             match input {
-                Input::Box { bbox, image_stamp_s, depth } => {
-                    fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone()));
-                    boxed = true;
-                }
+                Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),
                 Input::Pose(t, pose) => fusion.on_pose(*t, *pose),
                 Input::Lidar(cloud) => {
                     let start = Instant::now();
                     std::hint::black_box(fusion.on_lidar(cloud));
                     us.push(start.elapsed().as_secs_f64() * 1e6);
-                    box_frame.push(std::mem::take(&mut boxed));
                 }
             }
         }
@@ -240,8 +234,16 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     // Each frame's fastest replay: its cost with the machine's interruptions (a VM's steal, the
     // scheduler) taken out, which the plain percentiles include.
     let best: Vec<f64> = (0..frames).map(|f| us.iter().skip(f).step_by(frames).copied().fold(f64::INFINITY, f64::min)).collect();
-    // The frames a box arrived before, which measure its ROI, and the others.
-    let best_where = |boxed: bool| best.iter().zip(&box_frame).filter(|(_, b)| **b == boxed).map(|(t, _)| *t).collect::<Vec<f64>>();
+    // Whether a box arrived before each frame (the frame measures its ROI), from the tape.
+    let (mut boxed, mut pending) = (Vec::with_capacity(frames), false);
+    for input in &inputs {
+        match input {
+            Input::Box { .. } => pending = true,
+            Input::Lidar(_) => boxed.push(std::mem::take(&mut pending)),
+            Input::Pose(..) => {}
+        }
+    }
+    let best_where = |with_box: bool| best.iter().zip(&boxed).filter(|(_, b)| **b == with_box).map(|(t, _)| *t).collect::<Vec<f64>>();
     let points = inputs.iter().map(|i| if let Input::Lidar(c) = i { c.points.len() } else { 0 }).sum::<usize>() as f64 / frames.max(1) as f64;
     let report = json!({
         "scenario": scenario.display().to_string(),
