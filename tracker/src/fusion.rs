@@ -16,6 +16,9 @@
 //! at its image: from the pose now, a turning camera's ROI misses the drone's returns.
 //!
 //! Association, each rule because a wall behind a small drone otherwise wins:
+//! - while tracking, only the returns within `look_radius_m` of the prediction are looked at
+//!   (measured, clustered, counted into the static map): farther ones are outside the gate of
+//!   any track that is kept, and they are most of a frame;
 //! - the gate is the innovation's Mahalanobis distance under the filter's covariance and the
 //!   source's R (χ², 3 degrees of freedom), so it is tight when the track is sure and opens when
 //!   it is not; the authors' fixed squared distance stays as `gate = { kind = "distance" }`;
@@ -308,6 +311,12 @@ pub struct FusionConfig {
     /// Between boxes, LiDAR points within this distance of the prediction are searched for the
     /// drone, m (default 0.3).
     pub search_radius_m: f64,
+    /// While tracking, only the LiDAR returns within this distance of the prediction are looked
+    /// at: measured in a box's ROI, clustered and counted into the static map, m (default 2;
+    /// `inf`: the whole frame, as the paper). 2 m is past the gate's reach at the largest 1σ a track
+    /// keeps (`lost_sigma_m`: √χ² · 0.45 m ≈ 1.5 m), and most of a frame's 3 600 returns are
+    /// farther: looking at them all was most of an update's time.
+    pub look_radius_m: f64,
     /// Points closer than this join one cluster, m (default 0.06).
     pub cluster_tolerance_m: f64,
     /// Smallest cluster taken for the drone, points (default 3).
@@ -371,6 +380,7 @@ impl Default for FusionConfig {
             p0_pos: 0.1,
             p0_vel: 1.0,
             search_radius_m: 0.3,
+            look_radius_m: 2.0,
             cluster_tolerance_m: 0.06,
             cluster_min_points: 3,
             cluster_max_points: 60,
@@ -403,6 +413,7 @@ impl FusionConfig {
             max_box_gap_s: f64::INFINITY,
             max_out_of_view_s: f64::INFINITY,
             max_unseen_s: f64::INFINITY,
+            look_radius_m: f64::INFINITY,
             roi: RoiConfig { max_span_m: f64::INFINITY, min_span_m: 0.0, check_lidar_with_image: false, ..Default::default() },
             confirm_boxes: 1,
             ..Default::default()
@@ -419,10 +430,13 @@ impl FusionConfig {
             Gate::Mahalanobis { chi2 } => (chi2, "gate.chi2"),
             Gate::Distance { m2 } => (m2, "gate.m2"),
         };
-        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), (self.max_box_gap_s, "max_box_gap_s"), (self.max_out_of_view_s, "max_out_of_view_s"), (self.max_unseen_s, "max_unseen_s"), gate] {
-            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m" | "max_box_gap_s" | "max_out_of_view_s" | "max_unseen_s")) {
+        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), (self.max_box_gap_s, "max_box_gap_s"), (self.max_out_of_view_s, "max_out_of_view_s"), (self.max_unseen_s, "max_unseen_s"), (self.look_radius_m, "look_radius_m"), gate] {
+            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m" | "max_box_gap_s" | "max_out_of_view_s" | "max_unseen_s" | "look_radius_m")) {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
+        }
+        if self.look_radius_m <= self.search_radius_m {
+            return Err(("look_radius_m", format!("expected more than search_radius_m ({}), found {}", self.search_radius_m, self.look_radius_m)));
         }
         if self.cluster_min_points < 1 || self.cluster_max_points < self.cluster_min_points {
             return Err(("cluster_max_points", format!("expected at least cluster_min_points (≥ 1), found {} and {}", self.cluster_max_points, self.cluster_min_points)));
@@ -929,30 +943,45 @@ impl Fusion {
 
     /// The frame's points in the filter's frame: each from the camera's pose at its own time in
     /// the world frame (in slices of the frame's duration), by the extrinsic alone in the camera
-    /// frame.
-    fn frame_points(&self, cloud: &PointCloud) -> Vec<Point3<f64>> {
+    /// frame. With `near` (a centre and a radius in the filter's frame), only the points within
+    /// it, and their indices in the frame.
+    fn frame_points(&self, cloud: &PointCloud, near: Option<(Point3<f64>, f64)>) -> (Option<Vec<usize>>, Vec<Point3<f64>>) {
         let lidar = |p: &crate::sensors::LidarPoint| Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64);
         // Each slice's LiDAR-to-filter transform composed into one matrix.
-        if self.t_f_cam(cloud.stamp_s).is_none() {
-            let m = matrix_form(&self.t_cam_lidar);
-            return cloud.points.iter().map(|p| m * lidar(p)).collect();
-        }
         let slice_s = cloud.duration_s.max(1e-9) / DESKEW_SLICES as f64;
-        let slices: Vec<IsometryMatrix3<f64>> = (0..DESKEW_SLICES).map(|i| matrix_form(&(self.t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s).expect("a pose exists") * self.t_cam_lidar))).collect();
-        cloud
-            .points
-            .iter()
-            .map(|p| {
-                let slice = ((p.offset_s as f64 / slice_s) as usize).min(DESKEW_SLICES - 1);
-                slices[slice] * lidar(p)
-            })
-            .collect()
+        let slices: Vec<IsometryMatrix3<f64>> = match self.t_f_cam(cloud.stamp_s) {
+            None => vec![matrix_form(&self.t_cam_lidar)],
+            Some(_) => (0..DESKEW_SLICES).map(|i| matrix_form(&(self.t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s).expect("a pose exists") * self.t_cam_lidar))).collect(),
+        };
+        let slice = |p: &crate::sensors::LidarPoint| ((p.offset_s as f64 / slice_s) as usize).min(slices.len() - 1);
+        let Some((at, radius)) = near else {
+            return (None, cloud.points.iter().map(|p| slices[slice(p)] * lidar(p)).collect());
+        };
+        // The centre in each slice's LiDAR frame: the transforms are rigid, so a point is chosen
+        // there before it is transformed (most are not chosen).
+        let centres: Vec<Point3<f64>> = slices.iter().map(|m| m.inverse_transform_point(&at)).collect();
+        let (mut index, mut points) = (Vec::new(), Vec::new());
+        for (i, p) in cloud.points.iter().enumerate() {
+            let (s, q) = (slice(p), lidar(p));
+            if (q - centres[s]).norm_squared() <= radius * radius {
+                index.push(i);
+                points.push(slices[s] * q);
+            }
+        }
+        (Some(index), points)
     }
 
     /// One LiDAR frame: the filter steps here.
     pub fn on_lidar(&mut self, cloud: &PointCloud) -> Estimate {
         let stamp = cloud.stamp_s + cloud.duration_s;
-        let all = self.frame_points(cloud);
+        // While tracking, the returns within `look_radius_m` of the prediction (and their places
+        // in the frame); searching, the whole frame.
+        let near = self.kf.as_ref().filter(|_| self.cfg.look_radius_m.is_finite()).map(|kf| {
+            let mut kf = kf.clone();
+            kf.predict((stamp - self.last_stamp).max(0.0));
+            (Point3::from(kf.position()), self.cfg.look_radius_m)
+        });
+        let (index, all) = self.frame_points(cloud, near);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
         let (places, kept) = self.map.as_ref().map(|map| map.classify(&all, stamp)).unzip();
@@ -962,12 +991,11 @@ impl Fusion {
         let before = self.kf.clone().map(|k| (self.last_stamp, k));
         let (step, taken) = self.advance(stamp, points, fresh.as_ref());
         self.last_stamp = stamp;
-        if let Some(kept) = &kept {
-            for i in self.last_cluster.iter_mut() {
-                *i = kept[*i];
-            }
+        for i in self.last_cluster.iter_mut() {
+            *i = kept.as_ref().map_or(*i, |k| k[*i]);
+            *i = index.as_ref().map_or(*i, |k| k[*i]);
         }
-        // The map counts the whole frame: the points it refused are static still.
+        // The map counts every return looked at: the points it refused are static still.
         if let (Some(map), Some(places), Some(kf), Some(sensor)) = (self.map.as_mut(), places.as_ref(), self.kf.as_ref(), self.poses.at(stamp)) {
             map.observe(&all, places, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector), stamp);
         }
@@ -1473,7 +1501,7 @@ mod tests {
                 last = Some(points);
             }
             let kf = f.kf.clone().expect("tracking");
-            let c = f.corrected_cluster(&kf, &f.frame_points(&last.unwrap()), 1.58).expect("a cluster");
+            let c = f.corrected_cluster(&kf, &f.frame_points(&last.unwrap(), None).1, 1.58).expect("a cluster");
             let across: Vector3<f64> = Vector3::x();
             (across.dot(&(c.r * across)).sqrt(), f.cluster_offset.expect("learned").mean.x)
         };
@@ -1613,6 +1641,44 @@ mod tests {
         let e = f.on_lidar(&frame(0.4, Some(head(0.4).inverse() * drone_world), 8));
         assert_eq!(e.step, Step::Initialised(Source::Lidar));
         assert!((e.p_world.unwrap() - drone_world).norm() < 0.1, "started at {:?}", e.p_world);
+    }
+
+    #[test]
+    fn the_returns_looked_at_are_those_the_whole_frame_puts_near_the_prediction() {
+        // The head yaws at 3 rad/s, so each of the frame's slices has its own pose: the returns
+        // chosen in a slice's LiDAR frame are the de-skewed frame's within the radius, each
+        // where the whole frame has it.
+        let k = CameraIntrinsics::D435I_640X480;
+        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, 3.0 * t, 0.0));
+        let mut f = Fusion::new(immediate(), k, t_cam_lidar());
+        for i in 0..=4 {
+            f.on_pose(0.005 * i as f64, head(0.005 * i as f64));
+        }
+        let points = (0..400)
+            .map(|i| {
+                let a = i as f64 * 0.37;
+                LidarPoint { p: Point3::new(2.0 + 0.01 * i as f32, (1.5 * a.sin()) as f32, (0.8 * a.cos()) as f32), offset_s: 0.02 * (i % 97) as f32 / 97.0, intensity: 50 }
+            })
+            .collect();
+        let c = PointCloud { stamp_s: 0.0, duration_s: 0.02, points };
+        let (none, all) = f.frame_points(&c, None);
+        assert!(none.is_none());
+        let centre = Point3::new(0.3, -0.2, 3.5);
+        let (index, near) = f.frame_points(&c, Some((centre, 1.0)));
+        let index = index.expect("indices with a centre");
+        let expected: Vec<usize> = (0..all.len()).filter(|&i| (all[i] - centre).norm() <= 1.0).collect();
+        assert!(!expected.is_empty() && expected.len() < all.len() / 2, "{} of {}", expected.len(), all.len());
+        assert_eq!(index, expected);
+        for (q, &i) in near.iter().zip(&index) {
+            assert!((q - all[i]).norm() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_look_radius_within_the_search_radius_is_refused() {
+        let bad = FusionConfig { look_radius_m: 0.3, ..Default::default() };
+        assert_eq!(bad.validate().unwrap_err().0, "look_radius_m");
+        assert!(FusionConfig { look_radius_m: f64::INFINITY, ..Default::default() }.validate().is_ok());
     }
 
     #[test]

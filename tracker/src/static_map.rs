@@ -4,7 +4,9 @@
 //! - A voxel counts a frame once, whatever the number of its points.
 //! - Points near the track (within `clear_m` of the estimate) are not counted: the drone's own
 //!   returns never make their voxels static, however long it hovers.
-//! - Nothing is counted while searching: without a track the drone could be anywhere.
+//! - Nothing is counted while searching: without a track the drone could be anywhere. While
+//!   tracking, only the returns the tracker looks at (near the prediction, `look_radius_m`) are
+//!   counted: the map is asked about nowhere else.
 //! - A voxel no return has come from for `keep_s` is no longer static, and starts its count
 //!   again: the map is built in the pose source's world, and a drifting one (the LIO outdoors)
 //!   moves the scene's returns across voxels as it drifts. Kept for good, the voxels a building
