@@ -44,3 +44,16 @@ fn respects_the_speed_limit() {
     let vmax = out.trace.iter().map(|s| s.v).fold(0.0, f64::max);
     assert!(vmax <= 3.05 && vmax > 2.5, "top speed {vmax:.2} m/s (Scout-mini: 3 m/s)");
 }
+
+#[test]
+fn backed_into_the_parked_car_it_turns_away_once_told() {
+    // The 600 s follow's wedge (docs/PERFORMANCE.md, 2026-12-23): backed at 0.93 m/s into the
+    // car's flank for 1.5 s, then told to turn in place. With the base's speed loop wound up
+    // against the car it went on pushing back and turned under 0.05 rad a second.
+    let profile = "ugv.twist=[{at_s=0.0,v_mps=-0.93,w_radps=0.0},{at_s=3.5,v_mps=0.0,w_radps=-0.5},{at_s=7.0,v_mps=0.0,w_radps=0.0}]";
+    let out = fly("outdoor_drive.toml", &[profile, "ugv.start=[9.18,7.02,-69.9]", "duration_s=7", "uav.flight={kind=\"hover\",position=[4.0,0.0,1.5]}"]);
+    let at = |t: f64| out.trace.iter().find(|s| s.t >= t).expect("in the run");
+    assert!((at(3.4).ugv.xy() - at(2.6).ugv.xy()).norm() < 0.05, "not against the car: {:?} → {:?}", at(2.6).ugv, at(3.4).ugv);
+    let turned = (at(6.9).ugv_yaw - at(3.5).ugv_yaw).abs();
+    assert!(turned > 1.0, "turned {turned:.3} rad in 3.4 s on a 0.5 rad/s command");
+}

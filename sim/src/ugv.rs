@@ -43,6 +43,11 @@ const KP_V: f64 = 0.3;
 const KI_V: f64 = 2.0;
 const KP_W: f64 = 0.3;
 const KI_W: f64 = 3.0;
+/// The chassis is held when driven at this speed or more, m/s...
+const HELD_DRIVEN_MPS: f64 = 0.2;
+/// ...and moving slower than this, m/s (from a stand it passes this within 0.05 s at the
+/// base's acceleration limit, before it is driven at `HELD_DRIVEN_MPS`).
+const HELD_MOVING_MPS: f64 = 0.05;
 
 fn step_toward(x: f64, target: f64, max_step: f64) -> f64 {
     x + (target - x).clamp(-max_step, max_step)
@@ -63,8 +68,14 @@ impl SkidSteer {
         self.current.v_mps = step_toward(self.current.v_mps, v, l.max_accel_mps2 * dt);
         self.current.w_radps = step_toward(self.current.w_radps, w, l.max_yaw_accel_radps2 * dt);
         let (ev, ew) = (self.current.v_mps - measured.v_mps, self.current.w_radps - measured.w_radps);
-        // Anti-windup: the integral may add at most the limits themselves.
-        self.integral.v_mps = (self.integral.v_mps + ev * dt).clamp(-l.max_speed_mps / KI_V, l.max_speed_mps / KI_V);
+        // Anti-windup: the integral may add at most the limits themselves, and the speed's is not
+        // integrated while the chassis is held (driven, not moving): wound up against a parked
+        // car it went on pushing back at full torque once commanded to stand, and the UGV could
+        // neither turn nor creep away for a minute (docs/PERFORMANCE.md, 2026-12-23).
+        let held = self.current.v_mps.abs() >= HELD_DRIVEN_MPS && measured.v_mps.abs() < HELD_MOVING_MPS;
+        if !held {
+            self.integral.v_mps = (self.integral.v_mps + ev * dt).clamp(-l.max_speed_mps / KI_V, l.max_speed_mps / KI_V);
+        }
         self.integral.w_radps = (self.integral.w_radps + ew * dt).clamp(-l.max_yaw_rate_radps / KI_W, l.max_yaw_rate_radps / KI_W);
         let v = self.current.v_mps + KP_V * ev + KI_V * self.integral.v_mps;
         let w = self.current.w_radps + KP_W * ew + KI_W * self.integral.w_radps;
@@ -91,5 +102,42 @@ pub struct TwistProfile {
 impl TwistProfile {
     pub fn at(&self, t: f64) -> Twist {
         self.steps.iter().take_while(|(at, _)| *at <= t).last().map_or(Twist::default(), |(_, tw)| *tw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> SkidSteer {
+        SkidSteer::new(UgvParams { wheel_radius_m: 0.0875, track_m: 0.45, wheelbase_m: 0.46, mass_kg: 20.0 }, DriveLimits::default(), 1.0)
+    }
+
+    #[test]
+    fn a_base_held_against_what_it_backed_into_stands_once_told_to() {
+        // Backed at 0.93 m/s into a parked car for a second (the chassis not moving), then told
+        // to stand: the wheels stop. Wound up, they pushed back at full torque for good.
+        let mut b = base();
+        let dt = 0.002;
+        for i in 0..1000 {
+            let measured = if i < 250 { Twist { v_mps: -0.93 * (i as f64 / 250.0), w_radps: 0.0 } } else { Twist::default() };
+            b.command(Twist { v_mps: -0.93, w_radps: 0.0 }, measured, dt);
+        }
+        let mut wheels = [0.0; 4];
+        for _ in 0..500 {
+            wheels = b.command(Twist::default(), Twist::default(), dt).0;
+        }
+        assert!(wheels.iter().all(|w| w.abs() * 0.0875 < 0.1), "wheels at {wheels:?} rad/s");
+    }
+
+    #[test]
+    fn a_base_slowed_by_a_load_still_makes_up_its_speed() {
+        // Driven at 1 m/s and held to 0.8 m/s (a slope, slip): the integral adds what is missing.
+        let mut b = base();
+        let mut wheels = [0.0; 4];
+        for _ in 0..2000 {
+            wheels = b.command(Twist { v_mps: 1.0, w_radps: 0.0 }, Twist { v_mps: 0.8, w_radps: 0.0 }, 0.002).0;
+        }
+        assert!(wheels[0] * 0.0875 > 1.5, "wheels at {wheels:?} rad/s");
     }
 }
