@@ -974,13 +974,11 @@ impl Fusion {
     /// One LiDAR frame: the filter steps here.
     pub fn on_lidar(&mut self, cloud: &PointCloud) -> Estimate {
         let stamp = cloud.stamp_s + cloud.duration_s;
-        // While tracking, the returns within `look_radius_m` of the prediction (and their places
-        // in the frame); searching, the whole frame.
-        let near = self.kf.as_ref().filter(|_| self.cfg.look_radius_m.is_finite()).map(|kf| {
-            let mut kf = kf.clone();
-            kf.predict((stamp - self.last_stamp).max(0.0));
-            (Point3::from(kf.position()), self.cfg.look_radius_m)
-        });
+        // While tracking, the returns within `look_radius_m` of the predicted position (and their
+        // places in the frame); searching, the whole frame. Only the mean is needed here: the
+        // filter itself is predicted in `advance`.
+        let dt = (stamp - self.last_stamp).max(0.0);
+        let near = self.kf.as_ref().filter(|_| self.cfg.look_radius_m.is_finite()).map(|kf| (Point3::from(kf.position() + kf.velocity() * dt), self.cfg.look_radius_m));
         let (index, all) = self.frame_points(cloud, near);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
@@ -991,9 +989,15 @@ impl Fusion {
         let before = self.kf.clone().map(|k| (self.last_stamp, k));
         let (step, taken) = self.advance(stamp, points, fresh.as_ref());
         self.last_stamp = stamp;
+        // The cluster's members as places in the frame: through the map's kept points, then the
+        // returns looked at.
         for i in self.last_cluster.iter_mut() {
-            *i = kept.as_ref().map_or(*i, |k| k[*i]);
-            *i = index.as_ref().map_or(*i, |k| k[*i]);
+            if let Some(k) = &kept {
+                *i = k[*i];
+            }
+            if let Some(k) = &index {
+                *i = k[*i];
+            }
         }
         // The map counts every return looked at: the points it refused are static still.
         if let (Some(map), Some(places), Some(kf), Some(sensor)) = (self.map.as_mut(), places.as_ref(), self.kf.as_ref(), self.poses.at(stamp)) {
