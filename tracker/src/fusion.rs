@@ -56,10 +56,16 @@
 //! applies its bearing at its image's timestamp, against the LiDAR frame nearest that time, by
 //! rolling the filter back and replaying the frames since, and its range from its ROI in the next
 //! frame (LiDAR's range does not lag; extrapolated from the image's time by the filter's velocity,
-//! it would). A box and the cluster of its instant teach the clusters between boxes their offset
-//! from the airframe's centre, across the ray and level (the box's vertical centre is the
-//! silhouette's), and each cluster takes the part of it across its own ray, shrunk by the share of
-//! it that the noise of its own mean explains (outdoors at 5 m, all of it). How far the boxes'
+//! it would). A depth image's range is of the image's instant, like the bearing: when the ROI
+//! holds no LiDAR then, it is taken with the bearing at the image's time (R across as the bearing
+//! alone's), and the next frame takes its range again if its ROI holds no LiDAR either, as the
+//! plain mode does, with R grown by the lag. That counts one range twice, and the second is stale,
+//! and outdoor_follow did worse without it: taken once only, by 3 mm on seed 1; carried to now by
+//! the range change the filter predicts, on 9 seeds of 12 (docs/PERFORMANCE.md, session 17). A
+//! box and the cluster of its instant teach the clusters between boxes their offset from the
+//! airframe's centre, across the ray and level (the box's vertical centre is the silhouette's),
+//! and each cluster takes the part of it across its own ray, shrunk by the share of it that the
+//! noise of its own mean explains (outdoors at 5 m, all of it). How far the boxes'
 //! samples scatter about that offset is the corrected clusters' error across the ray, and sets
 //! their R there: 0.1 m indoors at 2–4 m, where the airframe returns hundreds of points a frame;
 //! 0.35 m outdoors at 5 m, where it returns a dozen.
@@ -159,8 +165,8 @@ pub enum MeasurementNoise {
         /// A box's measurement from the depth image (default 0.015).
         #[serde(default = "default_lidar_lateral")]
         depth_image_lateral_m: f64,
-        /// A box's bearing taken alone (latency-aware: at its image's time, its range later), its
-        /// error across the ray as an angle, rad (default 0.007): no less than
+        /// A box's bearing at its image's time (latency-aware; its range later, or then from the
+        /// depth image), its error across the ray as an angle, rad (default 0.007): no less than
         /// `lidar_lateral_m` or `depth_image_lateral_m`, and beyond that this times the range. The
         /// boxes' error across the ray is an angle, measured 6 mrad at 2–4 m indoors and 4.4 mrad
         /// at 5 m outdoors (set above both: it repeats from box to box as the silhouette's aspect
@@ -520,6 +526,8 @@ enum Part {
     Whole,
     Bearing,
     Range,
+    /// Bearing and range both of the image's instant (a depth image's range), taken then.
+    AtImage,
 }
 
 /// What became of a late box.
@@ -720,9 +728,9 @@ impl Fusion {
             Some(p) => ((p * m.p_cam).coords, *p.rotation.to_rotation_matrix().matrix()),
             None => (m.p_cam.coords, Matrix3::identity()),
         };
-        let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot, part == Part::Bearing);
+        let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot, matches!(part, Part::Bearing | Part::AtImage));
         let ray = rot * m.p_cam.coords.normalize();
-        if part != Part::Whole {
+        if matches!(part, Part::Bearing | Part::Range) {
             let along = ray * ray.transpose();
             let untaken = if part == Part::Bearing { along } else { Matrix3::identity() - along };
             r += untaken * (UNTAKEN_M * UNTAKEN_M);
@@ -1047,7 +1055,8 @@ impl Fusion {
         };
         let nearest = (0..self.history.len()).min_by(|&x, &y| (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())).expect("history is not empty");
         let points = std::mem::take(&mut self.history[nearest].points);
-        let m = self.box_measurement(b, &points, t, None);
+        // A depth image's range is of the image's instant, like the bearing: taken whole then.
+        let m = self.box_measurement(b, &points, t, None).map(|m| if m.m.source == Source::DepthImage { self.take(m.m, t, Part::AtImage, None) } else { m });
         let Some((t_before, mut kf)) = self.history[first_after].before.clone() else {
             self.history[nearest].points = points;
             return Late::Refused;
@@ -1319,10 +1328,40 @@ mod tests {
                 worst = worst.max((e.p_cam.unwrap() - at(t + 0.02)).norm());
             }
         }
-        // (The depth image's range is taken at the next frame, 45 ms after its image: the
-        // target's range has grown by up to 5 mm by then. Propagating twice would put the
-        // estimate 20 mm ahead.)
+        // (Propagating twice would put the estimate 20 mm ahead.)
         assert!(worst < 0.007, "estimate off the moving target by {worst:.4} m");
+    }
+
+    #[test]
+    fn a_late_box_with_the_depth_image_alone_gives_its_range_at_its_image_time() {
+        // The drone recedes along the ray at 1.5 m/s; LiDAR sees it only in the first frames, so
+        // each box's range is its depth image's, of its image 60 ms old (9 cm short of the drone
+        // by the box's arrival). Taken only at the next frame as it was (the paper's timing, and
+        // the latency-aware mode before), it held the track 12 cm short on average; taken at its
+        // image's time as well, 7 cm.
+        let k = CameraIntrinsics::D435I_640X480;
+        let at = |t: f64| Point3::new(0.2, 0.0, 3.0 + 1.5 * t);
+        let mut biases = [0.0, 0.0];
+        for (i, aware) in [false, true].into_iter().enumerate() {
+            let cfg = FusionConfig { latency_aware: aware, max_unseen_s: f64::INFINITY, ..immediate() };
+            let mut f = Fusion::new(cfg, k, t_cam_lidar());
+            let mut n = 0.0;
+            for step in 0..60 {
+                let t = 0.02 * step as f64;
+                if step % 3 == 0 && t >= 0.06 {
+                    let image_s = t - 0.06;
+                    let depth = DepthImage { stamp_s: image_s, width: 640, height: 480, depth_mm: vec![(at(image_s).z * 1000.0).round() as u16; 640 * 480] };
+                    f.on_box(box_around(&k, &at(image_s)), image_s, Some(depth));
+                }
+                let e = f.on_lidar(&frame(t, (step <= 4).then(|| at(t)), 8));
+                if t > 0.6 {
+                    biases[i] += e.p_cam.unwrap().coords.norm() - at(t + 0.02).coords.norm();
+                    n += 1.0;
+                }
+            }
+            biases[i] /= n;
+        }
+        assert!(biases[1].abs() < 0.7 * biases[0].abs(), "range off the receding drone by {:+.3} m latency-aware, {:+.3} m plain", biases[1], biases[0]);
     }
 
     #[test]
