@@ -717,8 +717,10 @@ impl Fusion {
     /// A measurement in the camera frame at time t, taken into the filter's frame with its R
     /// (for a part of it, R is opened along the rest). A range alone is placed along the ray to
     /// the prediction `toward` (filter frame), not along its box's stale ray: there it would
-    /// carry the drone's motion across the ray since the image into the range.
+    /// carry the drone's motion across the ray since the image into the range. A bearing whose
+    /// range is the depth image's takes that range too: both are of the image's instant.
     fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<Point3<f64>>) -> Taken {
+        let part = if part == Part::Bearing && m.source == Source::DepthImage { Part::AtImage } else { part };
         let pose = self.t_f_cam(t);
         if let (Part::Range, Some(toward)) = (part, toward) {
             let at_cam = pose.map_or(toward, |p| p.inverse() * toward);
@@ -1055,8 +1057,7 @@ impl Fusion {
         };
         let nearest = (0..self.history.len()).min_by(|&x, &y| (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())).expect("history is not empty");
         let points = std::mem::take(&mut self.history[nearest].points);
-        // A depth image's range is of the image's instant, like the bearing: taken whole then.
-        let m = self.box_measurement(b, &points, t, None).map(|m| if m.m.source == Source::DepthImage { self.take(m.m, t, Part::AtImage, None) } else { m });
+        let m = self.box_measurement(b, &points, t, None);
         let Some((t_before, mut kf)) = self.history[first_after].before.clone() else {
             self.history[nearest].points = points;
             return Late::Refused;
