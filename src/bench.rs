@@ -65,17 +65,26 @@ pub enum Bench {
 pub fn run(b: Bench) -> Result<(), CliError> {
     match b {
         Bench::Physics { scenes, seconds } => physics(scenes, seconds),
-        Bench::Sensors { rays: 0, .. } => Err(CliError::BadInput(anyhow::anyhow!("--rays: expected at least 1 ray"))),
-        Bench::Tracker { repeats: 0, .. } => Err(CliError::BadInput(anyhow::anyhow!("--repeats: expected at least 1 replay"))),
+        Bench::Sensors { rays: 0, .. } => {
+            Err(CliError::BadInput(anyhow::anyhow!("--rays: expected at least 1 ray")))
+        }
+        Bench::Tracker { repeats: 0, .. } => {
+            Err(CliError::BadInput(anyhow::anyhow!("--repeats: expected at least 1 replay")))
+        }
         Bench::Sensors { scenes, rays } => sensors(scenes, rays),
         Bench::Loop { scenario, seconds, seed, compare_depth } => {
             // A seed never run before unless one is given: the renderer's and the driver's caches
             // must not flatter the figure (see tests/render_cache.rs).
-            let seed = seed.unwrap_or_else(|| std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(1, |d| d.as_nanos() as u64 % 1_000_000_000));
+            let seed = seed.unwrap_or_else(|| {
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(1, |d| d.as_nanos() as u64 % 1_000_000_000)
+            });
             let report = if compare_depth {
                 let stereo = closed_loop(&scenario, seconds, seed, Some("stereo"))?;
                 let noise = closed_loop(&scenario, seconds, seed, Some("noise"))?;
-                let ratio = stereo["wall_seconds"].as_f64().unwrap_or(f64::NAN) / noise["wall_seconds"].as_f64().unwrap_or(f64::NAN);
+                let ratio = stereo["wall_seconds"].as_f64().unwrap_or(f64::NAN)
+                    / noise["wall_seconds"].as_f64().unwrap_or(f64::NAN);
                 json!({ "stereo": stereo, "noise": noise, "stereo_over_noise_wall": ratio })
             } else {
                 closed_loop(&scenario, seconds, seed, None)?
@@ -89,13 +98,20 @@ pub fn run(b: Bench) -> Result<(), CliError> {
 
 fn seconds_set(seconds: f64) -> Result<Vec<String>, CliError> {
     if !(seconds.is_finite() && seconds > 0.0) {
-        return Err(CliError::BadInput(anyhow::anyhow!("--seconds: expected a positive number, found {seconds}")));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--seconds: expected a positive number, found {seconds}"
+        )));
     }
     Ok(vec![format!("duration_s={seconds}")])
 }
 
 /// One closed-loop run's report; `depth_model` overrides `camera.depth.model`.
-fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: u64, depth_model: Option<&str>) -> Result<serde_json::Value, CliError> {
+fn closed_loop(
+    scenario: &std::path::Path,
+    seconds: f64,
+    seed: u64,
+    depth_model: Option<&str>,
+) -> Result<serde_json::Value, CliError> {
     let mut sets = seconds_set(seconds)?;
     sets.push(format!("seed={seed}"));
     sets.extend(depth_model.map(|m| format!("camera.depth.model=\"{m}\"")));
@@ -159,13 +175,24 @@ fn closed_loop(scenario: &std::path::Path, seconds: f64, seed: u64, depth_model:
 /// This process's resident memory (VmRSS), MB; None where /proc is not there.
 fn resident_mb() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: f64 = status.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
     Some(kb / 1024.0)
 }
 
 /// What the tracker was fed, in order.
 enum Input {
-    Box { bbox: tracker::detect::BBox, image_stamp_s: f64, depth: tracker::sensors::DepthImage },
+    Box {
+        bbox: tracker::detect::BBox,
+        image_stamp_s: f64,
+        depth: tracker::sensors::DepthImage,
+    },
     Lidar(tracker::sensors::PointCloud),
     /// The camera's world pose at a frame's end (the world-frame tracker's pose source).
     Pose(f64, nalgebra::Isometry3<f64>),
@@ -181,13 +208,30 @@ struct Tape {
 
 impl sim::record::Recorder for Tape {
     fn poses(&mut self, _: f64, _: &sim::record::Poses) {}
-    fn camera(&mut self, _: f64, stamp_s: f64, _: &tracker::sensors::ColorImage, depth: &tracker::sensors::DepthImage, _: &nalgebra::Isometry3<f64>) {
+    fn camera(
+        &mut self,
+        _: f64,
+        stamp_s: f64,
+        _: &tracker::sensors::ColorImage,
+        depth: &tracker::sensors::DepthImage,
+        _: &nalgebra::Isometry3<f64>,
+    ) {
         self.depth.retain(|(s, _)| *s > stamp_s - 1.0);
         self.depth.push((stamp_s, depth.clone()));
     }
-    fn detection(&mut self, _: f64, image_stamp_s: f64, detection: &tracker::detect::Detection, _: &tracker::detect::BBox) {
+    fn detection(
+        &mut self,
+        _: f64,
+        image_stamp_s: f64,
+        detection: &tracker::detect::Detection,
+        _: &tracker::detect::BBox,
+    ) {
         if let Some((_, depth)) = self.depth.iter().find(|(s, _)| *s == image_stamp_s) {
-            self.inputs.borrow_mut().0.push(Input::Box { bbox: detection.bbox, image_stamp_s, depth: depth.clone() });
+            self.inputs.borrow_mut().0.push(Input::Box {
+                bbox: detection.bbox,
+                image_stamp_s,
+                depth: depth.clone(),
+            });
         }
     }
     fn lidar(&mut self, _: f64, v: &sim::record::TrackerView) {
@@ -205,7 +249,10 @@ impl sim::record::Recorder for Tape {
 fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load(scenario, &seconds_set(seconds)?)?;
     if !sc.cfg.perception.enabled {
-        return Err(CliError::BadInput(anyhow::anyhow!("{}: the tracker is off (perception.enabled = false)", scenario.display())));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "{}: the tracker is off (perception.enabled = false)",
+            scenario.display()
+        )));
     }
     let tape = Tape::default();
     let inputs = tape.inputs.clone();
@@ -216,10 +263,16 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let extrinsic = extrinsic.context("the run produced no LiDAR frame")?;
     let mut us = Vec::new();
     for _ in 0..repeats.max(1) {
-        let mut fusion = tracker::fusion::Fusion::new(sc.cfg.tracker.clone(), sc.cfg.camera.intrinsics, extrinsic);
+        let mut fusion = tracker::fusion::Fusion::new(
+            sc.cfg.tracker.clone(),
+            sc.cfg.camera.intrinsics,
+            extrinsic,
+        );
         for input in &inputs {
             match input {
-                Input::Box { bbox, image_stamp_s, depth } => fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone())),
+                Input::Box { bbox, image_stamp_s, depth } => {
+                    fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone()))
+                }
                 Input::Pose(t, pose) => fusion.on_pose(*t, *pose),
                 Input::Lidar(cloud) => {
                     let start = Instant::now();
@@ -233,7 +286,9 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let frames = inputs.iter().filter(|i| matches!(i, Input::Lidar(_))).count();
     // Each frame's fastest replay: its cost with the machine's interruptions (a VM's steal, the
     // scheduler) taken out, which the plain percentiles include.
-    let best: Vec<f64> = (0..frames).map(|f| us.iter().skip(f).step_by(frames).copied().fold(f64::INFINITY, f64::min)).collect();
+    let best: Vec<f64> = (0..frames)
+        .map(|f| us.iter().skip(f).step_by(frames).copied().fold(f64::INFINITY, f64::min))
+        .collect();
     // Whether a box arrived before each frame (the frame measures its ROI), from the tape.
     let (mut boxed, mut pending) = (Vec::with_capacity(frames), false);
     for input in &inputs {
@@ -243,8 +298,18 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
             Input::Pose(..) => {}
         }
     }
-    let best_where = |with_box: bool| best.iter().zip(&boxed).filter(|(_, b)| **b == with_box).map(|(t, _)| *t).collect::<Vec<f64>>();
-    let points = inputs.iter().map(|i| if let Input::Lidar(c) = i { c.points.len() } else { 0 }).sum::<usize>() as f64 / frames.max(1) as f64;
+    let best_where = |with_box: bool| {
+        best.iter()
+            .zip(&boxed)
+            .filter(|(_, b)| **b == with_box)
+            .map(|(t, _)| *t)
+            .collect::<Vec<f64>>()
+    };
+    let points = inputs
+        .iter()
+        .map(|i| if let Input::Lidar(c) = i { c.points.len() } else { 0 })
+        .sum::<usize>() as f64
+        / frames.max(1) as f64;
     let report = json!({
         "scenario": scenario.display().to_string(),
         "lidar_frames": frames,
@@ -312,10 +377,14 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
         for backend in [RayBackend::Bvh, RayBackend::Mujoco] {
             let ray_scene = RayScene::new(&world, backend);
             let t0 = Instant::now();
-            let hits_one = dirs.iter().filter(|d| ray_scene.cast(&world, &origin, d, 190.0).is_some()).count();
+            let hits_one =
+                dirs.iter().filter(|d| ray_scene.cast(&world, &origin, d, 190.0).is_some()).count();
             let one = rays as f64 / t0.elapsed().as_secs_f64();
             let t1 = Instant::now();
-            let hits_all = dirs.par_iter().filter(|d| ray_scene.cast(&world, &origin, d, 190.0).is_some()).count();
+            let hits_all = dirs
+                .par_iter()
+                .filter(|d| ray_scene.cast(&world, &origin, d, 190.0).is_some())
+                .count();
             let all = rays as f64 / t1.elapsed().as_secs_f64();
             let name = if backend == RayBackend::Bvh { "bvh" } else { "mujoco" };
             entry.insert(
@@ -333,7 +402,15 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
         let t4 = Instant::now();
         let mut hits_multi = 0;
         for batch in arr.chunks(480) {
-            let (ids, _) = world.data.multi_ray(&[p.x, p.y, p.z], batch, Some(&[1, 1, 1, 0, 0, 0]), true, Some(head), 190.0, None);
+            let (ids, _) = world.data.multi_ray(
+                &[p.x, p.y, p.z],
+                batch,
+                Some(&[1, 1, 1, 0, 0, 0]),
+                true,
+                Some(head),
+                190.0,
+                None,
+            );
             hits_multi += ids.iter().filter(|g| g.is_some()).count();
         }
         let multi = rays as f64 / t4.elapsed().as_secs_f64();
@@ -349,7 +426,11 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
         let spec = sim::camera::CameraSpec::default();
         let head_cam = world.sensor_mounts()?.head_cam;
         let pan = |i: u32| -> nalgebra::Isometry3<f64> {
-            let turn = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.1 * (i as f64 * 0.05).sin(), i as f64 * 0.6f64.to_radians());
+            let turn = nalgebra::UnitQuaternion::from_euler_angles(
+                0.0,
+                0.1 * (i as f64 * 0.05).sin(),
+                i as f64 * 0.6f64.to_radians(),
+            );
             nalgebra::Isometry3::from_parts(p.into(), q * turn) * head_cam
         };
         let t_setup = Instant::now();
@@ -386,18 +467,22 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
 
 fn physics(scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
     if !(seconds.is_finite() && seconds > 0.0) {
-        return Err(CliError::BadInput(anyhow::anyhow!("--seconds: expected a positive number, found {seconds}")));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--seconds: expected a positive number, found {seconds}"
+        )));
     }
     let mut out = serde_json::Map::new();
     for scene in default_scenes(scenes) {
         let mut world = World::load(&scene)?;
         let dt = world.timestep();
-        let mut fc = sim::uav::FlightController::new(world.uav_params()?, sim::uav::Gains::default());
+        let mut fc =
+            sim::uav::FlightController::new(world.uav_params()?, sim::uav::Gains::default());
         let hover = sim::uav::Reference::hold(Vector3::new(1.5, 0.0, 1.2), 0.0);
         world.set_uav_pose(&hover.p, 0.0);
         world.set_uav_motor_state(fc.hover_throttle());
         world.set_ugv_pose(-1.0, 0.0, 0.0);
-        let mut drive = sim::ugv::SkidSteer::new(world.ugv_params()?, sim::ugv::DriveLimits::default(), 3.0);
+        let mut drive =
+            sim::ugv::SkidSteer::new(world.ugv_params()?, sim::ugv::DriveLimits::default(), 3.0);
         let steps = (seconds / dt).round() as u64;
         let (mut t_physics, mut t_loop) = (0.0, 0.0);
         for _ in 0..steps {
@@ -407,7 +492,8 @@ fn physics(scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
             let s = world.uav_state();
             world.set_uav_throttle(&fc.update(&s, &hover, dt));
             let measured = sim::ugv::achieved_twist(&world.ugv_state());
-            let (wheels, _) = drive.command(tracker::follow::Twist { v_mps: 0.5, w_radps: 0.3 }, measured, dt);
+            let (wheels, _) =
+                drive.command(tracker::follow::Twist { v_mps: 0.5, w_radps: 0.3 }, measured, dt);
             world.set_wheel_speeds(&wheels);
             let t1 = Instant::now();
             world.end_step()?;

@@ -31,11 +31,46 @@ pub struct BudgetArgs {
 /// Each error source and the overrides that make it ideal.
 pub const SOURCES: [(&str, &str, &[&str]); 6] = [
     ("depth", "ideal depth image (true z within range)", &["camera.depth.model=\"ideal\""]),
-    ("lidar", "ideal LiDAR (a thin ray, no range or angle noise)", &["lidar.range_noise_m=0", "lidar.angular_noise_deg=0", "lidar.beam.sub_rays=1"]),
-    ("detector", "ideal detector (true boxes, never missed, no false ones)", &["detector.kind=\"oracle\"", "detector.oracle.pixel_noise_px=0", "detector.oracle.miss_probability=0", "detector.oracle.false_positives_per_image=0"]),
-    ("extrinsic", "true camera–LiDAR extrinsic", &["perception.extrinsic=\"truth\"", "perception.extrinsic_rotation_error_deg=[0,0,0]", "perception.extrinsic_translation_error_m=[0,0,0]"]),
-    ("timing", "ideal timing (exact clocks, boxes without latency, no blur)", &["detector.latency_s=0", "detector.latency_jitter_s=0", "camera.clock={offset_s=0,jitter_s=0}", "lidar.clock={offset_s=0,jitter_s=0}", "camera.exposure_s=0"]),
-    ("pose", "true UGV pose (VICON without noise)", &["ugv.pose_source={kind=\"vicon\",noise_m=0,noise_deg=0}"]),
+    (
+        "lidar",
+        "ideal LiDAR (a thin ray, no range or angle noise)",
+        &["lidar.range_noise_m=0", "lidar.angular_noise_deg=0", "lidar.beam.sub_rays=1"],
+    ),
+    (
+        "detector",
+        "ideal detector (true boxes, never missed, no false ones)",
+        &[
+            "detector.kind=\"oracle\"",
+            "detector.oracle.pixel_noise_px=0",
+            "detector.oracle.miss_probability=0",
+            "detector.oracle.false_positives_per_image=0",
+        ],
+    ),
+    (
+        "extrinsic",
+        "true camera–LiDAR extrinsic",
+        &[
+            "perception.extrinsic=\"truth\"",
+            "perception.extrinsic_rotation_error_deg=[0,0,0]",
+            "perception.extrinsic_translation_error_m=[0,0,0]",
+        ],
+    ),
+    (
+        "timing",
+        "ideal timing (exact clocks, boxes without latency, no blur)",
+        &[
+            "detector.latency_s=0",
+            "detector.latency_jitter_s=0",
+            "camera.clock={offset_s=0,jitter_s=0}",
+            "lidar.clock={offset_s=0,jitter_s=0}",
+            "camera.exposure_s=0",
+        ],
+    ),
+    (
+        "pose",
+        "true UGV pose (VICON without noise)",
+        &["ugv.pose_source={kind=\"vicon\",noise_m=0,noise_deg=0}"],
+    ),
 ];
 
 fn rmse(score: &serde_json::Value) -> (Option<f64>, [Option<f64>; 3]) {
@@ -47,18 +82,38 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
     // Loading it here reports a bad scenario or override once, before any run starts.
     let sc = sim::scenario::Scenario::load_with(&a.scenario, &a.config, &a.set)?;
     if !sc.cfg.perception.enabled {
-        return Err(CliError::BadInput(anyhow!("{}: [perception] enabled = false: the tracker does not run, so it has no error budget", a.scenario.display())));
+        return Err(CliError::BadInput(anyhow!(
+            "{}: [perception] enabled = false: the tracker does not run, so it has no error budget",
+            a.scenario.display()
+        )));
     }
-    let jobs = a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let jobs =
+        a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
         return Err(CliError::BadInput(anyhow!("--jobs: expected at least 1")));
     }
-    let mut variants: Vec<(String, String, Vec<String>)> = vec![("all on".into(), "every error source as the scenario has it".into(), vec![])];
+    let mut variants: Vec<(String, String, Vec<String>)> =
+        vec![("all on".into(), "every error source as the scenario has it".into(), vec![])];
     for (name, what, sets) in SOURCES {
-        variants.push((format!("{name} off"), what.into(), sets.iter().map(|s| s.to_string()).collect()));
+        variants.push((
+            format!("{name} off"),
+            what.into(),
+            sets.iter().map(|s| s.to_string()).collect(),
+        ));
     }
-    variants.push(("all off".into(), "every source above ideal at once".into(), SOURCES.iter().flat_map(|s| s.2.iter().map(|x| x.to_string())).collect()));
-    let runs: Vec<Job> = variants.iter().map(|(_, _, sets)| Job { file: a.scenario.clone(), config: a.config.clone(), sets: a.set.iter().cloned().chain(sets.iter().cloned()).collect() }).collect();
+    variants.push((
+        "all off".into(),
+        "every source above ideal at once".into(),
+        SOURCES.iter().flat_map(|s| s.2.iter().map(|x| x.to_string())).collect(),
+    ));
+    let runs: Vec<Job> = variants
+        .iter()
+        .map(|(_, _, sets)| Job {
+            file: a.scenario.clone(),
+            config: a.config.clone(),
+            sets: a.set.iter().cloned().chain(sets.iter().cloned()).collect(),
+        })
+        .collect();
     let bar = ProgressBar::new(runs.len() as u64);
     let outcomes = Executor::local(jobs)?.run(&runs, &bar)?;
     bar.finish_and_clear();
@@ -73,8 +128,16 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
     }
     let base = rows[0]["rmse_3d_m"].as_f64();
     let f = |v: Option<f64>| v.map_or("    –".to_string(), |v| format!("{v:.4}"));
-    println!("error budget of {} (seed {}, {} s): tracker RMSE, m", a.scenario.display(), sc.cfg.seed, sc.cfg.duration_s);
-    println!("{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}", "variant", "3D", "x", "y", "z", "vs all on", "");
+    println!(
+        "error budget of {} (seed {}, {} s): tracker RMSE, m",
+        a.scenario.display(),
+        sc.cfg.seed,
+        sc.cfg.duration_s
+    );
+    println!(
+        "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}",
+        "variant", "3D", "x", "y", "z", "vs all on", ""
+    );
     for r in &rows {
         let r3 = r["rmse_3d_m"].as_f64();
         let share = match (r3, base) {
@@ -82,14 +145,29 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
             _ => "–".into(),
         };
         let xyz: Vec<String> = (0..3).map(|i| f(r["rmse_xyz_m"][i].as_f64())).collect();
-        println!("{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}", r["variant"].as_str().unwrap_or(""), f(r3), xyz[0], xyz[1], xyz[2], share, r["what"].as_str().unwrap_or(""));
+        println!(
+            "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}",
+            r["variant"].as_str().unwrap_or(""),
+            f(r3),
+            xyz[0],
+            xyz[1],
+            xyz[2],
+            share,
+            r["what"].as_str().unwrap_or("")
+        );
     }
-    let out = a.out.unwrap_or_else(|| PathBuf::from("runs/budget").join(format!("{}.json", a.scenario.file_stem().map_or("budget".into(), |s| s.to_string_lossy()))));
+    let out = a.out.unwrap_or_else(|| {
+        PathBuf::from("runs/budget").join(format!(
+            "{}.json",
+            a.scenario.file_stem().map_or("budget".into(), |s| s.to_string_lossy())
+        ))
+    });
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let report = json!({ "scenario": a.scenario.display().to_string(), "seed": sc.cfg.seed, "sim_seconds": sc.cfg.duration_s, "config": a.config, "set": a.set, "variants": rows });
-    std::fs::write(&out, serde_json::to_string_pretty(&report).context("serialising")? + "\n").with_context(|| format!("writing {}", out.display()))?;
+    std::fs::write(&out, serde_json::to_string_pretty(&report).context("serialising")? + "\n")
+        .with_context(|| format!("writing {}", out.display()))?;
     println!("wrote {}", out.display());
     Ok(())
 }

@@ -10,7 +10,10 @@ use crate::CliError;
 
 pub fn calibrate(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
     let sc = Scenario::load(scenario, set)?;
-    let file = crate::output::OutFile::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml")), "--out")?;
+    let file = crate::output::OutFile::prepare(
+        &out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml")),
+        "--out",
+    )?;
     let report = sim::calibration::calibrate(&sc)?;
     let comment = format!(
         "Camera–LiDAR extrinsic T_cam_lidar (p_cam = R·p_lidar + t), from `tandem calibrate {}`\n(seed {}): {} of {} board poses, reprojection RMSE {:.3} px; against the simulator's truth\n{:.3}° and {:.4} m.",
@@ -22,7 +25,8 @@ pub fn calibrate(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Resul
         report.rotation_error_deg,
         report.translation_error_m
     );
-    std::fs::write(file.partial(), ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment)).with_context(|| format!("writing {}", file.partial().display()))?;
+    std::fs::write(file.partial(), ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment))
+        .with_context(|| format!("writing {}", file.partial().display()))?;
     let out = file.path().to_path_buf();
     file.commit()?;
     for p in report.poses.iter().filter(|p| !p.used) {

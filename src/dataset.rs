@@ -13,7 +13,8 @@ use sim::dataset::{DatasetSpec, Generator, Sample};
 use crate::CliError;
 
 /// The scenes the shipped detector was trained on; scenes/courtyard.xml is held out.
-const TRAINING_SCENES: [&str; 3] = ["scenes/indoor_vicon.xml", "scenes/outdoor_field.xml", "scenes/warehouse.xml"];
+const TRAINING_SCENES: [&str; 3] =
+    ["scenes/indoor_vicon.xml", "scenes/outdoor_field.xml", "scenes/warehouse.xml"];
 
 pub struct DatasetArgs {
     pub out: PathBuf,
@@ -28,17 +29,36 @@ pub struct DatasetArgs {
 /// YOLO's label line: class, centre and size over the image size, pixel-edge coordinates.
 pub fn yolo_line(b: &tracker::detect::BBox, w: u32, h: u32) -> String {
     let (w, h) = (w as f64, h as f64);
-    format!("0 {:.6} {:.6} {:.6} {:.6}", ((b.u0 + b.u1) / 2.0 + 0.5) / w, ((b.v0 + b.v1) / 2.0 + 0.5) / h, (b.u1 - b.u0) / w, (b.v1 - b.v0) / h)
+    format!(
+        "0 {:.6} {:.6} {:.6} {:.6}",
+        ((b.u0 + b.u1) / 2.0 + 0.5) / w,
+        ((b.v0 + b.v1) / 2.0 + 0.5) / h,
+        (b.u1 - b.u0) / w,
+        (b.v1 - b.v0) / h
+    )
 }
 
 fn write_sample(out: &Path, index: usize, scene: &str, s: &Sample) -> anyhow::Result<String> {
     let split = if index % 5 == 4 { "val" } else { "train" };
     let name = format!("{index:06}");
     let img = &s.color;
-    image::save_buffer(out.join(format!("images/{split}/{name}.png")), &img.rgb, img.width, img.height, image::ExtendedColorType::Rgb8).with_context(|| format!("writing image {name}"))?;
+    image::save_buffer(
+        out.join(format!("images/{split}/{name}.png")),
+        &img.rgb,
+        img.width,
+        img.height,
+        image::ExtendedColorType::Rgb8,
+    )
+    .with_context(|| format!("writing image {name}"))?;
     let label = s.label.map(|b| yolo_line(&b, img.width, img.height) + "\n").unwrap_or_default();
-    std::fs::write(out.join(format!("labels/{split}/{name}.txt")), label).with_context(|| format!("writing label {name}"))?;
-    let (d, b) = (s.distance_m.map_or(String::new(), |d| format!("{d:.3}")), s.label.map_or(",,,".to_string(), |b| format!("{:.2},{:.2},{:.2},{:.2}", b.u0, b.v0, b.u1, b.v1)));
+    std::fs::write(out.join(format!("labels/{split}/{name}.txt")), label)
+        .with_context(|| format!("writing label {name}"))?;
+    let (d, b) = (
+        s.distance_m.map_or(String::new(), |d| format!("{d:.3}")),
+        s.label.map_or(",,,".to_string(), |b| {
+            format!("{:.2},{:.2},{:.2},{:.2}", b.u0, b.v0, b.u1, b.v1)
+        }),
+    );
     Ok(format!("{split}/{name}.png,{split},{scene},{d},{b}\n"))
 }
 
@@ -48,17 +68,35 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
         return Err(bad("--n: expected at least one image".into()));
     }
     if !(0.0..=1.0).contains(&a.background_fraction) {
-        return Err(bad(format!("--background-fraction: expected 0 to 1, found {}", a.background_fraction)));
+        return Err(bad(format!(
+            "--background-fraction: expected 0 to 1, found {}",
+            a.background_fraction
+        )));
     }
-    if !(a.min_distance_m >= 0.5 && a.max_distance_m > a.min_distance_m && a.max_distance_m <= 60.0) {
-        return Err(bad(format!("--min-distance/--max-distance: expected 0.5 <= min < max <= 60 m, found {} and {}", a.min_distance_m, a.max_distance_m)));
+    if !(a.min_distance_m >= 0.5 && a.max_distance_m > a.min_distance_m && a.max_distance_m <= 60.0)
+    {
+        return Err(bad(format!(
+            "--min-distance/--max-distance: expected 0.5 <= min < max <= 60 m, found {} and {}",
+            a.min_distance_m, a.max_distance_m
+        )));
     }
-    let scenes = if a.scenes.is_empty() { TRAINING_SCENES.iter().map(PathBuf::from).collect() } else { a.scenes.clone() };
-    let spec = DatasetSpec { distance_m: (a.min_distance_m, a.max_distance_m), background_fraction: a.background_fraction, ..Default::default() };
+    let scenes = if a.scenes.is_empty() {
+        TRAINING_SCENES.iter().map(PathBuf::from).collect()
+    } else {
+        a.scenes.clone()
+    };
+    let spec = DatasetSpec {
+        distance_m: (a.min_distance_m, a.max_distance_m),
+        background_fraction: a.background_fraction,
+        ..Default::default()
+    };
     let mut generators = Vec::new();
     for (i, s) in scenes.iter().enumerate() {
         let world = sim::world::World::load(s)?;
-        generators.push((s.file_stem().map_or("scene".into(), |n| n.to_string_lossy().into_owned()), Generator::new(world, spec.clone(), a.seed.wrapping_mul(1000).wrapping_add(i as u64))?));
+        generators.push((
+            s.file_stem().map_or("scene".into(), |n| n.to_string_lossy().into_owned()),
+            Generator::new(world, spec.clone(), a.seed.wrapping_mul(1000).wrapping_add(i as u64))?,
+        ));
     }
     for split in ["train", "val"] {
         for kind in ["images", "labels"] {
@@ -67,7 +105,10 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
         }
     }
     let bar = ProgressBar::new(a.n as u64);
-    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} images  {elapsed_precise} (eta {eta})").expect("a valid template"));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} images  {elapsed_precise} (eta {eta})")
+            .expect("a valid template"),
+    );
     let mut meta = String::from("file,split,scene,distance_m,u0,v0,u1,v1\n");
     let (mut labelled, mut backgrounds) = (0usize, 0usize);
     // Render in batches on this thread (one GPU context per scene), encode PNGs in parallel.
@@ -77,7 +118,8 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
             let (scene, g) = &mut generators[i % scenes.len()];
             batch.push((i, scene.clone(), g.sample()?));
         }
-        let rows: Vec<anyhow::Result<String>> = batch.par_iter().map(|(i, scene, s)| write_sample(&a.out, *i, scene, s)).collect();
+        let rows: Vec<anyhow::Result<String>> =
+            batch.par_iter().map(|(i, scene, s)| write_sample(&a.out, *i, scene, s)).collect();
         for (row, (_, _, s)) in rows.into_iter().zip(&batch) {
             meta += &row?;
             if s.label.is_some() { labelled += 1 } else { backgrounds += 1 }
@@ -87,9 +129,23 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     bar.finish_and_clear();
     std::fs::write(a.out.join("meta.csv"), meta).context("writing meta.csv")?;
     let mut yaml = String::new();
-    writeln!(yaml, "# tandem dataset --n {} --seed {} ({} with a drone, {} backgrounds)", a.n, a.seed, labelled, backgrounds).ok();
-    writeln!(yaml, "path: {}\ntrain: images/train\nval: images/val\nnc: 1\nnames: [\"uav\"]", std::fs::canonicalize(&a.out).unwrap_or(a.out.clone()).display()).ok();
+    writeln!(
+        yaml,
+        "# tandem dataset --n {} --seed {} ({} with a drone, {} backgrounds)",
+        a.n, a.seed, labelled, backgrounds
+    )
+    .ok();
+    writeln!(
+        yaml,
+        "path: {}\ntrain: images/train\nval: images/val\nnc: 1\nnames: [\"uav\"]",
+        std::fs::canonicalize(&a.out).unwrap_or(a.out.clone()).display()
+    )
+    .ok();
     std::fs::write(a.out.join("data.yaml"), yaml).context("writing data.yaml")?;
-    println!("wrote {} images to {} ({labelled} with a drone, {backgrounds} without; 4:1 train/val)", a.n, a.out.display());
+    println!(
+        "wrote {} images to {} ({labelled} with a drone, {backgrounds} without; 4:1 train/val)",
+        a.n,
+        a.out.display()
+    );
     Ok(())
 }

@@ -27,18 +27,40 @@ fn bad(msg: String) -> CliError {
 
 /// A YOLO label file: `class cx cy w h` lines, normalised, into pixel-centre boxes.
 fn read_labels(path: &Path, w: f64, h: f64) -> Result<Vec<BBox>, CliError> {
-    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("{}: cannot read the label file: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad(format!("{}: cannot read the label file: {e}", path.display())))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let v: Vec<f64> = line.split_whitespace().map(str::parse).collect::<Result<_, _>>().map_err(|_| bad(format!("{}:{}: expected `class cx cy w h` numbers, found `{line}`", path.display(), n + 1)))?;
+        let v: Vec<f64> =
+            line.split_whitespace().map(str::parse).collect::<Result<_, _>>().map_err(|_| {
+                bad(format!(
+                    "{}:{}: expected `class cx cy w h` numbers, found `{line}`",
+                    path.display(),
+                    n + 1
+                ))
+            })?;
         if v.len() != 5 || v[1..].iter().any(|x| !(0.0..=1.0).contains(x)) {
-            return Err(bad(format!("{}:{}: expected `class cx cy w h` with coordinates in [0, 1], found `{line}`", path.display(), n + 1)));
+            return Err(bad(format!(
+                "{}:{}: expected `class cx cy w h` with coordinates in [0, 1], found `{line}`",
+                path.display(),
+                n + 1
+            )));
         }
         if v[0] != 0.0 {
-            return Err(bad(format!("{}:{}: class {}: the detector has one class, 0 (the drone)", path.display(), n + 1, v[0])));
+            return Err(bad(format!(
+                "{}:{}: class {}: the detector has one class, 0 (the drone)",
+                path.display(),
+                n + 1,
+                v[0]
+            )));
         }
         let (cx, cy, bw, bh) = (v[1] * w, v[2] * h, v[3] * w, v[4] * h);
-        out.push(BBox { u0: cx - bw / 2.0 - 0.5, v0: cy - bh / 2.0 - 0.5, u1: cx + bw / 2.0 - 0.5, v1: cy + bh / 2.0 - 0.5 });
+        out.push(BBox {
+            u0: cx - bw / 2.0 - 0.5,
+            v0: cy - bh / 2.0 - 0.5,
+            u1: cx + bw / 2.0 - 0.5,
+            v1: cy + bh / 2.0 - 0.5,
+        });
     }
     Ok(out)
 }
@@ -51,7 +73,16 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
         return Ok(items);
     }
     let dir = data.join("images").join(split);
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir).map_err(|e| bad(format!("{}: cannot read the image folder: {e} (expected a `tandem dataset` folder)", dir.display())))?.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "png")).collect();
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| {
+            bad(format!(
+                "{}: cannot read the image folder: {e} (expected a `tandem dataset` folder)",
+                dir.display()
+            ))
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
     names.sort();
     if names.is_empty() {
         return Err(bad(format!("{}: no .png images", dir.display())));
@@ -63,22 +94,41 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
     let mut rows = std::collections::HashMap::new();
     for (n, line) in meta.lines().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = line.split(',').collect();
-        let d = f.get(3).and_then(|d| if d.is_empty() { Some(None) } else { d.parse::<f64>().ok().map(Some) });
+        let d = f
+            .get(3)
+            .and_then(|d| if d.is_empty() { Some(None) } else { d.parse::<f64>().ok().map(Some) });
         let (Some(file), Some(d)) = (f.first(), d) else {
-            return Err(bad(format!("{}:{}: expected `file,split,scene,distance_m,...` with a distance in metres (empty for a background), found `{line}`", meta_file.display(), n + 1)));
+            return Err(bad(format!(
+                "{}:{}: expected `file,split,scene,distance_m,...` with a distance in metres (empty for a background), found `{line}`",
+                meta_file.display(),
+                n + 1
+            )));
         };
         rows.insert(file.to_string(), (d, f.get(2).map_or(String::new(), |s| s.to_string())));
     }
     names
         .iter()
         .map(|p| {
-            let img = image::open(p).map_err(|e| bad(format!("{}: not a readable image: {e}", p.display())))?.to_rgb8();
+            let img = image::open(p)
+                .map_err(|e| bad(format!("{}: not a readable image: {e}", p.display())))?
+                .to_rgb8();
             let (w, h) = img.dimensions();
-            let label = data.join("labels").join(split).join(p.with_extension("txt").file_name().expect("a file name"));
+            let label = data
+                .join("labels")
+                .join(split)
+                .join(p.with_extension("txt").file_name().expect("a file name"));
             let truth = read_labels(&label, w as f64, h as f64)?;
             let key = format!("{split}/{}", p.file_name().expect("a file name").to_string_lossy());
-            let (distance_m, scene) = rows.get(&key).cloned().ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
-            Ok(Item { image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() }, truth, distance_m, scene })
+            let (distance_m, scene) = rows
+                .get(&key)
+                .cloned()
+                .ok_or_else(|| bad(format!("{}: no row for {key}", meta_file.display())))?;
+            Ok(Item {
+                image: ColorImage { stamp_s: 0.0, width: w, height: h, rgb: img.into_raw() },
+                truth,
+                distance_m,
+                scene,
+            })
         })
         .collect()
 }
@@ -92,7 +142,11 @@ fn average_precision(mut scored: Vec<(f64, bool)>, positives: usize) -> f64 {
     let (mut tp, mut fp) = (0.0, 0.0);
     let mut curve: Vec<(f64, f64)> = Vec::new();
     for (_, hit) in &scored {
-        if *hit { tp += 1.0 } else { fp += 1.0 }
+        if *hit {
+            tp += 1.0
+        } else {
+            fp += 1.0
+        }
         curve.push((tp / positives as f64, tp / (tp + fp)));
     }
     // Precision made monotone from the right, integrated over recall.
@@ -115,7 +169,10 @@ fn match_image(dets: &[(f64, BBox)], truth: &[BBox]) -> Vec<(f64, bool)> {
     order
         .into_iter()
         .map(|i| {
-            let best = (0..truth.len()).filter(|&j| !used[j]).map(|j| (j, dets[i].1.iou(&truth[j]))).max_by(|a, b| a.1.total_cmp(&b.1));
+            let best = (0..truth.len())
+                .filter(|&j| !used[j])
+                .map(|j| (j, dets[i].1.iou(&truth[j])))
+                .max_by(|a, b| a.1.total_cmp(&b.1));
             match best {
                 Some((j, iou)) if iou >= 0.5 => {
                     used[j] = true;
@@ -127,7 +184,14 @@ fn match_image(dets: &[(f64, BBox)], truth: &[BBox]) -> Vec<(f64, bool)> {
         .collect()
 }
 
-pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, gate: f64, split: &str) -> Result<(), CliError> {
+pub fn eval_detector(
+    data: &Path,
+    model: &Path,
+    sizes: &[u32],
+    threads: usize,
+    gate: f64,
+    split: &str,
+) -> Result<(), CliError> {
     if !(0.0..1.0).contains(&gate) {
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }
@@ -135,7 +199,12 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
     let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.0), (10.0, 12.5)];
     let mut results = Vec::new();
     for &size in sizes {
-        let mut det = YoloDetector::load(model, &sim::detector::ort_library(), YoloConfig { input_size: size, threads, ..Default::default() }).map_err(bad)?;
+        let mut det = YoloDetector::load(
+            model,
+            &sim::detector::ort_library(),
+            YoloConfig { input_size: size, threads, ..Default::default() },
+        )
+        .map_err(bad)?;
         det.try_detect(&items[0].image).map_err(bad)?; // warm-up, not timed
         let started = Instant::now();
         let mut per_image = Vec::with_capacity(items.len());
@@ -146,23 +215,41 @@ pub fn eval_detector(data: &Path, model: &Path, sizes: &[u32], threads: usize, g
         let fps = items.len() as f64 / started.elapsed().as_secs_f64();
         let positives: usize = items.iter().map(|i| i.truth.len()).sum();
         // Each image's detections matched once; the bands reuse the matches.
-        let matched: Vec<Vec<(f64, bool)>> = items.iter().zip(&per_image).map(|(it, d)| match_image(d, &it.truth)).collect();
+        let matched: Vec<Vec<(f64, bool)>> =
+            items.iter().zip(&per_image).map(|(it, d)| match_image(d, &it.truth)).collect();
         let all: Vec<(f64, bool)> = matched.iter().flatten().copied().collect();
         let tp = all.iter().filter(|(s, hit)| *s > gate && *hit).count() as f64;
         let fp = all.iter().filter(|(s, hit)| *s > gate && !*hit).count() as f64;
         // AP50 over a subset of the images (its backgrounds' false positives included).
         let subset = |inside: Vec<usize>| {
             let pos: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
-            let scored: Vec<(f64, bool)> = inside.iter().flat_map(|&i| matched[i].iter().copied()).collect();
+            let scored: Vec<(f64, bool)> =
+                inside.iter().flat_map(|&i| matched[i].iter().copied()).collect();
             let ap = average_precision(scored, pos);
             json!({ "images": inside.len(), "boxes": pos, "ap50": if ap.is_nan() { serde_json::Value::Null } else { json!(ap) } })
         };
-        let by_band: serde_json::Map<String, serde_json::Value> =
-            bands.iter().map(|&(lo, hi)| (format!("{lo:.0}-{hi:.0}m"), subset((0..items.len()).filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi)).collect()))).collect();
+        let by_band: serde_json::Map<String, serde_json::Value> = bands
+            .iter()
+            .map(|&(lo, hi)| {
+                (
+                    format!("{lo:.0}-{hi:.0}m"),
+                    subset(
+                        (0..items.len())
+                            .filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi))
+                            .collect(),
+                    ),
+                )
+            })
+            .collect();
         let mut scenes: Vec<&str> = items.iter().map(|i| i.scene.as_str()).collect();
         scenes.sort();
         scenes.dedup();
-        let by_scene: serde_json::Map<String, serde_json::Value> = scenes.iter().map(|&s| (s.to_string(), subset((0..items.len()).filter(|&i| items[i].scene == s).collect()))).collect();
+        let by_scene: serde_json::Map<String, serde_json::Value> = scenes
+            .iter()
+            .map(|&s| {
+                (s.to_string(), subset((0..items.len()).filter(|&i| items[i].scene == s).collect()))
+            })
+            .collect();
         results.push(json!({
             "input_size": size,
             "ap50": average_precision(all, positives),
@@ -188,8 +275,16 @@ mod tests {
     fn average_precision_of_known_rankings() {
         assert!((average_precision(vec![(0.9, true), (0.8, true)], 2) - 1.0).abs() < 1e-12);
         // One hit, then a miss, then a hit: precision 1 up to recall 0.5, 2/3 up to 1.
-        assert!((average_precision(vec![(0.9, true), (0.8, false), (0.7, true)], 2) - (0.5 + 0.5 * 2.0 / 3.0)).abs() < 1e-12);
-        assert!((average_precision(vec![(0.9, true)], 2) - 0.5).abs() < 1e-12, "a missed box caps recall");
+        assert!(
+            (average_precision(vec![(0.9, true), (0.8, false), (0.7, true)], 2)
+                - (0.5 + 0.5 * 2.0 / 3.0))
+                .abs()
+                < 1e-12
+        );
+        assert!(
+            (average_precision(vec![(0.9, true)], 2) - 0.5).abs() < 1e-12,
+            "a missed box caps recall"
+        );
     }
 
     #[test]

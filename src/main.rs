@@ -21,8 +21,12 @@ mod track;
 mod tune;
 
 #[derive(Parser)]
-#[command(name = "tandem", version, about = "Simulation-in-the-loop testbed for a UGV that finds, tracks and follows a drone \
-    with an RGB-D camera and a solid-state LiDAR (Luo & Wen, Aerospace 2023).")]
+#[command(
+    name = "tandem",
+    version,
+    about = "Simulation-in-the-loop testbed for a UGV that finds, tracks and follows a drone \
+    with an RGB-D camera and a solid-state LiDAR (Luo & Wen, Aerospace 2023)."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -242,13 +246,29 @@ enum Command {
 
 fn write_trace(path: &Path, trace: &[sim::run::Sample]) -> anyhow::Result<()> {
     use std::fmt::Write;
-    let mut s = String::from("t_s,uav_x,uav_y,uav_z,ref_x,ref_y,ref_z,scored,tilt_deg,ugv_x,ugv_y,ugv_yaw,v_cmd,v,w_cmd,w\n");
+    let mut s = String::from(
+        "t_s,uav_x,uav_y,uav_z,ref_x,ref_y,ref_z,scored,tilt_deg,ugv_x,ugv_y,ugv_yaw,v_cmd,v,w_cmd,w\n",
+    );
     for r in trace {
         writeln!(
             s,
             "{:.3},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.3},{:.5},{:.5},{:.5},{:.4},{:.4},{:.4},{:.4}",
-            r.t, r.uav.x, r.uav.y, r.uav.z, r.reference.x, r.reference.y, r.reference.z, r.scored as u8, r.tilt_deg,
-            r.ugv.x, r.ugv.y, r.ugv_yaw, r.v_cmd, r.v, r.w_cmd, r.w
+            r.t,
+            r.uav.x,
+            r.uav.y,
+            r.uav.z,
+            r.reference.x,
+            r.reference.y,
+            r.reference.z,
+            r.scored as u8,
+            r.tilt_deg,
+            r.ugv.x,
+            r.ugv.y,
+            r.ugv_yaw,
+            r.v_cmd,
+            r.v,
+            r.w_cmd,
+            r.w
         )?;
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
@@ -259,8 +279,14 @@ fn write_tracker_trace(path: &Path, samples: &[sim::scorer::TrackSample]) -> any
     let mut s = String::from("t_s,step,est_x,est_y,est_z,truth_x,truth_y,truth_z\n");
     for r in samples {
         let step = r.step.label();
-        let (ex, ey, ez) = r.estimate.map_or((String::new(), String::new(), String::new()), |p| (format!("{:.5}", p.x), format!("{:.5}", p.y), format!("{:.5}", p.z)));
-        writeln!(s, "{:.3},{step},{ex},{ey},{ez},{:.5},{:.5},{:.5}", r.t, r.truth.x, r.truth.y, r.truth.z)?;
+        let (ex, ey, ez) = r.estimate.map_or((String::new(), String::new(), String::new()), |p| {
+            (format!("{:.5}", p.x), format!("{:.5}", p.y), format!("{:.5}", p.z))
+        });
+        writeln!(
+            s,
+            "{:.3},{step},{ex},{ey},{ez},{:.5},{:.5},{:.5}",
+            r.t, r.truth.x, r.truth.y, r.truth.z
+        )?;
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
@@ -283,26 +309,43 @@ fn print_tracker(t: &sim::score::TrackerScore) {
 }
 
 /// What `track` may write into its folder.
-const TRACK_FILES: [&str; 5] = ["score.json", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
+const TRACK_FILES: [&str; 5] =
+    ["score.json", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
 
 fn track(file: &Path, topics: Option<&Path>, out: Option<PathBuf>) -> Result<(), CliError> {
     let stem = file.file_stem().map_or("mcap".into(), |s| s.to_string_lossy().to_string());
-    let out = output::OutDir::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(format!("track-{stem}"))), "--out")?;
+    let out = output::OutDir::prepare(
+        &out.unwrap_or_else(|| PathBuf::from("runs").join(format!("track-{stem}"))),
+        "--out",
+    )?;
     let r = track::track(file, topics)?;
     let staged = out.staging();
     let mut written = vec![];
     if let Some(score) = &r.score {
         let json = serde_json::json!({ "file": file.display().to_string(), "tracker": score });
-        std::fs::write(staged.join("score.json"), serde_json::to_string_pretty(&json).context("serialising the score")? + "\n").context("writing score.json")?;
+        std::fs::write(
+            staged.join("score.json"),
+            serde_json::to_string_pretty(&json).context("serialising the score")? + "\n",
+        )
+        .context("writing score.json")?;
         write_tracker_trace(&staged.join("tracker.csv"), &r.samples)?;
         written.extend(["score.json", "tracker.csv"]);
         written.extend(plots::write(staged, &r.samples)?);
     }
     let out_dir = out.dir().to_path_buf();
     out.commit(&written, &TRACK_FILES)?;
-    println!("tracked {}: {} LiDAR frames, {} boxes from {}", file.display(), r.frames, r.boxes, r.source);
+    println!(
+        "tracked {}: {} LiDAR frames, {} boxes from {}",
+        file.display(),
+        r.frames,
+        r.boxes,
+        r.source
+    );
     if r.without_depth > 0 {
-        eprintln!("{} boxes dropped: no depth image within 16 ms of their image's stamp", r.without_depth);
+        eprintln!(
+            "{} boxes dropped: no depth image within 16 ms of their image's stamp",
+            r.without_depth
+        );
     }
     match &r.score {
         Some(t) => {
@@ -315,31 +358,65 @@ fn track(file: &Path, topics: Option<&Path>, out: Option<PathBuf>) -> Result<(),
 }
 
 fn schema() -> Result<(), CliError> {
-    println!("{}", serde_json::to_string_pretty(&sim::scenario::json_schema()).context("serialising the schema")?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&sim::scenario::json_schema())
+            .context("serialising the schema")?
+    );
     Ok(())
 }
 
 /// The score on stdout (nothing else there); the `[expect]` lines on stderr, unless `no_expect`.
-fn score(scenario: &Path, config: &[PathBuf], set: &[String], no_expect: bool) -> Result<(), CliError> {
+fn score(
+    scenario: &Path,
+    config: &[PathBuf],
+    set: &[String],
+    no_expect: bool,
+) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     let result = sim::run::run(&sc)?;
     println!("{}", serde_json::to_string_pretty(&result.score).context("serialising the score")?);
     if no_expect {
         return Ok(());
     }
-    check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?, |l| eprintln!("{l}"))
+    check_expectations(
+        &sc,
+        &serde_json::to_value(&result.score).context("serialising the score")?,
+        |l| eprintln!("{l}"),
+    )
 }
 
 /// What `run` may write into its folder; an earlier run's files under these names are removed.
-const RUN_FILES: [&str; 7] = ["score.json", "timing.json", "trace.csv", "tracker.csv", "errors.png", "error_box.png", "estimate.png"];
+const RUN_FILES: [&str; 7] = [
+    "score.json",
+    "timing.json",
+    "trace.csv",
+    "tracker.csv",
+    "errors.png",
+    "error_box.png",
+    "estimate.png",
+];
 
 /// `recording`: Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
-fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>, recording: Option<Option<PathBuf>>, mcap: Option<PathBuf>) -> Result<(), CliError> {
+fn run(
+    scenario: &Path,
+    config: &[PathBuf],
+    set: &[String],
+    out: Option<PathBuf>,
+    recording: Option<Option<PathBuf>>,
+    mcap: Option<PathBuf>,
+) -> Result<(), CliError> {
     let sc = sim::scenario::Scenario::load_with(scenario, config, set)?;
     if mcap.is_some() && !sc.cfg.perception.enabled {
-        return Err(CliError::BadInput(anyhow::anyhow!("--mcap: {} has no sensors to record (perception.enabled = false)", scenario.display())));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--mcap: {} has no sensors to record (perception.enabled = false)",
+            scenario.display()
+        )));
     }
-    let out = output::OutDir::prepare(&out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name)), "--out")?;
+    let out = output::OutDir::prepare(
+        &out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name)),
+        "--out",
+    )?;
     let rrd = match &recording {
         Some(Some(file)) => Some(output::OutFile::prepare(file, "--rerun")?),
         _ => None,
@@ -348,11 +425,20 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
     let mut sim = sim::run::Simulation::new(&sc)?;
     let mut recorders: Vec<Box<dyn sim::record::Recorder>> = Vec::new();
     if recording.is_some() {
-        recorders.push(Box::new(recording::RerunRecorder::create(rrd.as_ref().map(output::OutFile::partial), &sim.world, sc.cfg.camera.intrinsics)?));
+        recorders.push(Box::new(recording::RerunRecorder::create(
+            rrd.as_ref().map(output::OutFile::partial),
+            &sim.world,
+            sc.cfg.camera.intrinsics,
+        )?));
     }
     if let Some(bag) = &bag {
         let metadata = mcap_record::run_metadata(&sc, sim.end_time());
-        recorders.push(Box::new(mcap_record::McapRecorder::create(bag.partial(), sc.cfg.camera.intrinsics, sim.world.sensor_mounts()?.head_cam, metadata)?));
+        recorders.push(Box::new(mcap_record::McapRecorder::create(
+            bag.partial(),
+            sc.cfg.camera.intrinsics,
+            sim.world.sensor_mounts()?.head_cam,
+            metadata,
+        )?));
     }
     if !recorders.is_empty() {
         sim.set_recorder(Box::new(recorders));
@@ -361,20 +447,26 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
     if let Some(bag) = bag {
         let file = bag.path().display().to_string();
         bag.commit()?;
-        println!("wrote the ROS 2 bag {file} (open it in Foxglove, or: ros2 bag play {file}; tandem track {file})");
+        println!(
+            "wrote the ROS 2 bag {file} (open it in Foxglove, or: ros2 bag play {file}; tandem track {file})"
+        );
     }
     if let Some(rrd) = rrd {
         let (chunks, entities) = recording::read_back(rrd.partial())?;
         let file = rrd.path().display().to_string();
         rrd.commit()?;
-        println!("wrote the Rerun recording {file} ({chunks} chunks, {entities} entities; open it with: rerun {file})");
+        println!(
+            "wrote the Rerun recording {file} ({chunks} chunks, {entities} entities; open it with: rerun {file})"
+        );
     }
     for n in &result.notices {
         eprintln!("{n}");
     }
     let staged = out.staging();
-    let score = serde_json::to_string_pretty(&result.score).context("serialising the score")? + "\n";
-    let timing = serde_json::to_string_pretty(&result.timing).context("serialising the timing")? + "\n";
+    let score =
+        serde_json::to_string_pretty(&result.score).context("serialising the score")? + "\n";
+    let timing =
+        serde_json::to_string_pretty(&result.timing).context("serialising the timing")? + "\n";
     std::fs::write(staged.join("score.json"), score).context("writing score.json")?;
     std::fs::write(staged.join("timing.json"), timing).context("writing timing.json")?;
     write_trace(&staged.join("trace.csv"), &result.trace)?;
@@ -399,7 +491,10 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
         ("ugv.yaw_rate_error_rmse_radps", s.ugv.yaw_rate_error_rmse_radps),
         ("ugv.distance_m", s.ugv.distance_m),
         ("lidar.points_per_frame", s.lidar.as_ref().map_or(0.0, |l| l.points_per_frame)),
-        ("lidar.drone_points_per_frame", s.lidar.as_ref().map_or(0.0, |l| l.drone_points_per_frame)),
+        (
+            "lidar.drone_points_per_frame",
+            s.lidar.as_ref().map_or(0.0, |l| l.drone_points_per_frame),
+        ),
         ("realtime_factor", result.timing.realtime_factor),
         ("wall_seconds", result.timing.wall_seconds),
     ];
@@ -410,17 +505,31 @@ fn run(scenario: &Path, config: &[PathBuf], set: &[String], out: Option<PathBuf>
         print_tracker(t);
     }
     if let Some(f) = &s.follow {
-        println!("  {:<34} {:>10.4}\n  {:<34} {:>10.4}", "follow.distance_error_rmse_m", f.distance_error_rmse_m, "follow.in_fov_fraction", f.in_fov_fraction);
+        println!(
+            "  {:<34} {:>10.4}\n  {:<34} {:>10.4}",
+            "follow.distance_error_rmse_m",
+            f.distance_error_rmse_m,
+            "follow.in_fov_fraction",
+            f.in_fov_fraction
+        );
     }
     println!("wrote {}/{{{}}}", out_dir.display(), written.join(","));
-    check_expectations(&sc, &serde_json::to_value(&result.score).context("serialising the score")?, |l| println!("{l}"))
+    check_expectations(
+        &sc,
+        &serde_json::to_value(&result.score).context("serialising the score")?,
+        |l| println!("{l}"),
+    )
 }
 
 /// The scenario's `[expect]` thresholds against the score, each line to `say`: exit 1 when one
 /// fails. The keys were checked against the score's when the scenario was loaded; a value the run
 /// could not give (null: no lock) fails its threshold, one of a section the run does not score
 /// (the tracker turned off) is skipped with a line that says so.
-fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value, say: fn(&str)) -> Result<(), CliError> {
+fn check_expectations(
+    sc: &sim::scenario::Scenario,
+    score: &serde_json::Value,
+    say: fn(&str),
+) -> Result<(), CliError> {
     let mut failed = Vec::new();
     for (key, rule) in &sc.cfg.expect {
         let (op, limit) = sim::scenario::parse_expectation(rule).expect("validated when loading");
@@ -430,7 +539,10 @@ fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value, s
             say(&format!("  expect {key} {rule}: skipped, this run has no `{section}` score"));
             continue;
         }
-        let value = key.split('.').try_fold(score, |v, k| v.get(k)).and_then(|v| v.as_f64().or_else(|| v.as_bool().map(|b| b as u8 as f64)));
+        let value = key
+            .split('.')
+            .try_fold(score, |v, k| v.get(k))
+            .and_then(|v| v.as_f64().or_else(|| v.as_bool().map(|b| b as u8 as f64)));
         let ok = value.is_some_and(|value| match op {
             "<=" => value <= limit,
             ">=" => value >= limit,
@@ -443,7 +555,11 @@ fn check_expectations(sc: &sim::scenario::Scenario, score: &serde_json::Value, s
             failed.push(key.clone());
         }
     }
-    if failed.is_empty() { Ok(()) } else { Err(CliError::Failed(anyhow::anyhow!("expectations not met: {}", failed.join(", ")))) }
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(CliError::Failed(anyhow::anyhow!("expectations not met: {}", failed.join(", "))))
+    }
 }
 
 /// Bad input exits 2, a failed run 1.
@@ -492,22 +608,84 @@ fn main() -> ExitCode {
     ensure_runtime_dir();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { scenario, set, config, out, rerun, spawn, mcap } => run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun), mcap),
-        Command::Tune { scenarios, params, trials, optimizer, startup, batch, executor, jobs, ray_address, ray_python, ray_cpus_per_run, seeds, holdout_seeds, weights, config, set, seed, out, resume } => {
+        Command::Run { scenario, set, config, out, rerun, spawn, mcap } => {
+            run(&scenario, &config, &set, out, (rerun.is_some() || spawn).then_some(rerun), mcap)
+        }
+        Command::Tune {
+            scenarios,
+            params,
+            trials,
+            optimizer,
+            startup,
+            batch,
+            executor,
+            jobs,
+            ray_address,
+            ray_python,
+            ray_cpus_per_run,
+            seeds,
+            holdout_seeds,
+            weights,
+            config,
+            set,
+            seed,
+            out,
+            resume,
+        } => {
             let executor = match executor {
                 Executor::Local => tune::ExecutorArgs::Local { jobs },
-                Executor::Ray => tune::ExecutorArgs::Ray { address: ray_address, python: ray_python, cpus_per_run: ray_cpus_per_run },
+                Executor::Ray => tune::ExecutorArgs::Ray {
+                    address: ray_address,
+                    python: ray_python,
+                    cpus_per_run: ray_cpus_per_run,
+                },
             };
-            tune::tune(tune::TuneArgs { scenarios, params, trials, optimizer, startup, batch, executor, seeds, holdout_seeds, weights, config, set, seed, out, resume })
+            tune::tune(tune::TuneArgs {
+                scenarios,
+                params,
+                trials,
+                optimizer,
+                startup,
+                batch,
+                executor,
+                seeds,
+                holdout_seeds,
+                weights,
+                config,
+                set,
+                seed,
+                out,
+                resume,
+            })
         }
         Command::Track { file, topics, out } => track(&file, topics.as_deref(), out),
-        Command::Score { scenario, set, config, no_expect } => score(&scenario, &config, &set, no_expect),
-        Command::Snapshot { scenario, time, set, out } => snapshot::snapshot(&scenario, &set, time, &out),
-        Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),
-        Command::Dataset { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m } => {
-            dataset::dataset(dataset::DatasetArgs { out, n, seed, scenes, background_fraction, min_distance_m, max_distance_m })
+        Command::Score { scenario, set, config, no_expect } => {
+            score(&scenario, &config, &set, no_expect)
         }
-        Command::EvalDetector { data, model, sizes, threads, gate, split } => eval_detector::eval_detector(&data, &model, &sizes, threads, gate, &split),
+        Command::Snapshot { scenario, time, set, out } => {
+            snapshot::snapshot(&scenario, &set, time, &out)
+        }
+        Command::Calibrate { scenario, set, out } => calibrate::calibrate(&scenario, &set, out),
+        Command::Dataset {
+            out,
+            n,
+            seed,
+            scenes,
+            background_fraction,
+            min_distance_m,
+            max_distance_m,
+        } => dataset::dataset(dataset::DatasetArgs {
+            out,
+            n,
+            seed,
+            scenes,
+            background_fraction,
+            min_distance_m,
+            max_distance_m,
+        }),
+        Command::EvalDetector { data, model, sizes, threads, gate, split } => {
+            eval_detector::eval_detector(&data, &model, &sizes, threads, gate, &split)
+        }
         Command::Schema => schema(),
         Command::Stress(args) => stress::stress(args),
         Command::Budget(args) => budget::budget(args),

@@ -63,14 +63,30 @@ pub fn run_metadata(sc: &sim::scenario::Scenario, end_time_s: f64) -> BTreeMap<S
 const POINT_STEP: u32 = 26;
 
 fn livox_fields() -> Vec<ros2::PointField> {
-    let f = |name: &str, offset, datatype| ros2::PointField { name: name.into(), offset, datatype, count: 1 };
-    vec![f("x", 0, ros2::FLOAT32), f("y", 4, ros2::FLOAT32), f("z", 8, ros2::FLOAT32), f("intensity", 12, ros2::FLOAT32), f("tag", 16, ros2::UINT8), f("line", 17, ros2::UINT8), f("timestamp", 18, ros2::FLOAT64)]
+    let f = |name: &str, offset, datatype| ros2::PointField {
+        name: name.into(),
+        offset,
+        datatype,
+        count: 1,
+    };
+    vec![
+        f("x", 0, ros2::FLOAT32),
+        f("y", 4, ros2::FLOAT32),
+        f("z", 8, ros2::FLOAT32),
+        f("intensity", 12, ros2::FLOAT32),
+        f("tag", 16, ros2::UINT8),
+        f("line", 17, ros2::UINT8),
+        f("timestamp", 18, ros2::FLOAT64),
+    ]
 }
 
 /// A transform as ROS 2 carries it.
 fn transform(t: &Isometry3<f64>) -> ros2::Transform {
     let (p, q) = (t.translation.vector, t.rotation);
-    ros2::Transform { translation: ros2::Vector3 { x: p.x, y: p.y, z: p.z }, rotation: ros2::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w } }
+    ros2::Transform {
+        translation: ros2::Vector3 { x: p.x, y: p.y, z: p.z },
+        rotation: ros2::Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
+    }
 }
 
 fn pose(t: &Isometry3<f64>) -> ros2::Pose {
@@ -92,9 +108,18 @@ pub struct McapRecorder {
 
 impl McapRecorder {
     /// Creates the file and its channels; `metadata` (the run's settings) is written with it.
-    pub fn create(path: &Path, k: CameraIntrinsics, head_cam: Isometry3<f64>, metadata: BTreeMap<String, String>) -> Result<Self> {
+    pub fn create(
+        path: &Path,
+        k: CameraIntrinsics,
+        head_cam: Isometry3<f64>,
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self> {
         let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let mut writer = mcap::WriteOptions::new().profile("ros2").library("tandem").create(BufWriter::new(file)).context("starting the MCAP file")?;
+        let mut writer = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library("tandem")
+            .create(BufWriter::new(file))
+            .context("starting the MCAP file")?;
         let mut channels = BTreeMap::new();
         let kinds: [(&'static str, &MsgType); 13] = [
             (topic::COLOR, &ros2::IMAGE),
@@ -112,7 +137,9 @@ impl McapRecorder {
             (topic::TRUTH_CAMERA, &ros2::POSE_STAMPED),
         ];
         for (name, kind) in kinds {
-            let schema = writer.add_schema(kind.name, "ros2msg", kind.schema().as_bytes()).context("adding a schema")?;
+            let schema = writer
+                .add_schema(kind.name, "ros2msg", kind.schema().as_bytes())
+                .context("adding a schema")?;
             // rosbag2 keeps the publishers' QoS; /tf_static is latched (transient local).
             let qos = if name == topic::TF_STATIC {
                 "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false"
@@ -120,10 +147,23 @@ impl McapRecorder {
                 ""
             };
             let meta = BTreeMap::from([("offered_qos_profiles".to_string(), qos.to_string())]);
-            channels.insert(name, writer.add_channel(schema, name, "cdr", &meta).context("adding a channel")?);
+            channels.insert(
+                name,
+                writer.add_channel(schema, name, "cdr", &meta).context("adding a channel")?,
+            );
         }
-        writer.write_metadata(&mcap::records::Metadata { name: METADATA.into(), metadata }).context("writing the run's metadata")?;
-        Ok(McapRecorder { writer, channels, k, head_cam, static_written: false, error: None, sequence: 0 })
+        writer
+            .write_metadata(&mcap::records::Metadata { name: METADATA.into(), metadata })
+            .context("writing the run's metadata")?;
+        Ok(McapRecorder {
+            writer,
+            channels,
+            k,
+            head_cam,
+            static_written: false,
+            error: None,
+            sequence: 0,
+        })
     }
 
     fn write<T: serde::Serialize>(&mut self, topic: &'static str, t: f64, msg: &T) {
@@ -131,7 +171,12 @@ impl McapRecorder {
             return;
         }
         let log_time = to_ns(t).max(0) as u64;
-        let header = mcap::records::MessageHeader { channel_id: self.channels[topic], sequence: self.sequence, log_time, publish_time: log_time };
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[topic],
+            sequence: self.sequence,
+            log_time,
+            publish_time: log_time,
+        };
         self.sequence += 1;
         if let Err(e) = self.writer.write_to_known_channel(&header, &ros2::encode(msg)) {
             self.error = Some(format!("writing {topic}: {e}"));
@@ -151,14 +196,30 @@ impl McapRecorder {
             p: [k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
             binning_x: 0,
             binning_y: 0,
-            roi: ros2::RegionOfInterest { x_offset: 0, y_offset: 0, height: 0, width: 0, do_rectify: false },
+            roi: ros2::RegionOfInterest {
+                x_offset: 0,
+                y_offset: 0,
+                height: 0,
+                width: 0,
+                do_rectify: false,
+            },
         }
     }
 
-    fn tf(&mut self, topic: &'static str, t: f64, stamp_ns: i64, frames: &[(&str, &str, &Isometry3<f64>)]) {
+    fn tf(
+        &mut self,
+        topic: &'static str,
+        t: f64,
+        stamp_ns: i64,
+        frames: &[(&str, &str, &Isometry3<f64>)],
+    ) {
         let transforms = frames
             .iter()
-            .map(|(parent, child, iso)| ros2::TransformStamped { header: header(stamp_ns, parent), child_frame_id: child.to_string(), transform: transform(iso) })
+            .map(|(parent, child, iso)| ros2::TransformStamped {
+                header: header(stamp_ns, parent),
+                child_frame_id: child.to_string(),
+                transform: transform(iso),
+            })
             .collect();
         self.write(topic, t, &ros2::TfMessage { transforms });
     }
@@ -180,37 +241,101 @@ fn point_cloud(cloud: &PointCloud) -> ros2::PointCloud2 {
         data.extend_from_slice(&(base_ns as f64 + p.offset_s as f64 * 1e9).to_le_bytes());
     }
     let n = cloud.points.len() as u32;
-    ros2::PointCloud2 { header: header(base_ns, topic::LIDAR_FRAME), height: 1, width: n, fields: livox_fields(), is_bigendian: false, point_step: POINT_STEP, row_step: n * POINT_STEP, data, is_dense: true }
+    ros2::PointCloud2 {
+        header: header(base_ns, topic::LIDAR_FRAME),
+        height: 1,
+        width: n,
+        fields: livox_fields(),
+        is_bigendian: false,
+        point_step: POINT_STEP,
+        row_step: n * POINT_STEP,
+        data,
+        is_dense: true,
+    }
 }
 
 impl Recorder for McapRecorder {
     fn poses(&mut self, t: f64, p: &Poses) {
         let ns = to_ns(t);
-        self.tf(topic::TF, t, ns, &[(topic::WORLD, "base_link", &p.ugv), (topic::WORLD, "drone", &p.uav), (topic::WORLD, "sensor_head", &p.head)]);
+        self.tf(
+            topic::TF,
+            t,
+            ns,
+            &[
+                (topic::WORLD, "base_link", &p.ugv),
+                (topic::WORLD, "drone", &p.uav),
+                (topic::WORLD, "sensor_head", &p.head),
+            ],
+        );
     }
 
-    fn camera(&mut self, t: f64, stamp_s: f64, color: &ColorImage, depth: &DepthImage, _: &Isometry3<f64>) {
+    fn camera(
+        &mut self,
+        t: f64,
+        stamp_s: f64,
+        color: &ColorImage,
+        depth: &DepthImage,
+        _: &Isometry3<f64>,
+    ) {
         let ns = to_ns(stamp_s);
         let h = header(ns, topic::CAMERA_FRAME);
-        let rgb = ros2::Image { header: h.clone(), height: color.height, width: color.width, encoding: "rgb8".into(), is_bigendian: 0, step: color.width * 3, data: color.rgb.clone() };
+        let rgb = ros2::Image {
+            header: h.clone(),
+            height: color.height,
+            width: color.width,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step: color.width * 3,
+            data: color.rgb.clone(),
+        };
         self.write(topic::COLOR, t, &rgb);
         self.write(topic::COLOR_INFO, t, &self.camera_info(h.clone()));
         let data = depth.depth_mm.iter().flat_map(|d| d.to_le_bytes()).collect();
-        let d = ros2::Image { header: h.clone(), height: depth.height, width: depth.width, encoding: "16UC1".into(), is_bigendian: 0, step: depth.width * 2, data };
+        let d = ros2::Image {
+            header: h.clone(),
+            height: depth.height,
+            width: depth.width,
+            encoding: "16UC1".into(),
+            is_bigendian: 0,
+            step: depth.width * 2,
+            data,
+        };
         self.write(topic::DEPTH, t, &d);
         self.write(topic::DEPTH_INFO, t, &self.camera_info(h));
     }
 
     fn tracker_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>) {
-        self.write(topic::TRACKER_POSE, t, &ros2::PoseStamped { header: header(to_ns(t), topic::WORLD), pose: pose(t_world_cam) });
+        self.write(
+            topic::TRACKER_POSE,
+            t,
+            &ros2::PoseStamped { header: header(to_ns(t), topic::WORLD), pose: pose(t_world_cam) },
+        );
     }
 
     fn detection(&mut self, t: f64, image_stamp_s: f64, d: &Detection, _: &BBox) {
         let h = header(to_ns(image_stamp_s), topic::CAMERA_FRAME);
         let (cu, cv) = d.bbox.center();
-        let hypothesis = ros2::ObjectHypothesisWithPose { hypothesis: ros2::ObjectHypothesis { class_id: "uav".into(), score: d.confidence }, pose: ros2::PoseWithCovariance { pose: ros2::Pose::default(), covariance: [[0.0; 6]; 6] } };
-        let bbox = ros2::BoundingBox2D { center: ros2::Pose2D { position: ros2::Point2D { x: cu, y: cv }, theta: 0.0 }, size_x: d.bbox.width(), size_y: d.bbox.height() };
-        let msg = ros2::Detection2DArray { header: h.clone(), detections: vec![ros2::Detection2D { header: h, results: vec![hypothesis], bbox, id: String::new() }] };
+        let hypothesis = ros2::ObjectHypothesisWithPose {
+            hypothesis: ros2::ObjectHypothesis { class_id: "uav".into(), score: d.confidence },
+            pose: ros2::PoseWithCovariance {
+                pose: ros2::Pose::default(),
+                covariance: [[0.0; 6]; 6],
+            },
+        };
+        let bbox = ros2::BoundingBox2D {
+            center: ros2::Pose2D { position: ros2::Point2D { x: cu, y: cv }, theta: 0.0 },
+            size_x: d.bbox.width(),
+            size_y: d.bbox.height(),
+        };
+        let msg = ros2::Detection2DArray {
+            header: h.clone(),
+            detections: vec![ros2::Detection2D {
+                header: h,
+                results: vec![hypothesis],
+                bbox,
+                id: String::new(),
+            }],
+        };
         self.write(topic::DETECTIONS, t, &msg);
     }
 
@@ -219,25 +344,55 @@ impl Recorder for McapRecorder {
         if !self.static_written {
             self.static_written = true;
             let (head_cam, cam_lidar) = (self.head_cam, v.t_cam_lidar);
-            self.tf(topic::TF_STATIC, t, ns, &[("sensor_head", topic::CAMERA_FRAME, &head_cam), (topic::CAMERA_FRAME, topic::LIDAR_FRAME, &cam_lidar)]);
+            self.tf(
+                topic::TF_STATIC,
+                t,
+                ns,
+                &[
+                    ("sensor_head", topic::CAMERA_FRAME, &head_cam),
+                    (topic::CAMERA_FRAME, topic::LIDAR_FRAME, &cam_lidar),
+                ],
+            );
         }
         self.write(topic::LIDAR, t, &point_cloud(v.cloud));
         let truth = Isometry3::translation(v.truth_world.x, v.truth_world.y, v.truth_world.z);
-        self.write(topic::TRUTH_DRONE, t, &ros2::PoseStamped { header: header(ns, topic::WORLD), pose: pose(&truth) });
-        self.write(topic::TRUTH_CAMERA, t, &ros2::PoseStamped { header: header(ns, topic::WORLD), pose: pose(&v.t_world_cam) });
+        self.write(
+            topic::TRUTH_DRONE,
+            t,
+            &ros2::PoseStamped { header: header(ns, topic::WORLD), pose: pose(&truth) },
+        );
+        self.write(
+            topic::TRUTH_CAMERA,
+            t,
+            &ros2::PoseStamped { header: header(ns, topic::WORLD), pose: pose(&v.t_world_cam) },
+        );
         let est = match (v.estimate.p_world, v.estimate.p_cam) {
             (Some(p), _) => Some((topic::WORLD, p)),
             (None, Some(p)) => Some((topic::CAMERA_FRAME, p)),
             _ => None,
         };
         if let Some((frame, p)) = est {
-            self.write(topic::ESTIMATE, t, &ros2::PoseStamped { header: header(ns, frame), pose: pose(&Isometry3::translation(p.x, p.y, p.z)) });
+            self.write(
+                topic::ESTIMATE,
+                t,
+                &ros2::PoseStamped {
+                    header: header(ns, frame),
+                    pose: pose(&Isometry3::translation(p.x, p.y, p.z)),
+                },
+            );
         }
     }
 
     fn command(&mut self, t: f64, _: Option<Vector2<f64>>, twist: &Twist) {
         let v = |x| ros2::Vector3 { x, y: 0.0, z: 0.0 };
-        self.write(topic::CMD_VEL, t, &ros2::Twist { linear: v(twist.v_mps), angular: ros2::Vector3 { z: twist.w_radps, ..Default::default() } });
+        self.write(
+            topic::CMD_VEL,
+            t,
+            &ros2::Twist {
+                linear: v(twist.v_mps),
+                angular: ros2::Vector3 { z: twist.w_radps, ..Default::default() },
+            },
+        );
     }
 
     fn finish(&mut self) -> std::result::Result<(), String> {

@@ -17,10 +17,15 @@ impl OutDir {
     /// Checks `dir` (a file in the way is bad input) and creates it and its staging folder.
     pub fn prepare(dir: &Path, flag: &str) -> Result<OutDir, CliError> {
         if dir.exists() && !dir.is_dir() {
-            return Err(CliError::BadInput(anyhow!("{flag} {}: expected a folder, found a file", dir.display())));
+            return Err(CliError::BadInput(anyhow!(
+                "{flag} {}: expected a folder, found a file",
+                dir.display()
+            )));
         }
         let staging = dir.join(format!(".partial-{}", std::process::id()));
-        std::fs::create_dir_all(&staging).map_err(|e| CliError::BadInput(anyhow!("{flag} {}: cannot create the folder ({e})", dir.display())))?;
+        std::fs::create_dir_all(&staging).map_err(|e| {
+            CliError::BadInput(anyhow!("{flag} {}: cannot create the folder ({e})", dir.display()))
+        })?;
         Ok(OutDir { dir: dir.to_path_buf(), staging })
     }
 
@@ -39,13 +44,16 @@ impl OutDir {
         for name in known.iter().filter(|n| !written.contains(n)) {
             let stale = self.dir.join(name);
             if stale.is_file() {
-                std::fs::remove_file(&stale).with_context(|| format!("removing the earlier run's {}", stale.display()))?;
+                std::fs::remove_file(&stale)
+                    .with_context(|| format!("removing the earlier run's {}", stale.display()))?;
             }
         }
         for name in written {
-            std::fs::rename(self.staging.join(name), self.dir.join(name)).with_context(|| format!("moving {name} into {}", self.dir.display()))?;
+            std::fs::rename(self.staging.join(name), self.dir.join(name))
+                .with_context(|| format!("moving {name} into {}", self.dir.display()))?;
         }
-        std::fs::remove_dir(&self.staging).with_context(|| format!("removing {}", self.staging.display()))
+        std::fs::remove_dir(&self.staging)
+            .with_context(|| format!("removing {}", self.staging.display()))
     }
 }
 
@@ -66,13 +74,25 @@ impl OutFile {
     /// Checks `path` before the run (a folder in the way is bad input) and creates its folder.
     pub fn prepare(path: &Path, flag: &str) -> Result<OutFile, CliError> {
         if path.is_dir() {
-            return Err(CliError::BadInput(anyhow!("{flag} {}: expected a file name, found a folder", path.display())));
+            return Err(CliError::BadInput(anyhow!(
+                "{flag} {}: expected a file name, found a folder",
+                path.display()
+            )));
         }
         let Some(name) = path.file_name() else {
-            return Err(CliError::BadInput(anyhow!("{flag} {}: expected a file name", path.display())));
+            return Err(CliError::BadInput(anyhow!(
+                "{flag} {}: expected a file name",
+                path.display()
+            )));
         };
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| CliError::BadInput(anyhow!("{flag} {}: cannot create the folder {} ({e})", path.display(), dir.display())))?;
+            std::fs::create_dir_all(dir).map_err(|e| {
+                CliError::BadInput(anyhow!(
+                    "{flag} {}: cannot create the folder {} ({e})",
+                    path.display(),
+                    dir.display()
+                ))
+            })?;
         }
         let partial = path.with_file_name(format!(".{}.partial", name.to_string_lossy()));
         Ok(OutFile { path: path.to_path_buf(), partial })
@@ -88,7 +108,9 @@ impl OutFile {
     }
 
     pub fn commit(self) -> anyhow::Result<()> {
-        std::fs::rename(&self.partial, &self.path).with_context(|| format!("moving {} to {}", self.partial.display(), self.path.display()))
+        std::fs::rename(&self.partial, &self.path).with_context(|| {
+            format!("moving {} to {}", self.partial.display(), self.path.display())
+        })
     }
 }
 

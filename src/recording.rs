@@ -42,20 +42,44 @@ fn f3(p: &Vector3<f64>) -> [f32; 3] {
 
 fn transform(t: &Isometry3<f64>) -> rerun::Transform3D {
     let q = t.rotation;
-    rerun::Transform3D::from_translation_rotation(f3(&t.translation.vector), rerun::datatypes::Quaternion::from_wxyz([q.w as f32, q.i as f32, q.j as f32, q.k as f32]))
+    rerun::Transform3D::from_translation_rotation(
+        f3(&t.translation.vector),
+        rerun::datatypes::Quaternion::from_wxyz([q.w as f32, q.i as f32, q.j as f32, q.k as f32]),
+    )
 }
 
 fn color(c: [f32; 4]) -> rerun::Color {
-    rerun::Color::from_unmultiplied_rgba((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8, 255)
+    rerun::Color::from_unmultiplied_rgba(
+        (c[0] * 255.0) as u8,
+        (c[1] * 255.0) as u8,
+        (c[2] * 255.0) as u8,
+        255,
+    )
 }
 
 /// A geom's mesh with its vertices moved by `t` (into the world, or into its body's frame).
 fn mesh(world: &World, g: usize, t: &Isometry3<f64>) -> Option<rerun::Mesh3D> {
     let m = Mesh::of_geom(world.model(), g)?;
-    let positions: Vec<[f32; 3]> = m.vertices.iter().map(|v| f3(&(t * Point3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64)).coords)).collect();
-    let normals: Vec<[f32; 3]> = m.vertices.iter().map(|v| f3(&(t.rotation * Vector3::new(v.normal[0] as f64, v.normal[1] as f64, v.normal[2] as f64)))).collect();
+    let positions: Vec<[f32; 3]> = m
+        .vertices
+        .iter()
+        .map(|v| f3(&(t * Point3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64)).coords))
+        .collect();
+    let normals: Vec<[f32; 3]> = m
+        .vertices
+        .iter()
+        .map(|v| {
+            f3(&(t.rotation
+                * Vector3::new(v.normal[0] as f64, v.normal[1] as f64, v.normal[2] as f64)))
+        })
+        .collect();
     let triangles: Vec<[u32; 3]> = m.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    Some(rerun::Mesh3D::new(positions).with_vertex_normals(normals).with_triangle_indices(triangles).with_albedo_factor(color(world.geom_color(g)).0))
+    Some(
+        rerun::Mesh3D::new(positions)
+            .with_vertex_normals(normals)
+            .with_triangle_indices(triangles)
+            .with_albedo_factor(color(world.geom_color(g)).0),
+    )
 }
 
 fn geom_iso(world: &World, g: usize) -> Isometry3<f64> {
@@ -70,12 +94,17 @@ impl RerunRecorder {
     pub fn create(path: Option<&Path>, world: &World, k: CameraIntrinsics) -> Result<Self> {
         let builder = rerun::RecordingStreamBuilder::new("tandem");
         let rec = match path {
-            Some(p) => builder.save(p).with_context(|| format!("opening {} for the Rerun recording", p.display()))?,
-            None => builder.spawn().context("spawning the Rerun viewer (is `rerun` on PATH? pip install rerun-sdk==0.36.3)")?,
+            Some(p) => builder
+                .save(p)
+                .with_context(|| format!("opening {} for the Rerun recording", p.display()))?,
+            None => builder.spawn().context(
+                "spawning the Rerun viewer (is `rerun` on PATH? pip install rerun-sdk==0.36.3)",
+            )?,
         };
         rec.log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
         let (uav, ugv) = (world.uav_body(), world.ugv_body());
-        let body_pose = |st: sim::world::RigidState| Isometry3::from_parts(st.p_world.into(), st.q_world_body);
+        let body_pose =
+            |st: sim::world::RigidState| Isometry3::from_parts(st.p_world.into(), st.q_world_body);
         let (t_uav, t_ugv) = (body_pose(world.uav_state()), body_pose(world.ugv_state()));
         for g in world.sensed_geoms() {
             let b = world.geom_body(g);
@@ -94,13 +123,21 @@ impl RerunRecorder {
         }
         rec.log_static(
             "world/camera",
-            &rerun::Pinhole::from_focal_length_and_resolution([k.fx as f32, k.fy as f32], [k.width as f32, k.height as f32])
-                .with_principal_point([k.cx as f32, k.cy as f32])
-                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
-                .with_image_plane_distance(0.5),
+            &rerun::Pinhole::from_focal_length_and_resolution(
+                [k.fx as f32, k.fy as f32],
+                [k.width as f32, k.height as f32],
+            )
+            .with_principal_point([k.cx as f32, k.cy as f32])
+            .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
+            .with_image_plane_distance(0.5),
         )?;
         for (axis, c) in [("x", [214, 39, 40]), ("y", [44, 160, 44]), ("z", [31, 119, 180])] {
-            rec.log_static(format!("tracker/error/{axis}"), &rerun::SeriesLines::new().with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])]).with_names([format!("error {axis} (m)")]))?;
+            rec.log_static(
+                format!("tracker/error/{axis}"),
+                &rerun::SeriesLines::new()
+                    .with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])])
+                    .with_names([format!("error {axis} (m)")]),
+            )?;
         }
         Ok(RerunRecorder {
             rec,
@@ -135,7 +172,11 @@ impl RerunRecorder {
         ];
         for (entity, path, c) in strips {
             if path.len() > 1 {
-                self.rec.log_static(entity, &rerun::LineStrips3D::new([path]).with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])]))?;
+                self.rec.log_static(
+                    entity,
+                    &rerun::LineStrips3D::new([path])
+                        .with_colors([rerun::Color::from_rgb(c[0], c[1], c[2])]),
+                )?;
             }
         }
         if let Some(e) = self.error.take() {
@@ -148,11 +189,16 @@ impl RerunRecorder {
 
 /// Reads a recording back: chunks and distinct entities, so a run reports what it wrote.
 pub fn read_back(path: &Path) -> Result<(usize, usize)> {
-    let reader = std::io::BufReader::new(std::fs::File::open(path).with_context(|| format!("reading back {}", path.display()))?);
+    let reader = std::io::BufReader::new(
+        std::fs::File::open(path).with_context(|| format!("reading back {}", path.display()))?,
+    );
     let (mut chunks, mut entities) = (0, std::collections::BTreeSet::new());
     for msg in re_log_encoding::DecoderApp::decode_lazy(reader) {
-        if let rerun::log::LogMsg::ArrowMsg(_, arrow) = msg.with_context(|| format!("{}: not a complete recording", path.display()))? {
-            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).with_context(|| format!("{}: a malformed chunk", path.display()))?;
+        if let rerun::log::LogMsg::ArrowMsg(_, arrow) =
+            msg.with_context(|| format!("{}: not a complete recording", path.display()))?
+        {
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow)
+                .with_context(|| format!("{}: a malformed chunk", path.display()))?;
             chunks += 1;
             entities.insert(chunk.entity_path().to_string());
         }
@@ -186,13 +232,27 @@ impl Recorder for RerunRecorder {
         self.ugv_path.push(f3(&p.ugv.translation.vector));
     }
 
-    fn camera(&mut self, t: f64, _stamp_s: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>) {
+    fn camera(
+        &mut self,
+        t: f64,
+        _stamp_s: f64,
+        color: &ColorImage,
+        depth: &DepthImage,
+        t_world_cam: &Isometry3<f64>,
+    ) {
         self.at(t);
         self.log("world/camera", &transform(t_world_cam));
         let mut jpeg = Vec::new();
-        let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85).encode(&color.rgb, color.width, color.height, image::ExtendedColorType::Rgb8);
+        let encoded = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 85).encode(
+            &color.rgb,
+            color.width,
+            color.height,
+            image::ExtendedColorType::Rgb8,
+        );
         match encoded {
-            Ok(()) => self.log("world/camera/image", &rerun::EncodedImage::from_file_contents(jpeg)),
+            Ok(()) => {
+                self.log("world/camera/image", &rerun::EncodedImage::from_file_contents(jpeg))
+            }
             Err(e) => {
                 self.error.get_or_insert(format!("encoding the colour image: {e}"));
             }
@@ -200,7 +260,11 @@ impl Recorder for RerunRecorder {
         if t - self.last_depth_s >= DEPTH_EVERY_S - 1e-9 {
             self.last_depth_s = t;
             let bytes: Vec<u8> = depth.depth_mm.iter().flat_map(|d| d.to_le_bytes()).collect();
-            self.log("world/camera/depth", &rerun::DepthImage::from_gray16(bytes, [depth.width, depth.height]).with_meter(1000.0));
+            self.log(
+                "world/camera/depth",
+                &rerun::DepthImage::from_gray16(bytes, [depth.width, depth.height])
+                    .with_meter(1000.0),
+            );
         }
     }
 
@@ -208,9 +272,18 @@ impl Recorder for RerunRecorder {
         self.at(t);
         let bbox = &detection.bbox;
         let (min, size) = box2d(bbox);
-        self.log("world/camera/image/box", &rerun::Boxes2D::from_mins_and_sizes([min], [size]).with_labels([format!("uav (image at {image_stamp_s:.3} s)")]).with_colors([rerun::Color::from_rgb(40, 220, 40)]));
+        self.log(
+            "world/camera/image/box",
+            &rerun::Boxes2D::from_mins_and_sizes([min], [size])
+                .with_labels([format!("uav (image at {image_stamp_s:.3} s)")])
+                .with_colors([rerun::Color::from_rgb(40, 220, 40)]),
+        );
         let (min, size) = box2d(roi);
-        self.log("world/camera/image/roi", &rerun::Boxes2D::from_mins_and_sizes([min], [size]).with_colors([rerun::Color::from_rgb(255, 160, 0)]));
+        self.log(
+            "world/camera/image/roi",
+            &rerun::Boxes2D::from_mins_and_sizes([min], [size])
+                .with_colors([rerun::Color::from_rgb(255, 160, 0)]),
+        );
         self.detections.push_back(t);
         while self.detections.front().is_some_and(|&d| d < t - 1.0) {
             self.detections.pop_front();
@@ -222,11 +295,31 @@ impl Recorder for RerunRecorder {
         self.log("world/lidar", &transform(&v.t_world_lidar));
         let pts: Vec<[f32; 3]> = v.cloud.points.iter().map(|p| [p.p.x, p.p.y, p.p.z]).collect();
         let pick = |idx: &[usize]| idx.iter().map(|&i| pts[i]).collect::<Vec<_>>();
-        self.log("world/lidar/points", &rerun::Points3D::new(pts.iter().copied()).with_radii([0.008]).with_colors([rerun::Color::from_rgb(170, 170, 170)]));
-        self.log("world/lidar/roi", &rerun::Points3D::new(pick(&v.roi_points)).with_radii([0.02]).with_colors([rerun::Color::from_rgb(255, 160, 0)]));
-        self.log("world/lidar/cluster", &rerun::Points3D::new(pick(v.cluster_points)).with_radii([0.025]).with_colors([rerun::Color::from_rgb(230, 30, 30)]));
+        self.log(
+            "world/lidar/points",
+            &rerun::Points3D::new(pts.iter().copied())
+                .with_radii([0.008])
+                .with_colors([rerun::Color::from_rgb(170, 170, 170)]),
+        );
+        self.log(
+            "world/lidar/roi",
+            &rerun::Points3D::new(pick(&v.roi_points))
+                .with_radii([0.02])
+                .with_colors([rerun::Color::from_rgb(255, 160, 0)]),
+        );
+        self.log(
+            "world/lidar/cluster",
+            &rerun::Points3D::new(pick(v.cluster_points))
+                .with_radii([0.025])
+                .with_colors([rerun::Color::from_rgb(230, 30, 30)]),
+        );
         let truth_w = v.t_world_cam * v.truth_cam;
-        self.log("world/truth", &rerun::Points3D::new([f3(&truth_w.coords)]).with_radii([0.03]).with_colors([rerun::Color::from_rgb(20, 20, 20)]));
+        self.log(
+            "world/truth",
+            &rerun::Points3D::new([f3(&truth_w.coords)])
+                .with_radii([0.03])
+                .with_colors([rerun::Color::from_rgb(20, 20, 20)]),
+        );
         let e = v.estimate;
         let label = match e.measurement.map(|m| m.source) {
             Some(Source::Lidar) => "ROI LiDAR",
@@ -239,10 +332,20 @@ impl Recorder for RerunRecorder {
             let pw = v.t_world_cam * p;
             let r = v.t_world_cam.rotation.to_rotation_matrix();
             let (half, q) = ellipsoid(&(r.matrix() * cov * r.matrix().transpose()));
-            self.log("world/estimate", &rerun::Points3D::new([f3(&pw.coords)]).with_radii([0.03]).with_colors([rerun::Color::from_rgb(230, 120, 20)]).with_labels([label]));
+            self.log(
+                "world/estimate",
+                &rerun::Points3D::new([f3(&pw.coords)])
+                    .with_radii([0.03])
+                    .with_colors([rerun::Color::from_rgb(230, 120, 20)])
+                    .with_labels([label]),
+            );
             self.log(
                 "world/estimate/covariance",
-                &rerun::Ellipsoids3D::from_centers_and_half_sizes([f3(&pw.coords)], [half]).with_quaternions([rerun::datatypes::Quaternion::from_wxyz([q.w as f32, q.i as f32, q.j as f32, q.k as f32])]).with_colors([rerun::Color::from_rgb(230, 120, 20)]),
+                &rerun::Ellipsoids3D::from_centers_and_half_sizes([f3(&pw.coords)], [half])
+                    .with_quaternions([rerun::datatypes::Quaternion::from_wxyz([
+                        q.w as f32, q.i as f32, q.j as f32, q.k as f32,
+                    ])])
+                    .with_colors([rerun::Color::from_rgb(230, 120, 20)]),
             );
             self.estimate_path.push(f3(&pw.coords));
             let err = p - v.truth_cam;
@@ -256,7 +359,10 @@ impl Recorder for RerunRecorder {
         if let Some(prev) = self.last_lidar_s.replace(t) {
             self.log("tracker/rate/lidar_hz", &rerun::Scalars::single(1.0 / (t - prev).max(1e-6)));
         }
-        self.log("tracker/rate/detection_hz", &rerun::Scalars::single(self.detections.len() as f64));
+        self.log(
+            "tracker/rate/detection_hz",
+            &rerun::Scalars::single(self.detections.len() as f64),
+        );
     }
 
     fn finish(&mut self) -> std::result::Result<(), String> {
@@ -266,7 +372,12 @@ impl Recorder for RerunRecorder {
     fn command(&mut self, t: f64, waypoint: Option<Vector2<f64>>, twist: &Twist) {
         self.at(t);
         match waypoint {
-            Some(w) => self.log("world/waypoint", &rerun::Points3D::new([[w.x as f32, w.y as f32, 0.05]]).with_radii([0.08]).with_colors([rerun::Color::from_rgb(120, 80, 200)])),
+            Some(w) => self.log(
+                "world/waypoint",
+                &rerun::Points3D::new([[w.x as f32, w.y as f32, 0.05]])
+                    .with_radii([0.08])
+                    .with_colors([rerun::Color::from_rgb(120, 80, 200)]),
+            ),
             None => self.log("world/waypoint", &rerun::Points3D::new(Vec::<[f32; 3]>::new())),
         }
         self.log("controller/v_mps", &rerun::Scalars::single(twist.v_mps));

@@ -11,7 +11,10 @@ pub struct Time {
 
 impl Time {
     pub fn from_ns(ns: i64) -> Time {
-        Time { sec: ns.div_euclid(1_000_000_000) as i32, nanosec: ns.rem_euclid(1_000_000_000) as u32 }
+        Time {
+            sec: ns.div_euclid(1_000_000_000) as i32,
+            nanosec: ns.rem_euclid(1_000_000_000) as u32,
+        }
     }
     pub fn ns(&self) -> i64 {
         self.sec as i64 * 1_000_000_000 + self.nanosec as i64
@@ -203,28 +206,62 @@ const fn t(name: &'static str, text: &'static str, uses: &'static [&'static MsgT
 }
 
 const TIME: MsgType = t("builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n", &[]);
-const HEADER: MsgType = t("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n", &[&TIME]);
+const HEADER: MsgType =
+    t("std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n", &[&TIME]);
 const VECTOR3: MsgType = t("geometry_msgs/Vector3", "float64 x\nfloat64 y\nfloat64 z\n", &[]);
 const POINT: MsgType = t("geometry_msgs/Point", "float64 x\nfloat64 y\nfloat64 z\n", &[]);
-const QUATERNION: MsgType = t("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n", &[]);
-const POSE: MsgType = t("geometry_msgs/Pose", "Point position\nQuaternion orientation\n", &[&POINT, &QUATERNION]);
-const TRANSFORM: MsgType = t("geometry_msgs/Transform", "Vector3 translation\nQuaternion rotation\n", &[&VECTOR3, &QUATERNION]);
-const TRANSFORM_STAMPED: MsgType = t("geometry_msgs/TransformStamped", "std_msgs/Header header\nstring child_frame_id\nTransform transform\n", &[&HEADER, &TRANSFORM]);
-const ROI: MsgType = t("sensor_msgs/RegionOfInterest", "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n", &[]);
+const QUATERNION: MsgType =
+    t("geometry_msgs/Quaternion", "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n", &[]);
+const POSE: MsgType =
+    t("geometry_msgs/Pose", "Point position\nQuaternion orientation\n", &[&POINT, &QUATERNION]);
+const TRANSFORM: MsgType = t(
+    "geometry_msgs/Transform",
+    "Vector3 translation\nQuaternion rotation\n",
+    &[&VECTOR3, &QUATERNION],
+);
+const TRANSFORM_STAMPED: MsgType = t(
+    "geometry_msgs/TransformStamped",
+    "std_msgs/Header header\nstring child_frame_id\nTransform transform\n",
+    &[&HEADER, &TRANSFORM],
+);
+const ROI: MsgType = t(
+    "sensor_msgs/RegionOfInterest",
+    "uint32 x_offset\nuint32 y_offset\nuint32 height\nuint32 width\nbool do_rectify\n",
+    &[],
+);
 const POINT_FIELD: MsgType = t(
     "sensor_msgs/PointField",
     "uint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\nuint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\nstring name\nuint32 offset\nuint8  datatype\nuint32 count\n",
     &[],
 );
-const POSE_WITH_COVARIANCE: MsgType = t("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n", &[&POSE]);
-const OBJECT_HYPOTHESIS: MsgType = t("vision_msgs/ObjectHypothesis", "string class_id\nfloat64 score\n", &[]);
-const OBJECT_HYPOTHESIS_WITH_POSE: MsgType = t("vision_msgs/ObjectHypothesisWithPose", "ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n", &[&OBJECT_HYPOTHESIS, &POSE_WITH_COVARIANCE]);
+const POSE_WITH_COVARIANCE: MsgType =
+    t("geometry_msgs/PoseWithCovariance", "Pose pose\nfloat64[36] covariance\n", &[&POSE]);
+const OBJECT_HYPOTHESIS: MsgType =
+    t("vision_msgs/ObjectHypothesis", "string class_id\nfloat64 score\n", &[]);
+const OBJECT_HYPOTHESIS_WITH_POSE: MsgType = t(
+    "vision_msgs/ObjectHypothesisWithPose",
+    "ObjectHypothesis hypothesis\ngeometry_msgs/PoseWithCovariance pose\n",
+    &[&OBJECT_HYPOTHESIS, &POSE_WITH_COVARIANCE],
+);
 const POINT2D: MsgType = t("vision_msgs/Point2D", "float64 x\nfloat64 y\n", &[]);
-const POSE2D: MsgType = t("vision_msgs/Pose2D", "vision_msgs/Point2D position\nfloat64 theta\n", &[&POINT2D]);
-const BOUNDING_BOX2D: MsgType = t("vision_msgs/BoundingBox2D", "vision_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y\n", &[&POSE2D]);
-const DETECTION2D: MsgType = t("vision_msgs/Detection2D", "std_msgs/Header header\nObjectHypothesisWithPose[] results\nBoundingBox2D bbox\nstring id\n", &[&HEADER, &OBJECT_HYPOTHESIS_WITH_POSE, &BOUNDING_BOX2D]);
+const POSE2D: MsgType =
+    t("vision_msgs/Pose2D", "vision_msgs/Point2D position\nfloat64 theta\n", &[&POINT2D]);
+const BOUNDING_BOX2D: MsgType = t(
+    "vision_msgs/BoundingBox2D",
+    "vision_msgs/Pose2D center\nfloat64 size_x\nfloat64 size_y\n",
+    &[&POSE2D],
+);
+const DETECTION2D: MsgType = t(
+    "vision_msgs/Detection2D",
+    "std_msgs/Header header\nObjectHypothesisWithPose[] results\nBoundingBox2D bbox\nstring id\n",
+    &[&HEADER, &OBJECT_HYPOTHESIS_WITH_POSE, &BOUNDING_BOX2D],
+);
 
-pub const IMAGE: MsgType = t("sensor_msgs/msg/Image", "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n", &[&HEADER]);
+pub const IMAGE: MsgType = t(
+    "sensor_msgs/msg/Image",
+    "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\nuint8 is_bigendian\nuint32 step\nuint8[] data\n",
+    &[&HEADER],
+);
 pub const CAMERA_INFO: MsgType = t(
     "sensor_msgs/msg/CameraInfo",
     "std_msgs/Header header\nuint32 height\nuint32 width\nstring distortion_model\nfloat64[] d\nfloat64[9] k\nfloat64[9] r\nfloat64[12] p\nuint32 binning_x\nuint32 binning_y\nRegionOfInterest roi\n",
@@ -235,10 +272,20 @@ pub const POINT_CLOUD2: MsgType = t(
     "std_msgs/Header header\nuint32 height\nuint32 width\nPointField[] fields\nbool    is_bigendian\nuint32  point_step\nuint32  row_step\nuint8[] data\nbool is_dense\n",
     &[&HEADER, &POINT_FIELD],
 );
-pub const TF_MESSAGE: MsgType = t("tf2_msgs/msg/TFMessage", "geometry_msgs/TransformStamped[] transforms\n", &[&TRANSFORM_STAMPED]);
-pub const POSE_STAMPED: MsgType = t("geometry_msgs/msg/PoseStamped", "std_msgs/Header header\nPose pose\n", &[&HEADER, &POSE]);
-pub const TWIST: MsgType = t("geometry_msgs/msg/Twist", "Vector3  linear\nVector3  angular\n", &[&VECTOR3]);
-pub const DETECTION2D_ARRAY: MsgType = t("vision_msgs/msg/Detection2DArray", "std_msgs/Header header\nDetection2D[] detections\n", &[&HEADER, &DETECTION2D]);
+pub const TF_MESSAGE: MsgType = t(
+    "tf2_msgs/msg/TFMessage",
+    "geometry_msgs/TransformStamped[] transforms\n",
+    &[&TRANSFORM_STAMPED],
+);
+pub const POSE_STAMPED: MsgType =
+    t("geometry_msgs/msg/PoseStamped", "std_msgs/Header header\nPose pose\n", &[&HEADER, &POSE]);
+pub const TWIST: MsgType =
+    t("geometry_msgs/msg/Twist", "Vector3  linear\nVector3  angular\n", &[&VECTOR3]);
+pub const DETECTION2D_ARRAY: MsgType = t(
+    "vision_msgs/msg/Detection2DArray",
+    "std_msgs/Header header\nDetection2D[] detections\n",
+    &[&HEADER, &DETECTION2D],
+);
 
 impl MsgType {
     /// The `ros2msg` schema: this definition, then each type it holds, depth first, once each.
@@ -263,15 +310,20 @@ const CDR_LE: [u8; 4] = [0, 1, 0, 0];
 
 /// A message as CDR bytes (encapsulation header, then the little-endian body).
 pub fn encode<T: Serialize>(msg: &T) -> Vec<u8> {
-    let body = re_cdr::to_vec::<T, re_cdr::LittleEndian>(msg).expect("tandem's messages have only CDR shapes");
+    let body = re_cdr::to_vec::<T, re_cdr::LittleEndian>(msg)
+        .expect("tandem's messages have only CDR shapes");
     [&CDR_LE[..], &body].concat()
 }
 
 /// A message from CDR bytes; the error says what is wrong.
 pub fn decode<'de, T: Deserialize<'de>>(data: &'de [u8]) -> Result<T, String> {
     match data {
-        [0, 1, _, _, body @ ..] => re_cdr::from_bytes::<T, re_cdr::LittleEndian>(body).map(|(m, _)| m).map_err(|e| format!("not a valid message of this type ({e})")),
-        [0, 0, _, _, body @ ..] => re_cdr::from_bytes::<T, re_cdr::BigEndian>(body).map(|(m, _)| m).map_err(|e| format!("not a valid message of this type ({e})")),
+        [0, 1, _, _, body @ ..] => re_cdr::from_bytes::<T, re_cdr::LittleEndian>(body)
+            .map(|(m, _)| m)
+            .map_err(|e| format!("not a valid message of this type ({e})")),
+        [0, 0, _, _, body @ ..] => re_cdr::from_bytes::<T, re_cdr::BigEndian>(body)
+            .map(|(m, _)| m)
+            .map_err(|e| format!("not a valid message of this type ({e})")),
         _ => Err("not CDR (no plain CDR encapsulation header)".into()),
     }
 }
@@ -284,14 +336,26 @@ mod tests {
     fn a_schema_lists_each_type_it_holds_once() {
         let s = DETECTION2D_ARRAY.schema();
         assert!(s.starts_with("std_msgs/Header header\nDetection2D[] detections\n"));
-        for used in ["std_msgs/Header", "builtin_interfaces/Time", "vision_msgs/Detection2D", "vision_msgs/BoundingBox2D", "geometry_msgs/Pose"] {
+        for used in [
+            "std_msgs/Header",
+            "builtin_interfaces/Time",
+            "vision_msgs/Detection2D",
+            "vision_msgs/BoundingBox2D",
+            "geometry_msgs/Pose",
+        ] {
             assert_eq!(s.matches(&format!("MSG: {used}\n")).count(), 1, "{used} in\n{s}");
         }
     }
 
     #[test]
     fn a_message_survives_cdr() {
-        let m = PoseStamped { header: Header { stamp: Time::from_ns(1_500_000_001), frame_id: "world".into() }, pose: Pose { position: Vector3 { x: 0.1, y: -2.0, z: 1e-9 }, orientation: Quaternion { x: 0.0, y: 0.0, z: 0.6, w: 0.8 } } };
+        let m = PoseStamped {
+            header: Header { stamp: Time::from_ns(1_500_000_001), frame_id: "world".into() },
+            pose: Pose {
+                position: Vector3 { x: 0.1, y: -2.0, z: 1e-9 },
+                orientation: Quaternion { x: 0.0, y: 0.0, z: 0.6, w: 0.8 },
+            },
+        };
         let bytes = encode(&m);
         // Encapsulation 4; body: stamp 8, frame id 4 + 6 ("world\0"), 6 of padding to align the
         // 7 float64 on 8.

@@ -14,7 +14,10 @@ use crate::CliError;
 pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Result<(), CliError> {
     let sc = Scenario::load(scenario, set)?;
     if !(time_s.is_finite() && time_s >= 0.0 && time_s <= sc.cfg.duration_s) {
-        return Err(CliError::BadInput(anyhow::anyhow!("--time: expected a time within the scenario's 0..{} s, found {time_s}", sc.cfg.duration_s)));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--time: expected a time within the scenario's 0..{} s, found {time_s}",
+            sc.cfg.duration_s
+        )));
     }
     let out_dir = crate::output::OutDir::prepare(out, "--out")?;
     let out = out_dir.staging();
@@ -37,20 +40,37 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
         PendingDepth::Stereo(_) => stereo.depth.clone(),
     };
     let k = spec.intrinsics;
-    image::save_buffer(out.join("color.png"), &color.rgb, k.width, k.height, image::ExtendedColorType::Rgb8).context("writing color.png")?;
+    image::save_buffer(
+        out.join("color.png"),
+        &color.rgb,
+        k.width,
+        k.height,
+        image::ExtendedColorType::Rgb8,
+    )
+    .context("writing color.png")?;
     let z16 = |name: &str, d: &[u16]| -> anyhow::Result<()> {
-        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(k.width, k.height, d.to_vec()).context("depth image size")?;
+        let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(
+            k.width,
+            k.height,
+            d.to_vec(),
+        )
+        .context("depth image size")?;
         img.save(out.join(name)).with_context(|| format!("writing {name}"))
     };
     z16("depth.png", &depth.depth_mm)?;
     z16("depth_stereo.png", &stereo.depth.depth_mm)?;
-    for (name, ir, (_, _, w, h)) in [("ir_left.png", &stereo.ir_left, stereo.left_window), ("ir_right.png", &stereo.ir_right, stereo.right_window)] {
+    for (name, ir, (_, _, w, h)) in [
+        ("ir_left.png", &stereo.ir_left, stereo.left_window),
+        ("ir_right.png", &stereo.ir_right, stereo.right_window),
+    ] {
         let grey: Vec<u8> = ir.iter().map(|&v| v as u8).collect();
-        image::save_buffer(out.join(name), &grey, w, h, image::ExtendedColorType::L8).with_context(|| format!("writing {name}"))?;
+        image::save_buffer(out.join(name), &grey, w, h, image::ExtendedColorType::L8)
+            .with_context(|| format!("writing {name}"))?;
     }
 
     let mut ply = String::new();
-    let (stamp, points) = sim.last_lidar().map_or((f64::NAN, vec![]), |f| (f.cloud.stamp_s, f.cloud.points.clone()));
+    let (stamp, points) =
+        sim.last_lidar().map_or((f64::NAN, vec![]), |f| (f.cloud.stamp_s, f.cloud.points.clone()));
     write!(ply, "ply\nformat ascii 1.0\ncomment tandem LiDAR frame at {stamp:.3} s, Livox Avia sensor frame (x forward, y left, z up)\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar intensity\nproperty float offset_s\nend_header\n", points.len()).ok();
     for p in &points {
         writeln!(ply, "{} {} {} {} {}", p.p.x, p.p.y, p.p.z, p.intensity, p.offset_s).ok();
@@ -62,7 +82,9 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
     let p_lidar = t_world_lidar.inverse() * Point3::from(uav);
     let t_cam_lidar = mounts.cam_lidar();
     let uv = k.project(&p_cam);
-    let drone_points = sim.last_lidar().map_or(0, |f| f.hit_geoms.iter().filter(|&&g| world.geom_body(g) == world.uav_body()).count());
+    let drone_points = sim.last_lidar().map_or(0, |f| {
+        f.hit_geoms.iter().filter(|&&g| world.geom_body(g) == world.uav_body()).count()
+    });
     let truth = json!({
         "time_s": sim.time(),
         "renderer": camera.adapter(),
@@ -74,10 +96,28 @@ pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Res
         "T_cam_lidar": { "translation_m": t_cam_lidar.translation.vector.as_slice(), "quaternion_wxyz": [t_cam_lidar.rotation.w, t_cam_lidar.rotation.i, t_cam_lidar.rotation.j, t_cam_lidar.rotation.k] },
         "lidar_frame": { "stamp_s": stamp, "points": points.len(), "drone_points": drone_points },
     });
-    std::fs::write(out.join("truth.json"), serde_json::to_string_pretty(&truth).context("serialising")? + "\n").context("writing truth.json")?;
-    const FILES: [&str; 7] = ["color.png", "depth.png", "depth_stereo.png", "ir_left.png", "ir_right.png", "cloud.ply", "truth.json"];
+    std::fs::write(
+        out.join("truth.json"),
+        serde_json::to_string_pretty(&truth).context("serialising")? + "\n",
+    )
+    .context("writing truth.json")?;
+    const FILES: [&str; 7] = [
+        "color.png",
+        "depth.png",
+        "depth_stereo.png",
+        "ir_left.png",
+        "ir_right.png",
+        "cloud.ply",
+        "truth.json",
+    ];
     let dir = out_dir.dir().display().to_string();
     out_dir.commit(&FILES, &FILES)?;
-    println!("wrote {dir}/{{{}}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})", FILES.join(","), sim.time(), points.len(), camera.adapter());
+    println!(
+        "wrote {dir}/{{{}}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})",
+        FILES.join(","),
+        sim.time(),
+        points.len(),
+        camera.adapter()
+    );
     Ok(())
 }

@@ -78,7 +78,11 @@ fn indoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
     let r = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
     let head = [r(rng, -3.0, 0.5), r(rng, -2.2, 2.2), r(rng, 1.0, 1.6)];
     let walk = rng.random_bool(0.4);
-    let path = if walk { format!("[{},{}]", arr(&head), arr(&[head[0], -head[1] * 0.5, head[2]])) } else { format!("[{}]", arr(&head)) };
+    let path = if walk {
+        format!("[{},{}]", arr(&head), arr(&[head[0], -head[1] * 0.5, head[2]]))
+    } else {
+        format!("[{}]", arr(&head))
+    };
     // The flight's centre: most of them a short way in front of the east wall (x = 3.5) or the
     // cabinets along it, else anywhere in the room's far half.
     let near_wall = rng.random_bool(0.7);
@@ -88,22 +92,55 @@ fn indoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
         0 => {
             let (l, w) = (r(rng, 1.0, 2.6), r(rng, 0.6, 1.8));
             let cx = if near_wall { 3.5 - r(rng, 0.3, 1.0) - l / 2.0 } else { r(rng, -0.5, 2.0) };
-            ("figure8", format!("{{kind=\"figure8\",center={},length_m={l:.2},width_m={w:.2},speed_mps={speed:.2}}}", arr(&[cx, r(rng, -1.5, 1.5), z])))
+            (
+                "figure8",
+                format!(
+                    "{{kind=\"figure8\",center={},length_m={l:.2},width_m={w:.2},speed_mps={speed:.2}}}",
+                    arr(&[cx, r(rng, -1.5, 1.5), z])
+                ),
+            )
         }
         1 => {
             let radius = r(rng, 0.4, 1.2);
             let cx = if near_wall { 3.5 - r(rng, 0.3, 1.0) - radius } else { r(rng, -0.5, 2.0) };
-            ("circle", format!("{{kind=\"circle\",center={},radius_m={radius:.2},speed_mps={speed:.2},height_m={z:.2}}}", arr(&[cx, r(rng, -1.5, 1.5)])))
+            (
+                "circle",
+                format!(
+                    "{{kind=\"circle\",center={},radius_m={radius:.2},speed_mps={speed:.2},height_m={z:.2}}}",
+                    arr(&[cx, r(rng, -1.5, 1.5)])
+                ),
+            )
         }
         _ => {
-            let x = |rng: &mut ChaCha8Rng| if near_wall { 3.5 - r(rng, 0.3, 1.0) } else { r(rng, -0.5, 2.5) };
-            let pts: Vec<String> = (0..4).map(|_| arr(&[x(rng), r(rng, -2.5, 2.5), r(rng, 0.5, 2.3)])).collect();
-            ("waypoints", format!("{{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.3,loop=true}}", pts.join(",")))
+            let x = |rng: &mut ChaCha8Rng| {
+                if near_wall { 3.5 - r(rng, 0.3, 1.0) } else { r(rng, -0.5, 2.5) }
+            };
+            let pts: Vec<String> =
+                (0..4).map(|_| arr(&[x(rng), r(rng, -2.5, 2.5), r(rng, 0.5, 2.3)])).collect();
+            (
+                "waypoints",
+                format!(
+                    "{{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.3,loop=true}}",
+                    pts.join(",")
+                ),
+            )
         }
     };
     let aim = if rng.random_bool(0.8) { "\"drone\"".to_string() } else { "\"fixed\"".to_string() };
-    let name = format!("indoor-{kind}{}{}", if near_wall { "-wall" } else { "" }, if walk { "-walk" } else { "" });
-    (name, vec![format!("uav.flight={flight}"), format!("rig.path={path}"), format!("rig.aim={aim}"), "rig.speed_mps=0.4".into()])
+    let name = format!(
+        "indoor-{kind}{}{}",
+        if near_wall { "-wall" } else { "" },
+        if walk { "-walk" } else { "" }
+    );
+    (
+        name,
+        vec![
+            format!("uav.flight={flight}"),
+            format!("rig.path={path}"),
+            format!("rig.aim={aim}"),
+            "rig.speed_mps=0.4".into(),
+        ],
+    )
 }
 
 /// An outdoor following flight, as `--set` overrides of scenes/outdoor_follow.toml.
@@ -126,47 +163,84 @@ fn outdoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
             let ahead = r(rng, 3.0, (dist - clear - 0.3).min(8.0));
             let side = r(rng, -3.0, 3.0);
             let (c, s) = (facing.cos(), facing.sin());
-            arr(&[start[0] + ahead * c - side * s, start[1] + ahead * s + side * c, r(rng, 0.5, 2.5)])
+            arr(&[
+                start[0] + ahead * c - side * s,
+                start[1] + ahead * s + side * c,
+                r(rng, 0.5, 2.5),
+            ])
         })
         .collect();
     let speed = r(rng, 0.5, 3.0);
-    let flight = format!("{{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.5,loop=true}}", pts.join(","));
+    let flight = format!(
+        "{{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.5,loop=true}}",
+        pts.join(",")
+    );
     let standoff = r(rng, 3.0, 6.0);
-    (format!("outdoor-{what}"), vec![format!("uav.flight={flight}"), format!("ugv.start={}", arr(&[start[0], start[1], facing.to_degrees()])), format!("follow.standoff_m={standoff:.1}")])
+    (
+        format!("outdoor-{what}"),
+        vec![
+            format!("uav.flight={flight}"),
+            format!("ugv.start={}", arr(&[start[0], start[1], facing.to_degrees()])),
+            format!("follow.standoff_m={standoff:.1}"),
+        ],
+    )
 }
 
 fn rmse_within(trace: &[sim::scorer::TrackSample], max_range: f64) -> (Option<f64>, usize) {
-    let errs: Vec<f64> = trace.iter().filter(|s| s.truth.coords.norm() <= max_range).filter_map(|s| s.estimate.map(|e| (e - s.truth).norm_squared())).collect();
+    let errs: Vec<f64> = trace
+        .iter()
+        .filter(|s| s.truth.coords.norm() <= max_range)
+        .filter_map(|s| s.estimate.map(|e| (e - s.truth).norm_squared()))
+        .collect();
     let n = trace.iter().filter(|s| s.truth.coords.norm() <= max_range).count();
     ((!errs.is_empty()).then(|| (errs.iter().sum::<f64>() / errs.len() as f64).sqrt()), n)
 }
 
 pub fn stress(a: StressArgs) -> Result<(), CliError> {
     if a.flights == 0 || !(a.duration_s.is_finite() && a.duration_s >= 2.0) {
-        return Err(CliError::BadInput(anyhow::anyhow!("--flights: expected at least 1, --duration-s at least 2 s; found {} and {}", a.flights, a.duration_s)));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--flights: expected at least 1, --duration-s at least 2 s; found {} and {}",
+            a.flights,
+            a.duration_s
+        )));
     }
     if !matches!(a.detector.as_str(), "learned" | "oracle") {
-        return Err(CliError::BadInput(anyhow::anyhow!("--detector: expected `learned` or `oracle`, found `{}`", a.detector)));
+        return Err(CliError::BadInput(anyhow::anyhow!(
+            "--detector: expected `learned` or `oracle`, found `{}`",
+            a.detector
+        )));
     }
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let mut results = Vec::new();
     for i in a.start..a.start + a.flights {
-        let mut rng = ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
         let indoor_flight = i % 2 == 0;
-        let base = repo.join(if indoor_flight { "scenes/indoor_tracking.toml" } else { "scenes/outdoor_follow.toml" });
+        let base = repo.join(if indoor_flight {
+            "scenes/indoor_tracking.toml"
+        } else {
+            "scenes/outdoor_follow.toml"
+        });
         let mut attempt = 0;
         let (name, sets, out, k) = loop {
             attempt += 1;
             let (name, drawn) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
             let mut sets = drawn.clone();
-            sets.extend([format!("duration_s={}", a.duration_s), format!("seed={}", a.seed * 1000 + i as u64), format!("detector.kind=\"{}\"", a.detector)]);
+            sets.extend([
+                format!("duration_s={}", a.duration_s),
+                format!("seed={}", a.seed * 1000 + i as u64),
+                format!("detector.kind=\"{}\"", a.detector),
+            ]);
             sets.extend(a.set.iter().cloned());
             let sc = sim::scenario::Scenario::load_with(&base, &a.config, &sets)?;
             // Indoors the drone stays 1–8 m from the head (the Avia is blind within 1 m).
             if let Some(h) = sc.handheld() {
                 let trajectory = sc.trajectory()?;
-                let ranges = (0..=(a.duration_s * 10.0) as usize).map(|k| k as f64 / 10.0).map(|t| (trajectory.at(t).p - h.path.at(t).p.xyz()).norm());
-                let (lo, hi) = ranges.fold((f64::MAX, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
+                let ranges = (0..=(a.duration_s * 10.0) as usize)
+                    .map(|k| k as f64 / 10.0)
+                    .map(|t| (trajectory.at(t).p - h.path.at(t).p.xyz()).norm());
+                let (lo, hi) =
+                    ranges.fold((f64::MAX, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
                 if (lo < 1.2 || hi > 8.0) && attempt < 50 {
                     continue;
                 }
@@ -179,16 +253,25 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
                 Ok(out) => break (name, drawn, out, sc.cfg.camera.intrinsics),
                 // A flight the scene cannot hold: draw another.
                 Err(e) if e.is_bad_input() && attempt < 50 => continue,
-                Err(e) => return Err(e).with_context(|| format!("flight {i} ({name})")).map_err(CliError::Failed),
+                Err(e) => {
+                    return Err(e)
+                        .with_context(|| format!("flight {i} ({name})"))
+                        .map_err(CliError::Failed);
+                }
             }
         };
         let t = out.score.tracker.as_ref().context("the tracker did not run")?;
         let (within, n5) = rmse_within(&out.tracker_trace, 5.0);
-        let mut ranges: Vec<f64> = out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
+        let mut ranges: Vec<f64> =
+            out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
         ranges.sort_by(f64::total_cmp);
         // Over the frames `locked_fraction` counts: from the first lock (the whole flight without one).
-        let since_lock = &out.tracker_trace[out.tracker_trace.iter().position(|s| s.estimate.is_some()).unwrap_or(0)..];
-        let in_view = since_lock.iter().filter(|s| sim::perception::drone_in_view(&k, &s.truth)).count() as f64 / since_lock.len().max(1) as f64;
+        let since_lock = &out.tracker_trace
+            [out.tracker_trace.iter().position(|s| s.estimate.is_some()).unwrap_or(0)..];
+        let in_view =
+            since_lock.iter().filter(|s| sim::perception::drone_in_view(&k, &s.truth)).count()
+                as f64
+                / since_lock.len().max(1) as f64;
         let r = FlightResult {
             name: format!("{i:02} {name}"),
             sets,
@@ -204,7 +287,19 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
             uav_max_tilt_deg: out.score.uav.max_tilt_deg,
         };
         let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
-        eprintln!("{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference", r.name, f(r.rmse_3d_m), f(r.p95_error_m), r.false_lock_fraction, r.locked_fraction, r.in_view_fraction, f(r.rmse_within_5m), r.seconds_within_5m, r.median_range_m, r.uav_reference_rmse_m);
+        eprintln!(
+            "{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference",
+            r.name,
+            f(r.rmse_3d_m),
+            f(r.p95_error_m),
+            r.false_lock_fraction,
+            r.locked_fraction,
+            r.in_view_fraction,
+            f(r.rmse_within_5m),
+            r.seconds_within_5m,
+            r.median_range_m,
+            r.uav_reference_rmse_m
+        );
         results.push(r);
     }
     let mut within: Vec<f64> = results.iter().filter_map(|r| r.rmse_within_5m).collect();

@@ -15,7 +15,9 @@ use serde::Deserialize;
 use sim::scorer::TrackerScorer;
 use tracker::detect::{BBox, Class, Detection, Detector, gate};
 use tracker::fusion::{Frame, Fusion, FusionConfig, Mode};
-use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, LidarPoint, PointCloud, RigidTransform};
+use tracker::sensors::{
+    CameraIntrinsics, ColorImage, DepthImage, LidarPoint, PointCloud, RigidTransform,
+};
 use tracker::stamp::to_s;
 use tracker::yolo::{YoloConfig, YoloDetector};
 
@@ -111,7 +113,13 @@ pub struct TrackDetector {
 
 impl Default for TrackDetector {
     fn default() -> Self {
-        TrackDetector { model: None, rate_hz: 0.0, latency_s: 0.06, confidence_gate: None, learned: YoloConfig::default() }
+        TrackDetector {
+            model: None,
+            rate_hz: 0.0,
+            latency_s: 0.06,
+            confidence_gate: None,
+            learned: YoloConfig::default(),
+        }
     }
 }
 
@@ -146,9 +154,15 @@ const REORDER_NS: u64 = 1_000_000_000;
 
 impl<'a> Bag<'a> {
     fn read(path: &'a Path, bytes: &'a [u8], keep: &[&str]) -> Result<Bag<'a>, CliError> {
-        let invalid = |e: mcap::McapError| bad(format!("{}: not a valid MCAP file ({e})", path.display()));
+        let invalid =
+            |e: mcap::McapError| bad(format!("{}: not a valid MCAP file ({e})", path.display()));
         // The summary (with the metadata index) is at the end: a file cut short has none.
-        let summary = mcap::Summary::read(bytes).map_err(invalid)?.ok_or_else(|| bad(format!("{}: the MCAP file has no summary (cut short while it was written?)", path.display())))?;
+        let summary = mcap::Summary::read(bytes).map_err(invalid)?.ok_or_else(|| {
+            bad(format!(
+                "{}: the MCAP file has no summary (cut short while it was written?)",
+                path.display()
+            ))
+        })?;
         let mut metadata = BTreeMap::new();
         for index in &summary.metadata_indexes {
             if index.name == METADATA {
@@ -160,11 +174,22 @@ impl<'a> Bag<'a> {
         for m in mcap::MessageStream::new(bytes).map_err(invalid)? {
             let m = m.map_err(invalid)?;
             if m.channel.message_encoding != "cdr" {
-                return Err(bad(format!("{}: topic {} is encoded as {:?}; expected ROS 2 CDR", path.display(), m.channel.topic, m.channel.message_encoding)));
+                return Err(bad(format!(
+                    "{}: topic {} is encoded as {:?}; expected ROS 2 CDR",
+                    path.display(),
+                    m.channel.topic,
+                    m.channel.message_encoding
+                )));
             }
-            topics.entry(m.channel.topic.clone()).or_insert_with(|| m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone()));
+            topics.entry(m.channel.topic.clone()).or_insert_with(|| {
+                m.channel.schema.as_ref().map_or(String::new(), |s| s.name.clone())
+            });
             if keep.contains(&m.channel.topic.as_str()) {
-                kept.push(Msg { topic: m.channel.topic.clone(), log_time: m.log_time, data: m.data });
+                kept.push(Msg {
+                    topic: m.channel.topic.clone(),
+                    log_time: m.log_time,
+                    data: m.data,
+                });
             }
         }
         Ok(Bag { path, bytes, kept, topics, metadata })
@@ -173,16 +198,27 @@ impl<'a> Bag<'a> {
     /// Every message in log-time order (those logged at one time in file order), read as it
     /// goes: at most `REORDER_NS` of them are held.
     fn replay(&self, mut each: impl FnMut(&Msg) -> Result<(), CliError>) -> Result<(), CliError> {
-        let invalid = |e: mcap::McapError| bad(format!("{}: not a valid MCAP file ({e})", self.path.display()));
+        let invalid = |e: mcap::McapError| {
+            bad(format!("{}: not a valid MCAP file ({e})", self.path.display()))
+        };
         let mut window: BTreeMap<(u64, u64), Msg> = BTreeMap::new();
         let mut emitted = 0u64;
         for (seq, m) in mcap::MessageStream::new(self.bytes).map_err(invalid)?.enumerate() {
             let m = m.map_err(invalid)?;
             if m.log_time < emitted {
-                return Err(bad(format!("{}: topic {}, message at {} ns is logged over {} s after a later one; rewrite the file in log-time order (mcap merge FILE -o SORTED)", self.path.display(), m.channel.topic, m.log_time, REORDER_NS / 1_000_000_000)));
+                return Err(bad(format!(
+                    "{}: topic {}, message at {} ns is logged over {} s after a later one; rewrite the file in log-time order (mcap merge FILE -o SORTED)",
+                    self.path.display(),
+                    m.channel.topic,
+                    m.log_time,
+                    REORDER_NS / 1_000_000_000
+                )));
             }
             let latest = m.log_time;
-            window.insert((m.log_time, seq as u64), Msg { topic: m.channel.topic.clone(), log_time: m.log_time, data: m.data });
+            window.insert(
+                (m.log_time, seq as u64),
+                Msg { topic: m.channel.topic.clone(), log_time: m.log_time, data: m.data },
+            );
             while window.first_key_value().is_some_and(|((t, _), _)| t + REORDER_NS <= latest) {
                 let (_, m) = window.pop_first().expect("not empty");
                 emitted = m.log_time;
@@ -197,33 +233,73 @@ impl<'a> Bag<'a> {
 
     /// Checks a topic: present with the expected type, or absent where that is allowed (an
     /// optional topic left at its default name, or set to "" to do without it).
-    fn topic(&self, key: &str, name: &str, expected: &ros2::MsgType, required: bool, named: bool) -> Result<bool, CliError> {
+    fn topic(
+        &self,
+        key: &str,
+        name: &str,
+        expected: &ros2::MsgType,
+        required: bool,
+        named: bool,
+    ) -> Result<bool, CliError> {
         match self.topics.get(name) {
             Some(s) if s == expected.name => Ok(true),
-            Some(s) => Err(bad(format!("{}: topic {name} (topics.{key}) is {s}; expected {}", self.path.display(), expected.name))),
+            Some(s) => Err(bad(format!(
+                "{}: topic {name} (topics.{key}) is {s}; expected {}",
+                self.path.display(),
+                expected.name
+            ))),
             None if name.is_empty() && !required => Ok(false),
-            None if required || named => Err(bad(format!("{}: topic {name:?} (topics.{key}, {}) is not in the file; its topics are {}", self.path.display(), expected.name, self.topics.keys().cloned().collect::<Vec<_>>().join(", ")))),
+            None if required || named => Err(bad(format!(
+                "{}: topic {name:?} (topics.{key}, {}) is not in the file; its topics are {}",
+                self.path.display(),
+                expected.name,
+                self.topics.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))),
             None => Ok(false),
         }
     }
 
     fn decode<T: serde::de::DeserializeOwned>(&self, m: &Msg) -> Result<T, CliError> {
-        ros2::decode::<T>(&m.data).map_err(|e| bad(format!("{}: topic {}, message at {} ns: {e}", self.path.display(), m.topic, m.log_time)))
+        ros2::decode::<T>(&m.data).map_err(|e| {
+            bad(format!(
+                "{}: topic {}, message at {} ns: {e}",
+                self.path.display(),
+                m.topic,
+                m.log_time
+            ))
+        })
     }
 
     fn meta<T: std::str::FromStr>(&self, key: &str) -> Result<Option<T>, CliError> {
-        self.metadata.get(key).map(|v| v.parse::<T>().map_err(|_| bad(format!("{}: metadata tandem.{key} = {v:?} is not a valid value", self.path.display())))).transpose()
+        self.metadata
+            .get(key)
+            .map(|v| {
+                v.parse::<T>().map_err(|_| {
+                    bad(format!(
+                        "{}: metadata tandem.{key} = {v:?} is not a valid value",
+                        self.path.display()
+                    ))
+                })
+            })
+            .transpose()
     }
 }
 
 fn iso(p: &ros2::Pose) -> Isometry3<f64> {
     let (t, q) = (p.position, p.orientation);
-    Isometry3::from_parts(Translation3::new(t.x, t.y, t.z), UnitQuaternion::new_unchecked(Quaternion::new(q.w, q.x, q.y, q.z)))
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, t.z),
+        UnitQuaternion::new_unchecked(Quaternion::new(q.w, q.x, q.y, q.z)),
+    )
 }
 
 /// T_cam_lidar from /tf_static: the direct transform when one frame is the other's parent, else
 /// through their common ancestor.
-fn extrinsic(edges: &HashMap<String, (String, Isometry3<f64>)>, cam: &str, lidar: &str) -> Option<RigidTransform> {
+fn extrinsic(
+    edges: &HashMap<String, (String, Isometry3<f64>)>,
+    cam: &str,
+    lidar: &str,
+) -> Option<RigidTransform> {
     match (edges.get(lidar), edges.get(cam)) {
         (Some((parent, t)), _) if parent == cam => return Some(*t),
         (_, Some((parent, t))) if parent == lidar => return Some(t.inverse()),
@@ -240,7 +316,8 @@ fn extrinsic(edges: &HashMap<String, (String, Isometry3<f64>)>, cam: &str, lidar
         (f, t)
     };
     let ((root_c, t_c), (root_l, t_l)) = (to_root(cam), to_root(lidar));
-    (root_c == root_l && (edges.contains_key(cam) || edges.contains_key(lidar))).then(|| t_c.inverse() * t_l)
+    (root_c == root_l && (edges.contains_key(cam) || edges.contains_key(lidar)))
+        .then(|| t_c.inverse() * t_l)
 }
 
 /// A LiDAR frame from a PointCloud2 with x, y, z (float32) and, if present, intensity (float32)
@@ -249,49 +326,107 @@ fn cloud(m: &ros2::PointCloud2, duration_s: f64) -> Result<PointCloud, String> {
     if m.is_bigendian {
         return Err("big-endian points are not supported".into());
     }
-    let field = |name: &str, datatype: u8| m.fields.iter().find(|f| f.name == name && f.datatype == datatype).map(|f| f.offset as usize);
-    let (Some(x), Some(y), Some(z)) = (field("x", ros2::FLOAT32), field("y", ros2::FLOAT32), field("z", ros2::FLOAT32)) else {
+    let field = |name: &str, datatype: u8| {
+        m.fields
+            .iter()
+            .find(|f| f.name == name && f.datatype == datatype)
+            .map(|f| f.offset as usize)
+    };
+    let (Some(x), Some(y), Some(z)) =
+        (field("x", ros2::FLOAT32), field("y", ros2::FLOAT32), field("z", ros2::FLOAT32))
+    else {
         return Err("expected float32 fields x, y and z".into());
     };
     let (intensity, time) = (field("intensity", ros2::FLOAT32), field("timestamp", ros2::FLOAT64));
     let (step, n) = (m.point_step as usize, (m.width * m.height) as usize);
-    let widest = [Some(x + 4), Some(y + 4), Some(z + 4), intensity.map(|o| o + 4), time.map(|o| o + 8)].into_iter().flatten().max().unwrap_or(0);
+    let widest =
+        [Some(x + 4), Some(y + 4), Some(z + 4), intensity.map(|o| o + 4), time.map(|o| o + 8)]
+            .into_iter()
+            .flatten()
+            .max()
+            .unwrap_or(0);
     if widest > step || m.data.len() < n * step {
-        return Err(format!("{n} points of {step} bytes need {} bytes; the message has {}", n * step, m.data.len()));
+        return Err(format!(
+            "{n} points of {step} bytes need {} bytes; the message has {}",
+            n * step,
+            m.data.len()
+        ));
     }
     let base_ns = m.header.stamp.ns();
     let f32_at = |p: &[u8], o: usize| f32::from_le_bytes(p[o..o + 4].try_into().expect("4 bytes"));
     let points = m.data.chunks_exact(step).take(n).map(|p| LidarPoint {
         p: Point3::new(f32_at(p, x), f32_at(p, y), f32_at(p, z)),
-        offset_s: time.map_or(0.0, |o| ((f64::from_le_bytes(p[o..o + 8].try_into().expect("8 bytes")) - base_ns as f64) / 1e9) as f32),
+        offset_s: time.map_or(0.0, |o| {
+            ((f64::from_le_bytes(p[o..o + 8].try_into().expect("8 bytes")) - base_ns as f64) / 1e9)
+                as f32
+        }),
         intensity: intensity.map_or(0, |o| f32_at(p, o).clamp(0.0, 255.0) as u8),
     });
-    Ok(PointCloud { stamp_s: to_s(base_ns), duration_s, points: points.filter(|q| q.p.coords.iter().all(|v| v.is_finite())).collect() })
+    Ok(PointCloud {
+        stamp_s: to_s(base_ns),
+        duration_s,
+        points: points.filter(|q| q.p.coords.iter().all(|v| v.is_finite())).collect(),
+    })
 }
 
 fn depth_image(m: &ros2::Image) -> Result<DepthImage, String> {
     let n = (m.width * m.height) as usize;
     let depth_mm: Vec<u16> = match m.encoding.as_str() {
-        "16UC1" | "mono16" if m.data.len() >= n * 2 => m.data.chunks_exact(2).take(n).map(|b| u16::from_le_bytes([b[0], b[1]])).collect(),
-        "32FC1" if m.data.len() >= n * 4 => m.data.chunks_exact(4).take(n).map(|b| (f32::from_le_bytes(b.try_into().expect("4 bytes")) * 1000.0).clamp(0.0, 65535.0) as u16).collect(),
-        e => return Err(format!("expected a 16UC1 (mm) or 32FC1 (m) depth image of {}x{}; found {e} with {} bytes", m.width, m.height, m.data.len())),
+        "16UC1" | "mono16" if m.data.len() >= n * 2 => {
+            m.data.chunks_exact(2).take(n).map(|b| u16::from_le_bytes([b[0], b[1]])).collect()
+        }
+        "32FC1" if m.data.len() >= n * 4 => m
+            .data
+            .chunks_exact(4)
+            .take(n)
+            .map(|b| {
+                (f32::from_le_bytes(b.try_into().expect("4 bytes")) * 1000.0).clamp(0.0, 65535.0)
+                    as u16
+            })
+            .collect(),
+        e => {
+            return Err(format!(
+                "expected a 16UC1 (mm) or 32FC1 (m) depth image of {}x{}; found {e} with {} bytes",
+                m.width,
+                m.height,
+                m.data.len()
+            ));
+        }
     };
-    Ok(DepthImage { stamp_s: to_s(m.header.stamp.ns()), width: m.width, height: m.height, depth_mm })
+    Ok(DepthImage {
+        stamp_s: to_s(m.header.stamp.ns()),
+        width: m.width,
+        height: m.height,
+        depth_mm,
+    })
 }
 
 fn color_image(m: &ros2::Image) -> Result<ColorImage, String> {
     let n = (m.width * m.height) as usize;
     let rgb = match m.encoding.as_str() {
         "rgb8" if m.data.len() >= n * 3 => m.data[..n * 3].to_vec(),
-        "bgr8" if m.data.len() >= n * 3 => m.data[..n * 3].chunks_exact(3).flat_map(|c| [c[2], c[1], c[0]]).collect(),
-        e => return Err(format!("expected an rgb8 or bgr8 image of {}x{}; found {e} with {} bytes", m.width, m.height, m.data.len())),
+        "bgr8" if m.data.len() >= n * 3 => {
+            m.data[..n * 3].chunks_exact(3).flat_map(|c| [c[2], c[1], c[0]]).collect()
+        }
+        e => {
+            return Err(format!(
+                "expected an rgb8 or bgr8 image of {}x{}; found {e} with {} bytes",
+                m.width,
+                m.height,
+                m.data.len()
+            ));
+        }
     };
     Ok(ColorImage { stamp_s: to_s(m.header.stamp.ns()), width: m.width, height: m.height, rgb })
 }
 
 /// The item stamped nearest `stamp_ns`, if within `within_ns`.
 fn nearest<T>(items: &VecDeque<(i64, T)>, stamp_ns: i64, within_ns: i64) -> Option<&T> {
-    items.iter().min_by_key(|(s, _)| (s - stamp_ns).abs()).filter(|(s, _)| (s - stamp_ns).abs() <= within_ns).map(|(_, x)| x)
+    items
+        .iter()
+        .min_by_key(|(s, _)| (s - stamp_ns).abs())
+        .filter(|(s, _)| (s - stamp_ns).abs() <= within_ns)
+        .map(|(_, x)| x)
 }
 
 /// The truth at time t: the sample stamped t, else linear between its neighbours.
@@ -322,31 +457,61 @@ pub struct Tracked {
 /// The topics file, and the topic keys it names (those topics must be in the bag).
 fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<String>), CliError> {
     let Some(p) = path else { return Ok((TopicsFile::default(), vec![])) };
-    let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
+    let text = std::fs::read_to_string(p)
+        .map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
     let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-    let table: toml::Table = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-    Ok((cfg, table.get("topics").and_then(|t| t.as_table()).map_or(vec![], |t| t.keys().cloned().collect())))
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    Ok((
+        cfg,
+        table
+            .get("topics")
+            .and_then(|t| t.as_table())
+            .map_or(vec![], |t| t.keys().cloned().collect()),
+    ))
 }
 
 /// The tracker's settings: the topics file's `[tracker]` laid over the run's (the bag's metadata
 /// `tandem.tracker`), so that one key changes one thing; either alone; else the defaults.
-fn tracker_settings(file: &Path, metadata: Option<&String>, keys: Option<&toml::Table>, topics_file: Option<&Path>) -> Result<FusionConfig, CliError> {
-    let in_metadata = |msg: String| bad(format!("{}: metadata tandem.tracker is not a tracker's settings ({msg})", file.display()));
+fn tracker_settings(
+    file: &Path,
+    metadata: Option<&String>,
+    keys: Option<&toml::Table>,
+    topics_file: Option<&Path>,
+) -> Result<FusionConfig, CliError> {
+    let in_metadata = |msg: String| {
+        bad(format!(
+            "{}: metadata tandem.tracker is not a tracker's settings ({msg})",
+            file.display()
+        ))
+    };
     let mut root = toml::Table::new();
     if let Some(text) = metadata {
-        root.insert("tracker".into(), toml::Value::Table(toml::from_str(text).map_err(|e| in_metadata(e.to_string()))?));
+        root.insert(
+            "tracker".into(),
+            toml::Value::Table(toml::from_str(text).map_err(|e| in_metadata(e.to_string()))?),
+        );
     }
     let where_ = topics_file.map_or(String::new(), |p| p.display().to_string());
     if let Some(keys) = keys {
-        sim::scenario::lay_over(&mut root, &toml::Table::from_iter([("tracker".to_string(), toml::Value::Table(keys.clone()))]))
-            .map_err(|(path, msg)| bad(format!("{where_}: {}: {msg}", sim::scenario::key_string(&path))))?;
+        sim::scenario::lay_over(
+            &mut root,
+            &toml::Table::from_iter([("tracker".to_string(), toml::Value::Table(keys.clone()))]),
+        )
+        .map_err(|(path, msg)| {
+            bad(format!("{where_}: {}: {msg}", sim::scenario::key_string(&path)))
+        })?;
     }
-    let tracker = toml::Value::Table(root.remove("tracker").and_then(|t| t.as_table().cloned()).unwrap_or_default());
+    let tracker = toml::Value::Table(
+        root.remove("tracker").and_then(|t| t.as_table().cloned()).unwrap_or_default(),
+    );
     serde_path_to_error::deserialize(tracker).map_err(|e| {
         let key = e.path().to_string();
         let msg = e.into_inner().to_string();
         match (keys, metadata) {
-            (Some(_), Some(_)) => bad(format!("{where_}: tracker.{key}: {msg} (laid over the run's [tracker])")),
+            (Some(_), Some(_)) => {
+                bad(format!("{where_}: tracker.{key}: {msg} (laid over the run's [tracker])"))
+            }
             (Some(_), None) => bad(format!("{where_}: tracker.{key}: {msg}")),
             (None, _) => in_metadata(format!("tracker.{key}: {msg}")),
         }
@@ -357,14 +522,21 @@ fn tracker_settings(file: &Path, metadata: Option<&String>, keys: Option<&toml::
 fn bag_extrinsic(bag: &Bag, cfg: &TopicsFile, base: &Path) -> Result<RigidTransform, CliError> {
     if let Some(f) = &cfg.extrinsic {
         let f = base.join(f);
-        return tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|e| bad(format!("extrinsic {}: {e}", f.display())));
+        return tracker::extrinsic::ExtrinsicFile::load(&f)
+            .map_err(|e| bad(format!("extrinsic {}: {e}", f.display())));
     }
     let mut edges = HashMap::new();
     for m in bag.kept.iter().filter(|m| m.topic == cfg.topics.tf_static) {
         let tf: ros2::TfMessage = bag.decode(m)?;
         for e in tf.transforms {
             let tr = e.transform;
-            edges.insert(e.child_frame_id, (e.header.frame_id, iso(&ros2::Pose { position: tr.translation, orientation: tr.rotation })));
+            edges.insert(
+                e.child_frame_id,
+                (
+                    e.header.frame_id,
+                    iso(&ros2::Pose { position: tr.translation, orientation: tr.rotation }),
+                ),
+            );
         }
     }
     let (cam, lidar) = (&cfg.frames.camera, &cfg.frames.lidar);
@@ -375,15 +547,32 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     let (cfg, named) = read_topics_file(topics_file)?;
     let named = |key: &str| named.iter().any(|k| k == key);
     let base = topics_file.and_then(Path::parent).unwrap_or(Path::new("."));
-    let bytes = std::fs::read(file).map_err(|e| bad(format!("{}: cannot read the MCAP file ({e})", file.display())))?;
+    let bytes = std::fs::read(file)
+        .map_err(|e| bad(format!("{}: cannot read the MCAP file ({e})", file.display())))?;
     let t = &cfg.topics;
-    let bag = Bag::read(file, &bytes, &[&t.camera_info, &t.tf_static, &t.truth_drone, &t.truth_camera])?;
+    let bag =
+        Bag::read(file, &bytes, &[&t.camera_info, &t.tf_static, &t.truth_drone, &t.truth_camera])?;
     bag.topic("lidar", &t.lidar, &ros2::POINT_CLOUD2, true, true)?;
     bag.topic("camera_info", &t.camera_info, &ros2::CAMERA_INFO, true, true)?;
-    let has_boxes = bag.topic("detections", &t.detections, &ros2::DETECTION2D_ARRAY, false, named("detections"))?;
+    let has_boxes = bag.topic(
+        "detections",
+        &t.detections,
+        &ros2::DETECTION2D_ARRAY,
+        false,
+        named("detections"),
+    )?;
     let has_pose = bag.topic("pose", &t.pose, &ros2::POSE_STAMPED, false, named("pose"))?;
-    let has_truth = bag.topic("truth_drone", &t.truth_drone, &ros2::POSE_STAMPED, false, named("truth_drone"))? & bag.topic("truth_camera", &t.truth_camera, &ros2::POSE_STAMPED, false, named("truth_camera"))?;
-    let tracker_cfg = tracker_settings(file, bag.metadata.get("tracker"), cfg.tracker.as_ref(), topics_file)?;
+    let has_truth =
+        bag.topic("truth_drone", &t.truth_drone, &ros2::POSE_STAMPED, false, named("truth_drone"))?
+            & bag.topic(
+                "truth_camera",
+                &t.truth_camera,
+                &ros2::POSE_STAMPED,
+                false,
+                named("truth_camera"),
+            )?;
+    let tracker_cfg =
+        tracker_settings(file, bag.metadata.get("tracker"), cfg.tracker.as_ref(), topics_file)?;
     tracker_cfg.validate().map_err(|(key, msg)| bad(format!("tracker.{key}: {msg}")))?;
     let needs_depth = tracker_cfg.mode != Mode::LidarOnly;
     if needs_depth {
@@ -393,18 +582,31 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
         bag.topic("color", &t.color, &ros2::IMAGE, true, true)?;
     }
     if tracker_cfg.frame == Frame::World && !has_pose {
-        return Err(bad(format!("{}: the world-frame tracker needs the camera's pose, and topic {} (topics.pose) is not in the file; set tracker.frame = \"camera\" or name the pose topic", file.display(), t.pose)));
+        return Err(bad(format!(
+            "{}: the world-frame tracker needs the camera's pose, and topic {} (topics.pose) is not in the file; set tracker.frame = \"camera\" or name the pose topic",
+            file.display(),
+            t.pose
+        )));
     }
     let lidar_hz = cfg.lidar_hz.or(bag.meta("lidar_hz")?).unwrap_or(10.0);
     let false_lock_m = cfg.false_lock_m.or(bag.meta("false_lock_m")?).unwrap_or(0.5);
-    let confidence_gate = cfg.detector.confidence_gate.or(bag.meta("confidence_gate")?).unwrap_or(0.9);
+    let confidence_gate =
+        cfg.detector.confidence_gate.or(bag.meta("confidence_gate")?).unwrap_or(0.9);
     if !(lidar_hz.is_finite() && lidar_hz > 0.0) {
         return Err(bad(format!("lidar_hz: expected a positive rate, found {lidar_hz}")));
     }
 
     // Intrinsics and the extrinsic come first: the tracker cannot start without them.
-    let info: ros2::CameraInfo = bag.decode(bag.kept.iter().find(|m| m.topic == t.camera_info).expect("checked above"))?;
-    let k = CameraIntrinsics { width: info.width, height: info.height, fx: info.k[0], fy: info.k[4], cx: info.k[2], cy: info.k[5] };
+    let info: ros2::CameraInfo =
+        bag.decode(bag.kept.iter().find(|m| m.topic == t.camera_info).expect("checked above"))?;
+    let k = CameraIntrinsics {
+        width: info.width,
+        height: info.height,
+        fx: info.k[0],
+        fy: info.k[4],
+        cx: info.k[2],
+        cy: info.k[5],
+    };
     let t_cam_lidar = bag_extrinsic(&bag, &cfg, base)?;
     let truth = |name: &str| -> Result<Vec<(i64, Isometry3<f64>)>, CliError> {
         let mut v = Vec::new();
@@ -419,8 +621,14 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     let mut detector = if has_boxes {
         None
     } else {
-        let model = cfg.detector.model.as_ref().map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/uav_detector.onnx"), |m| base.join(m));
-        Some(YoloDetector::load(&model, &sim::detector::ort_library(), cfg.detector.learned.clone()).map_err(|e| bad(format!("detector.model {}: {e}", model.display())))?)
+        let model = cfg.detector.model.as_ref().map_or_else(
+            || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/uav_detector.onnx"),
+            |m| base.join(m),
+        );
+        Some(
+            YoloDetector::load(&model, &sim::detector::ort_library(), cfg.detector.learned.clone())
+                .map_err(|e| bad(format!("detector.model {}: {e}", model.display())))?,
+        )
     };
 
     let mode = tracker_cfg.mode;
@@ -431,7 +639,11 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     let mut due: VecDeque<(u64, i64, Detection)> = VecDeque::new();
     let mut next_image_ns = 0u64;
     let (mut frames, mut boxes, mut without_depth) = (0u64, 0u64, 0u64);
-    let mut apply = |fusion: &mut Fusion, scorer: &mut TrackerScorer, depth: &VecDeque<(i64, DepthImage)>, stamp_ns: i64, d: Detection| {
+    let mut apply = |fusion: &mut Fusion,
+                     scorer: &mut TrackerScorer,
+                     depth: &VecDeque<(i64, DepthImage)>,
+                     stamp_ns: i64,
+                     d: Detection| {
         // The depth image of the box's image: the one nearest its stamp (aligned depth may be
         // stamped by the depth sensor, a few ms off the colour frame).
         let image_depth = nearest(depth, stamp_ns, DEPTH_MATCH_NS);
@@ -453,7 +665,8 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
             fusion.on_pose(to_s(p.header.stamp.ns()), iso(&p.pose));
         } else if topic == t.depth && needs_depth {
             let image: ros2::Image = bag.decode(m)?;
-            let d = depth_image(&image).map_err(|e| bad(format!("{}: topic {}: {e}", file.display(), t.depth)))?;
+            let d = depth_image(&image)
+                .map_err(|e| bad(format!("{}: topic {}: {e}", file.display(), t.depth)))?;
             let stamp = image.header.stamp.ns();
             depth.retain(|(s, _)| *s > stamp - 2_000_000_000);
             depth.push_back((stamp, d));
@@ -463,9 +676,21 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
                 .detections
                 .iter()
                 .map(|d| {
-                    let best = d.results.iter().max_by(|x, y| x.hypothesis.score.total_cmp(&y.hypothesis.score));
+                    let best = d
+                        .results
+                        .iter()
+                        .max_by(|x, y| x.hypothesis.score.total_cmp(&y.hypothesis.score));
                     let b = d.bbox;
-                    Detection { class: Class::Uav, confidence: best.map_or(1.0, |h| h.hypothesis.score), bbox: BBox::from_center_size(b.center.position.x, b.center.position.y, b.size_x, b.size_y) }
+                    Detection {
+                        class: Class::Uav,
+                        confidence: best.map_or(1.0, |h| h.hypothesis.score),
+                        bbox: BBox::from_center_size(
+                            b.center.position.x,
+                            b.center.position.y,
+                            b.size_x,
+                            b.size_y,
+                        ),
+                    }
                 })
                 .collect();
             if let Some(d) = gate(&dets, confidence_gate) {
@@ -473,10 +698,15 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
             }
         } else if topic == t.color && !has_boxes && m.log_time >= next_image_ns {
             let image: ros2::Image = bag.decode(m)?;
-            let img = color_image(&image).map_err(|e| bad(format!("{}: topic {}: {e}", file.display(), t.color)))?;
+            let img = color_image(&image)
+                .map_err(|e| bad(format!("{}: topic {}: {e}", file.display(), t.color)))?;
             let yolo = detector.as_mut().expect("made when no boxes are recorded");
             if let Some(d) = gate(&yolo.detect(&img), confidence_gate) {
-                due.push_back((m.log_time + tracker::stamp::to_ns(cfg.detector.latency_s) as u64, image.header.stamp.ns(), d));
+                due.push_back((
+                    m.log_time + tracker::stamp::to_ns(cfg.detector.latency_s) as u64,
+                    image.header.stamp.ns(),
+                    d,
+                ));
             }
             if cfg.detector.rate_hz > 0.0 {
                 next_image_ns = m.log_time + (1e9 / cfg.detector.rate_hz) as u64;
@@ -486,11 +716,20 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
                 let (_, stamp, d) = due.pop_front().expect("front exists");
                 apply(&mut fusion, &mut scorer, &depth, stamp, d);
             }
-            let c = cloud(&bag.decode(m)?, 1.0 / lidar_hz).map_err(|e| bad(format!("{}: topic {}, message at {} ns: {e}", file.display(), t.lidar, m.log_time)))?;
+            let c = cloud(&bag.decode(m)?, 1.0 / lidar_hz).map_err(|e| {
+                bad(format!(
+                    "{}: topic {}, message at {} ns: {e}",
+                    file.display(),
+                    t.lidar,
+                    m.log_time
+                ))
+            })?;
             let est = fusion.on_lidar(&c);
             frames += 1;
             let t_ns = m.log_time as i64;
-            if let (Some(drone), Some(cam)) = (truth_at(&truth_drone, t_ns), truth_at(&truth_camera, t_ns)) {
+            if let (Some(drone), Some(cam)) =
+                (truth_at(&truth_drone, t_ns), truth_at(&truth_camera, t_ns))
+            {
                 scorer.frame(to_s(t_ns), &est, &cam, &Vector3::from(drone.translation.vector));
             }
         }
@@ -499,7 +738,16 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     let duration_s = bag.meta("duration_s")?.unwrap_or(to_s((last - first.unwrap_or(0)) as i64));
     let source = if has_boxes { "recorded boxes" } else { "the learned detector" };
     let scored = scorer.lidar_frames() > 0;
-    Ok(Tracked { score: scored.then(|| scorer.score(sim::run::mode_name(mode), duration_s, lidar_hz, fusion.reinit_count)), samples: scorer.samples().to_vec(), frames, boxes, without_depth, source })
+    Ok(Tracked {
+        score: scored.then(|| {
+            scorer.score(sim::run::mode_name(mode), duration_s, lidar_hz, fusion.reinit_count)
+        }),
+        samples: scorer.samples().to_vec(),
+        frames,
+        boxes,
+        without_depth,
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -509,11 +757,24 @@ mod tests {
     /// An MCAP in memory with one PoseStamped topic logged at these times, in this order.
     fn bag_bytes(log_times_ms: &[u64]) -> Vec<u8> {
         let mut w = mcap::Writer::new(std::io::Cursor::new(Vec::new())).unwrap();
-        let schema = w.add_schema(ros2::POSE_STAMPED.name, "ros2msg", ros2::POSE_STAMPED.schema().as_bytes()).unwrap();
+        let schema = w
+            .add_schema(ros2::POSE_STAMPED.name, "ros2msg", ros2::POSE_STAMPED.schema().as_bytes())
+            .unwrap();
         let ch = w.add_channel(schema, "/p", "cdr", &BTreeMap::new()).unwrap();
         for (i, &ms) in log_times_ms.iter().enumerate() {
-            let msg = ros2::PoseStamped { header: ros2::Header::default(), pose: ros2::Pose { position: ros2::Vector3 { x: i as f64, ..Default::default() }, ..Default::default() } };
-            let h = mcap::records::MessageHeader { channel_id: ch, sequence: i as u32, log_time: ms * 1_000_000, publish_time: ms * 1_000_000 };
+            let msg = ros2::PoseStamped {
+                header: ros2::Header::default(),
+                pose: ros2::Pose {
+                    position: ros2::Vector3 { x: i as f64, ..Default::default() },
+                    ..Default::default()
+                },
+            };
+            let h = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: i as u32,
+                log_time: ms * 1_000_000,
+                publish_time: ms * 1_000_000,
+            };
             w.write_to_known_channel(&h, &ros2::encode(&msg)).unwrap();
         }
         w.finish().unwrap();
@@ -537,9 +798,15 @@ mod tests {
     #[test]
     fn messages_are_replayed_in_log_time_order_within_the_window() {
         // Interleaved threads a few ms apart, ties kept in file order.
-        assert_eq!(order(&bag_bytes(&[0, 30, 10, 20, 20, 1500, 1200, 2600])).unwrap(), [0, 10, 20, 20, 30, 1200, 1500, 2600]);
+        assert_eq!(
+            order(&bag_bytes(&[0, 30, 10, 20, 20, 1500, 1200, 2600])).unwrap(),
+            [0, 10, 20, 20, 30, 1200, 1500, 2600]
+        );
         let late = order(&bag_bytes(&[0, 1500, 3000, 1000])).unwrap_err();
-        assert!(late.contains("message at 1000000000 ns is logged over 1 s after a later one"), "{late}");
+        assert!(
+            late.contains("message at 1000000000 ns is logged over 1 s after a later one"),
+            "{late}"
+        );
     }
 
     #[test]
@@ -552,14 +819,26 @@ mod tests {
 
     #[test]
     fn the_extrinsic_comes_from_tf_static_directly_or_through_a_common_parent() {
-        let t_cl = Isometry3::from_parts(Translation3::new(0.1, -0.02, 0.03), UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3));
+        let t_cl = Isometry3::from_parts(
+            Translation3::new(0.1, -0.02, 0.03),
+            UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
+        );
         let direct = HashMap::from([("lidar".to_string(), ("cam".to_string(), t_cl))]);
         assert_eq!(extrinsic(&direct, "cam", "lidar"), Some(t_cl));
         assert_eq!(extrinsic(&direct, "lidar", "cam"), Some(t_cl.inverse()));
-        let base_cam = Isometry3::from_parts(Translation3::new(0.2, 0.0, 0.5), UnitQuaternion::from_euler_angles(-1.57, 0.0, -1.57));
-        let tree = HashMap::from([("cam".to_string(), ("base_link".to_string(), base_cam)), ("lidar".to_string(), ("base_link".to_string(), base_cam * t_cl))]);
+        let base_cam = Isometry3::from_parts(
+            Translation3::new(0.2, 0.0, 0.5),
+            UnitQuaternion::from_euler_angles(-1.57, 0.0, -1.57),
+        );
+        let tree = HashMap::from([
+            ("cam".to_string(), ("base_link".to_string(), base_cam)),
+            ("lidar".to_string(), ("base_link".to_string(), base_cam * t_cl)),
+        ]);
         let t = extrinsic(&tree, "cam", "lidar").unwrap();
-        assert!((t.translation.vector - t_cl.translation.vector).norm() < 1e-12 && t.rotation.angle_to(&t_cl.rotation) < 1e-12);
+        assert!(
+            (t.translation.vector - t_cl.translation.vector).norm() < 1e-12
+                && t.rotation.angle_to(&t_cl.rotation) < 1e-12
+        );
         assert_eq!(extrinsic(&tree, "cam", "radar"), None);
     }
 }

@@ -17,7 +17,9 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
 /// A one-second hover in the VICON room, to break one key at a time.
 fn base() -> String {
     let scene = repo().join("scenes/indoor_vicon.xml").display().to_string();
-    format!("scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav.flight]\nkind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n")
+    format!(
+        "scene = \"{scene}\"\nduration_s = 1.0\nseed = 3\n\n[uav.flight]\nkind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n\n[ugv]\nstart = [-1.0, 0.0, 0.0]\n"
+    )
 }
 
 fn stderr(out: &Output) -> String {
@@ -26,7 +28,12 @@ fn stderr(out: &Output) -> String {
 
 fn assert_exit(out: &Output, code: i32, must_mention: &[&str]) {
     let err = stderr(out);
-    assert_eq!(out.status.code(), Some(code), "expected exit {code}, got {:?}; stderr: {err}", out.status.code());
+    assert_eq!(
+        out.status.code(),
+        Some(code),
+        "expected exit {code}, got {:?}; stderr: {err}",
+        out.status.code()
+    );
     for m in must_mention {
         assert!(err.contains(m), "stderr does not mention `{m}`: {err}");
     }
@@ -42,25 +49,61 @@ fn values_no_world_can_hold_are_refused_before_the_run() {
         args.extend(sets.iter().flat_map(|s| ["--set", *s]));
         tandem(&args)
     };
-    assert_exit(&run(&["lidar.points_per_s=1e12"]), 2, &["--set", "lidar.points_per_s", "1 to 5,000,000"]);
-    assert_exit(&run(&["uav.flight.position=[0,0,-1]"]), 2, &["--set", "uav.flight", "inside the scene's geom `floor`"]);
-    assert_exit(&run(&["uav.flight.position=[0,3.45,1]"]), 2, &["--set", "uav.flight", "wall_north"]);
-    assert_exit(&run(&["uav.flight.position=[1e9,0,1]"]), 2, &["uav.flight", "off the scene's floor"]);
+    assert_exit(
+        &run(&["lidar.points_per_s=1e12"]),
+        2,
+        &["--set", "lidar.points_per_s", "1 to 5,000,000"],
+    );
+    assert_exit(
+        &run(&["uav.flight.position=[0,0,-1]"]),
+        2,
+        &["--set", "uav.flight", "inside the scene's geom `floor`"],
+    );
+    assert_exit(
+        &run(&["uav.flight.position=[0,3.45,1]"]),
+        2,
+        &["--set", "uav.flight", "wall_north"],
+    );
+    assert_exit(
+        &run(&["uav.flight.position=[1e9,0,1]"]),
+        2,
+        &["uav.flight", "off the scene's floor"],
+    );
     assert_exit(&run(&["uav.start=[0,0,-1]"]), 2, &["--set", "uav.start", "floor"]);
-    assert_exit(&run(&["uav.wind.mean_mps=[1e6,0,0]"]), 2, &["--set", "uav.wind.mean_mps", "at most 15"]);
+    assert_exit(
+        &run(&["uav.wind.mean_mps=[1e6,0,0]"]),
+        2,
+        &["--set", "uav.wind.mean_mps", "at most 15"],
+    );
     assert_exit(&run(&["ugv.start=[3.3,0,0]"]), 2, &["--set", "ugv.start", "wall_east"]);
-    assert_exit(&run(&["follow.avoid.max_height_m=0.05"]), 2, &["--set", "follow.avoid.max_height_m", "above min_height_m"]);
+    assert_exit(
+        &run(&["follow.avoid.max_height_m=0.05"]),
+        2,
+        &["--set", "follow.avoid.max_height_m", "above min_height_m"],
+    );
     let circle = base().replace(
         "kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n",
         "kind = \"circle\"\ncenter = [0.0, 0.0]\nradius_m = 1.0\nspeed_mps = 1000.0\nheight_m = 1.0\n",
     );
-    assert_exit(&tandem(&["run", &write(dir.path(), "circle.toml", &circle)]), 2, &["circle.toml", "uav.flight.speed_mps", "at most 15"]);
-    let csv = write(dir.path(), "under.csv", &(0..60).map(|i| format!("{},0,-0.5\n", i as f64 * 0.01)).collect::<String>());
+    assert_exit(
+        &tandem(&["run", &write(dir.path(), "circle.toml", &circle)]),
+        2,
+        &["circle.toml", "uav.flight.speed_mps", "at most 15"],
+    );
+    let csv = write(
+        dir.path(),
+        "under.csv",
+        &(0..60).map(|i| format!("{},0,-0.5\n", i as f64 * 0.01)).collect::<String>(),
+    );
     let replay = base().replace(
         "kind = \"hover\"\nposition = [0.0, 0.0, 1.0]\n",
         &format!("kind = \"replay\"\nfile = \"{csv}\"\nrate_hz = 30.0\n"),
     );
-    assert_exit(&tandem(&["run", &write(dir.path(), "replay.toml", &replay)]), 2, &["replay.toml", "uav.flight.file", "floor"]);
+    assert_exit(
+        &tandem(&["run", &write(dir.path(), "replay.toml", &replay)]),
+        2,
+        &["replay.toml", "uav.flight.file", "floor"],
+    );
     assert!(!dir.path().join("score.json").exists(), "a refused run wrote a score");
 }
 
@@ -72,62 +115,183 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     let out = tandem(&["run", &ok, "--config", &overlay]);
     assert_exit(&out, 2, &["overlay.toml", "lidar.frame_hz", "between 1 and 100"]);
     assert!(!stderr(&out).contains("ok.toml"), "blamed on the scenario: {}", stderr(&out));
-    assert_exit(&tandem(&["run", &ok, "--set", "camera.rate_hz=1000"]), 2, &["--set", "camera.rate_hz"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "camera.intrinsics.cx=700"]), 2, &["--set", "camera.intrinsics.cx", "inside the image"]);
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "camera.rate_hz=1000"]),
+        2,
+        &["--set", "camera.rate_hz"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "camera.intrinsics.cx=700"]),
+        2,
+        &["--set", "camera.intrinsics.cx", "inside the image"],
+    );
     // A key of the old flat layout names its new place.
-    assert_exit(&tandem(&["run", &ok, "--set", "camera.fx=600"]), 2, &["--set", "camera.fx", "now `camera.intrinsics.fx`"]);
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "camera.fx=600"]),
+        2,
+        &["--set", "camera.fx", "now `camera.intrinsics.fx`"],
+    );
     let old = write(dir.path(), "old.toml", &format!("{}[camera]\ndepth_min_m = 0.2\n", base()));
-    assert_exit(&tandem(&["run", &old]), 2, &["old.toml", "camera.depth_min_m", "now `camera.depth.min_range_m`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "detector.miss_probability=0.1"]), 2, &["--set", "detector.miss_probability", "now `detector.oracle.miss_probability`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "detector.learned.input_size=400"]), 2, &["--set", "detector.learned.input_size", "multiple of 32"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "follow.pose_source=lio"]), 2, &["--set", "follow.pose_source", "now `ugv.pose_source", "kind = \"lio\""]);
-    assert_exit(&tandem(&["run", &ok, "--set", "follow.lio_drift_per_m=0.02"]), 2, &["follow.lio_drift_per_m", "now `ugv.pose_source.drift_per_m"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "ugv.pose_source={kind = \"lio\", noise_m = 0.1}"]), 2, &["ugv.pose_source", "unknown field `noise_m`"]);
+    assert_exit(
+        &tandem(&["run", &old]),
+        2,
+        &["old.toml", "camera.depth_min_m", "now `camera.depth.min_range_m`"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "detector.miss_probability=0.1"]),
+        2,
+        &["--set", "detector.miss_probability", "now `detector.oracle.miss_probability`"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "detector.learned.input_size=400"]),
+        2,
+        &["--set", "detector.learned.input_size", "multiple of 32"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "follow.pose_source=lio"]),
+        2,
+        &["--set", "follow.pose_source", "now `ugv.pose_source", "kind = \"lio\""],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "follow.lio_drift_per_m=0.02"]),
+        2,
+        &["follow.lio_drift_per_m", "now `ugv.pose_source.drift_per_m"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "ugv.pose_source={kind = \"lio\", noise_m = 0.1}"]),
+        2,
+        &["ugv.pose_source", "unknown field `noise_m`"],
+    );
     // The tracker's and the flight's keys of the old flat layout name theirs.
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.tau=0.3"]), 2, &["--set", "tracker.tau", "now `tracker.roi.tau`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "mode=camera-only"]), 2, &["--set", "`mode`", "now `tracker.mode`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.enabled=true"]), 2, &["tracker.enabled", "now `perception.enabled`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "follow.enabled=true"]), 2, &["follow.enabled", "now `ugv.follow`"]);
-    let old_flight = write(dir.path(), "flight.toml", &base().replace("[uav.flight]\nkind = \"hover\"\n", "[uav]\ntrajectory = \"hover\"\n[uav.hover]\n"));
-    assert_exit(&tandem(&["run", &old_flight]), 2, &["flight.toml", "uav.trajectory", "now `uav.flight.kind"]);
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "tracker.tau=0.3"]),
+        2,
+        &["--set", "tracker.tau", "now `tracker.roi.tau`"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "mode=camera-only"]),
+        2,
+        &["--set", "`mode`", "now `tracker.mode`"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "tracker.enabled=true"]),
+        2,
+        &["tracker.enabled", "now `perception.enabled`"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "follow.enabled=true"]),
+        2,
+        &["follow.enabled", "now `ugv.follow`"],
+    );
+    let old_flight = write(
+        dir.path(),
+        "flight.toml",
+        &base().replace(
+            "[uav.flight]\nkind = \"hover\"\n",
+            "[uav]\ntrajectory = \"hover\"\n[uav.hover]\n",
+        ),
+    );
+    assert_exit(
+        &tandem(&["run", &old_flight]),
+        2,
+        &["flight.toml", "uav.trajectory", "now `uav.flight.kind"],
+    );
     // A tagged table's default kind lets a --set reach inside it; a key of another kind is named.
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.q_vel=2"]), 2, &["tracker.noise", "unknown field `q_vel`"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.noise.sigma_a=-1"]), 2, &["--set", "tracker.noise.sigma_a", "positive"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.r=0.2"]), 2, &["--set", "tracker.r", "now `tracker.measurement_noise.r"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "uav.controller.max_tilt_deg=95"]), 2, &["--set", "uav.controller.max_tilt_deg", "(0, 90)"]);
-    assert_exit(&tandem(&["run", &ok, "--set", "tracker.roi.outlier_mads=0"]), 2, &["--set", "tracker.roi.outlier_mads"]);
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "tracker.noise.q_vel=2"]),
+        2,
+        &["tracker.noise", "unknown field `q_vel`"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "tracker.noise.sigma_a=-1"]),
+        2,
+        &["--set", "tracker.noise.sigma_a", "positive"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "tracker.r=0.2"]),
+        2,
+        &["--set", "tracker.r", "now `tracker.measurement_noise.r"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "uav.controller.max_tilt_deg=95"]),
+        2,
+        &["--set", "uav.controller.max_tilt_deg", "(0, 90)"],
+    );
+    assert_exit(
+        &tandem(&["run", &ok, "--set", "tracker.roi.outlier_mads=0"]),
+        2,
+        &["--set", "tracker.roi.outlier_mads"],
+    );
     // The scenario's own bad value is still the scenario's.
-    let bad = write(dir.path(), "bad.toml", &base().replace("seed = 3\n", "seed = 3\n[lidar]\nframe_hz = 500.0\n"));
-    assert_exit(&tandem(&["run", &bad, "--set", "lidar.range_noise_m=0.01"]), 2, &["bad.toml", "lidar.frame_hz"]);
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        &base().replace("seed = 3\n", "seed = 3\n[lidar]\nframe_hz = 500.0\n"),
+    );
+    assert_exit(
+        &tandem(&["run", &bad, "--set", "lidar.range_noise_m=0.01"]),
+        2,
+        &["bad.toml", "lidar.frame_hz"],
+    );
 }
 
 #[test]
 fn thresholds_are_checked_before_the_run_and_by_score_too() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("out");
-    let with_expect = |rules: &str| write(dir.path(), "e.toml", &format!("{}\n[expect]\n{rules}\n", base()));
+    let with_expect =
+        |rules: &str| write(dir.path(), "e.toml", &format!("{}\n[expect]\n{rules}\n", base()));
     let unknown = with_expect("\"uav.max_eror_m\" = \"<= 1\"");
     let out = tandem(&["run", &unknown, "--out", out_dir.to_str().unwrap()]);
-    assert_exit(&out, 2, &["e.toml", "expect.\"uav.max_eror_m\"", "not a number of score.json", "uav.max_error_m"]);
+    assert_exit(
+        &out,
+        2,
+        &["e.toml", "expect.\"uav.max_eror_m\"", "not a number of score.json", "uav.max_error_m"],
+    );
     assert!(!out_dir.exists(), "outputs written for a scenario refused at load");
-    assert_exit(&tandem(&["run", &with_expect("\"scenario\" = \"<= 1\"")]), 2, &["expect.scenario", "not a number"]);
+    assert_exit(
+        &tandem(&["run", &with_expect("\"scenario\" = \"<= 1\"")]),
+        2,
+        &["expect.scenario", "not a number"],
+    );
     // A threshold on a section this run does not score (no tracker) is skipped, and says so.
-    let skipped = tandem(&["run", &with_expect("\"tracker.rmse_3d_m\" = \"<= 1\""), "--out", out_dir.to_str().unwrap()]);
+    let skipped = tandem(&[
+        "run",
+        &with_expect("\"tracker.rmse_3d_m\" = \"<= 1\""),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
     assert_eq!(skipped.status.code(), Some(0), "{}", stderr(&skipped));
-    assert!(String::from_utf8_lossy(&skipped.stdout).contains("expect tracker.rmse_3d_m <= 1: skipped, this run has no `tracker` score"));
-    assert_exit(&tandem(&["run", &with_expect("\"uav.max_error_m\" = \"about 1\"")]), 2, &["expect.\"uav.max_error_m\"", "<= N"]);
+    assert!(
+        String::from_utf8_lossy(&skipped.stdout)
+            .contains("expect tracker.rmse_3d_m <= 1: skipped, this run has no `tracker` score")
+    );
+    assert_exit(
+        &tandem(&["run", &with_expect("\"uav.max_error_m\" = \"about 1\"")]),
+        2,
+        &["expect.\"uav.max_error_m\"", "<= N"],
+    );
 
     // A quoted key in --set stays one key; the run fails its threshold: exit 1.
     let ok = write(dir.path(), "ok.toml", &base());
-    let failed = tandem(&["run", &ok, "--out", out_dir.to_str().unwrap(), "--set", "expect.\"uav.max_error_m\"=\">= 100\""]);
+    let failed = tandem(&[
+        "run",
+        &ok,
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--set",
+        "expect.\"uav.max_error_m\"=\">= 100\"",
+    ]);
     assert_exit(&failed, 1, &["expectations not met: uav.max_error_m"]);
     assert!(String::from_utf8_lossy(&failed.stdout).contains("expect uav.max_error_m >= 100"));
     // `tandem score` holds the run to its thresholds too, its stdout still the score alone.
     let scored = tandem(&["score", &ok, "--set", "expect.\"uav.max_error_m\"=\">= 100\""]);
     assert_exit(&scored, 1, &["expect uav.max_error_m >= 100", "FAILED"]);
-    let score: serde_json::Value = serde_json::from_slice(&scored.stdout).expect("stdout is the score JSON");
+    let score: serde_json::Value =
+        serde_json::from_slice(&scored.stdout).expect("stdout is the score JSON");
     assert!(score["uav"]["max_error_m"].is_f64());
-    let unchecked = tandem(&["score", &ok, "--no-expect", "--set", "expect.\"uav.max_error_m\"=\">= 100\""]);
+    let unchecked =
+        tandem(&["score", &ok, "--no-expect", "--set", "expect.\"uav.max_error_m\"=\">= 100\""]);
     assert_eq!(unchecked.status.code(), Some(0), "{}", stderr(&unchecked));
 }
 
@@ -136,39 +300,94 @@ fn outputs_are_checked_first_and_never_mix_two_runs() {
     let dir = tempfile::tempdir().unwrap();
     let ok = write(dir.path(), "ok.toml", &base());
     let a_file = write(dir.path(), "a_file", "");
-    assert_exit(&tandem(&["run", &ok, "--out", &a_file]), 2, &["--out", "a_file", "expected a folder"]);
-    assert_exit(&tandem(&["snapshot", &ok, "--time", "0.5", "--out", &a_file]), 2, &["--out", "expected a folder"]);
-    assert_exit(&tandem(&["calibrate", "scenes/calibrate.toml", "--out", dir.path().to_str().unwrap()]), 2, &["--out", "expected a file name"]);
+    assert_exit(
+        &tandem(&["run", &ok, "--out", &a_file]),
+        2,
+        &["--out", "a_file", "expected a folder"],
+    );
+    assert_exit(
+        &tandem(&["snapshot", &ok, "--time", "0.5", "--out", &a_file]),
+        2,
+        &["--out", "expected a folder"],
+    );
+    assert_exit(
+        &tandem(&["calibrate", "scenes/calibrate.toml", "--out", dir.path().to_str().unwrap()]),
+        2,
+        &["--out", "expected a file name"],
+    );
 
     // A run refused after its folders were prepared (the drone in a wall) leaves nothing there.
     let refused = dir.path().join("refused");
     let rrd_refused = refused.join("run.rrd");
-    let res = tandem(&["run", &ok, "--out", refused.to_str().unwrap(), "--rerun", rrd_refused.to_str().unwrap(), "--set", "uav.flight.position=[0,3.45,1]"]);
+    let res = tandem(&[
+        "run",
+        &ok,
+        "--out",
+        refused.to_str().unwrap(),
+        "--rerun",
+        rrd_refused.to_str().unwrap(),
+        "--set",
+        "uav.flight.position=[0,3.45,1]",
+    ]);
     assert_exit(&res, 2, &["wall_north"]);
-    let left: Vec<_> = std::fs::read_dir(&refused).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let left: Vec<_> =
+        std::fs::read_dir(&refused).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert!(left.is_empty(), "a refused run left {left:?}");
 
     // --rerun into a folder that does not exist yet: made.
     let rrd = dir.path().join("new/folder/run.rrd");
-    let res = tandem(&["run", &ok, "--out", dir.path().join("r").to_str().unwrap(), "--rerun", rrd.to_str().unwrap()]);
+    let res = tandem(&[
+        "run",
+        &ok,
+        "--out",
+        dir.path().join("r").to_str().unwrap(),
+        "--rerun",
+        rrd.to_str().unwrap(),
+    ]);
     assert!(res.status.success(), "{}", stderr(&res));
-    assert!(rrd.is_file() && std::fs::read_dir(rrd.parent().unwrap()).unwrap().count() == 1, "only the finished recording is there");
+    assert!(
+        rrd.is_file() && std::fs::read_dir(rrd.parent().unwrap()).unwrap().count() == 1,
+        "only the finished recording is there"
+    );
 
     // A tracker run, then a run without the tracker into the same folder: only the second's files.
     let out = dir.path().join("reused");
-    let first = tandem(&["run", "scenes/indoor_tracking.toml", "--set", "duration_s=1", "--out", out.to_str().unwrap()]);
+    let first = tandem(&[
+        "run",
+        "scenes/indoor_tracking.toml",
+        "--set",
+        "duration_s=1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(first.status.success(), "{}", stderr(&first));
     assert!(out.join("tracker.csv").is_file());
     let second = tandem(&["run", &ok, "--out", out.to_str().unwrap()]);
     assert!(second.status.success(), "{}", stderr(&second));
-    let mut names: Vec<String> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     names.sort();
-    assert_eq!(names, ["score.json", "timing.json", "trace.csv"], "files of the earlier run left behind");
+    assert_eq!(
+        names,
+        ["score.json", "timing.json", "trace.csv"],
+        "files of the earlier run left behind"
+    );
 
     // A recording stopped part-way leaves nothing at the final path.
     let stopped = dir.path().join("stopped.rrd");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["run", "scenes/indoor_tracking.toml", "--set", "duration_s=60", "--out", dir.path().join("s").to_str().unwrap(), "--rerun", stopped.to_str().unwrap()])
+        .args([
+            "run",
+            "scenes/indoor_tracking.toml",
+            "--set",
+            "duration_s=60",
+            "--out",
+            dir.path().join("s").to_str().unwrap(),
+            "--rerun",
+            stopped.to_str().unwrap(),
+        ])
         .current_dir(repo())
         .stderr(std::process::Stdio::null())
         .spawn()
@@ -186,20 +405,58 @@ fn command_arguments_that_mean_nothing_are_refused() {
     assert_exit(&tandem(&["bench", "tracker", "--repeats", "0"]), 2, &["--repeats"]);
     assert_exit(&tandem(&["bench", "sensors", "--rays", "0"]), 2, &["--rays"]);
     let tune_out = dir.path().join("tune");
-    let tune = tandem(&["tune", "--scenarios", "scenes/indoor_hover.toml", "--param", "tracker.max_failures=int:1.5..3", "--trials", "2", "--out", tune_out.to_str().unwrap()]);
+    let tune = tandem(&[
+        "tune",
+        "--scenarios",
+        "scenes/indoor_hover.toml",
+        "--param",
+        "tracker.max_failures=int:1.5..3",
+        "--trials",
+        "2",
+        "--out",
+        tune_out.to_str().unwrap(),
+    ]);
     assert_exit(&tune, 2, &["int:1.5..3", "whole-number"]);
     assert!(!tune_out.join("best.toml").exists());
 
     // eval-detector: a label of another class, a missing meta.csv, an unknown split.
     let data = dir.path().join("ds");
-    let made = tandem(&["dataset", "--out", data.to_str().unwrap(), "--n", "5", "--seed", "9", "--background-fraction", "0"]);
+    let made = tandem(&[
+        "dataset",
+        "--out",
+        data.to_str().unwrap(),
+        "--n",
+        "5",
+        "--seed",
+        "9",
+        "--background-fraction",
+        "0",
+    ]);
     assert!(made.status.success(), "{}", stderr(&made));
-    let eval = |split: &str| tandem(&["eval-detector", "--data", data.to_str().unwrap(), "--sizes", "320", "--split", split]);
+    let eval = |split: &str| {
+        tandem(&[
+            "eval-detector",
+            "--data",
+            data.to_str().unwrap(),
+            "--sizes",
+            "320",
+            "--split",
+            split,
+        ])
+    };
     assert_exit(&eval("test"), 2, &["test", "train", "val", "all"]);
-    let label = std::fs::read_dir(data.join("labels/train")).unwrap().map(|e| e.unwrap().path()).find(|p| std::fs::read_to_string(p).unwrap().starts_with("0 ")).expect("a labelled drone");
+    let label = std::fs::read_dir(data.join("labels/train"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| std::fs::read_to_string(p).unwrap().starts_with("0 "))
+        .expect("a labelled drone");
     let text = std::fs::read_to_string(&label).unwrap();
     std::fs::write(&label, text.replacen("0 ", "7 ", 1)).unwrap();
-    assert_exit(&eval("all"), 2, &[label.file_name().unwrap().to_str().unwrap(), "class 7", "one class"]);
+    assert_exit(
+        &eval("all"),
+        2,
+        &[label.file_name().unwrap().to_str().unwrap(), "class 7", "one class"],
+    );
     std::fs::write(&label, text).unwrap();
     std::fs::remove_file(data.join("meta.csv")).unwrap();
     assert_exit(&eval("all"), 2, &["meta.csv", "distance"]);
@@ -210,10 +467,16 @@ fn a_successful_run_prints_no_error_line_and_reference_data_is_found_or_explaine
     let dir = tempfile::tempdir().unwrap();
     let ok = write(dir.path(), "ok.toml", &base());
     let mut run = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"));
-    run.args(["run", &ok, "--out", dir.path().join("o").to_str().unwrap()]).current_dir(repo()).env_remove("XDG_RUNTIME_DIR");
+    run.args(["run", &ok, "--out", dir.path().join("o").to_str().unwrap()])
+        .current_dir(repo())
+        .env_remove("XDG_RUNTIME_DIR");
     let out = run.output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
-    assert!(!stderr(&out).lines().any(|l| l.starts_with("error")), "an error line on success: {}", stderr(&out));
+    assert!(
+        !stderr(&out).lines().any(|l| l.starts_with("error")),
+        "an error line on success: {}",
+        stderr(&out)
+    );
 
     // The authors' flight lives in the data directory; without it, the error says where it goes.
     let missing = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
@@ -222,5 +485,15 @@ fn a_successful_run_prints_no_error_line_and_reference_data_is_found_or_explaine
         .env("TANDEM_DATA_DIR", dir.path().join("no_data"))
         .output()
         .unwrap();
-    assert_exit(&missing, 2, &["replay.toml", "uav.flight.file", "gta-indoor/uav_gt.txt", "TANDEM_DATA_DIR", "Reference data"]);
+    assert_exit(
+        &missing,
+        2,
+        &[
+            "replay.toml",
+            "uav.flight.file",
+            "gta-indoor/uav_gt.txt",
+            "TANDEM_DATA_DIR",
+            "Reference data",
+        ],
+    );
 }

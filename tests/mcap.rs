@@ -12,7 +12,8 @@ use serde_json::Value;
 fn run_with_bag(dir: &Path, scenario: &str, sets: &[&str]) -> PathBuf {
     let bag = dir.join("run.mcap");
     let out = dir.join("run");
-    let mut args = vec!["run", scenario, "--out", out.to_str().unwrap(), "--mcap", bag.to_str().unwrap()];
+    let mut args =
+        vec!["run", scenario, "--out", out.to_str().unwrap(), "--mcap", bag.to_str().unwrap()];
     for s in sets {
         args.extend(["--set", s]);
     }
@@ -41,9 +42,19 @@ fn round_trip(scenario: &str, sets: &[&str]) {
     let bag = run_with_bag(dir.path(), scenario, sets);
     let o = track(dir.path(), &bag, None);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("from recorded boxes"), "{}", String::from_utf8_lossy(&o.stdout));
-    let (live, replayed) = (tracker_score(&dir.path().join("run/score.json")), tracker_score(&dir.path().join("track/score.json")));
-    assert!(live["rmse_3d_m"].as_f64().is_some() && live["detection_rate_hz"].as_f64().unwrap() > 5.0, "{live}");
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("from recorded boxes"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let (live, replayed) = (
+        tracker_score(&dir.path().join("run/score.json")),
+        tracker_score(&dir.path().join("track/score.json")),
+    );
+    assert!(
+        live["rmse_3d_m"].as_f64().is_some() && live["detection_rate_hz"].as_f64().unwrap() > 5.0,
+        "{live}"
+    );
     assert_eq!(live, replayed, "{scenario}: the tracker on the recorded file scores otherwise");
     let trace = |p: &str| std::fs::read_to_string(dir.path().join(p)).unwrap();
     assert_eq!(trace("run/tracker.csv"), trace("track/tracker.csv"));
@@ -66,41 +77,68 @@ fn a_topics_files_tracker_keys_lie_over_the_runs() {
     std::fs::write(&topics, "[tracker]\nlatency_aware = false\n").unwrap();
     let o = track(dir.path(), &bag, Some(&topics));
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(tracker_score(&dir.path().join("run/score.json")), tracker_score(&dir.path().join("track/score.json")));
+    assert_eq!(
+        tracker_score(&dir.path().join("run/score.json")),
+        tracker_score(&dir.path().join("track/score.json"))
+    );
     std::fs::write(&topics, "[tracker.gate]\nkind = \"distance\"\nm2 = 0.5\n").unwrap();
     let o = track(dir.path(), &bag, Some(&topics));
     assert!(o.status.success(), "{}", stderr(&o));
     std::fs::write(&topics, "[tracker]\nmax_failures = -1\n").unwrap();
     let o = track(dir.path(), &bag, Some(&topics));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("topics.toml") && stderr(&o).contains("max_failures"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("topics.toml") && stderr(&o).contains("max_failures"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
 fn a_handheld_camera_frame_run_with_the_learned_detector_round_trips_too() {
     let model = repo().join("models/uav_detector.onnx");
     let model = format!("detector.model={}", model.display());
-    round_trip("scenes/ci/indoor_handheld.toml", &["duration_s=2", "tracker.frame=camera", "detector.kind=learned", &model]);
+    round_trip(
+        "scenes/ci/indoor_handheld.toml",
+        &["duration_s=2", "tracker.frame=camera", "detector.kind=learned", &model],
+    );
 }
 
 #[test]
 fn the_python_mcap_readers_decode_what_the_drivers_publish() {
     let python = repo().join(".venv-mcap/bin/python");
-    assert!(python.is_file(), "{} is missing: `make mcap-env` installs the mcap readers (make test does it first)", python.display());
+    assert!(
+        python.is_file(),
+        "{} is missing: `make mcap-env` installs the mcap readers (make test does it first)",
+        python.display()
+    );
     let dir = tempfile::tempdir().unwrap();
     let bag = run_with_bag(dir.path(), "scenes/ci/outdoor_follow.toml", &["duration_s=1"]);
-    let o = std::process::Command::new(&python).arg(repo().join("scripts/read_mcap.py")).arg(&bag).output().unwrap();
+    let o = std::process::Command::new(&python)
+        .arg(repo().join("scripts/read_mcap.py"))
+        .arg(&bag)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["profile"], "ros2");
     let topic = |name: &str| v["topics"][name].clone();
     let color = topic("/camera/camera/color/image_raw");
-    assert_eq!((color["schema"].as_str(), color["encoding"].as_str()), (Some("sensor_msgs/msg/Image"), Some("cdr")));
+    assert_eq!(
+        (color["schema"].as_str(), color["encoding"].as_str()),
+        (Some("sensor_msgs/msg/Image"), Some("cdr"))
+    );
     let c = &color["first"];
-    assert_eq!((c["width"].as_u64(), c["height"].as_u64(), c["encoding"].as_str(), c["bytes"].as_u64()), (Some(640), Some(480), Some("rgb8"), Some(640 * 480 * 3)));
+    assert_eq!(
+        (c["width"].as_u64(), c["height"].as_u64(), c["encoding"].as_str(), c["bytes"].as_u64()),
+        (Some(640), Some(480), Some("rgb8"), Some(640 * 480 * 3))
+    );
     assert_eq!(c["frame_id"], "camera_color_optical_frame");
     let d = &topic("/camera/camera/aligned_depth_to_color/image_raw")["first"];
-    assert_eq!((d["encoding"].as_str(), d["step"].as_u64(), d["bytes"].as_u64()), (Some("16UC1"), Some(1280), Some(640 * 480 * 2)));
+    assert_eq!(
+        (d["encoding"].as_str(), d["step"].as_u64(), d["bytes"].as_u64()),
+        (Some("16UC1"), Some(1280), Some(640 * 480 * 2))
+    );
     assert_eq!(d["stamp_ns"], c["stamp_ns"], "depth aligned to the colour frame it came with");
     let info = &topic("/camera/camera/color/camera_info")["first"];
     assert!((info["k"][0].as_f64().unwrap() - 607.5).abs() < 1.0, "{info}");
@@ -110,12 +148,22 @@ fn the_python_mcap_readers_decode_what_the_drivers_publish() {
     let l = &lidar["first"];
     assert_eq!(l["frame_id"], "livox_frame");
     assert_eq!(l["point_step"], 26);
-    let names: Vec<&str> = l["fields"].as_array().unwrap().iter().map(|f| f[0].as_str().unwrap()).collect();
+    let names: Vec<&str> =
+        l["fields"].as_array().unwrap().iter().map(|f| f[0].as_str().unwrap()).collect();
     assert_eq!(names, ["x", "y", "z", "intensity", "tag", "line", "timestamp"]);
     let points = l["points"].as_u64().unwrap();
     assert!(points > 500 && l["bytes"].as_u64() == Some(points * 26), "{l}");
-    assert_eq!(topic("/tf_static")["first"]["transforms"], serde_json::json!([["sensor_head", "camera_color_optical_frame"], ["camera_color_optical_frame", "livox_frame"]]));
-    assert_eq!(topic("/tf")["first"]["transforms"], serde_json::json!([["world", "base_link"], ["world", "drone"], ["world", "sensor_head"]]));
+    assert_eq!(
+        topic("/tf_static")["first"]["transforms"],
+        serde_json::json!([
+            ["sensor_head", "camera_color_optical_frame"],
+            ["camera_color_optical_frame", "livox_frame"]
+        ])
+    );
+    assert_eq!(
+        topic("/tf")["first"]["transforms"],
+        serde_json::json!([["world", "base_link"], ["world", "drone"], ["world", "sensor_head"]])
+    );
     // The TF at 100 Hz from t = 0; the truth per LiDAR frame; the follower's command per frame.
     assert_eq!(topic("/tf")["first_log_time_ns"], 0);
     assert_eq!(topic("/tandem/truth/drone")["count"], lidar["count"]);
@@ -139,7 +187,11 @@ fn truncated_files_wrong_schemas_and_missing_topics_are_bad_input() {
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
     let o = track(dir.path(), &cut, None);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("cut.mcap") && stderr(&o).contains("not a valid MCAP file"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cut.mcap") && stderr(&o).contains("not a valid MCAP file"),
+        "{}",
+        stderr(&o)
+    );
 
     let topics = dir.path().join("topics.toml");
     std::fs::write(&topics, "[topics]\nlidar = \"/tandem/truth/drone\"\n").unwrap();
@@ -150,17 +202,37 @@ fn truncated_files_wrong_schemas_and_missing_topics_are_bad_input() {
     std::fs::write(&topics, "[topics]\npose = \"/vicon/head\"\n").unwrap();
     let o = track(dir.path(), &bag, Some(&topics));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("topic \"/vicon/head\" (topics.pose, geometry_msgs/msg/PoseStamped) is not in the file"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(
+            "topic \"/vicon/head\" (topics.pose, geometry_msgs/msg/PoseStamped) is not in the file"
+        ),
+        "{}",
+        stderr(&o)
+    );
 
     std::fs::write(&topics, "[topics]\nlidr = \"/livox/lidar\"\n").unwrap();
     let o = track(dir.path(), &bag, Some(&topics));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("topics.toml") && stderr(&o).contains("lidr"), "{}", stderr(&o));
 
-    let o = tandem(&["run", "scenes/indoor_figure8.toml", "--out", dir.path().join("nothing").to_str().unwrap(), "--mcap", dir.path().join("nothing.mcap").to_str().unwrap()]);
+    let o = tandem(&[
+        "run",
+        "scenes/indoor_figure8.toml",
+        "--out",
+        dir.path().join("nothing").to_str().unwrap(),
+        "--mcap",
+        dir.path().join("nothing.mcap").to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("--mcap: scenes/indoor_figure8.toml has no sensors to record"), "{}", stderr(&o));
-    assert!(!dir.path().join("nothing").exists() && !dir.path().join("nothing.mcap").exists(), "no output from a refused run");
+    assert!(
+        stderr(&o).contains("--mcap: scenes/indoor_figure8.toml has no sensors to record"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !dir.path().join("nothing").exists() && !dir.path().join("nothing.mcap").exists(),
+        "no output from a refused run"
+    );
 
     let o = track(dir.path(), &dir.path().join("absent.mcap"), None);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));

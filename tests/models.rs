@@ -15,7 +15,10 @@ fn site(w: &World, name: &str) -> (Vector3<f64>, UnitQuaternion<f64>) {
     let m = w.model();
     let id = m.name_to_id(MjtObjBase::mjOBJ_SITE, name).unwrap_or_else(|| panic!("site {name}"));
     let q = m.site_quat()[id];
-    (Vector3::from(m.site_pos()[id]), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])))
+    (
+        Vector3::from(m.site_pos()[id]),
+        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+    )
 }
 
 #[test]
@@ -24,7 +27,9 @@ fn both_scenes_load_with_every_vehicle_and_frame() {
         let w = load(scene);
         w.uav_params().unwrap();
         w.ugv_params().unwrap();
-        for name in ["f330_center", "f330_bbox", "d435i_color_optical", "livox_avia", "scout_sensor_mount"] {
+        for name in
+            ["f330_center", "f330_bbox", "d435i_color_optical", "livox_avia", "scout_sensor_mount"]
+        {
             site(&w, name);
         }
     }
@@ -42,7 +47,10 @@ fn f330_has_its_real_size_mass_and_hover_throttle() {
     assert!(p.motor_time_constant_s > 0.0 && p.linear_drag.iter().all(|&c| c > 0.0));
     // Two CCW and two CW rotors, diagonally paired, so yaw is controllable.
     assert_eq!(p.rotor_yaw_coeff.iter().filter(|&&k| k > 0.0).count(), 2);
-    assert!(p.rotor_yaw_coeff[0] * p.rotor_yaw_coeff[1] > 0.0, "rotors 1 and 2 (a diagonal) spin the same way");
+    assert!(
+        p.rotor_yaw_coeff[0] * p.rotor_yaw_coeff[1] > 0.0,
+        "rotors 1 and 2 (a diagonal) spin the same way"
+    );
 }
 
 #[test]

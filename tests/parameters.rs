@@ -12,8 +12,12 @@ fn changed(key: &str, v: &toml::Value) -> toml::Value {
         toml::Value::Boolean(b) => toml::Value::Boolean(!b),
         toml::Value::Integer(i) => toml::Value::Integer(i + 1),
         toml::Value::Float(x) => toml::Value::Float(if *x == 0.0 { 0.01 } else { x * 0.75 }),
-        toml::Value::String(s) if key == "tracker.mode" => toml::Value::String(if s == "fusion" { "lidar-only" } else { "fusion" }.into()),
-        toml::Value::String(s) if key == "tracker.frame" => toml::Value::String(if s == "world" { "camera" } else { "world" }.into()),
+        toml::Value::String(s) if key == "tracker.mode" => {
+            toml::Value::String(if s == "fusion" { "lidar-only" } else { "fusion" }.into())
+        }
+        toml::Value::String(s) if key == "tracker.frame" => {
+            toml::Value::String(if s == "world" { "camera" } else { "world" }.into())
+        }
         toml::Value::Array(a) => toml::Value::Array(a.iter().map(|x| changed(key, x)).collect()),
         other => panic!("no changed value for {key} = {other}"),
     }
@@ -21,7 +25,9 @@ fn changed(key: &str, v: &toml::Value) -> toml::Value {
 
 fn leaves(prefix: &str, v: &toml::Value, out: &mut Vec<(String, toml::Value)>) {
     match v {
-        toml::Value::Table(t) => t.iter().for_each(|(k, v)| leaves(&format!("{prefix}.{k}"), v, out)),
+        toml::Value::Table(t) => {
+            t.iter().for_each(|(k, v)| leaves(&format!("{prefix}.{k}"), v, out))
+        }
         leaf => out.push((prefix.to_string(), leaf.clone())),
     }
 }
@@ -50,10 +56,23 @@ fn every_tracker_and_follower_key_set_from_the_command_line_reaches_the_runtime(
         let sc = scenario("outdoor_follow.toml", &["detector.kind=oracle", &set]);
         let setup = sc.perception_setup().unwrap_or_else(|e| panic!("{set}: {e}"));
         let follow = setup.follow.expect("outdoor_follow follows");
-        let built = if key.starts_with("tracker.") { toml::Value::try_from(&setup.tracker) } else { toml::Value::try_from(&follow) }.unwrap();
+        let built = if key.starts_with("tracker.") {
+            toml::Value::try_from(&setup.tracker)
+        } else {
+            toml::Value::try_from(&follow)
+        }
+        .unwrap();
         assert_eq!(at(&built, &key), &value, "{set} did not reach the runtime");
     }
-    let paper = scenario("outdoor_follow.toml", &["detector.kind=oracle", "tracker.noise={kind=\"paper\",q_vel=3.0}", "tracker.gate={kind=\"distance\",m2=0.5}", "tracker.measurement_noise={kind=\"paper\",r=0.2}"]);
+    let paper = scenario(
+        "outdoor_follow.toml",
+        &[
+            "detector.kind=oracle",
+            "tracker.noise={kind=\"paper\",q_vel=3.0}",
+            "tracker.gate={kind=\"distance\",m2=0.5}",
+            "tracker.measurement_noise={kind=\"paper\",r=0.2}",
+        ],
+    );
     let t = paper.perception_setup().unwrap().tracker;
     assert_eq!(t.noise, tracker::kalman::ProcessNoise::Paper { q_pos: 0.01, q_vel: 3.0 });
     assert_eq!(t.gate, tracker::fusion::Gate::Distance { m2: 0.5 });

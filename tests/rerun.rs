@@ -12,12 +12,23 @@ fn the_recording_reads_back_with_every_entity_and_frame() {
     let dir = tempfile::tempdir().unwrap();
     let rrd = dir.path().join("run.rrd");
     let out = Command::new(env!("CARGO_BIN_EXE_tandem"))
-        .args(["run", "scenes/ci/outdoor_follow.toml", "--set", "duration_s=2", "--out", &dir.path().join("o").display().to_string(), "--rerun", &rrd.display().to_string()])
+        .args([
+            "run",
+            "scenes/ci/outdoor_follow.toml",
+            "--set",
+            "duration_s=2",
+            "--out",
+            &dir.path().join("o").display().to_string(),
+            "--rerun",
+            &rrd.display().to_string(),
+        ])
         .current_dir(repo())
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let score: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("o/score.json")).unwrap()).unwrap();
+    let score: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("o/score.json")).unwrap())
+            .unwrap();
     let lidar_frames = score["lidar"]["frames"].as_u64().unwrap();
 
     // Rows per entity (static ones counted apart), over every chunk of the file.
@@ -31,12 +42,34 @@ fn the_recording_reads_back_with_every_entity_and_frame() {
             *map.entry(chunk.entity_path().to_string()).or_default() += chunk.num_rows();
         }
     }
-    for e in ["/world/uav", "/world/ugv", "/world/camera", "/world/camera/image", "/world/camera/depth", "/world/camera/image/box", "/world/camera/image/roi", "/world/lidar", "/world/lidar/roi", "/world/lidar/cluster", "/world/estimate", "/world/estimate/covariance", "/world/waypoint", "/tracker/error/x", "/controller/v_mps"] {
+    for e in [
+        "/world/uav",
+        "/world/ugv",
+        "/world/camera",
+        "/world/camera/image",
+        "/world/camera/depth",
+        "/world/camera/image/box",
+        "/world/camera/image/roi",
+        "/world/lidar",
+        "/world/lidar/roi",
+        "/world/lidar/cluster",
+        "/world/estimate",
+        "/world/estimate/covariance",
+        "/world/waypoint",
+        "/tracker/error/x",
+        "/controller/v_mps",
+    ] {
         assert!(rows.get(e).is_some_and(|&n| n > 0), "no rows for {e}: {rows:?}");
     }
     assert_eq!(rows["/world/lidar/points"] as u64, lidar_frames, "one point cloud per LiDAR frame");
     // 16 Hz boxes for 2 s, less the first latency.
     assert!((25..=33).contains(&rows["/world/camera/image/box"]), "{rows:?}");
-    assert!(statics.keys().any(|k| k.starts_with("/world/scene/")) && statics.keys().any(|k| k.starts_with("/world/uav/mesh/")), "{statics:?}");
-    assert!(statics.contains_key("/world/paths/uav") && statics.contains_key("/world/paths/estimate"));
+    assert!(
+        statics.keys().any(|k| k.starts_with("/world/scene/"))
+            && statics.keys().any(|k| k.starts_with("/world/uav/mesh/")),
+        "{statics:?}"
+    );
+    assert!(
+        statics.contains_key("/world/paths/uav") && statics.contains_key("/world/paths/estimate")
+    );
 }

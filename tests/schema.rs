@@ -31,15 +31,21 @@ fn the_committed_schema_is_what_tandem_schema_prints() {
     let out = tandem(&["schema"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let printed: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let committed: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(schema_file()).unwrap()).unwrap();
-    assert!(printed == committed, "docs/scenario.schema.json is stale: run `./target/release/tandem schema > docs/scenario.schema.json`");
+    let committed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(schema_file()).unwrap()).unwrap();
+    assert!(
+        printed == committed,
+        "docs/scenario.schema.json is stale: run `./target/release/tandem schema > docs/scenario.schema.json`"
+    );
 }
 
 #[test]
 fn every_shipped_scenario_validates_and_a_broken_one_does_not() {
     let mut schemas = boon::Schemas::new();
     let mut compiler = boon::Compiler::new();
-    let index = compiler.compile(schema_file().to_str().unwrap(), &mut schemas).unwrap_or_else(|e| panic!("{e}"));
+    let index = compiler
+        .compile(schema_file().to_str().unwrap(), &mut schemas)
+        .unwrap_or_else(|e| panic!("{e}"));
     let files = scenario_files();
     assert!(files.len() >= 15, "{files:?}");
     for f in &files {
@@ -76,12 +82,18 @@ fn property_names(v: &serde_json::Value, out: &mut BTreeSet<String>) {
 
 #[test]
 fn the_scenario_docs_name_every_key_of_the_schema() {
-    let schema: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(schema_file()).unwrap()).unwrap();
+    let schema: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(schema_file()).unwrap()).unwrap();
     let docs = std::fs::read_to_string(repo().join("docs/SCENARIOS.md")).unwrap();
     let mut names = BTreeSet::new();
     property_names(&schema, &mut names);
     // The words in the docs' code spans: `smooth_s = 0.2`, `[uav.wind]`, `at` all name their keys.
-    let words: BTreeSet<&str> = docs.split('`').skip(1).step_by(2).flat_map(|span| span.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))).collect();
+    let words: BTreeSet<&str> = docs
+        .split('`')
+        .skip(1)
+        .step_by(2)
+        .flat_map(|span| span.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')))
+        .collect();
     let missing: Vec<_> = names.iter().filter(|n| !words.contains(n.as_str())).collect();
     assert!(missing.is_empty(), "docs/SCENARIOS.md does not describe: {missing:?}");
 }

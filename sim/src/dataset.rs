@@ -40,7 +40,13 @@ pub struct DatasetSpec {
 
 impl Default for DatasetSpec {
     fn default() -> Self {
-        DatasetSpec { distance_m: (1.0, 12.0), background_fraction: 0.4, exposure: (0.6, 1.4), max_tilt_rad: 0.8, distractor_fraction: 0.3 }
+        DatasetSpec {
+            distance_m: (1.0, 12.0),
+            background_fraction: 0.4,
+            exposure: (0.6, 1.4),
+            max_tilt_rad: 0.8,
+            distractor_fraction: 0.3,
+        }
     }
 }
 
@@ -85,9 +91,22 @@ impl Generator {
         let rays = RayScene::new(&world, RayBackend::Bvh);
         let k = camera.spec.intrinsics;
         // The floor plane's size bounds the camera's spot (unbounded planes: a 30 m square).
-        let area = world.floor_half_size().map_or((15.0, 15.0), |(x, y)| ((x - 0.7).max(0.5), (y - 0.7).max(0.5)));
-        let distractor = if world.has_body(DISTRACTOR) { Some(world.mocap(DISTRACTOR)?) } else { None };
-        Ok(Generator { world, camera, outline, rays, k, spec, rng: ChaCha8Rng::seed_from_u64(seed), area, distractor })
+        let area = world
+            .floor_half_size()
+            .map_or((15.0, 15.0), |(x, y)| ((x - 0.7).max(0.5), (y - 0.7).max(0.5)));
+        let distractor =
+            if world.has_body(DISTRACTOR) { Some(world.mocap(DISTRACTOR)?) } else { None };
+        Ok(Generator {
+            world,
+            camera,
+            outline,
+            rays,
+            k,
+            spec,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            area,
+            distractor,
+        })
     }
 
     fn place_drone(&mut self, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
@@ -104,11 +123,22 @@ impl Generator {
     /// A camera pose: a random spot 0.3–2 m up, a random heading, pitch −10° to +30°.
     fn camera_pose(&mut self) -> Isometry3<f64> {
         let r = &mut self.rng;
-        let p = Vector3::new(r.random_range(-self.area.0..self.area.0), r.random_range(-self.area.1..self.area.1), r.random_range(0.3..2.0));
-        let (yaw, pitch) = (r.random_range(-std::f64::consts::PI..std::f64::consts::PI), r.random_range(-10f64..30.0).to_radians());
+        let p = Vector3::new(
+            r.random_range(-self.area.0..self.area.0),
+            r.random_range(-self.area.1..self.area.1),
+            r.random_range(0.3..2.0),
+        );
+        let (yaw, pitch) = (
+            r.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            r.random_range(-10f64..30.0).to_radians(),
+        );
         // Optical frame: z forward, x right, y down; body: yaw about z, then pitch up.
-        let look = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw) * UnitQuaternion::from_euler_angles(0.0, -pitch, 0.0);
-        let optical = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0)));
+        let look = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw)
+            * UnitQuaternion::from_euler_angles(0.0, -pitch, 0.0);
+        let optical =
+            UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+                nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
+            ));
         Isometry3::from_parts(Translation3::from(p), look * optical)
     }
 
@@ -116,7 +146,10 @@ impl Generator {
     /// and the free distance along it.
     fn line_of_sight(&mut self, t_world_cam: &Isometry3<f64>) -> (Point3<f64>, Vector3<f64>, f64) {
         let (w, h) = (self.k.width as f64, self.k.height as f64);
-        let (u, v) = (self.rng.random_range(-0.05 * w..1.05 * w), self.rng.random_range(-0.05 * h..1.05 * h));
+        let (u, v) = (
+            self.rng.random_range(-0.05 * w..1.05 * w),
+            self.rng.random_range(-0.05 * h..1.05 * h),
+        );
         let dir = t_world_cam.rotation * self.k.back_project(u, v, 1.0).coords.normalize();
         let origin = Point3::from(t_world_cam.translation.vector);
         let free = self.rays.cast(&self.world, &origin, &dir, 60.0).map_or(60.0, |h| h.distance_m);
@@ -125,7 +158,12 @@ impl Generator {
 
     /// A spot `d` away in view with a free line of sight and above the floor: up to 60 tries, a
     /// new camera pose every 10; None when the scene has no such line.
-    fn spot_at(&mut self, t_world_cam: &mut Isometry3<f64>, d: f64, new_pose: bool) -> Option<Vector3<f64>> {
+    fn spot_at(
+        &mut self,
+        t_world_cam: &mut Isometry3<f64>,
+        d: f64,
+        new_pose: bool,
+    ) -> Option<Vector3<f64>> {
         for k in 0..60 {
             if new_pose && k > 0 && k % 10 == 0 {
                 *t_world_cam = self.camera_pose();
@@ -151,7 +189,8 @@ impl Generator {
     /// A draw; None when it shows only a sliver of the drone.
     fn draw(&mut self) -> Result<Option<Sample>> {
         let background = self.rng.random::<f64>() < self.spec.background_fraction;
-        let with_distractor = self.distractor.is_some() && self.rng.random::<f64>() < self.spec.distractor_fraction;
+        let with_distractor =
+            self.distractor.is_some() && self.rng.random::<f64>() < self.spec.distractor_fraction;
         let mut distance = None;
         let mut t_world_cam = self.camera_pose();
         if let Some(m) = self.distractor {
@@ -170,7 +209,11 @@ impl Generator {
             }
             if let Some(p) = spot {
                 let (r, tilt) = (&mut self.rng, self.spec.max_tilt_rad);
-                let q = UnitQuaternion::from_euler_angles(r.random_range(-tilt..tilt), r.random_range(-tilt..tilt), r.random_range(-3.2..3.2));
+                let q = UnitQuaternion::from_euler_angles(
+                    r.random_range(-tilt..tilt),
+                    r.random_range(-tilt..tilt),
+                    r.random_range(-3.2..3.2),
+                );
                 self.place_drone(&p, &q);
                 distance = Some(d);
             }
@@ -183,11 +226,14 @@ impl Generator {
             }
         }
         let frame = self.camera.capture(&self.world, 0.0, &t_world_cam)?;
-        let label = distance.and_then(|_| self.outline.visible_box(&self.world, &self.k, &t_world_cam, &frame.z_true_m));
+        let label = distance.and_then(|_| {
+            self.outline.visible_box(&self.world, &self.k, &t_world_cam, &frame.z_true_m)
+        });
         let gain = self.rng.random_range(self.spec.exposure.0..self.spec.exposure.1);
         // The visible box against the drone's whole one (unclipped, unoccluded).
         if let Some(l) = label {
-            let whole = self.outline.extent(&self.world, &self.k, &t_world_cam).map_or(0.0, |e| e.area());
+            let whole =
+                self.outline.extent(&self.world, &self.k, &t_world_cam).map_or(0.0, |e| e.area());
             if l.width() < 4.0 || l.height() < 4.0 || l.area() < MIN_VISIBLE_SHARE * whole {
                 return Ok(None);
             }

@@ -50,34 +50,98 @@ pub struct DetectorSpec {
 
 impl Default for DetectorSpec {
     fn default() -> Self {
-        DetectorSpec { kind: DetectorKind::Oracle, rate_hz: 16.0, latency_s: 0.06, latency_jitter_s: 0.0, confidence_gate: 0.9, model: None, oracle: OracleSpec::default(), learned: YoloConfig::default() }
+        DetectorSpec {
+            kind: DetectorKind::Oracle,
+            rate_hz: 16.0,
+            latency_s: 0.06,
+            latency_jitter_s: 0.0,
+            confidence_gate: 0.9,
+            model: None,
+            oracle: OracleSpec::default(),
+            learned: YoloConfig::default(),
+        }
     }
 }
 
 impl DetectorSpec {
     /// The first value out of range, as (key within `[detector]`, what is expected).
     pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
-        let check = |ok: bool, key: &'static str, msg: &str| if ok { Ok(()) } else { Err((key, msg.to_string())) };
+        let check = |ok: bool, key: &'static str, msg: &str| {
+            if ok { Ok(()) } else { Err((key, msg.to_string())) }
+        };
         let (o, l) = (&self.oracle, &self.learned);
-        check(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 90.0, "rate_hz", "expected 0 to 90 Hz")?;
-        check(self.latency_s.is_finite() && (0.0..=2.0).contains(&self.latency_s), "latency_s", "expected 0 to 2 s")?;
-        check(self.latency_jitter_s.is_finite() && (0.0..=0.5).contains(&self.latency_jitter_s), "latency_jitter_s", "expected 0 to 0.5 s")?;
-        check((0.0..1.0).contains(&self.confidence_gate), "confidence_gate", "expected a confidence in [0, 1)")?;
-        check(o.pixel_noise_px.is_finite() && o.pixel_noise_px >= 0.0, "oracle.pixel_noise_px", "expected a non-negative number")?;
-        check((0.0..=1.0).contains(&o.miss_probability), "oracle.miss_probability", "expected a probability in [0, 1]")?;
-        check(o.false_positives_per_image.is_finite() && (0.0..=20.0).contains(&o.false_positives_per_image), "oracle.false_positives_per_image", "expected 0 to 20")?;
-        check((0.0..=1.0).contains(&o.confidence), "oracle.confidence", "expected a confidence in [0, 1]")?;
-        check(o.min_size_px.is_finite() && o.min_size_px >= 0.0, "oracle.min_size_px", "expected a non-negative size")?;
-        check(l.input_size >= 32 && l.input_size <= 1280 && l.input_size % 32 == 0, "learned.input_size", &format!("expected a multiple of 32 from 32 to 1280, found {}", l.input_size))?;
+        check(
+            self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 90.0,
+            "rate_hz",
+            "expected 0 to 90 Hz",
+        )?;
+        check(
+            self.latency_s.is_finite() && (0.0..=2.0).contains(&self.latency_s),
+            "latency_s",
+            "expected 0 to 2 s",
+        )?;
+        check(
+            self.latency_jitter_s.is_finite() && (0.0..=0.5).contains(&self.latency_jitter_s),
+            "latency_jitter_s",
+            "expected 0 to 0.5 s",
+        )?;
+        check(
+            (0.0..1.0).contains(&self.confidence_gate),
+            "confidence_gate",
+            "expected a confidence in [0, 1)",
+        )?;
+        check(
+            o.pixel_noise_px.is_finite() && o.pixel_noise_px >= 0.0,
+            "oracle.pixel_noise_px",
+            "expected a non-negative number",
+        )?;
+        check(
+            (0.0..=1.0).contains(&o.miss_probability),
+            "oracle.miss_probability",
+            "expected a probability in [0, 1]",
+        )?;
+        check(
+            o.false_positives_per_image.is_finite()
+                && (0.0..=20.0).contains(&o.false_positives_per_image),
+            "oracle.false_positives_per_image",
+            "expected 0 to 20",
+        )?;
+        check(
+            (0.0..=1.0).contains(&o.confidence),
+            "oracle.confidence",
+            "expected a confidence in [0, 1]",
+        )?;
+        check(
+            o.min_size_px.is_finite() && o.min_size_px >= 0.0,
+            "oracle.min_size_px",
+            "expected a non-negative size",
+        )?;
+        check(
+            l.input_size >= 32 && l.input_size <= 1280 && l.input_size % 32 == 0,
+            "learned.input_size",
+            &format!("expected a multiple of 32 from 32 to 1280, found {}", l.input_size),
+        )?;
         check((1..=64).contains(&l.threads), "learned.threads", "expected 1 to 64 threads")?;
-        check((0.0..1.0).contains(&l.score_floor), "learned.score_floor", "expected a score in [0, 1)")?;
+        check(
+            (0.0..1.0).contains(&l.score_floor),
+            "learned.score_floor",
+            "expected a score in [0, 1)",
+        )?;
         check(l.nms_iou > 0.0 && l.nms_iou <= 1.0, "learned.nms_iou", "expected an IoU in (0, 1]")
     }
 }
 
 /// The ONNX Runtime library: `ORT_DYLIB_PATH`, else where `make setup` puts it.
 pub fn ort_library() -> PathBuf {
-    std::env::var_os("ORT_DYLIB_PATH").map_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.deps/onnxruntime/libonnxruntime.so.1.32.0")), PathBuf::from)
+    std::env::var_os("ORT_DYLIB_PATH").map_or_else(
+        || {
+            PathBuf::from(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../.deps/onnxruntime/libonnxruntime.so.1.32.0"
+            ))
+        },
+        PathBuf::from,
+    )
 }
 
 /// The learned detector's thread: images in, their boxes out, first in first out.
@@ -129,13 +193,24 @@ enum Kind {
 impl SimDetector {
     /// The detector a spec names, seeded; `model` is the learned one's file. A failure is given
     /// as (key within `[detector]`, what went wrong).
-    pub fn new(d: &DetectorSpec, model: Option<&Path>, seed: u64) -> std::result::Result<SimDetector, (&'static str, String)> {
+    pub fn new(
+        d: &DetectorSpec,
+        model: Option<&Path>,
+        seed: u64,
+    ) -> std::result::Result<SimDetector, (&'static str, String)> {
         let kind = match d.kind {
-            DetectorKind::Oracle => Kind::Oracle(OracleDetector::new(d.oracle.clone(), seed ^ 0x0AC1E)),
+            DetectorKind::Oracle => {
+                Kind::Oracle(OracleDetector::new(d.oracle.clone(), seed ^ 0x0AC1E))
+            }
             DetectorKind::Learned => {
                 let model = model.ok_or(("model", "required by kind = \"learned\"".to_string()))?;
-                let yolo = YoloDetector::load(model, &ort_library(), d.learned.clone()).map_err(|msg| ("model", msg))?;
-                Kind::Learned(DetectorThread::spawn(yolo).map_err(|e| ("kind", format!("cannot start the detector's thread: {e}")))?)
+                let yolo = YoloDetector::load(model, &ort_library(), d.learned.clone())
+                    .map_err(|msg| ("model", msg))?;
+                Kind::Learned(
+                    DetectorThread::spawn(yolo).map_err(|e| {
+                        ("kind", format!("cannot start the detector's thread: {e}"))
+                    })?,
+                )
             }
         };
         Ok(SimDetector { kind, ready: VecDeque::new(), busy: Duration::ZERO })
@@ -186,7 +261,11 @@ mod tests {
     impl Detector for Slow {
         fn detect(&mut self, image: &ColorImage) -> Vec<Detection> {
             std::thread::sleep(Duration::from_millis(20));
-            vec![Detection { class: Class::Uav, confidence: 0.95, bbox: BBox { u0: image.stamp_s, v0: 0.0, u1: image.stamp_s + 1.0, v1: 1.0 } }]
+            vec![Detection {
+                class: Class::Uav,
+                confidence: 0.95,
+                bbox: BBox { u0: image.stamp_s, v0: 0.0, u1: image.stamp_s + 1.0, v1: 1.0 },
+            }]
         }
     }
 
@@ -196,7 +275,11 @@ mod tests {
 
     #[test]
     fn the_thread_answers_in_the_order_the_images_went_in_and_take_waits_for_it() {
-        let mut d = SimDetector { kind: Kind::Learned(DetectorThread::spawn(Slow).unwrap()), ready: VecDeque::new(), busy: Duration::ZERO };
+        let mut d = SimDetector {
+            kind: Kind::Learned(DetectorThread::spawn(Slow).unwrap()),
+            ready: VecDeque::new(),
+            busy: Duration::ZERO,
+        };
         for t in [0.0, 1.0, 2.0] {
             d.submit(&image(t), None);
         }
@@ -223,7 +306,8 @@ mod tests {
     fn a_learned_detector_without_its_model_file_is_refused_naming_the_key() {
         let spec = DetectorSpec { kind: DetectorKind::Learned, ..Default::default() };
         assert_eq!(SimDetector::new(&spec, None, 1).err().unwrap().0, "model");
-        let (key, msg) = SimDetector::new(&spec, Some(Path::new("/nonexistent/m.onnx")), 1).err().unwrap();
+        let (key, msg) =
+            SimDetector::new(&spec, Some(Path::new("/nonexistent/m.onnx")), 1).err().unwrap();
         assert_eq!(key, "model");
         assert!(!msg.is_empty());
     }

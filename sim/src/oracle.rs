@@ -25,7 +25,13 @@ pub struct OracleSpec {
 
 impl Default for OracleSpec {
     fn default() -> Self {
-        OracleSpec { pixel_noise_px: 0.0, miss_probability: 0.0, false_positives_per_image: 0.0, confidence: 0.97, min_size_px: 3.0 }
+        OracleSpec {
+            pixel_noise_px: 0.0,
+            miss_probability: 0.0,
+            false_positives_per_image: 0.0,
+            confidence: 0.97,
+            min_size_px: 3.0,
+        }
     }
 }
 
@@ -48,10 +54,18 @@ impl Detector for OracleDetector {
         let mut out = Vec::new();
         let (w, h) = (image.width as f64, image.height as f64);
         let miss = self.rng.random::<f64>() < s.miss_probability;
-        if let Some(b) = self.truth.filter(|b| b.width() >= s.min_size_px && b.height() >= s.min_size_px && !miss) {
-            let mut e = || s.pixel_noise_px * Distribution::<f64>::sample(&StandardNormal, &mut self.rng);
+        if let Some(b) = self
+            .truth
+            .filter(|b| b.width() >= s.min_size_px && b.height() >= s.min_size_px && !miss)
+        {
+            let mut e =
+                || s.pixel_noise_px * Distribution::<f64>::sample(&StandardNormal, &mut self.rng);
             let (u0, v0, u1, v1) = (b.u0 + e(), b.v0 + e(), b.u1 + e(), b.v1 + e());
-            out.push(Detection { class: Class::Uav, confidence: s.confidence, bbox: BBox { u0: u0.min(u1), v0: v0.min(v1), u1: u0.max(u1), v1: v0.max(v1) } });
+            out.push(Detection {
+                class: Class::Uav,
+                confidence: s.confidence,
+                bbox: BBox { u0: u0.min(u1), v0: v0.min(v1), u1: u0.max(u1), v1: v0.max(v1) },
+            });
         }
         // Poisson count of false positives by inversion.
         let (mut k, mut p, limit) = (0, 1.0, (-s.false_positives_per_image).exp());
@@ -65,7 +79,11 @@ impl Detector for OracleDetector {
         for _ in 0..k {
             let (cw, ch) = (self.rng.random_range(8.0..80.0), self.rng.random_range(6.0..40.0));
             let (u, v) = (self.rng.random_range(0.0..w - cw), self.rng.random_range(0.0..h - ch));
-            out.push(Detection { class: Class::Uav, confidence: self.rng.random_range(0.5..1.0), bbox: BBox { u0: u, v0: v, u1: u + cw, v1: v + ch } });
+            out.push(Detection {
+                class: Class::Uav,
+                confidence: self.rng.random_range(0.5..1.0),
+                bbox: BBox { u0: u, v0: v, u1: u + cw, v1: v + ch },
+            });
         }
         out
     }
@@ -79,7 +97,12 @@ mod tests {
     fn noise_misses_and_false_positives_are_seeded() {
         let img = ColorImage { stamp_s: 0.0, width: 640, height: 480, rgb: vec![] };
         let truth = BBox { u0: 300.0, v0: 200.0, u1: 340.0, v1: 215.0 };
-        let spec = OracleSpec { pixel_noise_px: 2.0, miss_probability: 0.2, false_positives_per_image: 0.5, ..Default::default() };
+        let spec = OracleSpec {
+            pixel_noise_px: 2.0,
+            miss_probability: 0.2,
+            false_positives_per_image: 0.5,
+            ..Default::default()
+        };
         let run = |seed| {
             let mut d = OracleDetector::new(spec.clone(), seed);
             d.truth = Some(truth);
@@ -87,8 +110,13 @@ mod tests {
         };
         let (a, b) = (run(1), run(1));
         assert_eq!(a, b);
-        let hits = a.iter().filter(|ds| ds.iter().any(|d| d.bbox.iou(&truth) > 0.5)).count() as f64 / 2000.0;
-        let spurious = a.iter().map(|ds| ds.iter().filter(|d| d.bbox.iou(&truth) < 0.1).count()).sum::<usize>() as f64 / 2000.0;
+        let hits = a.iter().filter(|ds| ds.iter().any(|d| d.bbox.iou(&truth) > 0.5)).count() as f64
+            / 2000.0;
+        let spurious = a
+            .iter()
+            .map(|ds| ds.iter().filter(|d| d.bbox.iou(&truth) < 0.1).count())
+            .sum::<usize>() as f64
+            / 2000.0;
         assert!((hits - 0.8).abs() < 0.03, "hit rate {hits}");
         assert!((spurious - 0.5).abs() < 0.06, "false positives per image {spurious}");
         let mut exact = OracleDetector::new(OracleSpec::default(), 3);

@@ -12,14 +12,14 @@ use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
 use tracker::fusion::{Frame, Fusion, FusionConfig, Mode};
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
-use crate::error::Result;
-use crate::detector::SimDetector;
-use crate::pose::PoseSource;
-use crate::record::{Recorder, Stages, TrackerView};
 use crate::camera::{CameraSpec, PendingDepth};
 use crate::detector::DetectorSpec;
+use crate::detector::SimDetector;
 use crate::dropout::{Dropout, Sensor};
+use crate::error::Result;
+use crate::pose::PoseSource;
 use crate::pose::PoseSourceSpec;
+use crate::record::{Recorder, Stages, TrackerView};
 use crate::score::{FollowScore, TrackerScore, percentile};
 use crate::scorer::{TrackSample, TrackerScorer};
 use crate::world::{RigidState, SensorMounts};
@@ -43,7 +43,13 @@ pub struct PerceptionSpec {
 impl PerceptionSpec {
     /// The first value out of range, as (key within `[perception]`, what is expected).
     pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
-        let finite = |v: &[f64; 3], key: &'static str| if v.iter().all(|x| x.is_finite()) { Ok(()) } else { Err((key, format!("expected three finite numbers, found {v:?}"))) };
+        let finite = |v: &[f64; 3], key: &'static str| {
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err((key, format!("expected three finite numbers, found {v:?}")))
+            }
+        };
         finite(&self.extrinsic_rotation_error_deg, "extrinsic_rotation_error_deg")?;
         finite(&self.extrinsic_translation_error_m, "extrinsic_translation_error_m")
     }
@@ -158,9 +164,16 @@ pub fn drone_in_view(k: &CameraIntrinsics, truth_cam: &nalgebra::Point3<f64>) ->
 }
 
 /// The camera as the UGV believes it is: its true mounting on the UGV's believed pose.
-fn believed_camera(ugv: &RigidState, believed: &Pose2, t_world_cam: &Isometry3<f64>) -> Isometry3<f64> {
+fn believed_camera(
+    ugv: &RigidState,
+    believed: &Pose2,
+    t_world_cam: &Isometry3<f64>,
+) -> Isometry3<f64> {
     let t_world_ugv = Isometry3::from_parts(Translation3::from(ugv.p_world), ugv.q_world_body);
-    let believed_ugv = Isometry3::from_parts(Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z), UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw));
+    let believed_ugv = Isometry3::from_parts(
+        Translation3::new(believed.p.x, believed.p.y, ugv.p_world.z),
+        UnitQuaternion::from_euler_angles(0.0, 0.0, believed.yaw),
+    );
     believed_ugv * (t_world_ugv.inverse() * t_world_cam)
 }
 
@@ -208,7 +221,12 @@ impl Perception {
     /// The sensor's pose at time t for the world-frame tracker: the camera's true pose and the
     /// UGV's true state, of which the tracker is given what the platform's pose source reports.
     /// Returns the pose given, on the stamp grid, if the tracker takes one.
-    pub fn on_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>, ugv: &RigidState) -> Option<(f64, Isometry3<f64>)> {
+    pub fn on_pose(
+        &mut self,
+        t: f64,
+        t_world_cam: &Isometry3<f64>,
+        ugv: &RigidState,
+    ) -> Option<(f64, Isometry3<f64>)> {
         if self.fusion.cfg.frame != Frame::World {
             return None;
         }
@@ -232,7 +250,13 @@ impl Perception {
 
     /// Camera and detector work due at time t, given the camera pose; `capture` renders the
     /// image at t, and is called only when one is due and will be used.
-    pub fn sense(&mut self, t: f64, t_world_cam: &Isometry3<f64>, capture: &mut dyn FnMut() -> Result<Image>, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
+    pub fn sense(
+        &mut self,
+        t: f64,
+        t_world_cam: &Isometry3<f64>,
+        capture: &mut dyn FnMut() -> Result<Image>,
+        mut rec: Option<&mut (dyn Recorder + '_)>,
+    ) -> Result<()> {
         let frame_t = |i: u64| i as f64 / self.camera_rate;
         let tick_t = |i: u64| i as f64 / self.detector_rate;
         if t + 1e-9 >= frame_t(self.next_frame) {
@@ -245,9 +269,17 @@ impl Perception {
                 // The camera's clock stamps the frame; the tracker knows no other time for it.
                 let stamp_s = self.clock.stamp(t, self.seed ^ 0xC10C_CA3E, self.next_frame);
                 if let (Some(r), PendingDepth::Ready(depth)) = (rec.as_deref_mut(), &f.depth) {
-                    self.stages.time(|s| &mut s.logging, || r.camera(t, stamp_s, &f.color, depth, t_world_cam));
+                    self.stages.time(
+                        |s| &mut s.logging,
+                        || r.camera(t, stamp_s, &f.color, depth, t_world_cam),
+                    );
                 }
-                self.latest = Some(Captured { stamp_s, depth: f.depth, color: f.color, truth_box: f.truth_box });
+                self.latest = Some(Captured {
+                    stamp_s,
+                    depth: f.depth,
+                    color: f.color,
+                    truth_box: f.truth_box,
+                });
             }
             self.next_frame += 1;
         }
@@ -255,9 +287,19 @@ impl Perception {
             self.next_tick += 1;
             if let Some(img) = &self.latest {
                 let detector = &mut self.detector;
-                self.stages.time(|s| &mut s.detector, || detector.submit(&img.color, img.truth_box));
-                let jitter = if self.latency_jitter_s > 0.0 { self.latency_jitter_s * crate::hash::gaussian(self.seed ^ 0x1A7E, self.next_tick) } else { 0.0 };
-                self.queue.push_back(Delivery { at_s: t + (self.latency_s + jitter).max(0.0), image_stamp_s: img.stamp_s, depth: img.depth.clone() });
+                self.stages
+                    .time(|s| &mut s.detector, || detector.submit(&img.color, img.truth_box));
+                let jitter = if self.latency_jitter_s > 0.0 {
+                    self.latency_jitter_s
+                        * crate::hash::gaussian(self.seed ^ 0x1A7E, self.next_tick)
+                } else {
+                    0.0
+                };
+                self.queue.push_back(Delivery {
+                    at_s: t + (self.latency_s + jitter).max(0.0),
+                    image_stamp_s: img.stamp_s,
+                    depth: img.depth.clone(),
+                });
             }
         }
         Ok(())
@@ -265,17 +307,30 @@ impl Perception {
 
     /// A finished LiDAR frame at time t: deliver due boxes, step the tracker, score, follow.
     /// `resolve` makes each delivered box's depth image.
-    pub fn on_lidar(&mut self, t: f64, cloud: &PointCloud, truth: &Truth, t_world_cam: &Isometry3<f64>, resolve: &mut ResolveDepth, mut rec: Option<&mut (dyn Recorder + '_)>) -> Result<()> {
+    pub fn on_lidar(
+        &mut self,
+        t: f64,
+        cloud: &PointCloud,
+        truth: &Truth,
+        t_world_cam: &Isometry3<f64>,
+        resolve: &mut ResolveDepth,
+        mut rec: Option<&mut (dyn Recorder + '_)>,
+    ) -> Result<()> {
         // The tracker and the score see the time a driver would stamp.
         let t = tracker::stamp::on_grid(t);
         let mut rois = Vec::new();
         while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
             let d = self.queue.pop_front().expect("front exists");
             let (detector, gate_at) = (&mut self.detector, self.confidence_gate);
-            let Some(detection) = self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at)) else { continue };
+            let Some(detection) =
+                self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at))
+            else {
+                continue;
+            };
             let roi = tracker::roi::roi(&detection.bbox, self.fusion.cfg.roi.tau);
             if let Some(r) = rec.as_deref_mut() {
-                self.stages.time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection, &roi));
+                self.stages
+                    .time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection, &roi));
             }
             rois.push(roi);
             // LiDAR-only tracking never reads the depth image: do not make it.
@@ -284,7 +339,8 @@ impl Perception {
                 _ => Some(self.stages.time(|s| &mut s.stereo, || resolve(d.depth, &roi))?),
             };
             let fusion = &mut self.fusion;
-            self.stages.time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, depth));
+            self.stages
+                .time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, depth));
             self.scorer.detection();
         }
         let wall = Instant::now();
@@ -298,8 +354,23 @@ impl Perception {
         if let Some(r) = rec.as_deref_mut() {
             let t_cam_lidar = self.fusion.extrinsic();
             let points_cam = tracker::roi::to_camera(cloud, &t_cam_lidar);
-            let roi_points = rois.iter().flat_map(|roi| tracker::roi::points_in_roi(&points_cam, &self.k, roi).collect::<Vec<_>>()).collect();
-            let view = TrackerView { cloud, t_world_lidar: t_world_cam * t_cam_lidar, t_world_cam: *t_world_cam, t_cam_lidar, roi_points, cluster_points: self.fusion.cluster_points(), estimate: &est, truth_cam, truth_world: drone };
+            let roi_points = rois
+                .iter()
+                .flat_map(|roi| {
+                    tracker::roi::points_in_roi(&points_cam, &self.k, roi).collect::<Vec<_>>()
+                })
+                .collect();
+            let view = TrackerView {
+                cloud,
+                t_world_lidar: t_world_cam * t_cam_lidar,
+                t_world_cam: *t_world_cam,
+                t_cam_lidar,
+                roi_points,
+                cluster_points: self.fusion.cluster_points(),
+                estimate: &est,
+                truth_cam,
+                truth_world: drone,
+            };
             r.lidar(t, &view);
         }
         self.stages.logging += logging.elapsed();
@@ -314,23 +385,37 @@ impl Perception {
             // camera-frame one goes there through the camera as the UGV believes it is.
             let waypoint = match est.p_world {
                 Some(p) => Some(p.xy().coords),
-                None => est.p_cam.map(|p| (believed_camera(ugv, &believed, t_world_cam) * p).xy().coords),
+                None => est
+                    .p_cam
+                    .map(|p| (believed_camera(ugv, &believed, t_world_cam) * p).xy().coords),
             };
             // The returns in the UGV's levelled body frame, as the robot has them from its
             // sensors' mount and its IMU's gravity.
             let level = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw);
-            let t_level_lidar = Isometry3::from_parts(Translation3::from(-(level * ugv.p_world)), level) * t_world_cam * self.fusion.extrinsic();
+            let t_level_lidar =
+                Isometry3::from_parts(Translation3::from(-(level * ugv.p_world)), level)
+                    * t_world_cam
+                    * self.fusion.extrinsic();
             let points = cloud.points.iter().map(|p| t_level_lidar * p.p.cast::<f64>());
             follower.observe(t, &believed, points, waypoint);
             // The drone's height above the camera, with the camera's attitude from gravity.
             if let Some(p_cam) = est.p_cam {
-                follower.observe_height((t_world_cam.rotation * p_cam.coords).z, tracker::follow::top_of_view_rad(&self.k, &t_world_cam.rotation));
+                follower.observe_height(
+                    (t_world_cam.rotation * p_cam.coords).z,
+                    tracker::follow::top_of_view_rad(&self.k, &t_world_cam.rotation),
+                );
             }
-            self.twist = if est.tentative() { follower.hold() } else { follower.step(waypoint, &believed, 1.0 / self.lidar_hz) };
+            self.twist = if est.tentative() {
+                follower.hold()
+            } else {
+                follower.step(waypoint, &believed, 1.0 / self.lidar_hz)
+            };
             if let Some(r) = rec.as_deref_mut() {
                 r.command(t, waypoint, &self.twist);
             }
-            self.stats.distance_err.push((drone.xy() - ugv.p_world.xy()).norm() - follower.standoff_m());
+            self.stats
+                .distance_err
+                .push((drone.xy() - ugv.p_world.xy()).norm() - follower.standoff_m());
         }
         self.stats.in_fov += drone_in_view(&self.k, &truth_cam) as u64;
         Ok(())
@@ -343,7 +428,9 @@ impl Perception {
     pub fn follow_score(&self) -> Option<FollowScore> {
         let s = &self.stats;
         self.follower.as_ref().map(|_| FollowScore {
-            distance_error_rmse_m: (s.distance_err.iter().map(|e| e * e).sum::<f64>() / s.distance_err.len().max(1) as f64).sqrt(),
+            distance_error_rmse_m: (s.distance_err.iter().map(|e| e * e).sum::<f64>()
+                / s.distance_err.len().max(1) as f64)
+                .sqrt(),
             in_fov_fraction: s.in_fov as f64 / self.scorer.lidar_frames().max(1) as f64,
         })
     }
@@ -400,7 +487,8 @@ mod tests {
             false_lock_m: 0.5,
             seed: 7,
         };
-        let mounts = SensorMounts { head_cam: Isometry3::identity(), head_lidar: Isometry3::identity() };
+        let mounts =
+            SensorMounts { head_cam: Isometry3::identity(), head_lidar: Isometry3::identity() };
         Bench { perception: Perception::new(setup, mounts), captures: 0 }
     }
 
@@ -408,10 +496,25 @@ mod tests {
         let (w, h) = (k.width, k.height);
         let centre = k.project(&Point3::from(DRONE)).unwrap();
         let half = 0.17 * k.fx / DRONE.z;
-        let truth_box = BBox { u0: centre.x - half, v0: centre.y - half / 3.0, u1: centre.x + half, v1: centre.y + half / 3.0 };
+        let truth_box = BBox {
+            u0: centre.x - half,
+            v0: centre.y - half / 3.0,
+            u1: centre.x + half,
+            v1: centre.y + half / 3.0,
+        };
         Image {
-            color: ColorImage { stamp_s: t, width: w, height: h, rgb: vec![0; (w * h * 3) as usize] },
-            depth: PendingDepth::Ready(DepthImage { stamp_s: t, width: w, height: h, depth_mm: vec![(DRONE.z * 1000.0) as u16; (w * h) as usize] }),
+            color: ColorImage {
+                stamp_s: t,
+                width: w,
+                height: h,
+                rgb: vec![0; (w * h * 3) as usize],
+            },
+            depth: PendingDepth::Ready(DepthImage {
+                stamp_s: t,
+                width: w,
+                height: h,
+                depth_mm: vec![(DRONE.z * 1000.0) as u16; (w * h) as usize],
+            }),
             truth_box: Some(truth_box),
         }
     }
@@ -421,8 +524,16 @@ mod tests {
         for i in -3..=3 {
             for j in -1..=1 {
                 let (x, y) = (i as f32 * 0.03, j as f32 * 0.02);
-                points.push(LidarPoint { p: Point3::new(x, y, DRONE.z as f32), offset_s: 0.01, intensity: 30 });
-                points.push(LidarPoint { p: Point3::new(x * 10.0, y * 10.0, DRONE.z as f32 + 1.0), offset_s: 0.01, intensity: 30 });
+                points.push(LidarPoint {
+                    p: Point3::new(x, y, DRONE.z as f32),
+                    offset_s: 0.01,
+                    intensity: 30,
+                });
+                points.push(LidarPoint {
+                    p: Point3::new(x * 10.0, y * 10.0, DRONE.z as f32 + 1.0),
+                    offset_s: 0.01,
+                    intensity: 30,
+                });
             }
         }
         PointCloud { stamp_s: t - 0.02, duration_s: 0.02, points }
@@ -431,7 +542,15 @@ mod tests {
     /// Steps the loop as the run does: the camera and detector at 500 Hz, a LiDAR frame every 20 ms.
     fn fly(b: &mut Bench, seconds: f64) -> TrackerScore {
         let k = b.perception.k;
-        let truth = Truth { drone: DRONE, ugv: RigidState { p_world: Vector3::new(-1.0, 0.0, 0.0), q_world_body: UnitQuaternion::identity(), v_world: Vector3::zeros(), w_body: Vector3::zeros() } };
+        let truth = Truth {
+            drone: DRONE,
+            ugv: RigidState {
+                p_world: Vector3::new(-1.0, 0.0, 0.0),
+                q_world_body: UnitQuaternion::identity(),
+                v_world: Vector3::zeros(),
+                w_body: Vector3::zeros(),
+            },
+        };
         let cam = Isometry3::identity();
         for step in 0..=(seconds * 500.0).round() as u64 {
             let t = step as f64 / 500.0;
@@ -478,10 +597,15 @@ mod tests {
 
     #[test]
     fn a_silent_camera_gives_no_box_and_no_lock_until_it_speaks() {
-        let mut b = bench(vec![Dropout { sensor: crate::dropout::Sensor::Camera, from_s: 0.0, to_s: 1.0 }]);
+        let mut b =
+            bench(vec![Dropout { sensor: crate::dropout::Sensor::Camera, from_s: 0.0, to_s: 1.0 }]);
         let s = fly(&mut b, 2.0);
         let lock = s.time_to_lock_s.expect("locks once the camera is back");
         assert!((1.0..1.2).contains(&lock), "locked at {lock}");
-        assert!(b.captures <= 17, "{} captures while the camera was silent half the run", b.captures);
+        assert!(
+            b.captures <= 17,
+            "{} captures while the camera was silent half the run",
+            b.captures
+        );
     }
 }

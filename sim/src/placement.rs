@@ -3,8 +3,8 @@
 //! UGV's start clear of walls, furniture and trees. Without them MuJoCo runs impossible worlds and
 //! they "succeed": a drone started inside a wall is thrown out of it, one under the floor or 1e9 m
 //! away flies in the void.
-use nalgebra::Vector3;
 use mujoco_rs::prelude::*;
+use nalgebra::Vector3;
 
 use crate::error::Result;
 use crate::scenario::Scenario;
@@ -31,13 +31,17 @@ fn collision(world: &World, root: usize, grounded: bool) -> Option<usize> {
             (false, true) => (b, a),
             _ => return None,
         };
-        let ground = grounded && (is(own, MjtGeomBase::mjGEOM_SPHERE) || is(other, MjtGeomBase::mjGEOM_PLANE));
+        let ground = grounded
+            && (is(own, MjtGeomBase::mjGEOM_SPHERE) || is(other, MjtGeomBase::mjGEOM_PLANE));
         (c.dist < -TOUCH_M && !ground).then_some(other)
     })
 }
 
 fn geom_name(world: &World, g: usize) -> String {
-    world.model().id_to_name(MjtObjBase::mjOBJ_GEOM, g).map_or_else(|| format!("#{g}"), |n| format!("`{n}`"))
+    world
+        .model()
+        .id_to_name(MjtObjBase::mjOBJ_GEOM, g)
+        .map_or_else(|| format!("#{g}"), |n| format!("`{n}`"))
 }
 
 /// Whether `p` is over a floor of half sizes (hx, hy).
@@ -47,14 +51,25 @@ fn over_floor((hx, hy): (f64, f64), p: &Vector3<f64>) -> bool {
 
 /// The drone at its start and along its reference, and the UGV at its start. Leaves the world
 /// with both vehicles moved: the caller places them afterwards.
-pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_start: &Vector3<f64>) -> Result<()> {
+pub fn check(
+    sc: &Scenario,
+    world: &mut World,
+    trajectory: &Trajectory,
+    uav_start: &Vector3<f64>,
+) -> Result<()> {
     let c = &sc.cfg;
     let floor = world.floor_half_size().unwrap_or((UNBOUNDED_M, UNBOUNDED_M));
     let (hx, hy) = floor;
     let ugv = world.ugv_body();
     let ugv_at = Vector3::new(c.ugv.start[0], c.ugv.start[1], 0.0);
     if !over_floor(floor, &ugv_at) {
-        return Err(sc.err("ugv.start", format!("({:.1}, {:.1}) is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)", ugv_at.x, ugv_at.y)));
+        return Err(sc.err(
+            "ugv.start",
+            format!(
+                "({:.1}, {:.1}) is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)",
+                ugv_at.x, ugv_at.y
+            ),
+        ));
     }
     world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
     // The drone far away while the UGV is probed, and the reverse.
@@ -72,7 +87,10 @@ pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_star
         world.set_uav_pose(p, yaw);
         world.data.forward();
         match collision(world, uav, false) {
-            Some(g) => Err(format!("puts the drone inside the scene's geom {} (under the floor, in a wall or an object)", geom_name(world, g))),
+            Some(g) => Err(format!(
+                "puts the drone inside the scene's geom {} (under the floor, in a wall or an object)",
+                geom_name(world, g)
+            )),
             None => Ok(()),
         }
     };
@@ -82,12 +100,15 @@ pub fn check(sc: &Scenario, world: &mut World, trajectory: &Trajectory, uav_star
         _ => "uav.flight",
     };
     let start_key = if c.uav.start.is_some() { "uav.start" } else { key };
-    probe(uav_start, c.uav.yaw_deg.to_radians()).map_err(|msg| sc.err(start_key, format!("the drone's start {} {msg}", at(uav_start))))?;
+    probe(uav_start, c.uav.yaw_deg.to_radians())
+        .map_err(|msg| sc.err(start_key, format!("the drone's start {} {msg}", at(uav_start))))?;
     let samples = (c.duration_s / SAMPLE_S).ceil() as usize;
     for i in 0..=samples {
         let t = (i as f64 * SAMPLE_S).min(c.duration_s);
         let r = trajectory.at(t);
-        probe(&r.p, r.yaw).map_err(|msg| sc.err(key, format!("the flight reference at t = {t:.2} s, {}, {msg}", at(&r.p))))?;
+        probe(&r.p, r.yaw).map_err(|msg| {
+            sc.err(key, format!("the flight reference at t = {t:.2} s, {}, {msg}", at(&r.p)))
+        })?;
     }
     Ok(())
 }

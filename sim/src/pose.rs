@@ -47,17 +47,31 @@ fn default_lio_drift_deg_per_rad() -> f64 {
 
 impl Default for PoseSourceSpec {
     fn default() -> Self {
-        PoseSourceSpec::Vicon { noise_m: default_vicon_noise_m(), noise_deg: default_vicon_noise_deg() }
+        PoseSourceSpec::Vicon {
+            noise_m: default_vicon_noise_m(),
+            noise_deg: default_vicon_noise_deg(),
+        }
     }
 }
 
 impl PoseSourceSpec {
     /// The first value out of range, as (key within the table, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let non_negative = |v: f64, key: &'static str| if v.is_finite() && v >= 0.0 { Ok(()) } else { Err((key, format!("expected a non-negative number, found {v}"))) };
+        let non_negative = |v: f64, key: &'static str| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err((key, format!("expected a non-negative number, found {v}")))
+            }
+        };
         match *self {
-            PoseSourceSpec::Vicon { noise_m, noise_deg } => non_negative(noise_m, "noise_m").and(non_negative(noise_deg, "noise_deg")),
-            PoseSourceSpec::Lio { drift_per_m, drift_deg_per_rad } => non_negative(drift_per_m, "drift_per_m").and(non_negative(drift_deg_per_rad, "drift_deg_per_rad")),
+            PoseSourceSpec::Vicon { noise_m, noise_deg } => {
+                non_negative(noise_m, "noise_m").and(non_negative(noise_deg, "noise_deg"))
+            }
+            PoseSourceSpec::Lio { drift_per_m, drift_deg_per_rad } => {
+                non_negative(drift_per_m, "drift_per_m")
+                    .and(non_negative(drift_deg_per_rad, "drift_deg_per_rad"))
+            }
         }
     }
 }
@@ -78,7 +92,15 @@ impl PoseSource {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let drift_dir = rng.random_range(0.0..std::f64::consts::TAU);
         let yaw_sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
-        PoseSource { spec, rng, offset: Vector2::zeros(), yaw_offset: 0.0, drift_dir, yaw_sign, last: None }
+        PoseSource {
+            spec,
+            rng,
+            offset: Vector2::zeros(),
+            yaw_offset: 0.0,
+            drift_dir,
+            yaw_sign,
+            last: None,
+        }
     }
 
     fn normal(&mut self) -> f64 {
@@ -90,7 +112,10 @@ impl PoseSource {
         match self.spec.clone() {
             PoseSourceSpec::Vicon { noise_m, noise_deg } => {
                 let (nx, ny, nyaw) = (self.normal(), self.normal(), self.normal());
-                Pose2 { p: truth.p + Vector2::new(nx, ny) * noise_m, yaw: truth.yaw + nyaw * noise_deg.to_radians() }
+                Pose2 {
+                    p: truth.p + Vector2::new(nx, ny) * noise_m,
+                    yaw: truth.yaw + nyaw * noise_deg.to_radians(),
+                }
             }
             PoseSourceSpec::Lio { drift_per_m, drift_deg_per_rad } => {
                 if let Some(last) = self.last {
@@ -98,7 +123,9 @@ impl PoseSource {
                     // Wrapped: a heading crossing ±π has turned by the small angle, not by 2π.
                     let turned = wrap(truth.yaw - last.yaw).abs();
                     self.drift_dir += 0.3 * moved.sqrt() * self.normal();
-                    self.offset += Vector2::new(self.drift_dir.cos(), self.drift_dir.sin()) * drift_per_m * moved;
+                    self.offset += Vector2::new(self.drift_dir.cos(), self.drift_dir.sin())
+                        * drift_per_m
+                        * moved;
                     self.yaw_offset += self.yaw_sign * drift_deg_per_rad.to_radians() * turned;
                 }
                 self.last = Some(*truth);
@@ -114,20 +141,35 @@ mod tests {
 
     #[test]
     fn lio_drifts_with_distance_and_vicon_does_not() {
-        let mut lio = PoseSource::new(PoseSourceSpec::Lio { drift_per_m: 0.01, drift_deg_per_rad: 1.0 }, 4);
-        let mut vicon = PoseSource::new(PoseSourceSpec::Vicon { noise_m: 0.001, noise_deg: 0.1 }, 4);
+        let mut lio =
+            PoseSource::new(PoseSourceSpec::Lio { drift_per_m: 0.01, drift_deg_per_rad: 1.0 }, 4);
+        let mut vicon =
+            PoseSource::new(PoseSourceSpec::Vicon { noise_m: 0.001, noise_deg: 0.1 }, 4);
         let mut worst: f64 = 0.0;
         for k in 0..=1000 {
             // 20 m straight, then a full turn in place.
-            let truth = if k <= 500 { Pose2 { p: Vector2::new(0.04 * k as f64, 0.0), yaw: 0.0 } } else { Pose2 { p: Vector2::new(20.0, 0.0), yaw: (k - 500) as f64 * std::f64::consts::TAU / 500.0 } };
+            let truth = if k <= 500 {
+                Pose2 { p: Vector2::new(0.04 * k as f64, 0.0), yaw: 0.0 }
+            } else {
+                Pose2 {
+                    p: Vector2::new(20.0, 0.0),
+                    yaw: (k - 500) as f64 * std::f64::consts::TAU / 500.0,
+                }
+            };
             let l = lio.observe(&truth);
             worst = worst.max((vicon.observe(&truth).p - truth.p).norm());
             if k == 500 {
                 let e = (l.p - truth.p).norm();
-                assert!(e > 0.1 && e <= 0.2 + 1e-9, "LIO error after 20 m: {e:.3} m (1 % drift, wandering)");
+                assert!(
+                    e > 0.1 && e <= 0.2 + 1e-9,
+                    "LIO error after 20 m: {e:.3} m (1 % drift, wandering)"
+                );
             }
             if k == 1000 {
-                assert!(((l.yaw - truth.yaw).abs().to_degrees() - std::f64::consts::TAU).abs() < 1e-6, "1°/rad over 2π rad");
+                assert!(
+                    ((l.yaw - truth.yaw).abs().to_degrees() - std::f64::consts::TAU).abs() < 1e-6,
+                    "1°/rad over 2π rad"
+                );
             }
         }
         assert!(worst < 0.006, "VICON stays within mm: {worst}");
@@ -137,13 +179,18 @@ mod tests {
     fn lio_heading_drifts_by_the_angle_turned_across_the_wrap() {
         // Facing −x, the heading (as the simulator's Euler angles give it) swings ±0.01 rad
         // across ±π: 0.02 rad turned each step, not 2π.
-        let mut lio = PoseSource::new(PoseSourceSpec::Lio { drift_per_m: 0.01, drift_deg_per_rad: 0.5 }, 4);
+        let mut lio =
+            PoseSource::new(PoseSourceSpec::Lio { drift_per_m: 0.01, drift_deg_per_rad: 0.5 }, 4);
         let mut err = 0.0;
         for k in 0..100 {
-            let yaw = if k % 2 == 0 { std::f64::consts::PI - 0.01 } else { -std::f64::consts::PI + 0.01 };
+            let yaw =
+                if k % 2 == 0 { std::f64::consts::PI - 0.01 } else { -std::f64::consts::PI + 0.01 };
             let truth = Pose2 { p: Vector2::zeros(), yaw };
             err = wrap(lio.observe(&truth).yaw - yaw).abs().to_degrees();
         }
-        assert!((err - 0.5 * 99.0 * 0.02).abs() < 1e-6, "heading error {err:.3}° after 99 swings of 0.02 rad");
+        assert!(
+            (err - 0.5 * 99.0 * 0.02).abs() < 1e-6,
+            "heading error {err:.3}° after 99 swings of 0.02 rad"
+        );
     }
 }

@@ -38,7 +38,14 @@ pub struct TrackerView<'a> {
 pub trait Recorder {
     fn poses(&mut self, t: f64, poses: &Poses);
     /// A frame the camera captured at t and stamped `stamp_s` on its clock, with its world pose.
-    fn camera(&mut self, t: f64, stamp_s: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>);
+    fn camera(
+        &mut self,
+        t: f64,
+        stamp_s: f64,
+        color: &ColorImage,
+        depth: &DepthImage,
+        t_world_cam: &Isometry3<f64>,
+    );
     /// The camera's world pose as the platform's pose source gives it to the world-frame tracker.
     fn tracker_pose(&mut self, _t: f64, _t_world_cam: &Isometry3<f64>) {}
     /// A gated box reaching the tracker (for the image taken at `image_stamp_s`) and its ROI.
@@ -55,7 +62,14 @@ impl Recorder for Vec<Box<dyn Recorder + '_>> {
     fn poses(&mut self, t: f64, poses: &Poses) {
         self.iter_mut().for_each(|r| r.poses(t, poses));
     }
-    fn camera(&mut self, t: f64, stamp_s: f64, color: &ColorImage, depth: &DepthImage, t_world_cam: &Isometry3<f64>) {
+    fn camera(
+        &mut self,
+        t: f64,
+        stamp_s: f64,
+        color: &ColorImage,
+        depth: &DepthImage,
+        t_world_cam: &Isometry3<f64>,
+    ) {
         self.iter_mut().for_each(|r| r.camera(t, stamp_s, color, depth, t_world_cam));
     }
     fn tracker_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>) {
@@ -101,7 +115,13 @@ impl Stages {
     }
 
     pub fn total(&self) -> Duration {
-        self.physics + self.render + self.stereo + self.ray_casting + self.detector + self.tracker + self.logging
+        self.physics
+            + self.render
+            + self.stereo
+            + self.ray_casting
+            + self.detector
+            + self.tracker
+            + self.logging
     }
 
     /// Each stage's share of their total, in the order of the fields.

@@ -28,7 +28,12 @@ impl Handheld {
     }
 
     /// The head's pose at time t, given where the drone is now.
-    pub fn pose(&mut self, t: f64, dt: f64, p_drone: &Vector3<f64>) -> (Vector3<f64>, UnitQuaternion<f64>) {
+    pub fn pose(
+        &mut self,
+        t: f64,
+        dt: f64,
+        p_drone: &Vector3<f64>,
+    ) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let p = self.path.at(t).p;
         let (yaw, pitch) = match self.aim {
             Aim::Fixed { yaw, pitch } => (yaw, pitch),
@@ -47,7 +52,8 @@ impl Handheld {
         self.yaw = wrap(yaw);
         self.pitch = pitch;
         // Yaw about world z, then pitch about the head's y (positive y-rotation dips the nose).
-        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw) * UnitQuaternion::from_euler_angles(0.0, -self.pitch, 0.0);
+        let q = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw)
+            * UnitQuaternion::from_euler_angles(0.0, -self.pitch, 0.0);
         (p, q)
     }
 }

@@ -9,9 +9,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::camera::{BodyOutline, D435i, Motion, PendingDepth};
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
-use crate::camera::{BodyOutline, D435i, Motion, PendingDepth};
 use crate::perception::{Image, Perception, Truth};
 use crate::scorer::TrackSample;
 
@@ -130,7 +130,12 @@ impl<'a> Simulation<'a> {
         let drive = SkidSteer::new(world.ugv_params()?, g.limits.clone(), g.slip_factor);
         let w = &cfg.uav.wind;
         // Each random source has its own stream, so adding one does not change the others.
-        let gust = Gust { rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15), value: Vector3::zeros(), sigma: w.gust_mps, tau: w.gust_time_s };
+        let gust = Gust {
+            rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9E37_79B9_7F4A_7C15),
+            value: Vector3::zeros(),
+            sigma: w.gust_mps,
+            tau: w.gust_time_s,
+        };
         let mut notices = Vec::new();
         let lidar = if cfg.lidar.enabled {
             let (pattern, notice) = sc.scan_pattern()?;
@@ -140,7 +145,10 @@ impl<'a> Simulation<'a> {
             None
         };
         let (perception, camera) = if cfg.perception.enabled {
-            let camera = (D435i::new(&world, cfg.camera.clone(), cfg.seed ^ 0xD435)?, BodyOutline::new(&world, world.uav_body()));
+            let camera = (
+                D435i::new(&world, cfg.camera.clone(), cfg.seed ^ 0xD435)?,
+                BodyOutline::new(&world, world.uav_body()),
+            );
             (Some(Perception::new(sc.perception_setup()?, world.sensor_mounts()?)), Some(camera))
         } else {
             (None, None)
@@ -178,7 +186,10 @@ impl<'a> Simulation<'a> {
     /// Memory held by what the run keeps for its outputs (the 100 Hz trace and the tracker's
     /// samples), which grows with the run by design: a soak tells it apart from a leak.
     pub fn trace_bytes(&self) -> usize {
-        self.trace.len() * std::mem::size_of::<Sample>() + self.perception.as_ref().map_or(0, |p| p.samples().len() * std::mem::size_of::<crate::scorer::TrackSample>())
+        self.trace.len() * std::mem::size_of::<Sample>()
+            + self.perception.as_ref().map_or(0, |p| {
+                p.samples().len() * std::mem::size_of::<crate::scorer::TrackSample>()
+            })
     }
 
     /// The time at the scenario's end (what the score calls `sim_seconds`).
@@ -219,7 +230,8 @@ impl<'a> Simulation<'a> {
         let mut s = self.stages;
         if let Some(p) = &self.perception {
             let q = p.stages;
-            (s.render, s.stereo, s.detector, s.tracker, s.logging) = (q.render, q.stereo, q.detector, q.tracker + s.tracker, q.logging + s.logging);
+            (s.render, s.stereo, s.detector, s.tracker, s.logging) =
+                (q.render, q.stereo, q.detector, q.tracker + s.tracker, q.logging + s.logging);
         }
         s
     }
@@ -230,11 +242,18 @@ impl<'a> Simulation<'a> {
         let (t, dt) = (self.time(), self.dt);
         let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
         // Where the camera was a step ago: its motion blurs a frame over the exposure.
-        let cam_then = self.head.zip(self.perception.as_ref()).map(|((t_prev, head_then), p)| (t_prev, p.camera_pose(&head_then)));
+        let cam_then = self
+            .head
+            .zip(self.perception.as_ref())
+            .map(|((t_prev, head_then), p)| (t_prev, p.camera_pose(&head_then)));
         let mut sensing = Duration::ZERO;
-        if let (Some(p), Some(cam), Some((camera, outline))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
+        if let (Some(p), Some(cam), Some((camera, outline))) =
+            (self.perception.as_mut(), t_world_cam, self.camera.as_mut())
+        {
             let from = Instant::now();
-            if let (Some((stamp, pose)), Some(r)) = (p.on_pose(t, &cam, &self.world.ugv_state()), self.recorder.as_deref_mut()) {
+            if let (Some((stamp, pose)), Some(r)) =
+                (p.on_pose(t, &cam, &self.world.ugv_state()), self.recorder.as_deref_mut())
+            {
                 r.tracker_pose(stamp, &pose);
             }
             let world = &self.world;
@@ -244,12 +263,24 @@ impl<'a> Simulation<'a> {
             let mut capture = || {
                 let truth_box = outline.image_box(world, &k, &cam);
                 let (camera_v, camera_w) = match cam_then {
-                    Some((t_prev, then)) if t > t_prev => ((cam.translation.vector - then.translation.vector) / (t - t_prev), (cam.rotation * then.rotation.inverse()).scaled_axis() / (t - t_prev)),
+                    Some((t_prev, then)) if t > t_prev => (
+                        (cam.translation.vector - then.translation.vector) / (t - t_prev),
+                        (cam.rotation * then.rotation.inverse()).scaled_axis() / (t - t_prev),
+                    ),
                     _ => (Vector3::zeros(), Vector3::zeros()),
                 };
-                let motion = Motion { camera_v, camera_w, drone: world.uav_state(), drone_radius_m: DRONE_RADIUS_M };
+                let motion = Motion {
+                    camera_v,
+                    camera_w,
+                    drone: world.uav_state(),
+                    drone_radius_m: DRONE_RADIUS_M,
+                };
                 let (color, _, depth) = camera.capture_deferred(world, t, &cam, Some(&motion))?;
-                let depth = if recording { PendingDepth::Ready(camera.resolve(depth, &camera.full_frame())?) } else { depth };
+                let depth = if recording {
+                    PendingDepth::Ready(camera.resolve(depth, &camera.full_frame())?)
+                } else {
+                    depth
+                };
                 Ok(Image { color, depth, truth_box })
             };
             p.sense(t, &cam, &mut capture, self.recorder.as_deref_mut())?;
@@ -258,7 +289,9 @@ impl<'a> Simulation<'a> {
         if let (Some(avia), Some((t_prev, head_then))) = (self.lidar.as_mut(), self.head) {
             // The points of the last step, cast from the sensor as it moved then.
             let world = &self.world;
-            let frames = self.stages.time(|s| &mut s.ray_casting, || avia.scan(world, t_prev, t, &head_then, &head));
+            let frames = self
+                .stages
+                .time(|s| &mut s.ray_casting, || avia.scan(world, t_prev, t, &head_then, &head));
             for f in frames {
                 // A silent LiDAR still turns (its pattern keeps its phase) but publishes nothing.
                 if self.sc.silent(Sensor::Lidar, f.start_s + f.cloud.duration_s) {
@@ -267,11 +300,24 @@ impl<'a> Simulation<'a> {
                 let body = self.world.uav_body();
                 self.stats.lidar_frames += 1;
                 self.stats.lidar_points += f.cloud.points.len() as u64;
-                self.stats.drone_points += f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
-                if let (Some(p), Some(cam), Some((camera, _))) = (self.perception.as_mut(), t_world_cam, self.camera.as_mut()) {
+                self.stats.drone_points +=
+                    f.hit_geoms.iter().filter(|&&g| self.world.geom_body(g) == body).count() as u64;
+                if let (Some(p), Some(cam), Some((camera, _))) =
+                    (self.perception.as_mut(), t_world_cam, self.camera.as_mut())
+                {
                     let from = Instant::now();
-                    let truth = Truth { drone: self.world.uav_state().p_world, ugv: self.world.ugv_state() };
-                    p.on_lidar(t, &f.cloud, &truth, &cam, &mut |d, region| camera.resolve(d, region), self.recorder.as_deref_mut())?;
+                    let truth = Truth {
+                        drone: self.world.uav_state().p_world,
+                        ugv: self.world.ugv_state(),
+                    };
+                    p.on_lidar(
+                        t,
+                        &f.cloud,
+                        &truth,
+                        &cam,
+                        &mut |d, region| camera.resolve(d, region),
+                        self.recorder.as_deref_mut(),
+                    )?;
                     sensing += from.elapsed();
                 }
                 self.last_lidar = Some(f);
@@ -290,7 +336,11 @@ impl<'a> Simulation<'a> {
 
         let ugv = self.world.ugv_state();
         let achieved = achieved_twist(&ugv);
-        let command = self.perception.as_ref().and_then(Perception::twist).unwrap_or_else(|| self.twists.at(t));
+        let command = self
+            .perception
+            .as_ref()
+            .and_then(Perception::twist)
+            .unwrap_or_else(|| self.twists.at(t));
         let (wheels, limited) = self.drive.command(command, achieved, dt);
         self.world.set_wheel_speeds(&wheels);
 
@@ -307,7 +357,9 @@ impl<'a> Simulation<'a> {
         let trace_every = ((self.sc.cfg.physics_hz / 100.0).round() as u64).max(1);
         if self.steps % trace_every == 0 {
             if let Some(r) = self.recorder.as_deref_mut() {
-                let pose = |st: &crate::world::RigidState| Isometry3::from_parts(Translation3::from(st.p_world), st.q_world_body);
+                let pose = |st: &crate::world::RigidState| {
+                    Isometry3::from_parts(Translation3::from(st.p_world), st.q_world_body)
+                };
                 r.poses(t, &Poses { uav: pose(&s), ugv: pose(&ugv), head, reference: reference.p });
             }
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
@@ -329,7 +381,9 @@ impl<'a> Simulation<'a> {
         self.world.end_step()?;
         self.steps += 1;
         // Physics: what the sensors, the tracker and the logging did not take of this step.
-        let others = (self.stages.ray_casting - before.ray_casting) + (self.stages.logging - before.logging) + sensing;
+        let others = (self.stages.ray_casting - before.ray_casting)
+            + (self.stages.logging - before.logging)
+            + sensing;
         self.stages.physics += started.elapsed().saturating_sub(others);
         Ok(())
     }
@@ -347,14 +401,21 @@ impl<'a> Simulation<'a> {
                 max_tilt_deg: st.max_tilt,
                 scored_fraction: st.pos_err.count() as f64 / self.steps.max(1) as f64,
             },
-            ugv: UgvScore { speed_error_rmse_mps: st.v_err.rmse(), yaw_rate_error_rmse_radps: st.w_err.rmse(), distance_m: st.distance },
+            ugv: UgvScore {
+                speed_error_rmse_mps: st.v_err.rmse(),
+                yaw_rate_error_rmse_radps: st.w_err.rmse(),
+                distance_m: st.distance,
+            },
             lidar: self.lidar.as_ref().map(|a| LidarScore {
                 pattern: a.pattern().name().into(),
                 frames: st.lidar_frames,
                 points_per_frame: st.lidar_points as f64 / frames,
                 drone_points_per_frame: st.drone_points as f64 / frames,
             }),
-            tracker: self.perception.as_ref().map(|p| p.tracker_score(mode_name(self.sc.cfg.tracker.mode), self.time())),
+            tracker: self
+                .perception
+                .as_ref()
+                .map(|p| p.tracker_score(mode_name(self.sc.cfg.tracker.mode), self.time())),
             follow: self.perception.as_ref().and_then(Perception::follow_score),
         }
     }
@@ -401,7 +462,10 @@ pub fn finish(mut sim: Simulation, wall_seconds: f64) -> Result<RunOutput> {
             tracker_update_us_p50: update_us.map(|u| u.0),
             tracker_update_us_p99: update_us.map(|u| u.1),
             stage_share: sim.stages().shares().iter().map(|(k, v)| (k.to_string(), *v)).collect(),
-            detector_busy_fraction: sim.perception.as_ref().map(|p| p.detector_busy().as_secs_f64() / wall_seconds.max(1e-9)),
+            detector_busy_fraction: sim
+                .perception
+                .as_ref()
+                .map(|p| p.detector_busy().as_secs_f64() / wall_seconds.max(1e-9)),
         },
         score,
         tracker_trace: sim.perception.as_ref().map_or(vec![], |p| p.samples().to_vec()),

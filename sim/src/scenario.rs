@@ -11,14 +11,14 @@ use tracker::fusion::FusionConfig;
 use crate::calibration::plan::CalibrationConfig;
 use crate::camera::CameraSpec;
 use crate::detector::{DetectorKind, DetectorSpec, SimDetector};
-use crate::error::{Error, Result};
 pub use crate::dropout::{Dropout, Sensor};
-use crate::perception::{PerceptionSetup, PerceptionSpec};
-use crate::pose::PoseSourceSpec;
-use crate::uav::Gains;
+use crate::error::{Error, Result};
 use crate::lidar::pattern::{ScanPattern, default_recorded_file, read_npy_pattern};
 use crate::lidar::{LidarSpec, PatternKind, Rosette};
+use crate::perception::{PerceptionSetup, PerceptionSpec};
+use crate::pose::PoseSourceSpec;
 use crate::rig::{Aim, Handheld};
+use crate::uav::Gains;
 use crate::uav::pilot::{PilotSpec, pilot};
 use crate::uav::replay::{Replay, ReplaySpec};
 use crate::uav::spline::Piecewise;
@@ -366,8 +366,13 @@ pub fn parse_key(key: &str) -> std::result::Result<KeyPath, String> {
 
 /// A key path as it is written in TOML (segments that are not bare keys quoted).
 pub fn key_string(path: &[String]) -> String {
-    let bare = |k: &str| !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
-    path.iter().map(|k| if bare(k) { k.clone() } else { format!("{k:?}") }).collect::<Vec<_>>().join(".")
+    let bare = |k: &str| {
+        !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    };
+    path.iter()
+        .map(|k| if bare(k) { k.clone() } else { format!("{k:?}") })
+        .collect::<Vec<_>>()
+        .join(".")
 }
 
 /// Parses `KEY=VALUE`; the value is read as a TOML value, or as a string if it is not one.
@@ -395,7 +400,10 @@ fn leaves(prefix: &[String], v: &toml::Value, out: &mut Vec<(KeyPath, toml::Valu
 /// leaves set at its path, except that a tagged table given another `kind` (its own, or left out,
 /// its default) replaces the one it lands on whole, since another kind has other keys. The leaf
 /// paths set; on failure, the path that failed and why.
-pub fn lay_over(table: &mut toml::Table, over: &toml::Table) -> std::result::Result<Vec<KeyPath>, (KeyPath, String)> {
+pub fn lay_over(
+    table: &mut toml::Table,
+    over: &toml::Table,
+) -> std::result::Result<Vec<KeyPath>, (KeyPath, String)> {
     drop_other_kinds(table, over, &[]);
     let mut found = Vec::new();
     leaves(&[], &toml::Value::Table(over.clone()), &mut found);
@@ -410,7 +418,17 @@ fn drop_other_kinds(table: &mut toml::Table, over: &toml::Table, at: &[String]) 
     for (k, v) in over {
         let Some(o) = v.as_table() else { continue };
         let path = [at, std::slice::from_ref(k)].concat();
-        let kind = |t: &toml::Table| t.get("kind").and_then(toml::Value::as_str).or_else(|| DEFAULT_KINDS.iter().find(|(s, n, _)| path == [*s, *n]).map(|(_, _, kind)| *kind)).map(str::to_owned);
+        let kind = |t: &toml::Table| {
+            t.get("kind")
+                .and_then(toml::Value::as_str)
+                .or_else(|| {
+                    DEFAULT_KINDS
+                        .iter()
+                        .find(|(s, n, _)| path == [*s, *n])
+                        .map(|(_, _, kind)| *kind)
+                })
+                .map(str::to_owned)
+        };
         let other = matches!(table.get(k), Some(toml::Value::Table(t)) if o.contains_key("kind") && kind(o) != kind(t));
         if other {
             table.remove(k);
@@ -421,12 +439,18 @@ fn drop_other_kinds(table: &mut toml::Table, over: &toml::Table, at: &[String]) 
 }
 
 /// Sets the value at a key path, making the tables on the way.
-pub fn set_path(table: &mut toml::Table, path: &[String], value: toml::Value) -> std::result::Result<(), String> {
+pub fn set_path(
+    table: &mut toml::Table,
+    path: &[String],
+    value: toml::Value,
+) -> std::result::Result<(), String> {
     let (last, parents) = path.split_last().ok_or("empty key")?;
     let mut t = table;
     for (i, p) in parents.iter().enumerate() {
         let entry = t.entry(p.clone()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
-        t = entry.as_table_mut().ok_or_else(|| format!("`{}` is not a table", key_string(&parents[..=i])))?;
+        t = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("`{}` is not a table", key_string(&parents[..=i])))?;
     }
     t.insert(last.clone(), value);
     Ok(())
@@ -468,7 +492,10 @@ const RENAMED: &[(&str, &str)] = &[
     ("follow.vicon_noise_deg", "ugv.pose_source.noise_deg (with kind = \"vicon\")"),
     ("follow.lio_drift_per_m", "ugv.pose_source.drift_per_m (with kind = \"lio\")"),
     ("follow.lio_drift_deg_per_rad", "ugv.pose_source.drift_deg_per_rad (with kind = \"lio\")"),
-    ("follow.pose_source", "ugv.pose_source (a table: `pose_source = { kind = \"lio\" }` in [ugv])"),
+    (
+        "follow.pose_source",
+        "ugv.pose_source (a table: `pose_source = { kind = \"lio\" }` in [ugv])",
+    ),
     ("follow.enabled", "ugv.follow"),
     ("mode", "tracker.mode"),
     ("tracker.enabled", "perception.enabled"),
@@ -488,7 +515,12 @@ const RENAMED: &[(&str, &str)] = &[
 
 /// Tagged tables whose `kind` may be left out for its default: a `--set` or overlay can then
 /// reach a key inside (`--set tracker.noise.q_vel=3`) without restating the kind.
-const DEFAULT_KINDS: &[(&str, &str, &str)] = &[("tracker", "noise", "white-acceleration"), ("tracker", "measurement_noise", "per-source"), ("tracker", "gate", "mahalanobis"), ("ugv", "pose_source", "vicon")];
+const DEFAULT_KINDS: &[(&str, &str, &str)] = &[
+    ("tracker", "noise", "white-acceleration"),
+    ("tracker", "measurement_noise", "per-source"),
+    ("tracker", "gate", "mahalanobis"),
+    ("ugv", "pose_source", "vicon"),
+];
 
 /// The first renamed key the table holds, with its new name.
 fn renamed_key(table: &toml::Table) -> Option<(&'static str, &'static str)> {
@@ -505,12 +537,17 @@ fn renamed_key(table: &toml::Table) -> Option<(&'static str, &'static str)> {
 
 /// The overlay or `--set` that last set `key` (or a table holding it, or a key inside it).
 fn origin<'a>(origins: &'a [(String, PathBuf)], key: &str) -> Option<&'a Path> {
-    origins.iter().rev().find(|(k, _)| key_covers(k, key) || key_covers(key, k)).map(|(_, f)| f.as_path())
+    origins
+        .iter()
+        .rev()
+        .find(|(k, _)| key_covers(k, key) || key_covers(key, k))
+        .map(|(_, f)| f.as_path())
 }
 
 /// Whether key `a` is `b` or holds it (`tracker` holds `tracker.r`, not `tracker.roi`).
 fn key_covers(a: &str, b: &str) -> bool {
-    b.strip_prefix(a).is_some_and(|rest| rest.is_empty() || rest.starts_with('.') || rest.starts_with('['))
+    b.strip_prefix(a)
+        .is_some_and(|rest| rest.is_empty() || rest.starts_with('.') || rest.starts_with('['))
 }
 
 impl Scenario {
@@ -523,35 +560,53 @@ impl Scenario {
     /// key, then the overrides.
     pub fn load_with(file: &Path, overlays: &[PathBuf], overrides: &[String]) -> Result<Scenario> {
         let read = |f: &Path, what: &str| -> Result<toml::Table> {
-            let text = std::fs::read_to_string(f).map_err(|e| Error::Input { file: f.to_path_buf(), msg: format!("cannot read the {what} ({e}); expected a TOML file") })?;
-            text.parse().map_err(|e: toml::de::Error| Error::Input { file: f.to_path_buf(), msg: format!("not valid TOML: {}", e.to_string().trim_end()) })
+            let text = std::fs::read_to_string(f).map_err(|e| Error::Input {
+                file: f.to_path_buf(),
+                msg: format!("cannot read the {what} ({e}); expected a TOML file"),
+            })?;
+            text.parse().map_err(|e: toml::de::Error| Error::Input {
+                file: f.to_path_buf(),
+                msg: format!("not valid TOML: {}", e.to_string().trim_end()),
+            })
         };
         let mut table = read(file, "scenario")?;
         // Where each overridden key came from, for the error messages.
         let mut origins: Vec<(String, PathBuf)> = Vec::new();
         for o in overlays {
-            let set = lay_over(&mut table, &read(o, "overlay")?).map_err(|(path, msg)| Error::Scenario { file: o.clone(), key: key_string(&path), msg })?;
+            let set = lay_over(&mut table, &read(o, "overlay")?).map_err(|(path, msg)| {
+                Error::Scenario { file: o.clone(), key: key_string(&path), msg }
+            })?;
             origins.extend(set.iter().map(|path| (key_string(path), o.clone())));
         }
         for o in overrides {
-            let bad = |msg: String| Error::Scenario { file: PathBuf::from("--set"), key: o.clone(), msg };
+            let bad =
+                |msg: String| Error::Scenario { file: PathBuf::from("--set"), key: o.clone(), msg };
             let (path, value) = parse_override(o).map_err(bad)?;
             set_path(&mut table, &path, value).map_err(bad)?;
             origins.push((key_string(&path), PathBuf::from("--set")));
         }
         let origin_of = |key: &str| origin(&origins, key).unwrap_or(file).to_path_buf();
         if let Some((old, new)) = renamed_key(&table) {
-            return Err(Error::Scenario { file: origin_of(old), key: old.into(), msg: format!("this key is now `{new}`") });
+            return Err(Error::Scenario {
+                file: origin_of(old),
+                key: old.into(),
+                msg: format!("this key is now `{new}`"),
+            });
         }
         for (section, name, kind) in DEFAULT_KINDS {
-            if let Some(t) = table.get_mut(*section).and_then(|s| s.get_mut(*name)).and_then(toml::Value::as_table_mut) {
+            if let Some(t) = table
+                .get_mut(*section)
+                .and_then(|s| s.get_mut(*name))
+                .and_then(toml::Value::as_table_mut)
+            {
                 t.entry("kind").or_insert_with(|| toml::Value::String((*kind).into()));
             }
         }
-        let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table)).map_err(|e| {
-            let key = e.path().to_string();
-            Error::Scenario { file: origin_of(&key), key, msg: e.into_inner().to_string() }
-        })?;
+        let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| {
+                let key = e.path().to_string();
+                Error::Scenario { file: origin_of(&key), key, msg: e.into_inner().to_string() }
+            })?;
         let name = file.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
         let s = Scenario { file: file.to_path_buf(), name, cfg, origins };
         s.validate()?;
@@ -560,7 +615,11 @@ impl Scenario {
 
     /// An error at `key`, blamed on where its value came from: the file, an overlay or `--set`.
     pub fn err(&self, key: &str, msg: impl Into<String>) -> Error {
-        Error::Scenario { file: origin(&self.origins, key).unwrap_or(&self.file).to_path_buf(), key: key.into(), msg: msg.into() }
+        Error::Scenario {
+            file: origin(&self.origins, key).unwrap_or(&self.file).to_path_buf(),
+            key: key.into(),
+            msg: msg.into(),
+        }
     }
 
     fn check(&self, ok: bool, key: &str, msg: &str) -> Result<()> {
@@ -633,7 +692,11 @@ impl Scenario {
             "physics_hz",
             &format!("expected a rate between 100 and 10000 Hz, found {}", c.physics_hz),
         )?;
-        self.check(self.scene_path().is_file(), "scene", &format!("scene file not found: {}", self.scene_path().display()))?;
+        self.check(
+            self.scene_path().is_file(),
+            "scene",
+            &format!("scene file not found: {}", self.scene_path().display()),
+        )?;
         let u = &c.uav;
         self.check_finite(&[u.yaw_deg], "uav.yaw_deg")?;
         if let Some(s) = u.start {
@@ -659,15 +722,31 @@ impl Scenario {
             Flight::Climb(k) => {
                 self.check_finite(&k.position, "uav.flight.position")?;
                 self.check_positive(k.low_m, "uav.flight.low_m")?;
-                self.check(k.high_m.is_finite() && k.high_m > k.low_m, "uav.flight.high_m", "expected a height above low_m")?;
+                self.check(
+                    k.high_m.is_finite() && k.high_m > k.low_m,
+                    "uav.flight.high_m",
+                    "expected a height above low_m",
+                )?;
                 self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
-                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.flight.hold_s", "expected a non-negative time")?;
+                self.check(
+                    k.hold_s.is_finite() && k.hold_s >= 0.0,
+                    "uav.flight.hold_s",
+                    "expected a non-negative time",
+                )?;
             }
             Flight::Waypoints(k) => {
-                self.check(k.points.len() >= 2, "uav.flight.points", "expected at least 2 points [x, y, z]")?;
+                self.check(
+                    k.points.len() >= 2,
+                    "uav.flight.points",
+                    "expected at least 2 points [x, y, z]",
+                )?;
                 self.check_finite(&k.points.concat(), "uav.flight.points")?;
                 self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
-                self.check(k.hold_s.is_finite() && k.hold_s >= 0.0, "uav.flight.hold_s", "expected a non-negative time")?;
+                self.check(
+                    k.hold_s.is_finite() && k.hold_s >= 0.0,
+                    "uav.flight.hold_s",
+                    "expected a non-negative time",
+                )?;
             }
             Flight::Pilot(k) => {
                 self.check_finite(&k.box_min, "uav.flight.box_min")?;
@@ -677,7 +756,11 @@ impl Scenario {
                     "uav.flight.box_max",
                     "expected a box at least 1 m larger than box_min on every axis",
                 )?;
-                self.check(k.box_min[2] > 0.0, "uav.flight.box_min", "expected the box above the ground (z > 0)")?;
+                self.check(
+                    k.box_min[2] > 0.0,
+                    "uav.flight.box_min",
+                    "expected the box above the ground (z > 0)",
+                )?;
                 self.check_uav_speed(k.max_speed_mps, "uav.flight.max_speed_mps")?;
                 self.check_positive(k.max_yaw_step_deg, "uav.flight.max_yaw_step_deg")?;
             }
@@ -687,27 +770,49 @@ impl Scenario {
                 self.check_finite(&k.offset, "uav.flight.offset")?;
                 self.check_positive(k.jump_m, "uav.flight.jump_m")?;
                 self.check_uav_speed(k.max_speed_mps, "uav.flight.max_speed_mps")?;
-                self.check(k.smooth_s.is_finite() && k.smooth_s >= 0.0, "uav.flight.smooth_s", "expected a non-negative time")?;
+                self.check(
+                    k.smooth_s.is_finite() && k.smooth_s >= 0.0,
+                    "uav.flight.smooth_s",
+                    "expected a non-negative time",
+                )?;
                 self.check_uav_speed(k.transfer_speed_mps, "uav.flight.transfer_speed_mps")?;
-                self.check(k.settle_s.is_finite() && k.settle_s >= 0.0, "uav.flight.settle_s", "expected a non-negative time")?;
+                self.check(
+                    k.settle_s.is_finite() && k.settle_s >= 0.0,
+                    "uav.flight.settle_s",
+                    "expected a non-negative time",
+                )?;
             }
         }
         let w = &u.wind;
         let mean = Vector3::from(w.mean_mps).norm();
         self.check(mean.is_finite() && mean <= MAX_UAV_SPEED_MPS, "uav.wind.mean_mps", &format!("expected a wind of at most {MAX_UAV_SPEED_MPS} m/s (the F330 cannot hold its position in more), found {mean} m/s"))?;
-        self.check(w.gust_mps.is_finite() && (0.0..=MAX_UAV_SPEED_MPS).contains(&w.gust_mps), "uav.wind.gust_mps", &format!("expected a gust of 0 to {MAX_UAV_SPEED_MPS} m/s, found {}", w.gust_mps))?;
+        self.check(
+            w.gust_mps.is_finite() && (0.0..=MAX_UAV_SPEED_MPS).contains(&w.gust_mps),
+            "uav.wind.gust_mps",
+            &format!("expected a gust of 0 to {MAX_UAV_SPEED_MPS} m/s, found {}", w.gust_mps),
+        )?;
         self.check_positive(w.gust_time_s, "uav.wind.gust_time_s")?;
-        u.controller.validate().map_err(|(key, msg)| self.err(&format!("uav.controller.{key}"), msg))?;
+        u.controller
+            .validate()
+            .map_err(|(key, msg)| self.err(&format!("uav.controller.{key}"), msg))?;
 
         let g = &c.ugv;
         self.check_finite(&g.start, "ugv.start")?;
-        self.check(g.slip_factor.is_finite() && (1.0..=5.0).contains(&g.slip_factor), "ugv.slip_factor", "expected a factor between 1 and 5")?;
+        self.check(
+            g.slip_factor.is_finite() && (1.0..=5.0).contains(&g.slip_factor),
+            "ugv.slip_factor",
+            "expected a factor between 1 and 5",
+        )?;
         for (i, t) in g.twist.iter().enumerate() {
             let key = format!("ugv.twist[{i}]");
             self.check(t.at_s.is_finite() && t.at_s >= 0.0, &key, "expected at_s >= 0")?;
             self.check_finite(&[t.v_mps, t.w_radps], &key)?;
             if i > 0 {
-                self.check(t.at_s > g.twist[i - 1].at_s, &key, "expected at_s to increase from one step to the next")?;
+                self.check(
+                    t.at_s > g.twist[i - 1].at_s,
+                    &key,
+                    "expected at_s to increase from one step to the next",
+                )?;
             }
         }
         let l = &g.limits;
@@ -720,7 +825,11 @@ impl Scenario {
         l.validate().map_err(|(key, msg)| self.err(&format!("lidar.{key}"), msg))?;
         if l.pattern == PatternKind::Recorded {
             let f = self.pattern_file();
-            self.check(f.is_file(), "lidar.pattern_file", &format!("recorded pattern not found: {} (run `make setup`)", f.display()))?;
+            self.check(
+                f.is_file(),
+                "lidar.pattern_file",
+                &format!("recorded pattern not found: {} (run `make setup`)", f.display()),
+            )?;
         }
 
         c.camera.validate().map_err(|(key, msg)| self.err(&format!("camera.{key}"), msg))?;
@@ -733,45 +842,114 @@ impl Scenario {
             };
             self.check_file(model, "detector.model")?;
         }
-        c.perception.validate().map_err(|(key, msg)| self.err(&format!("perception.{key}"), msg))?;
+        c.perception
+            .validate()
+            .map_err(|(key, msg)| self.err(&format!("perception.{key}"), msg))?;
         if let Some(path) = self.extrinsic_file() {
-            tracker::extrinsic::ExtrinsicFile::load(&path).map_err(|msg| self.err("perception.extrinsic", msg))?;
+            tracker::extrinsic::ExtrinsicFile::load(&path)
+                .map_err(|msg| self.err("perception.extrinsic", msg))?;
         }
         c.tracker.validate().map_err(|(key, msg)| self.err(&format!("tracker.{key}"), msg))?;
         for (i, d) in c.dropout.iter().enumerate() {
-            self.check(d.from_s.is_finite() && d.to_s.is_finite() && 0.0 <= d.from_s && d.from_s < d.to_s, &format!("dropout[{i}]"), &format!("expected 0 <= from_s < to_s, found from_s = {}, to_s = {}", d.from_s, d.to_s))?;
+            self.check(
+                d.from_s.is_finite() && d.to_s.is_finite() && 0.0 <= d.from_s && d.from_s < d.to_s,
+                &format!("dropout[{i}]"),
+                &format!(
+                    "expected 0 <= from_s < to_s, found from_s = {}, to_s = {}",
+                    d.from_s, d.to_s
+                ),
+            )?;
         }
         if let Some(cal) = &c.calibration {
-            self.check(cal.board_size_m.iter().all(|v| v.is_finite() && (0.1..=3.0).contains(v)), "calibration.board_size_m", "expected [width, height] of 0.1 to 3 m")?;
-            self.check(cal.settle_s.is_finite() && cal.settle_s >= 0.0, "calibration.settle_s", "expected a non-negative time")?;
-            self.check(cal.hold_s.is_finite() && cal.hold_s >= 2.0 / c.lidar.frame_hz, "calibration.hold_s", "expected at least two LiDAR frames' time")?;
-            self.check(cal.poses.len() >= 2, "calibration.poses", "expected at least two board poses")?;
+            self.check(
+                cal.board_size_m.iter().all(|v| v.is_finite() && (0.1..=3.0).contains(v)),
+                "calibration.board_size_m",
+                "expected [width, height] of 0.1 to 3 m",
+            )?;
+            self.check(
+                cal.settle_s.is_finite() && cal.settle_s >= 0.0,
+                "calibration.settle_s",
+                "expected a non-negative time",
+            )?;
+            self.check(
+                cal.hold_s.is_finite() && cal.hold_s >= 2.0 / c.lidar.frame_hz,
+                "calibration.hold_s",
+                "expected at least two LiDAR frames' time",
+            )?;
+            self.check(
+                cal.poses.len() >= 2,
+                "calibration.poses",
+                "expected at least two board poses",
+            )?;
             for (i, p) in cal.poses.iter().enumerate() {
                 self.check_finite(&[p.at, p.rpy_deg].concat(), &format!("calibration.poses[{i}]"))?;
-                self.check(p.at[0] > 0.0, &format!("calibration.poses[{i}].at"), "expected the board in front of the sensor (x > 0)")?;
+                self.check(
+                    p.at[0] > 0.0,
+                    &format!("calibration.poses[{i}].at"),
+                    "expected the board in front of the sensor (x > 0)",
+                )?;
             }
-            self.check_finite(&[cal.guess_rotation_error_deg, cal.guess_translation_error_m].concat(), "calibration.guess_rotation_error_deg")?;
-            self.check(c.duration_s >= cal.schedule_s(), "duration_s", &format!("expected at least the board schedule, {:.2} s (poses × (settle_s + hold_s))", cal.schedule_s()))?;
+            self.check_finite(
+                &[cal.guess_rotation_error_deg, cal.guess_translation_error_m].concat(),
+                "calibration.guess_rotation_error_deg",
+            )?;
+            self.check(
+                c.duration_s >= cal.schedule_s(),
+                "duration_s",
+                &format!(
+                    "expected at least the board schedule, {:.2} s (poses × (settle_s + hold_s))",
+                    cal.schedule_s()
+                ),
+            )?;
             self.check(c.lidar.enabled, "lidar.enabled", "calibration needs the LiDAR")?;
         }
         self.check_positive(c.score.false_lock_m, "score.false_lock_m")?;
         c.follow.validate().map_err(|(key, msg)| self.err(&format!("follow.{key}"), msg))?;
-        c.ugv.pose_source.validate().map_err(|(key, msg)| self.err(&format!("ugv.pose_source.{key}"), msg))?;
-        self.check(!c.ugv.follow || c.perception.enabled, "ugv.follow", "following needs perception.enabled = true")?;
-        self.check(!c.perception.enabled || c.lidar.enabled, "perception.enabled", "the tracker steps on LiDAR frames: it needs lidar.enabled = true")?;
+        c.ugv
+            .pose_source
+            .validate()
+            .map_err(|(key, msg)| self.err(&format!("ugv.pose_source.{key}"), msg))?;
+        self.check(
+            !c.ugv.follow || c.perception.enabled,
+            "ugv.follow",
+            "following needs perception.enabled = true",
+        )?;
+        self.check(
+            !c.perception.enabled || c.lidar.enabled,
+            "perception.enabled",
+            "the tracker steps on LiDAR frames: it needs lidar.enabled = true",
+        )?;
         // Any key a score can hold: a threshold on a section this run does not score (the tracker
         // turned off with --set) is skipped after the run, saying so, rather than refused.
         let scored = crate::score::Score::threshold_keys(true, true, true);
         for (key, rule) in &c.expect {
             let at = key_string(&["expect".into(), key.clone()]);
-            self.check(parse_expectation(rule).is_some(), &at, &format!("expected \"<= N\", \">= N\", \"< N\" or \"> N\", found \"{rule}\""))?;
-            self.check(scored.contains(key), &at, &format!("`{key}` is not a number of score.json; expected one of: {}", scored.join(", ")))?;
+            self.check(
+                parse_expectation(rule).is_some(),
+                &at,
+                &format!("expected \"<= N\", \">= N\", \"< N\" or \"> N\", found \"{rule}\""),
+            )?;
+            self.check(
+                scored.contains(key),
+                &at,
+                &format!(
+                    "`{key}` is not a number of score.json; expected one of: {}",
+                    scored.join(", ")
+                ),
+            )?;
         }
 
         if let Rig::Handheld(h) = &c.rig {
             self.check(!h.path.is_empty(), "rig.path", "expected at least one point [x, y, z]")?;
             self.check_finite(&h.path.concat(), "rig.path")?;
-            self.check(h.speed_mps.is_finite() && h.speed_mps > 0.0 && h.speed_mps <= 3.0, "rig.speed_mps", &format!("expected a walking speed above 0 and at most 3 m/s, found {}", h.speed_mps))?;
+            self.check(
+                h.speed_mps.is_finite() && h.speed_mps > 0.0 && h.speed_mps <= 3.0,
+                "rig.speed_mps",
+                &format!(
+                    "expected a walking speed above 0 and at most 3 m/s, found {}",
+                    h.speed_mps
+                ),
+            )?;
             self.check_positive(h.lag_s, "rig.lag_s")?;
             self.check_finite(&[h.yaw_deg, h.pitch_deg, h.hold_s], "rig")?;
         }
@@ -797,23 +975,29 @@ impl Scenario {
         };
         Ok(match &u.flight {
             Flight::Hover(k) => Trajectory::Hover { p: v3(&k.position), yaw },
-            Flight::Circle(k) => {
-                Trajectory::Circle(Circle {
-                    center: Vector2::new(k.center[0], k.center[1]),
-                    radius_m: k.radius_m,
-                    speed_mps: k.speed_mps,
-                    height_m: k.height_m,
-                    start_angle: k.start_angle_deg.to_radians(),
-                    direction: if k.clockwise { -1.0 } else { 1.0 },
-                    ramp_s: k.ramp_s,
-                    yaw,
-                })
-            }
-            Flight::Figure8(k) => {
-                Trajectory::Figure8(Figure8::new(v3(&k.center), k.length_m, k.width_m, k.speed_mps, k.ramp_s, yaw))
-            }
+            Flight::Circle(k) => Trajectory::Circle(Circle {
+                center: Vector2::new(k.center[0], k.center[1]),
+                radius_m: k.radius_m,
+                speed_mps: k.speed_mps,
+                height_m: k.height_m,
+                start_angle: k.start_angle_deg.to_radians(),
+                direction: if k.clockwise { -1.0 } else { 1.0 },
+                ramp_s: k.ramp_s,
+                yaw,
+            }),
+            Flight::Figure8(k) => Trajectory::Figure8(Figure8::new(
+                v3(&k.center),
+                k.length_m,
+                k.width_m,
+                k.speed_mps,
+                k.ramp_s,
+                yaw,
+            )),
             Flight::Climb(k) => {
-                let (lo, hi) = (with_yaw(&[k.position[0], k.position[1], k.low_m]), with_yaw(&[k.position[0], k.position[1], k.high_m]));
+                let (lo, hi) = (
+                    with_yaw(&[k.position[0], k.position[1], k.low_m]),
+                    with_yaw(&[k.position[0], k.position[1], k.high_m]),
+                );
                 Trajectory::Piecewise(cycle(&[lo, hi], k.speed_mps, k.hold_s, true))
             }
             Flight::Waypoints(k) => {
@@ -833,28 +1017,31 @@ impl Scenario {
                 };
                 Trajectory::Piecewise(pilot(&spec, yaw))
             }
-            Flight::Replay(k) => {
-                Trajectory::Replay(Replay::load(&ReplaySpec {
-                    file: self.resolve(&k.file),
-                    rate_hz: k.rate_hz,
-                    jump_m: k.jump_m,
-                    max_speed_mps: k.max_speed_mps,
-                    smooth_s: k.smooth_s,
-                    transfer_speed_mps: k.transfer_speed_mps,
-                    settle_s: k.settle_s,
-                    offset: v3(&k.offset),
-                    yaw,
-                })?)
-            }
+            Flight::Replay(k) => Trajectory::Replay(Replay::load(&ReplaySpec {
+                file: self.resolve(&k.file),
+                rate_hz: k.rate_hz,
+                jump_m: k.jump_m,
+                max_speed_mps: k.max_speed_mps,
+                smooth_s: k.smooth_s,
+                transfer_speed_mps: k.transfer_speed_mps,
+                settle_s: k.settle_s,
+                offset: v3(&k.offset),
+                yaw,
+            })?),
         })
     }
 
     pub fn twist_profile(&self) -> TwistProfile {
         TwistProfile {
-            steps: self.cfg.ugv.twist.iter().map(|s| (s.at_s, Twist { v_mps: s.v_mps, w_radps: s.w_radps })).collect(),
+            steps: self
+                .cfg
+                .ugv
+                .twist
+                .iter()
+                .map(|s| (s.at_s, Twist { v_mps: s.v_mps, w_radps: s.w_radps }))
+                .collect(),
         }
     }
-
 
     fn pattern_file(&self) -> PathBuf {
         self.cfg.lidar.pattern_file.as_ref().map_or_else(default_recorded_file, |f| self.resolve(f))
@@ -866,10 +1053,15 @@ impl Scenario {
         match self.cfg.lidar.pattern {
             PatternKind::Parametric => Ok((ScanPattern::Rosette(Rosette::default()), None)),
             PatternKind::Recorded => Ok((ScanPattern::Recorded(read_npy_pattern(&file)?), None)),
-            PatternKind::Auto if file.is_file() => Ok((ScanPattern::Recorded(read_npy_pattern(&file)?), None)),
+            PatternKind::Auto if file.is_file() => {
+                Ok((ScanPattern::Recorded(read_npy_pattern(&file)?), None))
+            }
             PatternKind::Auto => Ok((
                 ScanPattern::Rosette(Rosette::default()),
-                Some(format!("notice: recorded Avia pattern not found at {}; using the parametric rosette", file.display())),
+                Some(format!(
+                    "notice: recorded Avia pattern not found at {}; using the parametric rosette",
+                    file.display()
+                )),
             )),
         }
     }
@@ -880,18 +1072,25 @@ impl Scenario {
         let c = &self.cfg;
         let p = &c.perception;
         let extrinsic = match self.extrinsic_file() {
-            Some(f) => Some(tracker::extrinsic::ExtrinsicFile::load(&f).map_err(|msg| self.err("perception.extrinsic", msg))?),
+            Some(f) => Some(
+                tracker::extrinsic::ExtrinsicFile::load(&f)
+                    .map_err(|msg| self.err("perception.extrinsic", msg))?,
+            ),
             None => None,
         };
         let rpy = p.extrinsic_rotation_error_deg.map(f64::to_radians);
         let model = self.detector_model();
         Ok(PerceptionSetup {
             camera: c.camera.clone(),
-            detector: SimDetector::new(&c.detector, model.as_deref(), c.seed).map_err(|(key, msg)| self.err(&format!("detector.{key}"), msg))?,
+            detector: SimDetector::new(&c.detector, model.as_deref(), c.seed)
+                .map_err(|(key, msg)| self.err(&format!("detector.{key}"), msg))?,
             schedule: c.detector.clone(),
             tracker: c.tracker.clone(),
             extrinsic,
-            extrinsic_error: Isometry3::from_parts(Translation3::from(Vector3::from(p.extrinsic_translation_error_m)), UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2])),
+            extrinsic_error: Isometry3::from_parts(
+                Translation3::from(Vector3::from(p.extrinsic_translation_error_m)),
+                UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2]),
+            ),
             follow: c.ugv.follow.then(|| c.follow.clone()),
             base_accel_mps2: c.ugv.limits.max_accel_mps2,
             pose_source: c.ugv.pose_source.clone(),
@@ -906,7 +1105,8 @@ impl Scenario {
     /// The hand-held rig, when the sensor head is not on the UGV.
     pub fn handheld(&self) -> Option<Handheld> {
         let Rig::Handheld(h) = &self.cfg.rig else { return None };
-        let pts: Vec<Vector4<f64>> = h.path.iter().map(|p| Vector4::new(p[0], p[1], p[2], 0.0)).collect();
+        let pts: Vec<Vector4<f64>> =
+            h.path.iter().map(|p| Vector4::new(p[0], p[1], p[2], 0.0)).collect();
         let path = if pts.len() == 1 {
             Piecewise::through_points(&[pts[0], pts[0]], 1.0, 0.0)
         } else {
@@ -914,7 +1114,9 @@ impl Scenario {
         };
         let aim = match h.aim {
             AimKind::Drone => Aim::Drone { lag_s: h.lag_s },
-            AimKind::Fixed => Aim::Fixed { yaw: h.yaw_deg.to_radians(), pitch: h.pitch_deg.to_radians() },
+            AimKind::Fixed => {
+                Aim::Fixed { yaw: h.yaw_deg.to_radians(), pitch: h.pitch_deg.to_radians() }
+            }
         };
         Some(Handheld::new(path, aim))
     }
@@ -922,7 +1124,8 @@ impl Scenario {
 
 /// The JSON Schema of a scenario file (`tandem schema`), from the types it is read into.
 pub fn json_schema() -> serde_json::Value {
-    let mut schema = serde_json::to_value(schemars::schema_for!(ScenarioConfig)).expect("a schema serialises");
+    let mut schema =
+        serde_json::to_value(schemars::schema_for!(ScenarioConfig)).expect("a schema serialises");
     schema["title"] = "tandem scenario".into();
     schema
 }
@@ -930,6 +1133,7 @@ pub fn json_schema() -> serde_json::Value {
 /// `"<= 0.03"` → (operator, threshold).
 pub fn parse_expectation(rule: &str) -> Option<(&'static str, f64)> {
     let rule = rule.trim();
-    let (op, rest) = ["<=", ">=", "<", ">"].iter().find_map(|op| rule.strip_prefix(op).map(|r| (*op, r)))?;
+    let (op, rest) =
+        ["<=", ">=", "<", ">"].iter().find_map(|op| rule.strip_prefix(op).map(|r| (*op, r)))?;
     rest.trim().parse::<f64>().ok().filter(|x| x.is_finite()).map(|x| (op, x))
 }

@@ -55,7 +55,8 @@ pub struct LidarScore {
 }
 
 /// The drone's range bands (metres from the camera) the tracker's error is split by.
-pub const RANGE_BANDS_M: [(f64, f64); 5] = [(0.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, 8.0), (8.0, f64::INFINITY)];
+pub const RANGE_BANDS_M: [(f64, f64); 5] =
+    [(0.0, 2.0), (2.0, 4.0), (4.0, 6.0), (6.0, 8.0), (8.0, f64::INFINITY)];
 
 /// A band's name in the score: "0-2", ..., "8-" (the last is open).
 pub fn range_band_name(band: (f64, f64)) -> String {
@@ -155,9 +156,23 @@ impl Score {
             scenario: String::new(),
             seed: 0,
             sim_seconds: 0.0,
-            uav: UavScore { reference_rmse_m: 0.0, max_error_m: 0.0, max_tilt_deg: 0.0, scored_fraction: 0.0 },
-            ugv: UgvScore { speed_error_rmse_mps: 0.0, yaw_rate_error_rmse_radps: 0.0, distance_m: 0.0 },
-            lidar: lidar.then(|| LidarScore { pattern: String::new(), frames: 0, points_per_frame: 0.0, drone_points_per_frame: 0.0 }),
+            uav: UavScore {
+                reference_rmse_m: 0.0,
+                max_error_m: 0.0,
+                max_tilt_deg: 0.0,
+                scored_fraction: 0.0,
+            },
+            ugv: UgvScore {
+                speed_error_rmse_mps: 0.0,
+                yaw_rate_error_rmse_radps: 0.0,
+                distance_m: 0.0,
+            },
+            lidar: lidar.then(|| LidarScore {
+                pattern: String::new(),
+                frames: 0,
+                points_per_frame: 0.0,
+                drone_points_per_frame: 0.0,
+            }),
             tracker: tracker.then(|| TrackerScore {
                 mode: String::new(),
                 rmse_3d_m: Some(0.0),
@@ -177,15 +192,29 @@ impl Score {
                 longest_outage_s: 0.0,
                 locked_at_end: false,
                 source_fraction: [0.0; 3],
-                range_bands: RANGE_BANDS_M.iter().map(|&b| (range_band_name(b), RangeBand { seconds: 0.0, rmse_3d_m: Some(0.0) })).collect(),
+                range_bands: RANGE_BANDS_M
+                    .iter()
+                    .map(|&b| {
+                        (range_band_name(b), RangeBand { seconds: 0.0, rmse_3d_m: Some(0.0) })
+                    })
+                    .collect(),
                 measurement_errors: Default::default(),
             }),
-            follow: follow.then_some(FollowScore { distance_error_rmse_m: 0.0, in_fov_fraction: 0.0 }),
+            follow: follow
+                .then_some(FollowScore { distance_error_rmse_m: 0.0, in_fov_fraction: 0.0 }),
         };
         fn walk(prefix: &str, v: &serde_json::Value, out: &mut Vec<String>) {
             match v {
-                serde_json::Value::Object(m) => m.iter().for_each(|(k, v)| walk(&if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") }, v, out)),
-                serde_json::Value::Number(_) | serde_json::Value::Bool(_) => out.push(prefix.to_string()),
+                serde_json::Value::Object(m) => m.iter().for_each(|(k, v)| {
+                    walk(
+                        &if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") },
+                        v,
+                        out,
+                    )
+                }),
+                serde_json::Value::Number(_) | serde_json::Value::Bool(_) => {
+                    out.push(prefix.to_string())
+                }
                 _ => {}
             }
         }

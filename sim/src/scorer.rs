@@ -4,7 +4,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use tracker::fusion::{Estimate, Step};
 use tracker::roi::Source;
 
-use crate::score::{MeasurementError, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name};
+use crate::score::{
+    MeasurementError, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name,
+};
 
 /// One LiDAR frame of the tracker, for `tracker.csv`.
 #[derive(Clone, Debug)]
@@ -71,7 +73,13 @@ impl TrackerScorer {
 
     /// A LiDAR frame's estimate at time t, against the drone's true centre (world) and the
     /// camera's true pose; returns the drone's true centre in the camera frame.
-    pub fn frame(&mut self, t: f64, est: &Estimate, t_world_cam: &Isometry3<f64>, drone: &Vector3<f64>) -> Point3<f64> {
+    pub fn frame(
+        &mut self,
+        t: f64,
+        est: &Estimate,
+        t_world_cam: &Isometry3<f64>,
+        drone: &Vector3<f64>,
+    ) -> Point3<f64> {
         let truth_cam = t_world_cam.inverse() * Point3::from(*drone);
         let s = self;
         s.lidar_frames += 1;
@@ -88,7 +96,8 @@ impl TrackerScorer {
                 let along = e.dot(&ray);
                 let across = e - ray * along;
                 let up_cam = t_world_cam.rotation.inverse() * Vector3::z();
-                let up = tracker::roi::across_toward_up(&ray, &up_cam).map_or(0.0, |v| across.dot(&v));
+                let up =
+                    tracker::roi::across_toward_up(&ray, &up_cam).map_or(0.0, |v| across.dot(&v));
                 let acc = &mut s.measurement_err[i];
                 acc.count += 1;
                 acc.across2 += across.norm_squared();
@@ -98,7 +107,10 @@ impl TrackerScorer {
             }
         }
         let range = truth_cam.coords.norm();
-        let band = RANGE_BANDS_M.iter().position(|&(lo, hi)| lo <= range && range < hi).unwrap_or(RANGE_BANDS_M.len() - 1);
+        let band = RANGE_BANDS_M
+            .iter()
+            .position(|&(lo, hi)| lo <= range && range < hi)
+            .unwrap_or(RANGE_BANDS_M.len() - 1);
         s.band_frames[band] += 1;
         if let Some(p) = est.p_cam {
             let e = (p - truth_cam).norm();
@@ -142,17 +154,30 @@ impl TrackerScorer {
     }
 
     /// The score over a run of `sim_seconds` whose LiDAR ran at `lidar_hz`.
-    pub fn score(&self, mode: &str, sim_seconds: f64, lidar_hz: f64, reinit_count: u32) -> TrackerScore {
+    pub fn score(
+        &self,
+        mode: &str,
+        sim_seconds: f64,
+        lidar_hz: f64,
+        reinit_count: u32,
+    ) -> TrackerScore {
         let s = self;
         // None without a single estimate: no error to report (and a threshold on it fails).
-        let per_axis = |e: &[[f64; 3]], f: &dyn Fn(&[[f64; 3]], usize) -> f64| (!e.is_empty()).then(|| [f(e, 0), f(e, 1), f(e, 2)]);
-        let rmse = |e: &[[f64; 3]], k: usize| (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len() as f64).sqrt();
-        let median_abs = |e: &[[f64; 3]], k: usize| percentile(&e.iter().map(|x| x[k].abs()).collect::<Vec<_>>(), 50.0);
+        let per_axis = |e: &[[f64; 3]], f: &dyn Fn(&[[f64; 3]], usize) -> f64| {
+            (!e.is_empty()).then(|| [f(e, 0), f(e, 1), f(e, 2)])
+        };
+        let rmse = |e: &[[f64; 3]], k: usize| {
+            (e.iter().map(|x| x[k] * x[k]).sum::<f64>() / e.len() as f64).sqrt()
+        };
+        let median_abs = |e: &[[f64; 3]], k: usize| {
+            percentile(&e.iter().map(|x| x[k].abs()).collect::<Vec<_>>(), 50.0)
+        };
         let tracked_s = s.first_lock_s.map_or(0.0, |t0| (sim_seconds - t0).max(1e-9));
         let updates = s.sources.iter().sum::<u64>().max(1) as f64;
         let frames = s.lidar_frames.max(1) as f64;
         let rx = per_axis(&s.err_cam, &rmse);
-        let errors_3d: Vec<f64> = s.err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
+        let errors_3d: Vec<f64> =
+            s.err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
         TrackerScore {
             mode: mode.into(),
             rmse_3d_m: rx.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()),
@@ -181,7 +206,13 @@ impl TrackerScorer {
                 .enumerate()
                 .map(|(i, &b)| {
                     let (sq, n) = s.band_err[i];
-                    (range_band_name(b), RangeBand { seconds: s.band_frames[i] as f64 / lidar_hz, rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()) })
+                    (
+                        range_band_name(b),
+                        RangeBand {
+                            seconds: s.band_frames[i] as f64 / lidar_hz,
+                            rmse_3d_m: (n > 0).then(|| (sq / n as f64).sqrt()),
+                        },
+                    )
                 })
                 .collect(),
             measurement_errors: [Source::Lidar, Source::DepthImage, Source::Cluster]

@@ -24,7 +24,12 @@ pub struct DriveLimits {
 impl Default for DriveLimits {
     /// AgileX Scout-mini: 3 m/s top speed; accelerations as its base controller ramps.
     fn default() -> Self {
-        DriveLimits { max_speed_mps: 3.0, max_yaw_rate_radps: 2.5, max_accel_mps2: 1.5, max_yaw_accel_radps2: 4.0 }
+        DriveLimits {
+            max_speed_mps: 3.0,
+            max_yaw_rate_radps: 2.5,
+            max_accel_mps2: 1.5,
+            max_yaw_accel_radps2: 4.0,
+        }
     }
 }
 
@@ -55,7 +60,13 @@ fn step_toward(x: f64, target: f64, max_step: f64) -> f64 {
 
 impl SkidSteer {
     pub fn new(params: UgvParams, limits: DriveLimits, slip_factor: f64) -> Self {
-        SkidSteer { params, limits, slip_factor, current: Twist::default(), integral: Twist::default() }
+        SkidSteer {
+            params,
+            limits,
+            slip_factor,
+            current: Twist::default(),
+            integral: Twist::default(),
+        }
     }
 
     /// Applies the limits to `cmd` for one step of `dt` and returns the wheel speeds (rad/s; fl,
@@ -67,16 +78,20 @@ impl SkidSteer {
         let w = cmd.w_radps.clamp(-l.max_yaw_rate_radps, l.max_yaw_rate_radps);
         self.current.v_mps = step_toward(self.current.v_mps, v, l.max_accel_mps2 * dt);
         self.current.w_radps = step_toward(self.current.w_radps, w, l.max_yaw_accel_radps2 * dt);
-        let (ev, ew) = (self.current.v_mps - measured.v_mps, self.current.w_radps - measured.w_radps);
+        let (ev, ew) =
+            (self.current.v_mps - measured.v_mps, self.current.w_radps - measured.w_radps);
         // Anti-windup: the integral may add at most the limits themselves, and the speed's is not
         // integrated while the chassis is held (driven, not moving): wound up against a parked
         // car it went on pushing back at full torque once commanded to stand, and the UGV could
         // neither turn nor creep away for a minute (docs/PERFORMANCE.md, 2026-12-23).
-        let held = self.current.v_mps.abs() >= HELD_DRIVEN_MPS && measured.v_mps.abs() < HELD_MOVING_MPS;
+        let held =
+            self.current.v_mps.abs() >= HELD_DRIVEN_MPS && measured.v_mps.abs() < HELD_MOVING_MPS;
         if !held {
-            self.integral.v_mps = (self.integral.v_mps + ev * dt).clamp(-l.max_speed_mps / KI_V, l.max_speed_mps / KI_V);
+            self.integral.v_mps = (self.integral.v_mps + ev * dt)
+                .clamp(-l.max_speed_mps / KI_V, l.max_speed_mps / KI_V);
         }
-        self.integral.w_radps = (self.integral.w_radps + ew * dt).clamp(-l.max_yaw_rate_radps / KI_W, l.max_yaw_rate_radps / KI_W);
+        self.integral.w_radps = (self.integral.w_radps + ew * dt)
+            .clamp(-l.max_yaw_rate_radps / KI_W, l.max_yaw_rate_radps / KI_W);
         let v = self.current.v_mps + KP_V * ev + KI_V * self.integral.v_mps;
         let w = self.current.w_radps + KP_W * ew + KI_W * self.integral.w_radps;
         let half = self.params.track_m * self.slip_factor / 2.0;
@@ -101,7 +116,11 @@ pub struct TwistProfile {
 
 impl TwistProfile {
     pub fn at(&self, t: f64) -> Twist {
-        self.steps.iter().take_while(|(at, _)| *at <= t).last().map_or(Twist::default(), |(_, tw)| *tw)
+        self.steps
+            .iter()
+            .take_while(|(at, _)| *at <= t)
+            .last()
+            .map_or(Twist::default(), |(_, tw)| *tw)
     }
 }
 
@@ -110,7 +129,11 @@ mod tests {
     use super::*;
 
     fn base() -> SkidSteer {
-        SkidSteer::new(UgvParams { wheel_radius_m: 0.0875, track_m: 0.45, wheelbase_m: 0.46, mass_kg: 20.0 }, DriveLimits::default(), 1.0)
+        SkidSteer::new(
+            UgvParams { wheel_radius_m: 0.0875, track_m: 0.45, wheelbase_m: 0.46, mass_kg: 20.0 },
+            DriveLimits::default(),
+            1.0,
+        )
     }
 
     #[test]
@@ -120,7 +143,11 @@ mod tests {
         let mut b = base();
         let dt = 0.002;
         for i in 0..1000 {
-            let measured = if i < 250 { Twist { v_mps: -0.93 * (i as f64 / 250.0), w_radps: 0.0 } } else { Twist::default() };
+            let measured = if i < 250 {
+                Twist { v_mps: -0.93 * (i as f64 / 250.0), w_radps: 0.0 }
+            } else {
+                Twist::default()
+            };
             b.command(Twist { v_mps: -0.93, w_radps: 0.0 }, measured, dt);
         }
         let mut wheels = [0.0; 4];
@@ -136,7 +163,13 @@ mod tests {
         let mut b = base();
         let mut wheels = [0.0; 4];
         for _ in 0..2000 {
-            wheels = b.command(Twist { v_mps: 1.0, w_radps: 0.0 }, Twist { v_mps: 0.8, w_radps: 0.0 }, 0.002).0;
+            wheels = b
+                .command(
+                    Twist { v_mps: 1.0, w_radps: 0.0 },
+                    Twist { v_mps: 0.8, w_radps: 0.0 },
+                    0.002,
+                )
+                .0;
         }
         assert!(wheels[0] * 0.0875 > 1.5, "wheels at {wheels:?} rad/s");
     }

@@ -10,12 +10,16 @@ use crate::error::{Error, Result};
 /// MJCF names the simulator relies on (see `scenes/models/`).
 pub mod names {
     pub const UAV_BODY: &str = "f330";
-    pub const UAV_ROTOR_ACTUATORS: [&str; 4] = ["f330_motor_1", "f330_motor_2", "f330_motor_3", "f330_motor_4"];
-    pub const UAV_ROTOR_SITES: [&str; 4] = ["f330_rotor_1", "f330_rotor_2", "f330_rotor_3", "f330_rotor_4"];
+    pub const UAV_ROTOR_ACTUATORS: [&str; 4] =
+        ["f330_motor_1", "f330_motor_2", "f330_motor_3", "f330_motor_4"];
+    pub const UAV_ROTOR_SITES: [&str; 4] =
+        ["f330_rotor_1", "f330_rotor_2", "f330_rotor_3", "f330_rotor_4"];
     pub const UAV_DRAG: &str = "f330_linear_drag";
     pub const UGV_BODY: &str = "scout";
-    pub const UGV_WHEEL_ACTUATORS: [&str; 4] = ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
-    pub const UGV_WHEEL_BODIES: [&str; 4] = ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
+    pub const UGV_WHEEL_ACTUATORS: [&str; 4] =
+        ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
+    pub const UGV_WHEEL_BODIES: [&str; 4] =
+        ["scout_wheel_fl", "scout_wheel_fr", "scout_wheel_rl", "scout_wheel_rr"];
     pub const UGV_SENSOR_MOUNT: &str = "scout_sensor_mount";
     pub const SENSOR_HEAD: &str = "sensor_head";
     /// The D435i colour optical frame (OpenCV: x right, y down, z forward) on the sensor head.
@@ -101,21 +105,31 @@ impl World {
         if !file.is_file() {
             return Err(fail("scene file not found (expected an MJCF .xml file)".into()));
         }
-        let model = MjModel::from_xml(file).map_err(|e| fail(format!("MuJoCo could not load the scene: {e}")))?;
+        let model = MjModel::from_xml(file)
+            .map_err(|e| fail(format!("MuJoCo could not load the scene: {e}")))?;
         let model = Box::new(model);
         let missing = |kind: &str, name: &str| Error::Model {
             file: file.to_path_buf(),
             msg: format!("the scene has no {kind} named `{name}` (include scenes/models/*.xml)"),
         };
-        let id = |obj: MjtObjBase, kind: &str, name: &str| model.name_to_id(obj, name).ok_or_else(|| missing(kind, name));
+        let id = |obj: MjtObjBase, kind: &str, name: &str| {
+            model.name_to_id(obj, name).ok_or_else(|| missing(kind, name))
+        };
         let free = |name: &str| -> Result<FreeBody> {
             let body = id(MjtObjBase::mjOBJ_BODY, "body", name)?;
             let jnt = model.body_jntadr()[body];
             if jnt < 0 || model.jnt_type()[jnt as usize] != MjtJoint::mjJNT_FREE {
-                return Err(Error::Model { file: file.to_path_buf(), msg: format!("body `{name}` needs a free joint") });
+                return Err(Error::Model {
+                    file: file.to_path_buf(),
+                    msg: format!("body `{name}` needs a free joint"),
+                });
             }
             let jnt = jnt as usize;
-            Ok(FreeBody { body, qpos: model.jnt_qposadr()[jnt] as usize, qvel: model.jnt_dofadr()[jnt] as usize })
+            Ok(FreeBody {
+                body,
+                qpos: model.jnt_qposadr()[jnt] as usize,
+                qvel: model.jnt_dofadr()[jnt] as usize,
+            })
         };
         let uav = free(names::UAV_BODY)?;
         let ugv = free(names::UGV_BODY)?;
@@ -131,7 +145,10 @@ impl World {
         let head = id(MjtObjBase::mjOBJ_BODY, "body", names::SENSOR_HEAD)?;
         let head_mocap = model.body_mocapid()[head];
         if head_mocap < 0 {
-            return Err(Error::Model { file: file.to_path_buf(), msg: format!("body `{}` must be mocap", names::SENSOR_HEAD) });
+            return Err(Error::Model {
+                file: file.to_path_buf(),
+                msg: format!("body `{}` must be mocap", names::SENSOR_HEAD),
+            });
         }
         let mut data = MjData::new(model);
         data.forward();
@@ -179,7 +196,10 @@ impl World {
     pub fn end_step(&mut self) -> Result<()> {
         self.data.step2();
         if self.data.qpos().iter().chain(self.data.qvel()).any(|x| !x.is_finite()) {
-            return Err(Error::Simulation { time_s: self.time(), msg: "the physics state diverged (NaN)".into() });
+            return Err(Error::Simulation {
+                time_s: self.time(),
+                msg: "the physics state diverged (NaN)".into(),
+            });
         }
         Ok(())
     }
@@ -239,7 +259,8 @@ impl World {
         let m = self.model();
         let g = m.name_to_id(MjtObjBase::mjOBJ_GEOM, "floor")?;
         let s = m.geom_size()[g];
-        (m.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE && s[0] > 0.0 && s[1] > 0.0).then_some((s[0], s[1]))
+        (m.geom_type()[g] == MjtGeomBase::mjGEOM_PLANE && s[0] > 0.0 && s[1] > 0.0)
+            .then_some((s[0], s[1]))
     }
 
     pub fn set_uav_pose(&mut self, p: &Vector3<f64>, yaw: f64) {
@@ -256,7 +277,8 @@ impl World {
 
     /// Starts the motors at a given throttle (as if already spun up), so a hover start does not drop.
     pub fn set_uav_motor_state(&mut self, throttle: f64) {
-        let actadr: Vec<usize> = self.uav_rotors.iter().map(|&a| self.model().actuator_actadr()[a] as usize).collect();
+        let actadr: Vec<usize> =
+            self.uav_rotors.iter().map(|&a| self.model().actuator_actadr()[a] as usize).collect();
         let act = self.data.act_mut();
         for a in actadr {
             act[a] = throttle;
@@ -274,32 +296,46 @@ impl World {
         let m = self.model();
         let b = self.uav.body;
         let iq = m.body_iquat()[b];
-        let r_i = UnitQuaternion::from_quaternion(Quaternion::new(iq[0], iq[1], iq[2], iq[3])).to_rotation_matrix();
-        let inertia = r_i.matrix() * Matrix3::from_diagonal(&Vector3::from(m.body_inertia()[b])) * r_i.matrix().transpose();
+        let r_i = UnitQuaternion::from_quaternion(Quaternion::new(iq[0], iq[1], iq[2], iq[3]))
+            .to_rotation_matrix();
+        let inertia = r_i.matrix()
+            * Matrix3::from_diagonal(&Vector3::from(m.body_inertia()[b]))
+            * r_i.matrix().transpose();
         let com = Vector3::from(m.body_ipos()[b]);
         let mut rotor_pos = [Vector3::zeros(); 4];
         let mut rotor_yaw_coeff = [0.0; 4];
         let mut max_thrust = f64::INFINITY;
         let mut tau = 0.0;
         for i in 0..4 {
-            let site = m.name_to_id(MjtObjBase::mjOBJ_SITE, names::UAV_ROTOR_SITES[i]).ok_or_else(|| Error::Model {
-                file: self.file.clone(),
-                msg: format!("the scene has no site named `{}`", names::UAV_ROTOR_SITES[i]),
-            })?;
+            let site = m.name_to_id(MjtObjBase::mjOBJ_SITE, names::UAV_ROTOR_SITES[i]).ok_or_else(
+                || Error::Model {
+                    file: self.file.clone(),
+                    msg: format!("the scene has no site named `{}`", names::UAV_ROTOR_SITES[i]),
+                },
+            )?;
             rotor_pos[i] = Vector3::from(m.site_pos()[site]) - com;
             let a = self.uav_rotors[i];
             let gear = m.actuator_gear()[a];
             rotor_yaw_coeff[i] = gear[5] / gear[2];
-            max_thrust = max_thrust.min(m.actuator_gainprm()[a][0] * gear[2] * m.actuator_ctrlrange()[a][1]);
+            max_thrust =
+                max_thrust.min(m.actuator_gainprm()[a][0] * gear[2] * m.actuator_ctrlrange()[a][1]);
             tau = m.actuator_dynprm()[a][0];
         }
-        let drag = m.name_to_id(MjtObjBase::mjOBJ_NUMERIC, names::UAV_DRAG).ok_or_else(|| Error::Model {
-            file: self.file.clone(),
-            msg: format!("the scene has no numeric named `{}` (3 drag coefficients)", names::UAV_DRAG),
+        let drag = m.name_to_id(MjtObjBase::mjOBJ_NUMERIC, names::UAV_DRAG).ok_or_else(|| {
+            Error::Model {
+                file: self.file.clone(),
+                msg: format!(
+                    "the scene has no numeric named `{}` (3 drag coefficients)",
+                    names::UAV_DRAG
+                ),
+            }
         })?;
         let adr = m.numeric_adr()[drag] as usize;
         if m.numeric_size()[drag] != 3 {
-            return Err(Error::Model { file: self.file.clone(), msg: format!("numeric `{}` needs 3 values", names::UAV_DRAG) });
+            return Err(Error::Model {
+                file: self.file.clone(),
+                msg: format!("numeric `{}` needs 3 values", names::UAV_DRAG),
+            });
         }
         let d = &m.numeric_data()[adr..adr + 3];
         Ok(UavParams {
@@ -319,7 +355,11 @@ impl World {
 
     pub fn set_ugv_pose(&mut self, x: f64, y: f64, yaw: f64) {
         let z = self.model().body_pos()[self.ugv.body][2];
-        self.set_free_pose(self.ugv, &Vector3::new(x, y, z), &UnitQuaternion::from_euler_angles(0.0, 0.0, yaw));
+        self.set_free_pose(
+            self.ugv,
+            &Vector3::new(x, y, z),
+            &UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+        );
     }
 
     /// Wheel speed targets in rad/s, order fl, fr, rl, rr.
@@ -371,7 +411,10 @@ impl World {
         let tex = m.mat_texid()[mat].iter().copied().find(|&t| t >= 0);
         let Some(t) = tex else { return 1.0 };
         let t = t as usize;
-        let (adr, n) = (m.tex_adr()[t] as usize, (m.tex_width()[t] * m.tex_height()[t] * m.tex_nchannel()[t]) as usize);
+        let (adr, n) = (
+            m.tex_adr()[t] as usize,
+            (m.tex_width()[t] * m.tex_height()[t] * m.tex_nchannel()[t]) as usize,
+        );
         let data = &m.tex_data()[adr..adr + n];
         data.iter().map(|&b| b as f64).sum::<f64>() / (n.max(1) as f64 * 255.0)
     }
@@ -390,7 +433,9 @@ impl World {
         let m = self.model();
         let mat = m.geom_matid()[g];
         if mat >= 0
-            && let Some(r) = m.id_to_name(MjtObjBase::mjOBJ_MATERIAL, mat as usize).and_then(|n| self.custom_numeric(&format!("reflectivity:{n}")))
+            && let Some(r) = m
+                .id_to_name(MjtObjBase::mjOBJ_MATERIAL, mat as usize)
+                .and_then(|n| self.custom_numeric(&format!("reflectivity:{n}")))
         {
             return r;
         }
@@ -419,25 +464,41 @@ impl World {
     pub fn sensed_geoms(&self) -> Vec<usize> {
         let m = self.model();
         (0..m.ffi().ngeom as usize)
-            .filter(|&g| (0..3).contains(&m.geom_group()[g]) && self.geom_color(g)[3] > 0.0 && m.geom_bodyid()[g] as usize != self.head_body)
+            .filter(|&g| {
+                (0..3).contains(&m.geom_group()[g])
+                    && self.geom_color(g)[3] > 0.0
+                    && m.geom_bodyid()[g] as usize != self.head_body
+            })
             .collect()
     }
 
     /// A geom's world position and orientation from the last kinematics pass.
     pub fn geom_pose(&self, g: usize) -> (Vector3<f64>, Matrix3<f64>) {
         let x = self.data.geom_xmat()[g];
-        (Vector3::from(self.data.geom_xpos()[g]), Matrix3::new(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]))
+        (
+            Vector3::from(self.data.geom_xpos()[g]),
+            Matrix3::new(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8]),
+        )
     }
 
     /// Where the camera and the LiDAR sit on the sensor head.
     pub fn sensor_mounts(&self) -> Result<SensorMounts> {
         let m = self.model();
         let local = |name: &str| {
-            let id = m.name_to_id(MjtObjBase::mjOBJ_SITE, name).ok_or_else(|| Error::Model { file: self.file.clone(), msg: format!("the scene has no site named `{name}`") })?;
+            let id = m.name_to_id(MjtObjBase::mjOBJ_SITE, name).ok_or_else(|| Error::Model {
+                file: self.file.clone(),
+                msg: format!("the scene has no site named `{name}`"),
+            })?;
             let q = m.site_quat()[id];
-            Ok(Isometry3::from_parts(Translation3::from(Vector3::from(m.site_pos()[id])), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]))))
+            Ok(Isometry3::from_parts(
+                Translation3::from(Vector3::from(m.site_pos()[id])),
+                UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+            ))
         };
-        Ok(SensorMounts { head_cam: local(names::CAMERA_SITE)?, head_lidar: local(names::LIDAR_SITE)? })
+        Ok(SensorMounts {
+            head_cam: local(names::CAMERA_SITE)?,
+            head_lidar: local(names::LIDAR_SITE)?,
+        })
     }
 
     /// Places the sensor head (mocap body) at a world pose.
@@ -452,8 +513,12 @@ impl World {
     /// The mocap index of a body the simulator moves itself (e.g. the calibration board).
     pub fn mocap(&self, body: &str) -> Result<usize> {
         let fail = |msg: String| Error::Model { file: self.file.clone(), msg };
-        let b = self.model().name_to_id(MjtObjBase::mjOBJ_BODY, body).ok_or_else(|| fail(format!("the scene has no body named `{body}`")))?;
-        usize::try_from(self.model().body_mocapid()[b]).map_err(|_| fail(format!("body `{body}` must be mocap (mocap=\"true\")")))
+        let b = self
+            .model()
+            .name_to_id(MjtObjBase::mjOBJ_BODY, body)
+            .ok_or_else(|| fail(format!("the scene has no body named `{body}`")))?;
+        usize::try_from(self.model().body_mocapid()[b])
+            .map_err(|_| fail(format!("body `{body}` must be mocap (mocap=\"true\")")))
     }
 
     pub fn set_mocap_pose(&mut self, mocap: usize, p: &Vector3<f64>, q: &UnitQuaternion<f64>) {
@@ -464,6 +529,9 @@ impl World {
     pub fn sensor_head_pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let i = self.head_mocap;
         let q = self.data.mocap_quat()[i];
-        (Vector3::from(self.data.mocap_pos()[i]), UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])))
+        (
+            Vector3::from(self.data.mocap_pos()[i]),
+            UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+        )
     }
 }

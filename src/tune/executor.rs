@@ -23,7 +23,8 @@ pub struct Job {
 
 impl Job {
     fn args(&self) -> Vec<String> {
-        let mut args = vec!["score".to_string(), "--no-expect".into(), self.file.display().to_string()];
+        let mut args =
+            vec!["score".to_string(), "--no-expect".into(), self.file.display().to_string()];
         for c in &self.config {
             args.extend(["--config".to_string(), c.display().to_string()]);
         }
@@ -34,7 +35,8 @@ impl Job {
     }
 
     fn describe(&self) -> String {
-        let config: String = self.config.iter().map(|c| format!(" --config {}", c.display())).collect();
+        let config: String =
+            self.config.iter().map(|c| format!(" --config {}", c.display())).collect();
         format!("{}{config} {}", self.file.display(), self.sets.join(" "))
     }
 }
@@ -53,7 +55,9 @@ fn outcome(job: &Job, code: Option<i32>, stdout: &[u8], stderr: &[u8]) -> Outcom
     let err = String::from_utf8_lossy(stderr);
     let err = err.trim().trim_start_matches("error: ");
     match code {
-        Some(0) => serde_json::from_slice(stdout).map_err(|e| RunError::Failed(format!("{}: its score is not JSON ({e})", job.describe()))),
+        Some(0) => serde_json::from_slice(stdout).map_err(|e| {
+            RunError::Failed(format!("{}: its score is not JSON ({e})", job.describe()))
+        }),
         Some(2) => Err(RunError::BadInput(format!("{}: {err}", job.describe()))),
         Some(c) => Err(RunError::Failed(format!("{}: exit status {c} {err}", job.describe()))),
         None => Err(RunError::Failed(format!("{}: killed by a signal {err}", job.describe()))),
@@ -73,21 +77,46 @@ pub struct RayBridge {
 }
 
 /// Environment the runs need that a Ray worker's own environment may lack.
-const FORWARDED: [&str; 9] = ["TANDEM_", "XDG_RUNTIME_DIR", "LD_LIBRARY_PATH", "ORT_", "MUJOCO", "VK_", "MESA_", "LP_NUM_THREADS", "RAYON_"];
+const FORWARDED: [&str; 9] = [
+    "TANDEM_",
+    "XDG_RUNTIME_DIR",
+    "LD_LIBRARY_PATH",
+    "ORT_",
+    "MUJOCO",
+    "VK_",
+    "MESA_",
+    "LP_NUM_THREADS",
+    "RAYON_",
+];
 
 impl Executor {
     pub fn local(jobs: usize) -> Result<Executor, CliError> {
-        Ok(Executor::Local(rayon::ThreadPoolBuilder::new().num_threads(jobs).build().context("starting the worker threads")?))
+        Ok(Executor::Local(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(jobs)
+                .build()
+                .context("starting the worker threads")?,
+        ))
     }
 
     /// Starts the bridge and connects it to the cluster at `address` ("auto": the one `ray start`
     /// made on this machine, or RAY_ADDRESS). Its messages go to `log`.
-    pub fn ray(python: &Path, address: &str, cpus_per_run: f64, tandem: &Path, log: &Path) -> Result<Executor, CliError> {
+    pub fn ray(
+        python: &Path,
+        address: &str,
+        cpus_per_run: f64,
+        tandem: &Path,
+        log: &Path,
+    ) -> Result<Executor, CliError> {
         if !python.is_file() {
-            return Err(CliError::BadInput(anyhow!("--ray-python {}: not found; `make ray-env` installs Ray into .venv-ray", python.display())));
+            return Err(CliError::BadInput(anyhow!(
+                "--ray-python {}: not found; `make ray-env` installs Ray into .venv-ray",
+                python.display()
+            )));
         }
         let cwd = std::env::current_dir().context("finding the working folder")?;
-        let log_file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+        let log_file =
+            std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
         let mut child = Command::new(python)
             .arg("-c")
             .arg(include_str!("ray_executor.py"))
@@ -122,7 +151,10 @@ impl Executor {
                         .map(|j| {
                             let o = match Command::new(&exe).args(j.args()).output() {
                                 Ok(out) => outcome(j, out.status.code(), &out.stdout, &out.stderr),
-                                Err(e) => Err(RunError::Failed(format!("{}: cannot start tandem ({e})", j.describe()))),
+                                Err(e) => Err(RunError::Failed(format!(
+                                    "{}: cannot start tandem ({e})",
+                                    j.describe()
+                                ))),
                             };
                             bar.inc(1);
                             o
@@ -146,20 +178,32 @@ impl RayBridge {
             let log = std::fs::read_to_string(&self.log).unwrap_or_default();
             let tail: Vec<&str> = log.lines().rev().take(8).collect();
             let tail: Vec<&str> = tail.into_iter().rev().collect();
-            return Err(CliError::Failed(anyhow!("the Ray executor stopped ({status}); the end of {}:\n{}", self.log.display(), tail.join("\n"))));
+            return Err(CliError::Failed(anyhow!(
+                "the Ray executor stopped ({status}); the end of {}:\n{}",
+                self.log.display(),
+                tail.join("\n")
+            )));
         }
-        serde_json::from_str(&line).with_context(|| format!("reading the Ray executor's message `{}`", line.trim())).map_err(CliError::Failed)
+        serde_json::from_str(&line)
+            .with_context(|| format!("reading the Ray executor's message `{}`", line.trim()))
+            .map_err(CliError::Failed)
     }
 
     fn run(&mut self, jobs: &[Job], bar: &ProgressBar) -> Result<Vec<Outcome>, CliError> {
         let request = json!({ "jobs": jobs.iter().enumerate().map(|(id, j)| json!({ "id": id, "args": j.args() })).collect::<Vec<_>>() });
-        writeln!(self.stdin, "{request}").and_then(|_| self.stdin.flush()).context("writing to the Ray executor")?;
+        writeln!(self.stdin, "{request}")
+            .and_then(|_| self.stdin.flush())
+            .context("writing to the Ray executor")?;
         let mut outcomes: Vec<Option<Outcome>> = (0..jobs.len()).map(|_| None).collect();
         for _ in 0..jobs.len() {
             let m = self.message()?;
-            let id = m["id"].as_u64().map(|i| i as usize).filter(|&i| i < jobs.len()).ok_or_else(|| CliError::Failed(anyhow!("the Ray executor answered for no job: {m}")))?;
+            let id = m["id"].as_u64().map(|i| i as usize).filter(|&i| i < jobs.len()).ok_or_else(
+                || CliError::Failed(anyhow!("the Ray executor answered for no job: {m}")),
+            )?;
             if outcomes[id].is_some() {
-                return Err(CliError::Failed(anyhow!("the Ray executor answered twice for job {id}")));
+                return Err(CliError::Failed(anyhow!(
+                    "the Ray executor answered twice for job {id}"
+                )));
             }
             let job = &jobs[id];
             outcomes[id] = Some(match m.get("error").and_then(|e| e.as_str()) {
@@ -167,7 +211,12 @@ impl RayBridge {
                 Some(e) => Err(RunError::Failed(format!("{}: {e}", job.describe()))),
                 None => {
                     let text = |k: &str| m[k].as_str().unwrap_or_default().as_bytes().to_vec();
-                    outcome(job, m["code"].as_i64().map(|c| c as i32).filter(|c| *c >= 0), &text("stdout"), &text("stderr"))
+                    outcome(
+                        job,
+                        m["code"].as_i64().map(|c| c as i32).filter(|c| *c >= 0),
+                        &text("stdout"),
+                        &text("stderr"),
+                    )
                 }
             });
             bar.inc(1);

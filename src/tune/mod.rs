@@ -41,15 +41,25 @@ struct Param {
 impl Param {
     /// `KEY=LO..HI`, `KEY=log:LO..HI` or `KEY=int:LO..HI`.
     fn parse(s: &str) -> Result<Param, String> {
-        let (key, range) = s.split_once('=').ok_or_else(|| format!("--param `{s}`: expected KEY=LO..HI, KEY=log:LO..HI or KEY=int:LO..HI"))?;
+        let (key, range) = s.split_once('=').ok_or_else(|| {
+            format!("--param `{s}`: expected KEY=LO..HI, KEY=log:LO..HI or KEY=int:LO..HI")
+        })?;
         let (scale, range) = match range.split_once(':') {
             Some(("log", r)) => (Scale::Log, r),
             Some(("int", r)) => (Scale::Integer, r),
-            Some((other, _)) => return Err(format!("--param `{s}`: unknown scale `{other}` (expected log: or int:)")),
+            Some((other, _)) => {
+                return Err(format!(
+                    "--param `{s}`: unknown scale `{other}` (expected log: or int:)"
+                ));
+            }
             None => (Scale::Linear, range),
         };
-        let (lo, hi) = range.split_once("..").ok_or_else(|| format!("--param `{s}`: expected a range LO..HI"))?;
-        let num = |v: &str| v.trim().parse::<f64>().map_err(|_| format!("--param `{s}`: `{v}` is not a number"));
+        let (lo, hi) = range
+            .split_once("..")
+            .ok_or_else(|| format!("--param `{s}`: expected a range LO..HI"))?;
+        let num = |v: &str| {
+            v.trim().parse::<f64>().map_err(|_| format!("--param `{s}`: `{v}` is not a number"))
+        };
         let (lo, hi) = (num(lo)?, num(hi)?);
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
             return Err(format!("--param `{s}`: expected LO < HI"));
@@ -58,7 +68,9 @@ impl Param {
             return Err(format!("--param `{s}`: a log range needs LO > 0"));
         }
         if matches!(scale, Scale::Integer) && (lo.fract() != 0.0 || hi.fract() != 0.0) {
-            return Err(format!("--param `{s}`: an int range needs whole-number bounds, e.g. int:2..5"));
+            return Err(format!(
+                "--param `{s}`: an int range needs whole-number bounds, e.g. int:2..5"
+            ));
         }
         let path = sim::scenario::parse_key(key.trim()).map_err(|e| format!("--param {e}"))?;
         Ok(Param { key: key.trim().to_string(), path, lo, hi, scale })
@@ -87,8 +99,11 @@ fn parse_weights(ws: &[String]) -> Result<Vec<(String, f64)>, String> {
     }
     ws.iter()
         .map(|w| {
-            let (k, v) = w.split_once('=').ok_or_else(|| format!("--weight `{w}`: expected SCORE_KEY=WEIGHT"))?;
-            let v: f64 = v.trim().parse().map_err(|_| format!("--weight `{w}`: `{v}` is not a number"))?;
+            let (k, v) = w
+                .split_once('=')
+                .ok_or_else(|| format!("--weight `{w}`: expected SCORE_KEY=WEIGHT"))?;
+            let v: f64 =
+                v.trim().parse().map_err(|_| format!("--weight `{w}`: `{v}` is not a number"))?;
             if !v.is_finite() || v < 0.0 {
                 return Err(format!("--weight `{w}`: expected a non-negative weight"));
             }
@@ -101,7 +116,11 @@ fn parse_weights(ws: &[String]) -> Result<Vec<(String, f64)>, String> {
 fn expand(globs: &[String]) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
     for g in globs {
-        let matched: Vec<PathBuf> = glob::glob(g).map_err(|e| format!("--scenarios `{g}`: {e}"))?.filter_map(Result::ok).filter(|p| p.is_file()).collect();
+        let matched: Vec<PathBuf> = glob::glob(g)
+            .map_err(|e| format!("--scenarios `{g}`: {e}"))?
+            .filter_map(Result::ok)
+            .filter(|p| p.is_file())
+            .collect();
         if matched.is_empty() {
             return Err(format!("--scenarios `{g}`: no scenario file matches"));
         }
@@ -111,7 +130,6 @@ fn expand(globs: &[String]) -> Result<Vec<PathBuf>, String> {
     files.dedup();
     Ok(files)
 }
-
 
 pub enum ExecutorArgs {
     Local { jobs: usize },
@@ -149,11 +167,19 @@ impl Trial {
     /// Its values as trials.csv writes them (the baseline's as `scenario`), which a resumed
     /// sweep compares with what the optimizer asks again.
     fn written(&self) -> Vec<String> {
-        if self.u.is_none() { vec!["scenario".into(); self.values.len()] } else { self.values.iter().map(|v| format!("{v}")).collect() }
+        if self.u.is_none() {
+            vec!["scenario".into(); self.values.len()]
+        } else {
+            self.values.iter().map(|v| format!("{v}")).collect()
+        }
     }
 
     fn cost(&self) -> f64 {
-        if self.per_run.is_empty() { f64::INFINITY } else { self.per_run.iter().sum::<f64>() / self.per_run.len() as f64 }
+        if self.per_run.is_empty() {
+            f64::INFINITY
+        } else {
+            self.per_run.iter().sum::<f64>() / self.per_run.len() as f64
+        }
     }
 }
 
@@ -193,7 +219,11 @@ struct Sweep<'a> {
 impl Sweep<'_> {
     /// Each setting's cost per scenario × seed; `None` for a setting with a failed run (the reason
     /// printed). A run with bad input stops the sweep.
-    fn evaluate(&mut self, settings: &[Vec<String>], seeds: &[u64]) -> Result<Vec<Option<Vec<f64>>>, CliError> {
+    fn evaluate(
+        &mut self,
+        settings: &[Vec<String>],
+        seeds: &[u64],
+    ) -> Result<Vec<Option<Vec<f64>>>, CliError> {
         let mut jobs = Vec::new();
         for setting in settings {
             for f in self.files {
@@ -230,7 +260,11 @@ impl Sweep<'_> {
                 }
                 if !found_any {
                     let keys: Vec<&str> = self.weights.iter().map(|w| w.0.as_str()).collect();
-                    return Err(CliError::BadInput(anyhow!("{}: its score has none of the weighted keys ({})", f.display(), keys.join(", "))));
+                    return Err(CliError::BadInput(anyhow!(
+                        "{}: its score has none of the weighted keys ({})",
+                        f.display(),
+                        keys.join(", ")
+                    )));
                 }
             }
             costs.push(per_run);
@@ -262,7 +296,10 @@ fn csv_header(params: &[Param], files: &[PathBuf], seeds: &[u64]) -> Vec<String>
     h.push("cost".into());
     for f in files {
         for s in seeds {
-            h.push(format!("{}@seed{s}", f.file_stem().map_or(String::new(), |n| n.to_string_lossy().into_owned())));
+            h.push(format!(
+                "{}@seed{s}",
+                f.file_stem().map_or(String::new(), |n| n.to_string_lossy().into_owned())
+            ));
         }
     }
     h
@@ -272,41 +309,104 @@ fn write_csv(path: &Path, header: &[String], trials: &[Trial]) -> Result<(), Cli
     let mut csv = header.join(",") + "\n";
     for (i, t) in trials.iter().enumerate() {
         let id = if i == 0 { "baseline".to_string() } else { i.to_string() };
-        csv += &format!("{id},{},{}{}\n", t.written().join(","), t.cost(), t.per_run.iter().map(|c| format!(",{c}")).collect::<String>());
+        csv += &format!(
+            "{id},{},{}{}\n",
+            t.written().join(","),
+            t.cost(),
+            t.per_run.iter().map(|c| format!(",{c}")).collect::<String>()
+        );
     }
     // Written whole under another name and renamed: an interrupted sweep never leaves half a file.
     let file = crate::output::OutFile::prepare(path, "--out")?;
-    std::fs::write(file.partial(), csv).with_context(|| format!("writing {}", file.partial().display()))?;
+    std::fs::write(file.partial(), csv)
+        .with_context(|| format!("writing {}", file.partial().display()))?;
     Ok(file.commit()?)
 }
 
 /// A trial an interrupted sweep recorded: its values as written, its cost per run (empty if it failed).
 type Recorded = (Vec<String>, Vec<f64>);
 
-fn recorded(out: &Path, record: &serde_json::Value, header: &[String], n_params: usize) -> Result<Vec<Recorded>, CliError> {
+fn recorded(
+    out: &Path,
+    record: &serde_json::Value,
+    header: &[String],
+    n_params: usize,
+) -> Result<Vec<Recorded>, CliError> {
     let bad = |e: String| CliError::BadInput(anyhow!(e));
     let sweep_json = out.join("sweep.json");
-    let text = std::fs::read_to_string(&sweep_json).map_err(|e| bad(format!("--resume: cannot read {} ({e}); is {} a sweep's folder?", sweep_json.display(), out.display())))?;
-    let was: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("--resume: {} is not JSON ({e})", sweep_json.display())))?;
-    let differ: Vec<String> = record.as_object().expect("an object").iter().filter(|(k, v)| was.get(k.as_str()) != Some(v)).map(|(k, v)| format!("{k} (was {}, now {v})", was.get(k.as_str()).unwrap_or(&serde_json::Value::Null))).collect();
+    let text = std::fs::read_to_string(&sweep_json).map_err(|e| {
+        bad(format!(
+            "--resume: cannot read {} ({e}); is {} a sweep's folder?",
+            sweep_json.display(),
+            out.display()
+        ))
+    })?;
+    let was: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| bad(format!("--resume: {} is not JSON ({e})", sweep_json.display())))?;
+    let differ: Vec<String> = record
+        .as_object()
+        .expect("an object")
+        .iter()
+        .filter(|(k, v)| was.get(k.as_str()) != Some(v))
+        .map(|(k, v)| {
+            format!(
+                "{k} (was {}, now {v})",
+                was.get(k.as_str()).unwrap_or(&serde_json::Value::Null)
+            )
+        })
+        .collect();
     if !differ.is_empty() {
-        return Err(bad(format!("--resume: {} was another sweep: {}; resume with its arguments or use a new --out", sweep_json.display(), differ.join(", "))));
+        return Err(bad(format!(
+            "--resume: {} was another sweep: {}; resume with its arguments or use a new --out",
+            sweep_json.display(),
+            differ.join(", ")
+        )));
     }
     let path = out.join("trials.csv");
-    let mut reader = csv::ReaderBuilder::new().flexible(true).from_path(&path).map_err(|e| bad(format!("--resume: cannot read {} ({e})", path.display())))?;
-    let got: Vec<String> = reader.headers().map_err(|e| bad(format!("--resume: {}: {e}", path.display())))?.iter().map(String::from).collect();
+    let mut reader = csv::ReaderBuilder::new()
+        .flexible(true)
+        .from_path(&path)
+        .map_err(|e| bad(format!("--resume: cannot read {} ({e})", path.display())))?;
+    let got: Vec<String> = reader
+        .headers()
+        .map_err(|e| bad(format!("--resume: {}: {e}", path.display())))?
+        .iter()
+        .map(String::from)
+        .collect();
     if got != header {
-        return Err(bad(format!("--resume: {}: expected the columns {}, found {}", path.display(), header.join(","), got.join(","))));
+        return Err(bad(format!(
+            "--resume: {}: expected the columns {}, found {}",
+            path.display(),
+            header.join(","),
+            got.join(",")
+        )));
     }
     let mut rows = Vec::new();
     for (line, r) in reader.records().enumerate() {
         let r = r.map_err(|e| bad(format!("--resume: {}: {e}", path.display())))?;
         let expected_id = if line == 0 { "baseline".to_string() } else { line.to_string() };
         if r.get(0) != Some(expected_id.as_str()) {
-            return Err(bad(format!("--resume: {} line {}: expected trial `{expected_id}`", path.display(), line + 2)));
+            return Err(bad(format!(
+                "--resume: {} line {}: expected trial `{expected_id}`",
+                path.display(),
+                line + 2
+            )));
         }
-        let values: Vec<String> = (1..=n_params).map(|k| r.get(k).unwrap_or_default().to_string()).collect();
-        let per_run: Vec<f64> = r.iter().skip(n_params + 2).map(|c| c.parse::<f64>().map_err(|_| bad(format!("--resume: {} line {}: `{c}` is not a cost", path.display(), line + 2)))).collect::<Result<_, _>>()?;
+        let values: Vec<String> =
+            (1..=n_params).map(|k| r.get(k).unwrap_or_default().to_string()).collect();
+        let per_run: Vec<f64> = r
+            .iter()
+            .skip(n_params + 2)
+            .map(|c| {
+                c.parse::<f64>().map_err(|_| {
+                    bad(format!(
+                        "--resume: {} line {}: `{c}` is not a cost",
+                        path.display(),
+                        line + 2
+                    ))
+                })
+            })
+            .collect::<Result<_, _>>()?;
         rows.push((values, per_run));
     }
     Ok(rows)
@@ -314,12 +414,20 @@ fn recorded(out: &Path, record: &serde_json::Value, header: &[String], n_params:
 
 pub fn tune(a: TuneArgs) -> Result<(), CliError> {
     let bad = |e: String| CliError::BadInput(anyhow!(e));
-    let params: Vec<Param> = a.params.iter().map(|p| Param::parse(p)).collect::<Result<_, _>>().map_err(bad)?;
+    let params: Vec<Param> =
+        a.params.iter().map(|p| Param::parse(p)).collect::<Result<_, _>>().map_err(bad)?;
     if params.is_empty() {
         return Err(bad("expected at least one --param KEY=RANGE".into()));
     }
-    if a.trials == 0 || a.batch == 0 || a.startup == 0 || a.seeds.is_empty() || matches!(a.executor, ExecutorArgs::Local { jobs: 0 }) {
-        return Err(bad("--trials, --batch, --startup, --jobs and --seeds need at least one".into()));
+    if a.trials == 0
+        || a.batch == 0
+        || a.startup == 0
+        || a.seeds.is_empty()
+        || matches!(a.executor, ExecutorArgs::Local { jobs: 0 })
+    {
+        return Err(bad(
+            "--trials, --batch, --startup, --jobs and --seeds need at least one".into()
+        ));
     }
     if let ExecutorArgs::Ray { cpus_per_run, .. } = a.executor
         && !(cpus_per_run > 0.0 && cpus_per_run.is_finite())
@@ -328,8 +436,13 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
     }
     let weights = parse_weights(&a.weights).map_err(bad)?;
     // Absolute paths: a Ray worker runs from the same folder, but the names must not depend on it.
-    let files: Vec<PathBuf> = expand(&a.scenarios).map_err(bad)?.into_iter().map(|f| std::path::absolute(&f).unwrap_or(f)).collect();
-    let config: Vec<PathBuf> = a.config.iter().map(|c| std::path::absolute(c).unwrap_or_else(|_| c.clone())).collect();
+    let files: Vec<PathBuf> = expand(&a.scenarios)
+        .map_err(bad)?
+        .into_iter()
+        .map(|f| std::path::absolute(&f).unwrap_or(f))
+        .collect();
+    let config: Vec<PathBuf> =
+        a.config.iter().map(|c| std::path::absolute(c).unwrap_or_else(|_| c.clone())).collect();
     for f in &files {
         Scenario::load_with(f, &config, &a.set)?;
     }
@@ -339,20 +452,37 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
             for v in [p.lo, p.hi] {
                 let mut sets = a.set.clone();
                 sets.push(p.setting(v));
-                Scenario::load_with(f, &config, &sets).map_err(|e| bad(format!("--param {}: {e}", p.key)))?;
+                Scenario::load_with(f, &config, &sets)
+                    .map_err(|e| bad(format!("--param {}: {e}", p.key)))?;
             }
         }
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| bad(format!("--out {}: cannot create the folder ({e})", a.out.display())))?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| bad(format!("--out {}: cannot create the folder ({e})", a.out.display())))?;
     let record = sweep_record(&a, &files);
     let header = csv_header(&params, &files, &a.seeds);
-    let mut resumed = if a.resume { recorded(&a.out, &record, &header, params.len())?.into_iter() } else { Vec::new().into_iter() };
-    std::fs::write(a.out.join("sweep.json"), serde_json::to_string_pretty(&record).expect("JSON") + "\n").context("writing sweep.json")?;
+    let mut resumed = if a.resume {
+        recorded(&a.out, &record, &header, params.len())?.into_iter()
+    } else {
+        Vec::new().into_iter()
+    };
+    std::fs::write(
+        a.out.join("sweep.json"),
+        serde_json::to_string_pretty(&record).expect("JSON") + "\n",
+    )
+    .context("writing sweep.json")?;
 
     let runs_per_setting = (files.len() * a.seeds.len()) as u64;
-    let holdout_runs = if a.holdout_seeds.is_empty() { 0 } else { 2 * (files.len() * a.holdout_seeds.len()) as u64 };
+    let holdout_runs = if a.holdout_seeds.is_empty() {
+        0
+    } else {
+        2 * (files.len() * a.holdout_seeds.len()) as u64
+    };
     let bar = ProgressBar::new((a.trials as u64 + 1) * runs_per_setting + holdout_runs);
-    bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed_precise} (eta {eta})").expect("a valid template"));
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed_precise} (eta {eta})")
+            .expect("a valid template"),
+    );
     let executor = match &a.executor {
         ExecutorArgs::Local { jobs } => Executor::local(*jobs)?,
         ExecutorArgs::Ray { address, python, cpus_per_run } => {
@@ -360,7 +490,8 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
             Executor::ray(python, address, *cpus_per_run, &exe, &a.out.join("ray.log"))?
         }
     };
-    let mut sweep = Sweep { files: &files, config: &config, base: &a.set, weights: &weights, executor, bar };
+    let mut sweep =
+        Sweep { files: &files, config: &config, base: &a.set, weights: &weights, executor, bar };
 
     let mut optimizer = Optimizer::new(a.optimizer, params.len(), a.trials, a.startup, a.seed);
     let mut trials: Vec<Trial> = Vec::new();
@@ -369,7 +500,11 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         // The first round also scores the scenarios' own values; the optimizer is not told them.
         let mut round: Vec<Trial> = Vec::new();
         if trials.is_empty() {
-            round.push(Trial { u: None, values: vec![f64::NAN; params.len()], per_run: Vec::new() });
+            round.push(Trial {
+                u: None,
+                values: vec![f64::NAN; params.len()],
+                per_run: Vec::new(),
+            });
         }
         for u in optimizer.ask(a.batch.min(a.trials + 1 - trials.len() - round.len())) {
             let values = params.iter().zip(&u).map(|(p, &x)| p.at(x)).collect();
@@ -397,7 +532,8 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
                 None => todo.push(k),
             }
         }
-        let settings: Vec<Vec<String>> = todo.iter().map(|&k| setting(&params, &round[k])).collect();
+        let settings: Vec<Vec<String>> =
+            todo.iter().map(|&k| setting(&params, &round[k])).collect();
         for (&k, per_run) in todo.iter().zip(sweep.evaluate(&settings, &a.seeds)?) {
             round[k].per_run = per_run.unwrap_or_default();
         }
@@ -410,10 +546,17 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         write_csv(&a.out.join("trials.csv"), &header, &trials)?;
     }
     if reused > 0 {
-        sweep.bar.suspend(|| eprintln!("resumed: {reused} of {} trials were already in trials.csv", trials.len()));
+        sweep.bar.suspend(|| {
+            eprintln!("resumed: {reused} of {} trials were already in trials.csv", trials.len())
+        });
     }
 
-    let best = trials.iter().enumerate().filter(|(_, t)| t.cost().is_finite()).min_by(|x, y| x.1.cost().total_cmp(&y.1.cost())).map(|(i, _)| i);
+    let best = trials
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.cost().is_finite())
+        .min_by(|x, y| x.1.cost().total_cmp(&y.1.cost()))
+        .map(|(i, _)| i);
     let Some(best_i) = best else {
         return Err(CliError::Failed(anyhow!("every trial failed; see the messages above")));
     };
@@ -427,19 +570,29 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
                 Scale::Integer => toml::Value::Integer(*v as i64),
                 _ => toml::Value::Float(*v),
             };
-            sim::scenario::set_path(&mut overlay, &p.path, value).map_err(|e| bad(format!("--param {}: {e}", p.key)))?;
+            sim::scenario::set_path(&mut overlay, &p.path, value)
+                .map_err(|e| bad(format!("--param {}: {e}", p.key)))?;
         }
     }
     let header = format!(
         "# tandem tune: trial {best_i} of {} ({}), cost {best_cost:.6} on seeds {:?} of {}.\n# Apply it with: tandem run SCENARIO --config {}\n",
         a.trials,
-        if best_i == 0 { "the scenarios' own values: no trial beat them".to_string() } else { a.optimizer.name().to_string() },
+        if best_i == 0 {
+            "the scenarios' own values: no trial beat them".to_string()
+        } else {
+            a.optimizer.name().to_string()
+        },
         a.seeds,
         files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
         a.out.join("best.toml").display()
     );
-    std::fs::write(a.out.join("best.toml"), header + &toml::to_string(&overlay).context("serialising the overlay")?).context("writing best.toml")?;
-    let curves: Vec<(Option<Vec<f64>>, f64)> = trials.iter().map(|t| (t.u.is_some().then(|| t.values.clone()), t.cost())).collect();
+    std::fs::write(
+        a.out.join("best.toml"),
+        header + &toml::to_string(&overlay).context("serialising the overlay")?,
+    )
+    .context("writing best.toml")?;
+    let curves: Vec<(Option<Vec<f64>>, f64)> =
+        trials.iter().map(|t| (t.u.is_some().then(|| t.values.clone()), t.cost())).collect();
     let plotted = plots::write(&a.out, &params, &curves).map_err(CliError::Failed)?;
 
     let mut summary = json!({
@@ -455,8 +608,10 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         "plots": plotted.iter().map(|p| a.out.join(p).display().to_string()).collect::<Vec<_>>(),
     });
     if !a.holdout_seeds.is_empty() {
-        let held = sweep.evaluate(&[Vec::new(), setting(&params, &trials[best_i])], &a.holdout_seeds)?;
-        let mean = |c: &Option<Vec<f64>>| c.as_ref().map(|c| c.iter().sum::<f64>() / c.len() as f64);
+        let held =
+            sweep.evaluate(&[Vec::new(), setting(&params, &trials[best_i])], &a.holdout_seeds)?;
+        let mean =
+            |c: &Option<Vec<f64>>| c.as_ref().map(|c| c.iter().sum::<f64>() / c.len() as f64);
         summary["holdout_seeds"] = json!(a.holdout_seeds);
         summary["holdout_baseline_cost"] = json!(mean(&held[0]));
         summary["holdout_best_cost"] = json!(mean(&held[1]));
@@ -472,7 +627,11 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
 
 /// A trial's `--set` overrides (none for the baseline).
 fn setting(params: &[Param], t: &Trial) -> Vec<String> {
-    if t.u.is_none() { Vec::new() } else { params.iter().zip(&t.values).map(|(p, v)| p.setting(*v)).collect() }
+    if t.u.is_none() {
+        Vec::new()
+    } else {
+        params.iter().zip(&t.values).map(|(p, v)| p.setting(*v)).collect()
+    }
 }
 
 #[cfg(test)]
@@ -485,7 +644,11 @@ mod tests {
         assert!((p.at(0.5) - 0.1).abs() < 1e-12);
         let i = Param::parse("tracker.max_failures=int:10..20").unwrap();
         assert_eq!((i.at(0.0), i.at(0.9999)), (10.0, 20.0));
-        assert!(Param::parse("tracker.r=1..0").is_err() && Param::parse("tracker.r=log:0..1").is_err() && Param::parse("tracker.r").is_err());
+        assert!(
+            Param::parse("tracker.r=1..0").is_err()
+                && Param::parse("tracker.r=log:0..1").is_err()
+                && Param::parse("tracker.r").is_err()
+        );
         let e = Param::parse("tracker.max_failures=int:1.5..3").unwrap_err();
         assert!(e.contains("whole-number"), "{e}");
         assert!(Param::parse("tracker..r=0..1").is_err());

@@ -50,11 +50,22 @@ pub fn latin_hypercube(dims: usize, n: usize, seed: u64) -> Vec<Vec<f64>> {
 impl Optimizer {
     pub fn new(kind: Kind, dims: usize, trials: usize, startup: usize, seed: u64) -> Optimizer {
         match kind {
-            Kind::Lhs => Optimizer { startup: latin_hypercube(dims, trials, seed), asked: 0, tpe: None },
+            Kind::Lhs => {
+                Optimizer { startup: latin_hypercube(dims, trials, seed), asked: 0, tpe: None }
+            }
             Kind::Tpe => {
-                let unit = || tpe::TpeOptimizer::new(tpe::parzen_estimator(), tpe::range(0.0, 1.0).expect("0 < 1"));
+                let unit = || {
+                    tpe::TpeOptimizer::new(
+                        tpe::parzen_estimator(),
+                        tpe::range(0.0, 1.0).expect("0 < 1"),
+                    )
+                };
                 let rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7e5e_ed00);
-                Optimizer { startup: latin_hypercube(dims, startup.min(trials).max(1), seed), asked: 0, tpe: Some(((0..dims).map(|_| unit()).collect(), rng)) }
+                Optimizer {
+                    startup: latin_hypercube(dims, startup.min(trials).max(1), seed),
+                    asked: 0,
+                    tpe: Some(((0..dims).map(|_| unit()).collect(), rng)),
+                }
             }
         }
     }
@@ -65,8 +76,13 @@ impl Optimizer {
             .map(|_| {
                 let row = match (self.startup.get(self.asked), &mut self.tpe) {
                     (Some(row), _) => row.clone(),
-                    (None, Some((dims, rng))) => dims.iter_mut().map(|d| d.ask(rng).expect("a Parzen estimator always samples")).collect(),
-                    (None, None) => unreachable!("a Latin hypercube is asked for no more than its trials"),
+                    (None, Some((dims, rng))) => dims
+                        .iter_mut()
+                        .map(|d| d.ask(rng).expect("a Parzen estimator always samples"))
+                        .collect(),
+                    (None, None) => {
+                        unreachable!("a Latin hypercube is asked for no more than its trials")
+                    }
                 };
                 self.asked += 1;
                 row

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use sim::run::{RunOutput, run};
-use sim::world::World;
 use sim::scenario::Scenario;
+use sim::world::World;
 
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -14,7 +14,11 @@ pub fn repo() -> PathBuf {
 
 /// The `tandem` program run from the repository root, as a user runs it.
 pub fn tandem(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_tandem")).args(args).current_dir(repo()).output().expect("tandem runs")
+    std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .expect("tandem runs")
 }
 
 pub fn scenario(name: &str, overrides: &[&str]) -> Scenario {

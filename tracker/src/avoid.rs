@@ -107,25 +107,51 @@ pub struct AvoidConfig {
 
 impl Default for AvoidConfig {
     fn default() -> Self {
-        AvoidConfig { enabled: true, footprint_m: [0.62, 0.68], margin_m: 0.15, min_height_m: 0.08, max_height_m: 0.6, range_m: 4.0, memory_s: 30.0, lookahead_m: 1.5, speed_mps: 0.5, back_unseen: true }
+        AvoidConfig {
+            enabled: true,
+            footprint_m: [0.62, 0.68],
+            margin_m: 0.15,
+            min_height_m: 0.08,
+            max_height_m: 0.6,
+            range_m: 4.0,
+            memory_s: 30.0,
+            lookahead_m: 1.5,
+            speed_mps: 0.5,
+            back_unseen: true,
+        }
     }
 }
 
 impl AvoidConfig {
     /// The first value out of range, as (key within `[follow]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        for (v, key) in [(self.footprint_m[0], "avoid.footprint_m[0]"), (self.footprint_m[1], "avoid.footprint_m[1]"), (self.range_m, "avoid.range_m"), (self.memory_s, "avoid.memory_s"), (self.lookahead_m, "avoid.lookahead_m"), (self.speed_mps, "avoid.speed_mps")] {
+        for (v, key) in [
+            (self.footprint_m[0], "avoid.footprint_m[0]"),
+            (self.footprint_m[1], "avoid.footprint_m[1]"),
+            (self.range_m, "avoid.range_m"),
+            (self.memory_s, "avoid.memory_s"),
+            (self.lookahead_m, "avoid.lookahead_m"),
+            (self.speed_mps, "avoid.speed_mps"),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
-        for (v, key) in [(self.margin_m, "avoid.margin_m"), (self.min_height_m, "avoid.min_height_m")] {
+        for (v, key) in
+            [(self.margin_m, "avoid.margin_m"), (self.min_height_m, "avoid.min_height_m")]
+        {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((key, format!("expected a non-negative number, found {v}")));
             }
         }
         if !(self.max_height_m.is_finite() && self.max_height_m > self.min_height_m) {
-            return Err(("avoid.max_height_m", format!("expected a number above min_height_m ({}), found {}", self.min_height_m, self.max_height_m)));
+            return Err((
+                "avoid.max_height_m",
+                format!(
+                    "expected a number above min_height_m ({}), found {}",
+                    self.min_height_m, self.max_height_m
+                ),
+            ));
         }
         Ok(())
     }
@@ -175,12 +201,30 @@ pub struct Avoidance {
 impl Avoidance {
     /// `base_accel_mps2`: the base's own acceleration limit (the robot's, not a tuning).
     pub fn new(cfg: AvoidConfig, base_accel_mps2: f64) -> Self {
-        Avoidance { cfg, cells: VoxelMap::default(), ground: VoxelMap::default(), last_heading: None, commanded: Twist::default(), last_frame: None, turn_since: None, base_accel_mps2, driven_mps: 0.0, last_drive: -1.0, stalled_s: 0.0 }
+        Avoidance {
+            cfg,
+            cells: VoxelMap::default(),
+            ground: VoxelMap::default(),
+            last_heading: None,
+            commanded: Twist::default(),
+            last_frame: None,
+            turn_since: None,
+            base_accel_mps2,
+            driven_mps: 0.0,
+            last_drive: -1.0,
+            stalled_s: 0.0,
+        }
     }
 
     /// A LiDAR frame at time t: `points` in the UGV's levelled body frame (x forward, z up from
     /// the ground under it), the UGV at `ugv` in the world, the drone estimated at `drone`.
-    pub fn observe(&mut self, t: f64, ugv: &Pose2, points: impl Iterator<Item = Point3<f64>>, drone: Option<Vector2<f64>>) {
+    pub fn observe(
+        &mut self,
+        t: f64,
+        ugv: &Pose2,
+        points: impl Iterator<Item = Point3<f64>>,
+        drone: Option<Vector2<f64>>,
+    ) {
         let c = &self.cfg;
         if !c.enabled {
             return;
@@ -188,7 +232,10 @@ impl Avoidance {
         let yaw = UnitComplex::new(ugv.yaw);
         for p in points {
             let ground = p.z < c.min_height_m;
-            if p.z > c.max_height_m || (ground && c.back_unseen) || p.xy().coords.norm_squared() > c.range_m * c.range_m {
+            if p.z > c.max_height_m
+                || (ground && c.back_unseen)
+                || p.xy().coords.norm_squared() > c.range_m * c.range_m
+            {
                 continue;
             }
             let w = ugv.p + yaw * p.xy().coords;
@@ -200,7 +247,8 @@ impl Avoidance {
             if drone.is_some_and(|d| (w - d).norm_squared() < CLEAR_M * CLEAR_M) {
                 continue;
             }
-            let cell = self.cells.entry(key).or_insert(Cell { frames: 0, last_s: f64::NEG_INFINITY });
+            let cell =
+                self.cells.entry(key).or_insert(Cell { frames: 0, last_s: f64::NEG_INFINITY });
             if cell.last_s < t {
                 cell.frames += 1;
                 cell.last_s = t;
@@ -232,7 +280,8 @@ impl Avoidance {
         let w = self.commanded.w_radps;
         let Some((t0, p0)) = self.last_frame.replace((t, *ugv)) else { return };
         let dt = t - t0;
-        self.driven_mps += (self.commanded.v_mps - self.driven_mps).clamp(-self.base_accel_mps2 * dt, self.base_accel_mps2 * dt);
+        self.driven_mps += (self.commanded.v_mps - self.driven_mps)
+            .clamp(-self.base_accel_mps2 * dt, self.base_accel_mps2 * dt);
         let v = self.driven_mps;
         if v.abs() >= STALL_SPEED_MPS {
             self.last_drive = v.signum();
@@ -276,7 +325,10 @@ impl Avoidance {
     /// the lookahead.
     fn near(&self, ugv: &Pose2) -> Vec<Vector2<f64>> {
         let c = &self.cfg;
-        let reach = c.lookahead_m + 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]).norm() + c.margin_m + CELL_M;
+        let reach = c.lookahead_m
+            + 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]).norm()
+            + c.margin_m
+            + CELL_M;
         let yaw = UnitComplex::new(ugv.yaw);
         self.cells
             .iter()
@@ -298,7 +350,8 @@ impl Avoidance {
         obstacles.iter().fold(full, |reach, o| {
             // The obstacle along the heading (x) and across it (y).
             let (x, y) = (o.dot(&dir), dir.x * o.y - dir.y * o.x);
-            let inside_margin = (half.x + c.margin_m - x.abs()).min(half.y + c.margin_m - y.abs()) > 0.0;
+            let inside_margin =
+                (half.x + c.margin_m - x.abs()).min(half.y + c.margin_m - y.abs()) > 0.0;
             let m = if inside_margin { 0.5 * c.margin_m } else { c.margin_m };
             // Behind, or clear to the side: driving on never goes deeper. Beside the footprint
             // (its side the nearer edge) driving on keeps the depth the same.
@@ -327,10 +380,17 @@ impl Avoidance {
         }
         let last = self.last_heading.map(|h| wrap(h - ugv.yaw));
         let cost = |a: f64| (wrap(a - goal).abs(), last.map_or(0.0, |l| wrap(a - l).abs()));
-        let best = (0..HEADINGS).map(|k| std::f64::consts::TAU * k as f64 / HEADINGS as f64).filter(|a| clear(*a)).min_by(|a, b| {
-            let (ca, cb) = (cost(*a), cost(*b));
-            (ca.0 - cb.0).abs().lt(&1e-9).then(|| ca.1.total_cmp(&cb.1)).unwrap_or(ca.0.total_cmp(&cb.0))
-        })?;
+        let best = (0..HEADINGS)
+            .map(|k| std::f64::consts::TAU * k as f64 / HEADINGS as f64)
+            .filter(|a| clear(*a))
+            .min_by(|a, b| {
+                let (ca, cb) = (cost(*a), cost(*b));
+                (ca.0 - cb.0)
+                    .abs()
+                    .lt(&1e-9)
+                    .then(|| ca.1.total_cmp(&cb.1))
+                    .unwrap_or(ca.0.total_cmp(&cb.0))
+            })?;
         let h = wrap(ugv.yaw + best);
         self.last_heading = Some(h);
         Some(h)
@@ -344,14 +404,19 @@ impl Avoidance {
         if !self.cfg.enabled {
             return 0.0;
         }
-        let sweep = 0.5 * Vector2::new(self.cfg.footprint_m[0], self.cfg.footprint_m[1]).norm() + 0.5 * CELL_M;
+        let sweep = 0.5 * Vector2::new(self.cfg.footprint_m[0], self.cfg.footprint_m[1]).norm()
+            + 0.5 * CELL_M;
         let obstacles = self.near(ugv);
         let inside: Vec<&Vector2<f64>> = obstacles.iter().filter(|o| o.norm() < sweep).collect();
         if inside.is_empty() {
             return 0.0;
         }
         let away = if inside.iter().map(|o| o.x).sum::<f64>() < 0.0 { 1.0 } else { -1.0 };
-        if self.reach(&obstacles, Vector2::new(away, 0.0)) >= CELL_M { away * CREEP_MPS } else { 0.0 }
+        if self.reach(&obstacles, Vector2::new(away, 0.0)) >= CELL_M {
+            away * CREEP_MPS
+        } else {
+            0.0
+        }
     }
 
     /// Whether backing straight is clear for the lookahead: nothing seen in the way, and the
@@ -364,15 +429,24 @@ impl Avoidance {
         }
         let ground_seen = || {
             let half = 0.5 * Vector2::new(c.footprint_m[0], c.footprint_m[1]);
-            let (nx, ny) = ((c.lookahead_m / CELL_M).ceil() as i32, (2.0 * half.y / CELL_M).ceil() as i32);
+            let (nx, ny) =
+                ((c.lookahead_m / CELL_M).ceil() as i32, (2.0 * half.y / CELL_M).ceil() as i32);
             let yaw = UnitComplex::new(ugv.yaw);
             let seen = (0..nx)
-                .flat_map(|i| (0..=ny).map(move |j| Vector2::new(-half.x - (i as f64 + 0.5) * CELL_M, -half.y + j as f64 * CELL_M)))
+                .flat_map(|i| {
+                    (0..=ny).map(move |j| {
+                        Vector2::new(
+                            -half.x - (i as f64 + 0.5) * CELL_M,
+                            -half.y + j as f64 * CELL_M,
+                        )
+                    })
+                })
                 .filter(|b| self.ground.contains_key(&key_of(&(ugv.p + yaw * b))))
                 .count();
             seen as f64 >= SEEN_FRACTION * (nx * (ny + 1)) as f64
         };
-        (c.back_unseen || ground_seen()) && self.reach(&self.near(ugv), Vector2::new(-1.0, 0.0)) >= c.lookahead_m
+        (c.back_unseen || ground_seen())
+            && self.reach(&self.near(ugv), Vector2::new(-1.0, 0.0)) >= c.lookahead_m
     }
 }
 
@@ -415,7 +489,14 @@ mod tests {
     /// `rock` seen each 0.1 s; returns the closest the footprint's centre came to the rock and
     /// the distance left to the goal.
     fn drive(avoid: bool, rock: Vector2<f64>, r: f64, goal: Vector2<f64>) -> (f64, f64) {
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { max_speed_mps: 1.0, avoid: AvoidConfig { enabled: avoid, ..Default::default() }, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = crate::follow::Follower::new(
+            crate::follow::FollowConfig {
+                max_speed_mps: 1.0,
+                avoid: AvoidConfig { enabled: avoid, ..Default::default() },
+                ..Default::default()
+            },
+            SCOUT_ACCEL,
+        );
         let mut ugv = at(0.0, 0.0, 0.0);
         let mut closest = f64::INFINITY;
         for i in 0..400 {
@@ -449,7 +530,10 @@ mod tests {
         // lookahead) the UGV stands and turns to face the drone; 4 m beyond it, it steers round.
         let (rock, goal) = (Vector2::new(1.6, 0.0), Vector2::new(6.0, 0.0));
         let cmd = |standoff_m: f64| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m, ..Default::default() }, SCOUT_ACCEL);
+            let mut f = crate::follow::Follower::new(
+                crate::follow::FollowConfig { standoff_m, ..Default::default() },
+                SCOUT_ACCEL,
+            );
             let ugv = at(0.0, 0.0, 0.2);
             for t in [0.0, 0.1] {
                 f.observe(t, &ugv, scan(&ugv, rock, 0.4).into_iter(), None);
@@ -457,14 +541,18 @@ mod tests {
             f.step(Some(goal), &ugv, 0.1)
         };
         let near = cmd(5.0);
-        assert!(near.v_mps == 0.0 && (near.w_radps + 0.2).abs() < 1e-9, "1 m beyond the stand-off: {near:?}");
+        assert!(
+            near.v_mps == 0.0 && (near.w_radps + 0.2).abs() < 1e-9,
+            "1 m beyond the stand-off: {near:?}"
+        );
         let far = cmd(2.0);
         assert!(far.w_radps.abs() > 0.3, "4 m beyond it, round the rock: {far:?}");
     }
 
     #[test]
     fn only_returns_in_the_chassis_band_near_the_ugv_and_off_the_drone_are_obstacles() {
-        let mut a = Avoidance::new(AvoidConfig { back_unseen: false, ..Default::default() }, SCOUT_ACCEL);
+        let mut a =
+            Avoidance::new(AvoidConfig { back_unseen: false, ..Default::default() }, SCOUT_ACCEL);
         let ugv = at(0.0, 0.0, 0.0);
         let ahead = |z: f64| (0..5).map(move |k| Point3::new(1.2, -0.2 + 0.1 * k as f64, z));
         for (t, z) in [(0.0, 0.03), (0.1, 0.9)] {
@@ -481,9 +569,17 @@ mod tests {
         assert!(h.abs() > 0.3, "a wall segment 1.2 m ahead: heading {h:.2}");
         assert_eq!(a.heading(&ugv, 0.0), Some(h), "the same side again");
         // Backing goes only over ground seen, and not into what was seen ahead.
-        let ground = || (0..50).flat_map(|i| (0..12).map(move |j| Point3::new(-2.45 + 0.1 * i as f64, -0.55 + 0.1 * j as f64, 0.01)));
+        let ground = || {
+            (0..50).flat_map(|i| {
+                (0..12)
+                    .map(move |j| Point3::new(-2.45 + 0.1 * i as f64, -0.55 + 0.1 * j as f64, 0.01))
+            })
+        };
         assert!(!a.clear_behind(&ugv), "the ground behind not seen");
-        assert!(Avoidance::new(AvoidConfig::default(), SCOUT_ACCEL).clear_behind(&ugv), "blind, as the authors'");
+        assert!(
+            Avoidance::new(AvoidConfig::default(), SCOUT_ACCEL).clear_behind(&ugv),
+            "blind, as the authors'"
+        );
         let turned = at(0.0, 0.0, std::f64::consts::PI);
         a.observe(1.0, &turned, ground(), None);
         assert!(a.clear_behind(&ugv));
@@ -513,7 +609,14 @@ mod tests {
         // The drone 3 m ahead, the stand-off 5 m: the UGV backs, blind, toward a wall 0.8 m
         // behind its centre that no return shows, and the wall stops it.
         let drive = |wall: Option<f64>| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
+            let mut f = crate::follow::Follower::new(
+                crate::follow::FollowConfig {
+                    standoff_m: 5.0,
+                    max_speed_mps: 1.0,
+                    ..Default::default()
+                },
+                SCOUT_ACCEL,
+            );
             let mut ugv = at(0.0, 0.0, 0.0);
             let mut pushing_s = 0.0;
             for i in 0..50 {
@@ -539,12 +642,23 @@ mod tests {
     fn accelerating_from_a_stand_is_not_a_stall() {
         // The drone 10 m ahead, nothing in the way: the base, limited to 1 m/s², lags its
         // 1.5 m/s command for 1.5 s and must still drive straight at it.
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.5, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = crate::follow::Follower::new(
+            crate::follow::FollowConfig {
+                standoff_m: 5.0,
+                max_speed_mps: 1.5,
+                ..Default::default()
+            },
+            SCOUT_ACCEL,
+        );
         let (mut ugv, mut v) = (at(0.0, 0.0, 0.0), 0.0_f64);
         for i in 0..150 {
             f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
             let cmd = f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02);
-            assert!(cmd.w_radps.abs() < 1e-9 && cmd.v_mps > 0.0, "at {:.2} s: {cmd:?}", i as f64 * 0.02);
+            assert!(
+                cmd.w_radps.abs() < 1e-9 && cmd.v_mps > 0.0,
+                "at {:.2} s: {cmd:?}",
+                i as f64 * 0.02
+            );
             v += (cmd.v_mps - v).clamp(-0.02, 0.02);
             ugv.p.x += v * 0.02;
         }
@@ -555,14 +669,33 @@ mod tests {
         // Driven forward at 0.3 m/s while something pushes the base back at 0.5 m/s (against a
         // car's flank, turning), then commanded back at 1 m/s from 1.5 m/s forward: nothing is
         // ahead, nor behind, to mark.
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 0.3, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = crate::follow::Follower::new(
+            crate::follow::FollowConfig {
+                standoff_m: 5.0,
+                max_speed_mps: 0.3,
+                ..Default::default()
+            },
+            SCOUT_ACCEL,
+        );
         let mut ugv = at(0.0, 0.0, 0.0);
         for i in 0..50 {
             f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
-            assert_eq!(f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02).v_mps, 0.3, "at {:.2} s", i as f64 * 0.02);
+            assert_eq!(
+                f.step(Some(Vector2::new(10.0, 0.0)), &ugv, 0.02).v_mps,
+                0.3,
+                "at {:.2} s",
+                i as f64 * 0.02
+            );
             ugv.p.x -= 0.5 * 0.02;
         }
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = crate::follow::Follower::new(
+            crate::follow::FollowConfig {
+                standoff_m: 5.0,
+                max_speed_mps: 1.0,
+                ..Default::default()
+            },
+            SCOUT_ACCEL,
+        );
         let (mut ugv, mut v) = (at(0.0, 0.0, 0.0), 1.5_f64);
         for i in 0..100 {
             f.observe(i as f64 * 0.02, &ugv, std::iter::empty(), None);
@@ -578,9 +711,13 @@ mod tests {
         // A post just behind the rear (as the bumper marks one backed against), the drone off to
         // the left: the UGV turns toward it creeping forward; with the post ahead instead, it
         // creeps back; with nothing near, or both ways held, it turns in place.
-        let post = |x: f64| move || (0..8).map(move |j| Point3::new(x, -0.15 + 0.04 * j as f64, 0.3));
+        let post =
+            |x: f64| move || (0..8).map(move |j| Point3::new(x, -0.15 + 0.04 * j as f64, 0.3));
         let turn = |posts: &[f64]| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
+            let mut f = crate::follow::Follower::new(
+                crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() },
+                SCOUT_ACCEL,
+            );
             let ugv = at(0.0, 0.0, 0.0);
             for t in [0.0, 0.1] {
                 f.observe(t, &ugv, posts.iter().flat_map(|&x| post(x)()), None);
@@ -602,7 +739,10 @@ mod tests {
         // (the yaw does not change) until the UGV has crept 0.1 m forward. Turning freely, it
         // never creeps.
         let run = |held: bool| {
-            let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
+            let mut f = crate::follow::Follower::new(
+                crate::follow::FollowConfig { standoff_m: 3.0, ..Default::default() },
+                SCOUT_ACCEL,
+            );
             let mut ugv = at(0.0, 0.0, 0.0);
             f.observe(0.0, &ugv, std::iter::empty(), None);
             f.step(Some(Vector2::new(-6.0, 0.0)), &ugv, 0.02); // backing, once
@@ -635,7 +775,14 @@ mod tests {
         // commands at 1.5 m/s², so it still pushes back for most of a second after the follower
         // turned to creep forward: that is not something ahead. The corner holds the turn until
         // the UGV has crept 0.1 m forward; then it must turn toward the drone.
-        let mut f = crate::follow::Follower::new(crate::follow::FollowConfig { standoff_m: 5.0, max_speed_mps: 1.5, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = crate::follow::Follower::new(
+            crate::follow::FollowConfig {
+                standoff_m: 5.0,
+                max_speed_mps: 1.5,
+                ..Default::default()
+            },
+            SCOUT_ACCEL,
+        );
         let (mut ugv, mut v, stop) = (at(0.0, 0.0, 0.0), 0.0_f64, -0.8 + 0.31);
         let mut drone = Vector2::new(3.0, 0.0);
         let mut backed = false;
@@ -660,10 +807,12 @@ mod tests {
     fn boxed_in_there_is_no_heading() {
         let mut a = Avoidance::new(AvoidConfig::default(), SCOUT_ACCEL);
         let ugv = at(0.0, 0.0, 0.0);
-        let ring = || (0..64).map(|k| {
-            let b = k as f64 * std::f64::consts::TAU / 64.0;
-            Point3::new(1.0 * b.cos(), 1.0 * b.sin(), 0.3)
-        });
+        let ring = || {
+            (0..64).map(|k| {
+                let b = k as f64 * std::f64::consts::TAU / 64.0;
+                Point3::new(1.0 * b.cos(), 1.0 * b.sin(), 0.3)
+            })
+        };
         a.observe(0.0, &ugv, ring(), None);
         a.observe(0.1, &ugv, ring(), None);
         assert_eq!(a.heading(&ugv, 0.3), None);

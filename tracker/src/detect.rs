@@ -24,7 +24,12 @@ impl BBox {
         self.width().max(0.0) * self.height().max(0.0)
     }
     pub fn iou(&self, o: &BBox) -> f64 {
-        let inter = BBox { u0: self.u0.max(o.u0), v0: self.v0.max(o.v0), u1: self.u1.min(o.u1), v1: self.v1.min(o.v1) };
+        let inter = BBox {
+            u0: self.u0.max(o.u0),
+            v0: self.v0.max(o.v0),
+            u1: self.u1.min(o.u1),
+            v1: self.v1.min(o.v1),
+        };
         let i = if inter.u1 > inter.u0 && inter.v1 > inter.v0 { inter.area() } else { 0.0 };
         let union = self.area() + o.area() - i;
         if union > 0.0 { i / union } else { 0.0 }
@@ -84,14 +89,22 @@ mod tests {
 
     #[test]
     fn the_gate_keeps_the_most_confident_uav_above_the_threshold() {
-        let d = [det(Class::Uav, 0.95, 0.0), det(Class::Ball, 0.99, 50.0), det(Class::Uav, 0.97, 100.0), det(Class::Uav, 0.5, 200.0)];
+        let d = [
+            det(Class::Uav, 0.95, 0.0),
+            det(Class::Ball, 0.99, 50.0),
+            det(Class::Uav, 0.97, 100.0),
+            det(Class::Uav, 0.5, 200.0),
+        ];
         assert_eq!(gate(&d, 0.93).unwrap().bbox.u0, 100.0);
         assert!(gate(&d, 0.98).is_none(), "the ball does not count");
     }
 
     #[test]
     fn a_box_on_the_grid_survives_the_centre_and_size_form() {
-        for b in [BBox { u0: 100.123456, v0: 7.77, u1: 333.3333, v1: 479.999 }, BBox { u0: -3.1, v0: 0.0, u1: 639.9, v1: 12.5 }] {
+        for b in [
+            BBox { u0: 100.123456, v0: 7.77, u1: 333.3333, v1: 479.999 },
+            BBox { u0: -3.1, v0: 0.0, u1: 639.9, v1: 12.5 },
+        ] {
             let g = b.on_grid();
             let (cu, cv) = g.center();
             assert_eq!(BBox::from_center_size(cu, cv, g.width(), g.height()), g);

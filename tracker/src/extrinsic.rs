@@ -17,12 +17,16 @@ pub struct ExtrinsicFile {
 impl ExtrinsicFile {
     pub fn of(t: &Isometry3<f64>) -> Self {
         let q = t.rotation;
-        ExtrinsicFile { rotation_wxyz: [q.w, q.i, q.j, q.k], translation_m: t.translation.vector.into() }
+        ExtrinsicFile {
+            rotation_wxyz: [q.w, q.i, q.j, q.k],
+            translation_m: t.translation.vector.into(),
+        }
     }
 
     /// Reads and checks a file; the error names the file and what is wrong.
     pub fn load(path: &Path) -> Result<Isometry3<f64>, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read the extrinsic file: {e}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| format!("{}: cannot read the extrinsic file: {e}", path.display()))?;
         let f: ExtrinsicFile = toml::from_str(&text).map_err(|e| format!("{}: not an extrinsic file (expected `rotation_wxyz = [w, x, y, z]` and `translation_m = [x, y, z]`): {e}", path.display()))?;
         f.isometry().map_err(|e| format!("{}: {e}", path.display()))
     }
@@ -34,9 +38,15 @@ impl ExtrinsicFile {
             return Err("key `rotation_wxyz`/`translation_m`: expected finite numbers".into());
         }
         if (q.norm() - 1.0).abs() > 1e-3 {
-            return Err(format!("key `rotation_wxyz`: expected a unit quaternion, found norm {:.6}", q.norm()));
+            return Err(format!(
+                "key `rotation_wxyz`: expected a unit quaternion, found norm {:.6}",
+                q.norm()
+            ));
         }
-        Ok(Isometry3::from_parts(Translation3::from(Vector3::from(self.translation_m)), UnitQuaternion::from_quaternion(q)))
+        Ok(Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.translation_m)),
+            UnitQuaternion::from_quaternion(q),
+        ))
     }
 
     pub fn to_toml(&self, comment: &str) -> String {
@@ -53,17 +63,25 @@ mod tests {
     fn round_trips_and_rejects_bad_files() {
         let dir = std::env::temp_dir().join(format!("tandem-extrinsic-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let t = Isometry3::from_parts(Translation3::new(0.029, 0.03, -0.006), UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3));
+        let t = Isometry3::from_parts(
+            Translation3::new(0.029, 0.03, -0.006),
+            UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
+        );
         let good = dir.join("good.toml");
         std::fs::write(&good, ExtrinsicFile::of(&t).to_toml("test\nfile")).unwrap();
         let back = ExtrinsicFile::load(&good).unwrap();
-        assert!((back.translation.vector - t.translation.vector).norm() < 1e-12 && back.rotation.angle_to(&t.rotation) < 1e-12);
+        assert!(
+            (back.translation.vector - t.translation.vector).norm() < 1e-12
+                && back.rotation.angle_to(&t.rotation) < 1e-12
+        );
         let bad = dir.join("bad.toml");
         std::fs::write(&bad, "rotation_wxyz = [1, 1, 0, 0]\ntranslation_m = [0, 0, 0]\n").unwrap();
         assert!(ExtrinsicFile::load(&bad).unwrap_err().contains("unit quaternion"));
         std::fs::write(&bad, "translation_m = [0, 0, 0]\n").unwrap();
         assert!(ExtrinsicFile::load(&bad).unwrap_err().contains("bad.toml: not an extrinsic file"));
-        assert!(ExtrinsicFile::load(&dir.join("missing.toml")).unwrap_err().contains("cannot read"));
+        assert!(
+            ExtrinsicFile::load(&dir.join("missing.toml")).unwrap_err().contains("cannot read")
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

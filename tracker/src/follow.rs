@@ -80,18 +80,38 @@ impl Default for FollowConfig {
 impl FollowConfig {
     /// The first value out of range, as (key within `[follow]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        for (v, key) in [(self.max_speed_mps, "max_speed_mps"), (self.max_yaw_rate_radps, "max_yaw_rate_radps"), (self.stop_radius_m, "stop_radius_m"), (self.turn_in_place_deg, "turn_in_place_deg")] {
+        for (v, key) in [
+            (self.max_speed_mps, "max_speed_mps"),
+            (self.max_yaw_rate_radps, "max_yaw_rate_radps"),
+            (self.stop_radius_m, "stop_radius_m"),
+            (self.turn_in_place_deg, "turn_in_place_deg"),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
-        for (v, key) in [(self.kp_distance, "kp_distance"), (self.ki_distance, "ki_distance"), (self.kp_yaw, "kp_yaw"), (self.ki_yaw, "ki_yaw"), (self.standoff_m, "standoff_m"), (self.view_margin_deg, "view_margin_deg")] {
+        for (v, key) in [
+            (self.kp_distance, "kp_distance"),
+            (self.ki_distance, "ki_distance"),
+            (self.kp_yaw, "kp_yaw"),
+            (self.ki_yaw, "ki_yaw"),
+            (self.standoff_m, "standoff_m"),
+            (self.view_margin_deg, "view_margin_deg"),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err((key, format!("expected a non-negative number, found {v}")));
             }
         }
-        if !(self.search_yaw_rate_radps >= 0.0 && self.search_yaw_rate_radps <= self.max_yaw_rate_radps) {
-            return Err(("search_yaw_rate_radps", format!("expected 0 to max_yaw_rate_radps ({}), found {}", self.max_yaw_rate_radps, self.search_yaw_rate_radps)));
+        if !(self.search_yaw_rate_radps >= 0.0
+            && self.search_yaw_rate_radps <= self.max_yaw_rate_radps)
+        {
+            return Err((
+                "search_yaw_rate_radps",
+                format!(
+                    "expected 0 to max_yaw_rate_radps ({}), found {}",
+                    self.max_yaw_rate_radps, self.search_yaw_rate_radps
+                ),
+            ));
         }
         self.avoid.validate()
     }
@@ -135,7 +155,16 @@ impl Follower {
     /// `base_accel_mps2`: the base's own acceleration limit, m/s² (`Avoidance::new`).
     pub fn new(cfg: FollowConfig, base_accel_mps2: f64) -> Self {
         let avoidance = Avoidance::new(cfg.avoid.clone(), base_accel_mps2);
-        Follower { cfg, avoidance, integral_distance: 0.0, integral_yaw: 0.0, last_waypoint: None, last_turn: 1.0, searching: false, view_standoff_m: 0.0 }
+        Follower {
+            cfg,
+            avoidance,
+            integral_distance: 0.0,
+            integral_yaw: 0.0,
+            last_waypoint: None,
+            last_turn: 1.0,
+            searching: false,
+            view_standoff_m: 0.0,
+        }
     }
 
     /// The drone's estimated height above the camera, m, and the image's top edge's elevation,
@@ -144,7 +173,11 @@ impl Follower {
     /// is lost, so that the search backs off from beneath a drone that climbed out of the view.
     pub fn observe_height(&mut self, above_camera_m: f64, top_of_view_rad: f64) {
         let limit = top_of_view_rad - self.cfg.view_margin_deg.to_radians();
-        self.view_standoff_m = if self.cfg.keep_in_view && above_camera_m > 0.0 && limit > 0.0 { above_camera_m / limit.tan() } else { 0.0 };
+        self.view_standoff_m = if self.cfg.keep_in_view && above_camera_m > 0.0 && limit > 0.0 {
+            above_camera_m / limit.tan()
+        } else {
+            0.0
+        };
     }
 
     /// The distance kept to the drone now, m: `standoff_m`, or farther to keep it in view.
@@ -154,7 +187,13 @@ impl Follower {
 
     /// A LiDAR frame at time t, for the obstacle avoidance: `points` in the UGV's levelled body
     /// frame (x forward, z up from the ground under it), the drone estimated at `drone`.
-    pub fn observe(&mut self, t: f64, ugv: &Pose2, points: impl Iterator<Item = Point3<f64>>, drone: Option<Vector2<f64>>) {
+    pub fn observe(
+        &mut self,
+        t: f64,
+        ugv: &Pose2,
+        points: impl Iterator<Item = Point3<f64>>,
+        drone: Option<Vector2<f64>>,
+    ) {
         self.avoidance.observe(t, ugv, points, drone);
     }
 
@@ -214,25 +253,43 @@ impl Follower {
         // stand-off, a detour is not worth turning the fixed camera off the drone (against a
         // parked car, 0.4 m from it, the UGV turned 1 rad away and lost the drone): it stands.
         // Standing, it faces the drone.
-        let heading = if e_d > c.stop_radius_m { self.avoidance.heading(ugv, bearing) } else { Some(bearing) };
+        let heading = if e_d > c.stop_radius_m {
+            self.avoidance.heading(ugv, bearing)
+        } else {
+            Some(bearing)
+        };
         let heading = heading.filter(|h| *h == bearing || e_d > self.avoidance.cfg.lookahead_m);
         let stand = heading.is_none();
         let heading = heading.unwrap_or(bearing);
-        let max_speed = if heading == bearing { c.max_speed_mps } else { c.max_speed_mps.min(self.avoidance.cfg.speed_mps) };
+        let max_speed = if heading == bearing {
+            c.max_speed_mps
+        } else {
+            c.max_speed_mps.min(self.avoidance.cfg.speed_mps)
+        };
         let e_yaw = wrap(heading - ugv.yaw);
-        let drive = !stand && e_d.abs() > c.stop_radius_m && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
+        let drive = !stand
+            && e_d.abs() > c.stop_radius_m
+            && e_yaw.abs() <= c.turn_in_place_deg.to_radians();
         // The integrals only run while their term acts, so they do not wind up at a stop.
         if drive {
-            self.integral_distance = (self.integral_distance + e_d * dt).clamp(-c.max_speed_mps, c.max_speed_mps);
+            self.integral_distance =
+                (self.integral_distance + e_d * dt).clamp(-c.max_speed_mps, c.max_speed_mps);
         } else {
             self.integral_distance = 0.0;
         }
-        self.integral_yaw = (self.integral_yaw + e_yaw * dt).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
-        let mut v = if drive { (c.kp_distance * e_d + c.ki_distance * self.integral_distance).clamp(-c.max_speed_mps, max_speed) } else { 0.0 };
+        self.integral_yaw =
+            (self.integral_yaw + e_yaw * dt).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
+        let mut v = if drive {
+            (c.kp_distance * e_d + c.ki_distance * self.integral_distance)
+                .clamp(-c.max_speed_mps, max_speed)
+        } else {
+            0.0
+        };
         if v < 0.0 && !self.avoidance.clear_behind(ugv) {
             v = 0.0;
         }
-        let w = (c.kp_yaw * e_yaw + c.ki_yaw * self.integral_yaw).clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
+        let w = (c.kp_yaw * e_yaw + c.ki_yaw * self.integral_yaw)
+            .clamp(-c.max_yaw_rate_radps, c.max_yaw_rate_radps);
         Twist { v_mps: v, w_radps: w }
     }
 }
@@ -258,7 +315,10 @@ mod tests {
 
     #[test]
     fn turns_in_place_when_the_target_is_behind_and_stops_at_the_standoff() {
-        let mut f = Follower::new(FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = Follower::new(
+            FollowConfig { standoff_m: 5.0, max_speed_mps: 1.0, ..Default::default() },
+            SCOUT_ACCEL,
+        );
         let t = f.command(&Vector2::new(-4.0, 1.0), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(t.v_mps, 0.0);
         assert!(t.w_radps.abs() == 1.0, "full yaw rate toward the target: {t:?}");
@@ -266,25 +326,49 @@ mod tests {
         assert_eq!(t.v_mps, 0.0, "inside the stop radius of the stand-off");
         let t = f.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
         assert!(t.v_mps < 0.0, "too close: back off");
-        let mut seen_only = Follower::new(FollowConfig { standoff_m: 5.0, avoid: AvoidConfig { back_unseen: false, ..Default::default() }, ..Default::default() }, SCOUT_ACCEL);
+        let mut seen_only = Follower::new(
+            FollowConfig {
+                standoff_m: 5.0,
+                avoid: AvoidConfig { back_unseen: false, ..Default::default() },
+                ..Default::default()
+            },
+            SCOUT_ACCEL,
+        );
         let t = seen_only.command(&Vector2::new(3.0, 0.0), &at(0.0, 0.0, 0.0), 0.02);
-        assert_eq!(t.v_mps, 0.0, "too close, but backing only over ground seen, and none was: stay");
+        assert_eq!(
+            t.v_mps, 0.0,
+            "too close, but backing only over ground seen, and none was: stay"
+        );
     }
 
     #[test]
     fn a_lost_track_is_followed_to_where_it_was_last_estimated() {
-        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, ..Default::default() }, SCOUT_ACCEL);
-        assert_eq!(f.step(None, &at(0.0, 0.0, 0.0), 0.02), Twist::default(), "nothing seen yet: stand still");
+        let mut f =
+            Follower::new(FollowConfig { standoff_m: 2.0, ..Default::default() }, SCOUT_ACCEL);
+        assert_eq!(
+            f.step(None, &at(0.0, 0.0, 0.0), 0.02),
+            Twist::default(),
+            "nothing seen yet: stand still"
+        );
         let seen = f.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
         let lost = f.step(None, &at(0.0, 0.0, 0.0), 0.02);
-        assert!(lost.v_mps > 0.0 && lost.w_radps > 0.0 && (lost.v_mps - seen.v_mps).abs() < 0.01, "{seen:?} then {lost:?}");
+        assert!(
+            lost.v_mps > 0.0 && lost.w_radps > 0.0 && (lost.v_mps - seen.v_mps).abs() < 0.01,
+            "{seen:?} then {lost:?}"
+        );
         // There, facing it, and still nothing: turn the way it last turned after the drone.
         let there = f.step(None, &at(3.0, 1.0, 0.0), 0.02);
         assert_eq!(there, Twist { v_mps: 0.0, w_radps: 0.5 });
-        let mut wait = Follower::new(FollowConfig { standoff_m: 2.0, search_yaw_rate_radps: 0.0, ..Default::default() }, SCOUT_ACCEL);
+        let mut wait = Follower::new(
+            FollowConfig { standoff_m: 2.0, search_yaw_rate_radps: 0.0, ..Default::default() },
+            SCOUT_ACCEL,
+        );
         wait.step(Some(Vector2::new(5.0, 1.0)), &at(0.0, 0.0, 0.0), 0.02);
         assert_eq!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).v_mps, 0.0);
-        assert!(wait.step(None, &at(3.0, 1.0, 0.0), 0.02).w_radps.abs() < 1e-9, "search off: it waits there");
+        assert!(
+            wait.step(None, &at(3.0, 1.0, 0.0), 0.02).w_radps.abs() < 1e-9,
+            "search off: it waits there"
+        );
     }
 
     /// A drone 2 m above a level camera whose image reaches 21.6° up: at the 3 m stand-off it is
@@ -294,29 +378,57 @@ mod tests {
     fn a_drone_above_the_view_at_the_standoff_is_followed_from_farther() {
         let k = CameraIntrinsics::D435I_640X480;
         // The camera looks along the world's x: its z forward, its y down.
-        let level = UnitQuaternion::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
+        let level =
+            UnitQuaternion::from_basis_unchecked(&[-Vector3::y(), -Vector3::z(), Vector3::x()]);
         let top = top_of_view_rad(&k, &level);
-        assert!((top - (k.cy / k.fy).atan()).abs() < 1e-12, "a level camera's top edge: {}", top.to_degrees());
+        assert!(
+            (top - (k.cy / k.fy).atan()).abs() < 1e-12,
+            "a level camera's top edge: {}",
+            top.to_degrees()
+        );
         let pitched = level * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -0.1);
-        assert!((top_of_view_rad(&k, &pitched) - (top - 0.1)).abs() < 1e-9, "pitched down 0.1 rad, the edge is lower by as much");
-        let mut f = Follower::new(FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
+        assert!(
+            (top_of_view_rad(&k, &pitched) - (top - 0.1)).abs() < 1e-9,
+            "pitched down 0.1 rad, the edge is lower by as much"
+        );
+        let mut f =
+            Follower::new(FollowConfig { standoff_m: 3.0, ..Default::default() }, SCOUT_ACCEL);
         f.observe_height(2.0, top);
         let expected = 2.0 / (top - 3f64.to_radians()).tan();
-        assert!((f.standoff_m() - expected).abs() < 1e-12 && (expected - 6.0).abs() < 0.1, "{} m", f.standoff_m());
-        assert!(f.step(Some(Vector2::new(3.5, 0.0)), &at(0.0, 0.0, 0.0), 0.02).v_mps < 0.0, "3.5 m from it: back off");
-        assert!(f.step(None, &at(0.0, 0.0, 0.0), 0.02).v_mps < 0.0, "lost: still backing off from beneath it");
+        assert!(
+            (f.standoff_m() - expected).abs() < 1e-12 && (expected - 6.0).abs() < 0.1,
+            "{} m",
+            f.standoff_m()
+        );
+        assert!(
+            f.step(Some(Vector2::new(3.5, 0.0)), &at(0.0, 0.0, 0.0), 0.02).v_mps < 0.0,
+            "3.5 m from it: back off"
+        );
+        assert!(
+            f.step(None, &at(0.0, 0.0, 0.0), 0.02).v_mps < 0.0,
+            "lost: still backing off from beneath it"
+        );
         f.observe_height(0.5, top);
         assert_eq!(f.standoff_m(), 3.0, "a drone low enough is seen from the stand-off");
-        let mut paper = Follower::new(FollowConfig { standoff_m: 3.0, keep_in_view: false, ..Default::default() }, SCOUT_ACCEL);
+        let mut paper = Follower::new(
+            FollowConfig { standoff_m: 3.0, keep_in_view: false, ..Default::default() },
+            SCOUT_ACCEL,
+        );
         paper.observe_height(2.0, top);
         assert_eq!(paper.standoff_m(), 3.0);
-        assert!(paper.step(Some(Vector2::new(3.5, 0.0)), &at(0.0, 0.0, 0.0), 0.02).v_mps > 0.0, "the fixed stand-off closes in");
+        assert!(
+            paper.step(Some(Vector2::new(3.5, 0.0)), &at(0.0, 0.0, 0.0), 0.02).v_mps > 0.0,
+            "the fixed stand-off closes in"
+        );
     }
 
     #[test]
     fn closes_on_a_target_in_simulation() {
         // A unicycle following a fixed waypoint ends at the stand-off, facing it.
-        let mut f = Follower::new(FollowConfig { standoff_m: 2.0, max_speed_mps: 1.0, ..Default::default() }, SCOUT_ACCEL);
+        let mut f = Follower::new(
+            FollowConfig { standoff_m: 2.0, max_speed_mps: 1.0, ..Default::default() },
+            SCOUT_ACCEL,
+        );
         let mut ugv = at(0.0, 0.0, 2.5);
         let goal = Vector2::new(6.0, 3.0);
         for _ in 0..3000 {
@@ -324,7 +436,11 @@ mod tests {
             ugv.yaw += t.w_radps * 0.02;
             ugv.p += Vector2::new(ugv.yaw.cos(), ugv.yaw.sin()) * t.v_mps * 0.02;
         }
-        assert!(((goal - ugv.p).norm() - 2.0).abs() < 0.25, "ended {:.2} m away", (goal - ugv.p).norm());
+        assert!(
+            ((goal - ugv.p).norm() - 2.0).abs() < 0.25,
+            "ended {:.2} m away",
+            (goal - ugv.p).norm()
+        );
         let bearing = wrap((goal - ugv.p).y.atan2((goal - ugv.p).x) - ugv.yaw);
         assert!(bearing.abs() < 0.05);
     }

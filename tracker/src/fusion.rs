@@ -81,7 +81,17 @@ use crate::roi::{Measurement, RoiConfig, Source, across_toward_up, measure};
 use crate::sensors::{CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
 use crate::static_map::{StaticMap, StaticMapConfig};
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
     /// The paper's method: LiDAR in the ROI first, the depth image as fall-back, LiDAR clusters
@@ -95,7 +105,17 @@ pub enum Mode {
 }
 
 /// The frame the filter's state lives in.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum Frame {
     /// The camera's optical frame, as the paper: the sensor's motion is the drone's.
@@ -106,7 +126,9 @@ pub enum Frame {
 }
 
 /// The measurement gate: the scenario's `[tracker.gate]`, tagged by `kind`.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Gate {
     /// The innovation's squared Mahalanobis distance under S = HPHᵀ + R below `chi2` (default
@@ -140,11 +162,14 @@ impl Default for Gate {
 /// R across and along a viewing ray (unit `ray`): σ_lateral² on the two axes across it, σ_range²
 /// along it.
 fn ray_covariance(ray: &Vector3<f64>, lateral_m: f64, range_m: f64) -> Matrix3<f64> {
-    Matrix3::identity() * (lateral_m * lateral_m) + ray * ray.transpose() * (range_m * range_m - lateral_m * lateral_m)
+    Matrix3::identity() * (lateral_m * lateral_m)
+        + ray * ray.transpose() * (range_m * range_m - lateral_m * lateral_m)
 }
 
 /// The measurement noise R: the scenario's `[tracker.measurement_noise]`, tagged by `kind`.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum MeasurementNoise {
     /// R = r·I for every source, m² (the authors': r = 0.1).
@@ -234,14 +259,32 @@ impl Default for MeasurementNoise {
 impl MeasurementNoise {
     /// R of a measurement from `source` at `p_cam` (camera frame), in the filter's frame, which is
     /// the camera's rotated by `rot`; `bearing_alone` for a box's bearing taken without its range.
-    fn covariance(&self, source: Source, p_cam: &Point3<f64>, rot: &Matrix3<f64>, bearing_alone: bool) -> Matrix3<f64> {
+    fn covariance(
+        &self,
+        source: Source,
+        p_cam: &Point3<f64>,
+        rot: &Matrix3<f64>,
+        bearing_alone: bool,
+    ) -> Matrix3<f64> {
         match *self {
             MeasurementNoise::Paper { r } => Matrix3::identity() * r,
-            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
+            MeasurementNoise::PerSource {
+                lidar_lateral_m,
+                lidar_range_m,
+                depth_image_lateral_m,
+                bearing_rad,
+                depth_image_range_m,
+                depth_image_range_per_m2,
+                cluster_lateral_m,
+                cluster_range_m,
+            } => {
                 let z = p_cam.coords.norm().max(1e-6);
                 let (lateral, range) = match source {
                     Source::Lidar => (lidar_lateral_m, lidar_range_m),
-                    Source::DepthImage => (depth_image_lateral_m, depth_image_range_m + depth_image_range_per_m2 * z * z),
+                    Source::DepthImage => (
+                        depth_image_lateral_m,
+                        depth_image_range_m + depth_image_range_per_m2 * z * z,
+                    ),
                     Source::Cluster => (cluster_lateral_m, cluster_range_m),
                 };
                 let lateral = if bearing_alone { lateral.max(bearing_rad * z) } else { lateral };
@@ -256,7 +299,13 @@ impl MeasurementNoise {
     fn corrected_cluster(&self, ray: &Vector3<f64>, spread_m: f64) -> Option<Matrix3<f64>> {
         match *self {
             MeasurementNoise::Paper { .. } => None,
-            MeasurementNoise::PerSource { lidar_lateral_m, cluster_range_m, .. } => Some(ray_covariance(ray, (CLUSTER_R_PER_SPREAD * spread_m).max(lidar_lateral_m), cluster_range_m)),
+            MeasurementNoise::PerSource { lidar_lateral_m, cluster_range_m, .. } => {
+                Some(ray_covariance(
+                    ray,
+                    (CLUSTER_R_PER_SPREAD * spread_m).max(lidar_lateral_m),
+                    cluster_range_m,
+                ))
+            }
         }
     }
 
@@ -265,24 +314,47 @@ impl MeasurementNoise {
     fn cluster_spread_prior_m(&self) -> f64 {
         match *self {
             MeasurementNoise::Paper { .. } => 0.0,
-            MeasurementNoise::PerSource { cluster_lateral_m, .. } => cluster_lateral_m / CLUSTER_R_PER_SPREAD,
+            MeasurementNoise::PerSource { cluster_lateral_m, .. } => {
+                cluster_lateral_m / CLUSTER_R_PER_SPREAD
+            }
         }
     }
 
     fn validate(&self) -> Result<(), (&'static str, String)> {
-        let positive = |v: f64, key: &'static str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err((key, format!("expected a positive number, found {v}"))) };
+        let positive = |v: f64, key: &'static str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((key, format!("expected a positive number, found {v}")))
+            }
+        };
         match *self {
             MeasurementNoise::Paper { r } => positive(r, "measurement_noise.r"),
-            MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m } => {
+            MeasurementNoise::PerSource {
+                lidar_lateral_m,
+                lidar_range_m,
+                depth_image_lateral_m,
+                bearing_rad,
+                depth_image_range_m,
+                depth_image_range_per_m2,
+                cluster_lateral_m,
+                cluster_range_m,
+            } => {
                 positive(lidar_lateral_m, "measurement_noise.lidar_lateral_m")?;
                 positive(lidar_range_m, "measurement_noise.lidar_range_m")?;
                 positive(depth_image_lateral_m, "measurement_noise.depth_image_lateral_m")?;
                 if !(bearing_rad.is_finite() && bearing_rad >= 0.0) {
-                    return Err(("measurement_noise.bearing_rad", format!("expected a non-negative angle, found {bearing_rad}")));
+                    return Err((
+                        "measurement_noise.bearing_rad",
+                        format!("expected a non-negative angle, found {bearing_rad}"),
+                    ));
                 }
                 positive(depth_image_range_m, "measurement_noise.depth_image_range_m")?;
                 if !(depth_image_range_per_m2.is_finite() && depth_image_range_per_m2 >= 0.0) {
-                    return Err(("measurement_noise.depth_image_range_per_m2", format!("expected a non-negative number, found {depth_image_range_per_m2}")));
+                    return Err((
+                        "measurement_noise.depth_image_range_per_m2",
+                        format!("expected a non-negative number, found {depth_image_range_per_m2}"),
+                    ));
                 }
                 positive(cluster_lateral_m, "measurement_noise.cluster_lateral_m")?;
                 positive(cluster_range_m, "measurement_noise.cluster_range_m")
@@ -420,7 +492,12 @@ impl FusionConfig {
             max_out_of_view_s: f64::INFINITY,
             max_unseen_s: f64::INFINITY,
             look_radius_m: f64::INFINITY,
-            roi: RoiConfig { max_span_m: f64::INFINITY, min_span_m: 0.0, check_lidar_with_image: false, ..Default::default() },
+            roi: RoiConfig {
+                max_span_m: f64::INFINITY,
+                min_span_m: 0.0,
+                check_lidar_with_image: false,
+                ..Default::default()
+            },
             confirm_boxes: 1,
             ..Default::default()
         }
@@ -436,16 +513,52 @@ impl FusionConfig {
             Gate::Mahalanobis { chi2 } => (chi2, "gate.chi2"),
             Gate::Distance { m2 } => (m2, "gate.m2"),
         };
-        for (v, key) in [(self.p0_pos, "p0_pos"), (self.p0_vel, "p0_vel"), (self.search_radius_m, "search_radius_m"), (self.cluster_tolerance_m, "cluster_tolerance_m"), (self.cluster_max_extent_m, "cluster_max_extent_m"), (self.lost_sigma_m, "lost_sigma_m"), (self.max_box_gap_s, "max_box_gap_s"), (self.max_out_of_view_s, "max_out_of_view_s"), (self.max_unseen_s, "max_unseen_s"), (self.look_radius_m, "look_radius_m"), gate] {
-            if !(v > 0.0) || v.is_nan() || (v.is_infinite() && !matches!(key, "cluster_max_extent_m" | "lost_sigma_m" | "max_box_gap_s" | "max_out_of_view_s" | "max_unseen_s" | "look_radius_m")) {
+        for (v, key) in [
+            (self.p0_pos, "p0_pos"),
+            (self.p0_vel, "p0_vel"),
+            (self.search_radius_m, "search_radius_m"),
+            (self.cluster_tolerance_m, "cluster_tolerance_m"),
+            (self.cluster_max_extent_m, "cluster_max_extent_m"),
+            (self.lost_sigma_m, "lost_sigma_m"),
+            (self.max_box_gap_s, "max_box_gap_s"),
+            (self.max_out_of_view_s, "max_out_of_view_s"),
+            (self.max_unseen_s, "max_unseen_s"),
+            (self.look_radius_m, "look_radius_m"),
+            gate,
+        ] {
+            if !(v > 0.0)
+                || v.is_nan()
+                || (v.is_infinite()
+                    && !matches!(
+                        key,
+                        "cluster_max_extent_m"
+                            | "lost_sigma_m"
+                            | "max_box_gap_s"
+                            | "max_out_of_view_s"
+                            | "max_unseen_s"
+                            | "look_radius_m"
+                    ))
+            {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
         }
         if self.look_radius_m <= self.search_radius_m {
-            return Err(("look_radius_m", format!("expected more than search_radius_m ({}), found {}", self.search_radius_m, self.look_radius_m)));
+            return Err((
+                "look_radius_m",
+                format!(
+                    "expected more than search_radius_m ({}), found {}",
+                    self.search_radius_m, self.look_radius_m
+                ),
+            ));
         }
         if self.cluster_min_points < 1 || self.cluster_max_points < self.cluster_min_points {
-            return Err(("cluster_max_points", format!("expected at least cluster_min_points (≥ 1), found {} and {}", self.cluster_max_points, self.cluster_min_points)));
+            return Err((
+                "cluster_max_points",
+                format!(
+                    "expected at least cluster_min_points (≥ 1), found {} and {}",
+                    self.cluster_max_points, self.cluster_min_points
+                ),
+            ));
         }
         if self.confirm_boxes < 1 {
             return Err(("confirm_boxes", "expected at least 1 box".into()));
@@ -620,8 +733,12 @@ impl ClusterOffset {
 
     /// One more box's sample of the offset taken in.
     fn learn(self, sample: Vector3<f64>) -> Self {
-        let spread2 = self.spread_m.powi(2) + ((sample - self.mean).norm_squared() - self.spread_m.powi(2)) * SPREAD_GAIN;
-        ClusterOffset { mean: self.mean + (sample - self.mean) * OFFSET_GAIN, spread_m: spread2.sqrt() }
+        let spread2 = self.spread_m.powi(2)
+            + ((sample - self.mean).norm_squared() - self.spread_m.powi(2)) * SPREAD_GAIN;
+        ClusterOffset {
+            mean: self.mean + (sample - self.mean) * OFFSET_GAIN,
+            spread_m: spread2.sqrt(),
+        }
     }
 }
 
@@ -654,7 +771,8 @@ fn matrix_form(t: &RigidTransform) -> IsometryMatrix3<f64> {
 
 impl Fusion {
     pub fn new(cfg: FusionConfig, k: CameraIntrinsics, t_cam_lidar: RigidTransform) -> Self {
-        let map = (cfg.frame == Frame::World && cfg.static_map.enabled).then(|| StaticMap::new(cfg.static_map.clone()));
+        let map = (cfg.frame == Frame::World && cfg.static_map.enabled)
+            .then(|| StaticMap::new(cfg.static_map.clone()));
         Fusion {
             cfg,
             k,
@@ -720,7 +838,11 @@ impl Fusion {
     /// carry the drone's motion across the ray since the image into the range. A bearing whose
     /// range is the depth image's takes that range too: both are of the image's instant.
     fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<Point3<f64>>) -> Taken {
-        let part = if part == Part::Bearing && m.source == Source::DepthImage { Part::AtImage } else { part };
+        let part = if part == Part::Bearing && m.source == Source::DepthImage {
+            Part::AtImage
+        } else {
+            part
+        };
         let pose = self.t_f_cam(t);
         if let (Part::Range, Some(toward)) = (part, toward) {
             let at_cam = pose.map_or(toward, |p| p.inverse() * toward);
@@ -730,7 +852,12 @@ impl Fusion {
             Some(p) => ((p * m.p_cam).coords, *p.rotation.to_rotation_matrix().matrix()),
             None => (m.p_cam.coords, Matrix3::identity()),
         };
-        let mut r = self.cfg.measurement_noise.covariance(m.source, &m.p_cam, &rot, matches!(part, Part::Bearing | Part::AtImage));
+        let mut r = self.cfg.measurement_noise.covariance(
+            m.source,
+            &m.p_cam,
+            &rot,
+            matches!(part, Part::Bearing | Part::AtImage),
+        );
         let ray = rot * m.p_cam.coords.normalize();
         if matches!(part, Part::Bearing | Part::Range) {
             let along = ray * ray.transpose();
@@ -742,7 +869,13 @@ impl Fusion {
 
     /// The box's ROI measurement, from the points (filter frame) seen from the camera as it was
     /// at `view_s`.
-    fn box_measurement(&self, b: &PendingBox, points: &[Point3<f64>], view_s: f64, prediction: Option<Point3<f64>>) -> Option<Taken> {
+    fn box_measurement(
+        &self,
+        b: &PendingBox,
+        points: &[Point3<f64>],
+        view_s: f64,
+        prediction: Option<Point3<f64>>,
+    ) -> Option<Taken> {
         let pose = self.t_f_cam(view_s);
         let lidar = match (self.cfg.mode, &pose) {
             (Mode::CameraOnly, _) => None,
@@ -756,7 +889,10 @@ impl Fusion {
         // camera is taken to be level).
         let up_cam = pose.map_or(-Vector3::y(), |p| p.rotation.inverse() * Vector3::z());
         measure(&b.bbox, &self.cfg.roi, &self.k, lidar.as_deref(), b.depth.as_ref())
-            .map(|m| Measurement { p_cam: m.p_cam - self.cfg.roi.box_centre_offset(&m.p_cam.coords, &up_cam), ..m })
+            .map(|m| Measurement {
+                p_cam: m.p_cam - self.cfg.roi.box_centre_offset(&m.p_cam.coords, &up_cam),
+                ..m
+            })
             .map(|m| self.take(m, view_s, b.part, prediction))
     }
 
@@ -813,15 +949,34 @@ impl Fusion {
     /// one of its points is within the search radius, and is grown from all points within half an
     /// airframe beyond it: cut at the radius, a cluster would lean toward a prediction that is
     /// off, and hold it there.
-    fn cluster_measurement(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
+    fn cluster_measurement(
+        &mut self,
+        kf: &KalmanFilter,
+        points: &[Point3<f64>],
+        stamp_s: f64,
+    ) -> Option<Taken> {
         let pred = Point3::from(kf.position());
-        let margin = if self.cfg.cluster_max_extent_m.is_finite() { self.cfg.cluster_max_extent_m / 2.0 } else { 0.0 };
+        let margin = if self.cfg.cluster_max_extent_m.is_finite() {
+            self.cfg.cluster_max_extent_m / 2.0
+        } else {
+            0.0
+        };
         let reach = self.cfg.search_radius_m + margin;
-        let index: Vec<usize> = (0..points.len()).filter(|&i| (points[i] - pred).norm_squared() <= reach * reach).collect();
+        let index: Vec<usize> = (0..points.len())
+            .filter(|&i| (points[i] - pred).norm_squared() <= reach * reach)
+            .collect();
         let near: Vec<Point3<f64>> = index.iter().map(|&i| points[i]).collect();
-        let clusters = euclidean_clusters(&near, self.cfg.cluster_tolerance_m, self.cfg.cluster_min_points, self.cfg.cluster_max_points);
-        let extent = |c: &[usize], at: &Point3<f64>| 2.0 * c.iter().map(|&i| (near[i] - at).norm()).fold(0.0, f64::max);
-        let searched = |c: &[usize]| c.iter().any(|&i| (near[i] - pred).norm() <= self.cfg.search_radius_m);
+        let clusters = euclidean_clusters(
+            &near,
+            self.cfg.cluster_tolerance_m,
+            self.cfg.cluster_min_points,
+            self.cfg.cluster_max_points,
+        );
+        let extent = |c: &[usize], at: &Point3<f64>| {
+            2.0 * c.iter().map(|&i| (near[i] - at).norm()).fold(0.0, f64::max)
+        };
+        let searched =
+            |c: &[usize]| c.iter().any(|&i| (near[i] - pred).norm() <= self.cfg.search_radius_m);
         let (members, best) = clusters
             .iter()
             .filter(|c| searched(c))
@@ -833,7 +988,8 @@ impl Fusion {
         // measurement is all returns within half an airframe of the nearest cluster.
         let (members, best) = if self.cfg.cluster_max_extent_m.is_finite() {
             let r2 = (self.cfg.cluster_max_extent_m / 2.0).powi(2);
-            let airframe: Vec<usize> = (0..near.len()).filter(|&i| (near[i] - best).norm_squared() <= r2).collect();
+            let airframe: Vec<usize> =
+                (0..near.len()).filter(|&i| (near[i] - best).norm_squared() <= r2).collect();
             let at = centroid(&near, &airframe);
             (airframe, at)
         } else {
@@ -843,7 +999,11 @@ impl Fusion {
         // The centroid back in the camera frame: the near surface seen along the ray.
         let at_cam = self.t_f_cam(stamp_s).map_or(best, |p| p.inverse() * best);
         let ray: Vector3<f64> = at_cam.coords.normalize();
-        let m = Measurement { p_cam: at_cam + ray * self.cfg.roi.surface_offset_m, source: Source::Cluster, samples: members.len() };
+        let m = Measurement {
+            p_cam: at_cam + ray * self.cfg.roi.surface_offset_m,
+            source: Source::Cluster,
+            samples: members.len(),
+        };
         Some(self.take(m, stamp_s, Part::Whole, None))
     }
 
@@ -851,7 +1011,12 @@ impl Fusion {
     /// a box and a cluster of the same instant are at hand to learn it from). A cluster's centroid
     /// sits where the LiDAR happens to see the airframe, off its centre by an amount that changes
     /// slowly with the drone's aspect; unlearned, clusters pull the track off between boxes.
-    fn corrected_cluster(&mut self, kf: &KalmanFilter, points: &[Point3<f64>], stamp_s: f64) -> Option<Taken> {
+    fn corrected_cluster(
+        &mut self,
+        kf: &KalmanFilter,
+        points: &[Point3<f64>],
+        stamp_s: f64,
+    ) -> Option<Taken> {
         let mut c = self.cluster_measurement(kf, points, stamp_s)?;
         if let Some(o) = self.cluster_offset {
             c.z += o.across(&c.ray);
@@ -875,15 +1040,28 @@ impl Fusion {
     }
 
     /// One step of the filter at `stamp_s`; returns what it did.
-    fn advance(&mut self, stamp_s: f64, points: &[Point3<f64>], fresh: Option<&PendingBox>) -> (Step, Option<Taken>) {
+    fn advance(
+        &mut self,
+        stamp_s: f64,
+        points: &[Point3<f64>],
+        fresh: Option<&PendingBox>,
+    ) -> (Step, Option<Taken>) {
         self.last_cluster.clear();
         let Some(mut kf) = self.kf.take() else {
             // A track starts from the box's ROI seen from the camera as it was when the image was
             // taken: seen from where it is now, a turning camera puts the ROI beside the drone's
             // returns (at 1 rad/s and 0.1 s latency, by about a box's width at 4 m).
-            return match fresh.and_then(|b| self.box_measurement(b, points, b.image_stamp_s, None)).filter(|t| self.strict(&t.m)) {
+            return match fresh
+                .and_then(|b| self.box_measurement(b, points, b.image_stamp_s, None))
+                .filter(|t| self.strict(&t.m))
+            {
                 Some(t) => {
-                    self.kf = Some(KalmanFilter::new(&t.z, self.cfg.noise, self.cfg.p0_pos, self.cfg.p0_vel));
+                    self.kf = Some(KalmanFilter::new(
+                        &t.z,
+                        self.cfg.noise,
+                        self.cfg.p0_pos,
+                        self.cfg.p0_vel,
+                    ));
                     self.failures = 0;
                     self.last_box_s = stamp_s;
                     self.boxes_taken = 1;
@@ -894,7 +1072,12 @@ impl Fusion {
         };
         kf.predict((stamp_s - self.last_stamp).max(0.0));
         let prediction = Point3::from(kf.position());
-        let mut taken = fresh.and_then(|b| self.box_measurement(b, points, stamp_s, Some(prediction)).map(|t| self.lagged(t, &b.bbox, &kf, b.image_stamp_s, stamp_s))).filter(|t| self.gated(&kf, t));
+        let mut taken = fresh
+            .and_then(|b| {
+                self.box_measurement(b, points, stamp_s, Some(prediction))
+                    .map(|t| self.lagged(t, &b.bbox, &kf, b.image_stamp_s, stamp_s))
+            })
+            .filter(|t| self.gated(&kf, t));
         if taken.is_none() && self.cfg.mode != Mode::CameraOnly {
             taken = self.corrected_cluster(&kf, points, stamp_s).filter(|c| self.gated(&kf, c));
             if taken.is_none() {
@@ -921,10 +1104,20 @@ impl Fusion {
         };
         let sigma2 = kf.position_covariance().symmetric_eigenvalues().max();
         let in_view = self.in_view(&Point3::from(kf.position()), stamp_s);
-        let out_too_long = held_for(&mut self.out_of_view_since, !in_view, stamp_s, self.cfg.max_out_of_view_s);
-        let unseen = in_view && self.cfg.mode != Mode::CameraOnly && !taken.is_some_and(|t| t.m.source != Source::DepthImage) && self.unseen(&prediction, points, stamp_s);
-        let unseen_too_long = held_for(&mut self.unseen_since, unseen, stamp_s, self.cfg.max_unseen_s);
-        if self.failures > self.cfg.max_failures || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m || stamp_s - self.last_box_s > self.cfg.max_box_gap_s || out_too_long || unseen_too_long {
+        let out_too_long =
+            held_for(&mut self.out_of_view_since, !in_view, stamp_s, self.cfg.max_out_of_view_s);
+        let unseen = in_view
+            && self.cfg.mode != Mode::CameraOnly
+            && !taken.is_some_and(|t| t.m.source != Source::DepthImage)
+            && self.unseen(&prediction, points, stamp_s);
+        let unseen_too_long =
+            held_for(&mut self.unseen_since, unseen, stamp_s, self.cfg.max_unseen_s);
+        if self.failures > self.cfg.max_failures
+            || sigma2 > self.cfg.lost_sigma_m * self.cfg.lost_sigma_m
+            || stamp_s - self.last_box_s > self.cfg.max_box_gap_s
+            || out_too_long
+            || unseen_too_long
+        {
             self.reinit_count += 1;
             self.failures = 0;
             self.cluster_offset = None;
@@ -940,7 +1133,8 @@ impl Fusion {
     /// Whether the LiDAR should have returns from a predicted drone (beyond its blind zone) but
     /// has none within the search radius of it.
     fn unseen(&self, prediction: &Point3<f64>, points: &[Point3<f64>], t: f64) -> bool {
-        let range = self.t_f_cam(t).map_or(*prediction, |pose| pose.inverse() * prediction).coords.norm();
+        let range =
+            self.t_f_cam(t).map_or(*prediction, |pose| pose.inverse() * prediction).coords.norm();
         let radius2 = self.cfg.search_radius_m * self.cfg.search_radius_m;
         range > LIDAR_BLIND_M && !points.iter().any(|p| (p - prediction).norm_squared() <= radius2)
     }
@@ -955,21 +1149,38 @@ impl Fusion {
     /// the world frame (in slices of the frame's duration), by the extrinsic alone in the camera
     /// frame. With `near` (a centre and a radius in the filter's frame), only the points within
     /// it, and their indices in the frame.
-    fn frame_points(&self, cloud: &PointCloud, near: Option<(Point3<f64>, f64)>) -> (Option<Vec<usize>>, Vec<Point3<f64>>) {
-        let lidar = |p: &crate::sensors::LidarPoint| Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64);
+    fn frame_points(
+        &self,
+        cloud: &PointCloud,
+        near: Option<(Point3<f64>, f64)>,
+    ) -> (Option<Vec<usize>>, Vec<Point3<f64>>) {
+        let lidar =
+            |p: &crate::sensors::LidarPoint| Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64);
         // Each slice's LiDAR-to-filter transform composed into one matrix.
         let slice_s = cloud.duration_s.max(1e-9) / DESKEW_SLICES as f64;
         let slices: Vec<IsometryMatrix3<f64>> = match self.t_f_cam(cloud.stamp_s) {
             None => vec![matrix_form(&self.t_cam_lidar)],
-            Some(_) => (0..DESKEW_SLICES).map(|i| matrix_form(&(self.t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s).expect("a pose exists") * self.t_cam_lidar))).collect(),
+            Some(_) => (0..DESKEW_SLICES)
+                .map(|i| {
+                    matrix_form(
+                        &(self
+                            .t_f_cam(cloud.stamp_s + (i as f64 + 0.5) * slice_s)
+                            .expect("a pose exists")
+                            * self.t_cam_lidar),
+                    )
+                })
+                .collect(),
         };
-        let slice = |p: &crate::sensors::LidarPoint| ((p.offset_s as f64 / slice_s) as usize).min(slices.len() - 1);
+        let slice = |p: &crate::sensors::LidarPoint| {
+            ((p.offset_s as f64 / slice_s) as usize).min(slices.len() - 1)
+        };
         let Some((at, radius)) = near else {
             return (None, cloud.points.iter().map(|p| slices[slice(p)] * lidar(p)).collect());
         };
         // The centre in each slice's LiDAR frame: the transforms are rigid, so a point is chosen
         // there before it is transformed (most are not chosen).
-        let centres: Vec<Point3<f64>> = slices.iter().map(|m| m.inverse_transform_point(&at)).collect();
+        let centres: Vec<Point3<f64>> =
+            slices.iter().map(|m| m.inverse_transform_point(&at)).collect();
         let (mut index, mut points) = (Vec::new(), Vec::new());
         for (i, p) in cloud.points.iter().enumerate() {
             let (s, q) = (slice(p), lidar(p));
@@ -988,12 +1199,16 @@ impl Fusion {
         // places in the frame); searching, the whole frame. Only the mean is needed here: the
         // filter itself is predicted in `advance`.
         let dt = (stamp - self.last_stamp).max(0.0);
-        let near = self.kf.as_ref().filter(|_| self.cfg.look_radius_m.is_finite()).map(|kf| (Point3::from(kf.position() + kf.velocity() * dt), self.cfg.look_radius_m));
+        let near =
+            self.kf.as_ref().filter(|_| self.cfg.look_radius_m.is_finite()).map(|kf| {
+                (Point3::from(kf.position() + kf.velocity() * dt), self.cfg.look_radius_m)
+            });
         let (index, all) = self.frame_points(cloud, near);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
         let (places, kept) = self.map.as_ref().map(|map| map.classify(&all, stamp)).unzip();
-        let admissible: Option<Vec<Point3<f64>>> = kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
+        let admissible: Option<Vec<Point3<f64>>> =
+            kept.as_ref().map(|k| k.iter().map(|&i| all[i]).collect());
         let points = admissible.as_deref().unwrap_or(&all);
         let fresh = self.pending.take();
         let before = self.kf.clone().map(|k| (self.last_stamp, k));
@@ -1010,8 +1225,16 @@ impl Fusion {
             }
         }
         // The map counts every return looked at: the points it refused are static still.
-        if let (Some(map), Some(places), Some(kf), Some(sensor)) = (self.map.as_mut(), places.as_ref(), self.kf.as_ref(), self.poses.at(stamp)) {
-            map.observe(&all, places, &Point3::from(kf.position()), &Point3::from(sensor.translation.vector), stamp);
+        if let (Some(map), Some(places), Some(kf), Some(sensor)) =
+            (self.map.as_mut(), places.as_ref(), self.kf.as_ref(), self.poses.at(stamp))
+        {
+            map.observe(
+                &all,
+                places,
+                &Point3::from(kf.position()),
+                &Point3::from(sensor.translation.vector),
+                stamp,
+            );
         }
         if self.cfg.latency_aware {
             let points = admissible.unwrap_or(all);
@@ -1026,12 +1249,20 @@ impl Fusion {
     fn estimate(&self, stamp_s: f64, step: Step, measurement: Option<Measurement>) -> Estimate {
         let pose = self.t_f_cam(stamp_s);
         let kf = self.kf.as_ref().filter(|_| self.boxes_taken >= self.cfg.confirm_boxes);
-        let step = if self.kf.is_some() && kf.is_none() && !matches!(step, Step::Initialised(_)) { Step::Tentative } else { step };
+        let step = if self.kf.is_some() && kf.is_none() && !matches!(step, Step::Initialised(_)) {
+            Step::Tentative
+        } else {
+            step
+        };
         let to_cam = |kf: &KalmanFilter| match pose {
             Some(p) => {
                 let r = p.rotation.inverse();
                 let rm = *r.to_rotation_matrix().matrix();
-                (p.inverse() * Point3::from(kf.position()), r * kf.velocity(), rm * kf.position_covariance() * rm.transpose())
+                (
+                    p.inverse() * Point3::from(kf.position()),
+                    r * kf.velocity(),
+                    rm * kf.position_covariance() * rm.transpose(),
+                )
             }
             None => (Point3::from(kf.position()), kf.velocity(), kf.position_covariance()),
         };
@@ -1055,7 +1286,11 @@ impl Fusion {
         let Some(first_after) = self.history.iter().position(|r| r.stamp_s > t) else {
             return Late::Newer;
         };
-        let nearest = (0..self.history.len()).min_by(|&x, &y| (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())).expect("history is not empty");
+        let nearest = (0..self.history.len())
+            .min_by(|&x, &y| {
+                (self.history[x].stamp_s - t).abs().total_cmp(&(self.history[y].stamp_s - t).abs())
+            })
+            .expect("history is not empty");
         let points = std::mem::take(&mut self.history[nearest].points);
         let m = self.box_measurement(b, &points, t, None);
         let Some((t_before, mut kf)) = self.history[first_after].before.clone() else {
@@ -1065,7 +1300,9 @@ impl Fusion {
         kf.predict((t - t_before).max(0.0));
         // The cluster of the same instant, to learn its offset from the box.
         let stamp = self.history[nearest].stamp_s;
-        let cluster = m.filter(|_| self.cfg.mode != Mode::CameraOnly).and_then(|_| self.cluster_measurement(&kf, &points, stamp));
+        let cluster = m
+            .filter(|_| self.cfg.mode != Mode::CameraOnly)
+            .and_then(|_| self.cluster_measurement(&kf, &points, stamp));
         self.history[nearest].points = points;
         let Some(m) = m.filter(|m| self.gated(&kf, m)) else { return Late::Refused };
         if let Some(c) = cluster {
@@ -1077,9 +1314,13 @@ impl Fusion {
             let d = m.z - c.z;
             let across = d - c.ray * c.ray.dot(&d);
             let up = self.t_f_cam(t).map_or(-Vector3::y(), |_| Vector3::z());
-            let sample = across_toward_up(&c.ray, &up).map_or(across, |v| across - v * v.dot(&across));
+            let sample =
+                across_toward_up(&c.ray, &up).map_or(across, |v| across - v * v.dot(&across));
             self.cluster_offset = Some(match self.cluster_offset {
-                None => ClusterOffset { mean: sample, spread_m: self.cfg.measurement_noise.cluster_spread_prior_m() },
+                None => ClusterOffset {
+                    mean: sample,
+                    spread_m: self.cfg.measurement_noise.cluster_spread_prior_m(),
+                },
                 Some(o) => o.learn(sample),
             });
         }
@@ -1093,8 +1334,12 @@ impl Fusion {
         for r in history.iter_mut().skip(first_after) {
             r.before = Some((last, kf.clone()));
             kf.predict(r.stamp_s - last);
-            if !r.taken.is_some_and(|tk| tk.m.source != Source::Cluster) && self.cfg.mode != Mode::CameraOnly {
-                r.taken = self.corrected_cluster(&kf, &r.points, r.stamp_s).filter(|c| self.gated(&kf, c));
+            if !r.taken.is_some_and(|tk| tk.m.source != Source::Cluster)
+                && self.cfg.mode != Mode::CameraOnly
+            {
+                r.taken = self
+                    .corrected_cluster(&kf, &r.points, r.stamp_s)
+                    .filter(|c| self.gated(&kf, c));
             }
             if let Some(rm) = &r.taken {
                 kf.update(&rm.z, &rm.r);
@@ -1116,7 +1361,12 @@ mod tests {
 
     /// The camera frame equals the LiDAR frame rotated as on the rig (LiDAR x → camera z).
     fn t_cam_lidar() -> RigidTransform {
-        Isometry3::from_parts(Default::default(), UnitQuaternion::from_matrix(&Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0)))
+        Isometry3::from_parts(
+            Default::default(),
+            UnitQuaternion::from_matrix(&Matrix3::new(
+                0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0,
+            )),
+        )
     }
 
     /// A 20 ms LiDAR frame of points given in the camera frame.
@@ -1125,14 +1375,22 @@ mod tests {
         let points = points_cam
             .into_iter()
             .map(|p| inv * p)
-            .map(|q| LidarPoint { p: Point3::new(q.x as f32, q.y as f32, q.z as f32), offset_s: 0.0, intensity: 50 })
+            .map(|q| LidarPoint {
+                p: Point3::new(q.x as f32, q.y as f32, q.z as f32),
+                offset_s: 0.0,
+                intensity: 50,
+            })
             .collect();
         PointCloud { stamp_s: stamp, duration_s: 0.02, points }
     }
 
     /// A LiDAR frame with `n` returns on a 10 cm blob around `p_cam` (given in the camera frame).
     fn frame(stamp: f64, p_cam: Option<Point3<f64>>, n: usize) -> PointCloud {
-        let blob = p_cam.into_iter().flat_map(|p| (0..n).map(move |i| i as f64 * 2.4).map(move |a| p + Vector3::new(0.04 * a.cos(), 0.02 * a.sin(), 0.0)));
+        let blob = p_cam.into_iter().flat_map(|p| {
+            (0..n)
+                .map(move |i| i as f64 * 2.4)
+                .map(move |a| p + Vector3::new(0.04 * a.cos(), 0.02 * a.sin(), 0.0))
+        });
         cloud(stamp, blob)
     }
 
@@ -1166,15 +1424,53 @@ mod tests {
     fn a_bearing_alone_is_known_as_an_angle_and_a_whole_box_as_a_length() {
         let noise = MeasurementNoise::default();
         let sigmas = |z: f64, bearing_alone: bool| {
-            let r = noise.covariance(Source::Lidar, &Point3::new(0.0, 0.0, z), &Matrix3::identity(), bearing_alone);
+            let r = noise.covariance(
+                Source::Lidar,
+                &Point3::new(0.0, 0.0, z),
+                &Matrix3::identity(),
+                bearing_alone,
+            );
             [r[(0, 0)].sqrt(), r[(1, 1)].sqrt(), r[(2, 2)].sqrt()]
         };
         let close = |a: [f64; 3], b: [f64; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
-        assert!(close(sigmas(1.0, true), [0.015, 0.015, 0.03]), "at 1 m, the floor: {:?}", sigmas(1.0, true));
-        assert!(close(sigmas(5.0, true), [0.035, 0.035, 0.03]), "at 5 m, 7 mrad: {:?}", sigmas(5.0, true));
-        assert!(close(sigmas(5.0, false), [0.015, 0.015, 0.03]), "a whole box at 5 m: {:?}", sigmas(5.0, false));
-        let MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m, .. } = noise else { unreachable!() };
-        let bad = MeasurementNoise::PerSource { lidar_lateral_m, lidar_range_m, depth_image_lateral_m, bearing_rad: -0.001, depth_image_range_m, depth_image_range_per_m2, cluster_lateral_m, cluster_range_m };
+        assert!(
+            close(sigmas(1.0, true), [0.015, 0.015, 0.03]),
+            "at 1 m, the floor: {:?}",
+            sigmas(1.0, true)
+        );
+        assert!(
+            close(sigmas(5.0, true), [0.035, 0.035, 0.03]),
+            "at 5 m, 7 mrad: {:?}",
+            sigmas(5.0, true)
+        );
+        assert!(
+            close(sigmas(5.0, false), [0.015, 0.015, 0.03]),
+            "a whole box at 5 m: {:?}",
+            sigmas(5.0, false)
+        );
+        let MeasurementNoise::PerSource {
+            lidar_lateral_m,
+            lidar_range_m,
+            depth_image_lateral_m,
+            depth_image_range_m,
+            depth_image_range_per_m2,
+            cluster_lateral_m,
+            cluster_range_m,
+            ..
+        } = noise
+        else {
+            unreachable!()
+        };
+        let bad = MeasurementNoise::PerSource {
+            lidar_lateral_m,
+            lidar_range_m,
+            depth_image_lateral_m,
+            bearing_rad: -0.001,
+            depth_image_range_m,
+            depth_image_range_per_m2,
+            cluster_lateral_m,
+            cluster_range_m,
+        };
         assert_eq!(bad.validate().unwrap_err().0, "measurement_noise.bearing_rad");
     }
 
@@ -1220,7 +1516,10 @@ mod tests {
         assert_eq!(f.on_lidar(&frame(0.22, Some(target), 8)).step, Step::Searching);
         // Re-initialised by the strict criterion: a box with LiDAR behind it.
         f.on_box(box_around(&k, &target), 0.23, None);
-        assert_eq!(f.on_lidar(&frame(0.24, Some(target), 8)).step, Step::Initialised(Source::Lidar));
+        assert_eq!(
+            f.on_lidar(&frame(0.24, Some(target), 8)).step,
+            Step::Initialised(Source::Lidar)
+        );
     }
 
     #[test]
@@ -1230,7 +1529,11 @@ mod tests {
         let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
         f.on_box(box_around(&k, &target), 0.0, None);
         let e = f.on_lidar(&frame(0.0, Some(target), 8));
-        assert_eq!((e.step, e.p_cam), (Step::Initialised(Source::Lidar), None), "one box is not yet a track");
+        assert_eq!(
+            (e.step, e.p_cam),
+            (Step::Initialised(Source::Lidar), None),
+            "one box is not yet a track"
+        );
         assert_eq!(f.on_lidar(&frame(0.02, Some(target), 8)).step, Step::Tentative);
         f.on_box(box_around(&k, &target), 0.03, None);
         let e = f.on_lidar(&frame(0.04, Some(target), 8));
@@ -1239,13 +1542,25 @@ mod tests {
         // A lone box on a trunk whose returns hold the track: never reported, and dropped when
         // no box has come for max_box_gap_s.
         let trunk = Point3::new(-0.5, 0.3, 6.0);
-        let mut f = Fusion::new(FusionConfig { static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..Default::default() }, k, t_cam_lidar());
+        let mut f = Fusion::new(
+            FusionConfig {
+                static_map: StaticMapConfig { enabled: false, ..Default::default() },
+                ..Default::default()
+            },
+            k,
+            t_cam_lidar(),
+        );
         f.on_box(box_around(&k, &trunk), 0.0, None);
-        let steps: Vec<Estimate> = (0..60).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(trunk), 8))).collect();
+        let steps: Vec<Estimate> =
+            (0..60).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(trunk), 8))).collect();
         assert!(steps.iter().all(|e| e.p_cam.is_none()), "a lone box is never reported");
         assert!(steps.iter().any(|e| e.step == Step::Lost));
         // Latency-aware, a box's bearing and its range taken a frame apart are one box.
-        let mut f = Fusion::new(FusionConfig { latency_aware: true, confirm_boxes: 3, ..Default::default() }, k, t_cam_lidar());
+        let mut f = Fusion::new(
+            FusionConfig { latency_aware: true, confirm_boxes: 3, ..Default::default() },
+            k,
+            t_cam_lidar(),
+        );
         f.on_box(box_around(&k, &target), 0.0, None);
         assert_eq!(f.on_lidar(&frame(0.0, Some(target), 8)).step, Step::Initialised(Source::Lidar));
         f.on_lidar(&frame(0.02, Some(target), 8));
@@ -1254,7 +1569,10 @@ mod tests {
         assert!(e.tentative(), "the second box's range does not count again: {:?}", e.step);
         f.on_box(box_around(&k, &target), 0.05, None);
         f.on_lidar(&frame(0.06, Some(target), 8));
-        assert!(f.on_lidar(&frame(0.08, Some(target), 8)).p_cam.is_some(), "the third box confirms");
+        assert!(
+            f.on_lidar(&frame(0.08, Some(target), 8)).p_cam.is_some(),
+            "the third box confirms"
+        );
         // As the paper, reported from its first box.
         let mut f = Fusion::new(immediate(), k, t_cam_lidar());
         f.on_box(box_around(&k, &trunk), 0.0, None);
@@ -1273,14 +1591,22 @@ mod tests {
             f
         };
         for (extent, off) in [(0.5, 0.0), (f64::INFINITY, 0.1)] {
-            let cfg = FusionConfig { cluster_max_extent_m: extent, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() };
+            let cfg = FusionConfig {
+                cluster_max_extent_m: extent,
+                static_map: StaticMapConfig { enabled: false, ..Default::default() },
+                ..immediate()
+            };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             f.on_box(box_around(&k, &(target - Vector3::new(0.05, 0.0, 0.0))), 0.0, None);
             f.on_lidar(&arms(0.0));
             let e = f.on_lidar(&arms(0.02));
             assert_eq!(e.step, Step::Updated(Source::Cluster));
             let m = e.measurement.unwrap().p_cam;
-            assert!((m.x - (target.x - off)).abs() < 0.02, "extent {extent}: measured x {:.3}", m.x);
+            assert!(
+                (m.x - (target.x - off)).abs() < 0.02,
+                "extent {extent}: measured x {:.3}",
+                m.x
+            );
         }
     }
 
@@ -1292,14 +1618,22 @@ mod tests {
         f.on_box(box_around(&k, &target), 0.0, None);
         f.on_lidar(&frame(0.0, Some(target), 8));
         // Points 2 m away are not searched; the track is only predicted.
-        assert_eq!(f.on_lidar(&frame(0.02, Some(Point3::new(2.0, 0.0, 3.0)), 8)).step, Step::Predicted);
-        let depth = DepthImage { stamp_s: 0.03, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
+        assert_eq!(
+            f.on_lidar(&frame(0.02, Some(Point3::new(2.0, 0.0, 3.0)), 8)).step,
+            Step::Predicted
+        );
+        let depth =
+            DepthImage { stamp_s: 0.03, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
         f.on_box(box_around(&k, &target), 0.03, Some(depth.clone()));
         assert_eq!(f.on_lidar(&frame(0.04, None, 0)).step, Step::Updated(Source::DepthImage));
         // Camera-only never initialises from LiDAR and never clusters.
-        let mut c = Fusion::new(FusionConfig { mode: Mode::CameraOnly, ..immediate() }, k, t_cam_lidar());
+        let mut c =
+            Fusion::new(FusionConfig { mode: Mode::CameraOnly, ..immediate() }, k, t_cam_lidar());
         c.on_box(box_around(&k, &target), 0.0, Some(depth.clone()));
-        assert_eq!(c.on_lidar(&frame(0.0, Some(target), 8)).step, Step::Initialised(Source::DepthImage));
+        assert_eq!(
+            c.on_lidar(&frame(0.0, Some(target), 8)).step,
+            Step::Initialised(Source::DepthImage)
+        );
         assert_eq!(c.on_lidar(&frame(0.02, Some(target), 8)).step, Step::Predicted);
     }
 
@@ -1310,9 +1644,16 @@ mod tests {
         // estimate ahead of the target.
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
-        let cfg = FusionConfig { latency_aware: true, noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, measurement_noise: MeasurementNoise::Paper { r: 0.0004 }, max_unseen_s: f64::INFINITY, ..Default::default() };
+        let cfg = FusionConfig {
+            latency_aware: true,
+            noise: ProcessNoise::WhiteAcceleration { sigma_a: 0.5 },
+            measurement_noise: MeasurementNoise::Paper { r: 0.0004 },
+            max_unseen_s: f64::INFINITY,
+            ..Default::default()
+        };
         let mut f = Fusion::new(cfg, k, t_cam_lidar());
-        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
+        let depth =
+            DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
         f.on_box(box_around(&k, &at(0.0)), 0.0, None);
         let mut worst: f64 = 0.0;
         for step in 0..40 {
@@ -1344,14 +1685,20 @@ mod tests {
         let at = |t: f64| Point3::new(0.2, 0.0, 3.0 + 1.5 * t);
         let mut biases = [0.0, 0.0];
         for (i, aware) in [false, true].into_iter().enumerate() {
-            let cfg = FusionConfig { latency_aware: aware, max_unseen_s: f64::INFINITY, ..immediate() };
+            let cfg =
+                FusionConfig { latency_aware: aware, max_unseen_s: f64::INFINITY, ..immediate() };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             let mut n = 0.0;
             for step in 0..60 {
                 let t = 0.02 * step as f64;
                 if step % 3 == 0 && t >= 0.06 {
                     let image_s = t - 0.06;
-                    let depth = DepthImage { stamp_s: image_s, width: 640, height: 480, depth_mm: vec![(at(image_s).z * 1000.0).round() as u16; 640 * 480] };
+                    let depth = DepthImage {
+                        stamp_s: image_s,
+                        width: 640,
+                        height: 480,
+                        depth_mm: vec![(at(image_s).z * 1000.0).round() as u16; 640 * 480],
+                    };
                     f.on_box(box_around(&k, &at(image_s)), image_s, Some(depth));
                 }
                 let e = f.on_lidar(&frame(t, (step <= 4).then(|| at(t)), 8));
@@ -1362,7 +1709,12 @@ mod tests {
             }
             biases[i] /= n;
         }
-        assert!(biases[1].abs() < 0.7 * biases[0].abs(), "range off the receding drone by {:+.3} m latency-aware, {:+.3} m plain", biases[1], biases[0]);
+        assert!(
+            biases[1].abs() < 0.7 * biases[0].abs(),
+            "range off the receding drone by {:+.3} m latency-aware, {:+.3} m plain",
+            biases[1],
+            biases[0]
+        );
     }
 
     #[test]
@@ -1374,7 +1726,12 @@ mod tests {
         let at = |t: f64| Point3::new(-0.5 + t, 0.0, 3.0);
         let mut errors = [0.0, 0.0];
         for (i, aware) in [false, true].into_iter().enumerate() {
-            let cfg = FusionConfig { latency_aware: aware, noise: ProcessNoise::WhiteAcceleration { sigma_a: 1.0 }, measurement_noise: MeasurementNoise::Paper { r: 0.001 }, ..immediate() };
+            let cfg = FusionConfig {
+                latency_aware: aware,
+                noise: ProcessNoise::WhiteAcceleration { sigma_a: 1.0 },
+                measurement_noise: MeasurementNoise::Paper { r: 0.001 },
+                ..immediate()
+            };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             let mut n = 0.0;
             for step in 0..50 {
@@ -1393,7 +1750,12 @@ mod tests {
             }
             errors[i] /= n;
         }
-        assert!(errors[1] < 0.5 * errors[0], "latency-aware {:.3} m vs paper {:.3} m", errors[1], errors[0]);
+        assert!(
+            errors[1] < 0.5 * errors[0],
+            "latency-aware {:.3} m vs paper {:.3} m",
+            errors[1],
+            errors[0]
+        );
     }
 
     #[test]
@@ -1404,14 +1766,25 @@ mod tests {
         // back: 0.19 m off on average; with R grown by the lag, 0.05 m.
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-0.8 + 2.0 * t, 0.0, 3.0);
-        let airframe = |t: f64| cloud(t, (0..34).map(|i| at(t) + Vector3::new(-0.2 + 0.025 * (i / 2) as f64, 0.02 * (i % 2) as f64, 0.0)));
+        let airframe = |t: f64| {
+            cloud(
+                t,
+                (0..34).map(|i| {
+                    at(t) + Vector3::new(-0.2 + 0.025 * (i / 2) as f64, 0.02 * (i % 2) as f64, 0.0)
+                }),
+            )
+        };
         let mut f = Fusion::new(FusionConfig::default(), k, t_cam_lidar());
         let (mut sum, mut n) = (0.0, 0.0);
         for step in 0..40 {
             let t = 0.02 * step as f64;
             if step % 3 == 0 {
                 let uv = k.project(&at(t - 0.08)).unwrap();
-                f.on_box(BBox { u0: uv.x - 46.0, v0: uv.y - 12.0, u1: uv.x + 46.0, v1: uv.y + 12.0 }, t - 0.08, None);
+                f.on_box(
+                    BBox { u0: uv.x - 46.0, v0: uv.y - 12.0, u1: uv.x + 46.0, v1: uv.y + 12.0 },
+                    t - 0.08,
+                    None,
+                );
             }
             let e = f.on_lidar(&airframe(t));
             if t > 0.3 {
@@ -1433,7 +1806,17 @@ mod tests {
         let at = |t: f64| Point3::new(-0.4 + 2.0 * t, 0.0, 3.0);
         let inf = f64::INFINITY;
         let coasted = |max_unseen_s: f64, lost_sigma_m: f64, max_out_of_view_s: f64| {
-            let mut f = Fusion::new(FusionConfig { max_unseen_s, lost_sigma_m, max_out_of_view_s, max_box_gap_s: inf, ..Default::default() }, k, t_cam_lidar());
+            let mut f = Fusion::new(
+                FusionConfig {
+                    max_unseen_s,
+                    lost_sigma_m,
+                    max_out_of_view_s,
+                    max_box_gap_s: inf,
+                    ..Default::default()
+                },
+                k,
+                t_cam_lidar(),
+            );
             let mut coasted = 0.0;
             for step in 0..150 {
                 let t = 0.02 * step as f64;
@@ -1464,14 +1847,27 @@ mod tests {
         let k = CameraIntrinsics::D435I_640X480;
         let post = Point3::new(0.2, 0.1, 4.0);
         for (gap, dropped) in [(1.0, true), (f64::INFINITY, false)] {
-            let mut f = Fusion::new(FusionConfig { max_box_gap_s: gap, static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() }, k, t_cam_lidar());
+            let mut f = Fusion::new(
+                FusionConfig {
+                    max_box_gap_s: gap,
+                    static_map: StaticMapConfig { enabled: false, ..Default::default() },
+                    ..immediate()
+                },
+                k,
+                t_cam_lidar(),
+            );
             f.on_box(box_around(&k, &post), 0.0, None);
-            let steps: Vec<Step> = (0..100).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(post), 8)).step).collect();
+            let steps: Vec<Step> =
+                (0..100).map(|i| f.on_lidar(&frame(0.02 * i as f64, Some(post), 8)).step).collect();
             let lost = steps.iter().position(|s| *s == Step::Lost);
             if dropped {
                 assert!(lost.is_some_and(|i| (49..=52).contains(&i)), "dropped at frame {lost:?}");
             } else {
-                assert!(lost.is_none() && steps[99] == Step::Updated(Source::Cluster), "{:?}", &steps[95..]);
+                assert!(
+                    lost.is_none() && steps[99] == Step::Updated(Source::Cluster),
+                    "{:?}",
+                    &steps[95..]
+                );
             }
         }
     }
@@ -1510,8 +1906,19 @@ mod tests {
         // from the box is across the ray alone.
         let k = CameraIntrinsics::D435I_640X480;
         let target = Point3::new(0.0, 0.0, 4.0);
-        let airframe = |t: f64| cloud(t, (-4i32..=4).flat_map(|i| [Point3::new(0.03 * i as f64, 0.0, 4.0 + 0.0375 * i.abs() as f64), Point3::new(0.03 * i as f64, 0.01, 4.0)]));
-        let mut f = Fusion::new(FusionConfig { latency_aware: true, ..immediate() }, k, t_cam_lidar());
+        let airframe = |t: f64| {
+            cloud(
+                t,
+                (-4i32..=4).flat_map(|i| {
+                    [
+                        Point3::new(0.03 * i as f64, 0.0, 4.0 + 0.0375 * i.abs() as f64),
+                        Point3::new(0.03 * i as f64, 0.01, 4.0),
+                    ]
+                }),
+            )
+        };
+        let mut f =
+            Fusion::new(FusionConfig { latency_aware: true, ..immediate() }, k, t_cam_lidar());
         for step in 0..30 {
             let t = 0.02 * step as f64;
             if step % 4 == 0 && t >= 0.06 {
@@ -1532,8 +1939,11 @@ mod tests {
         let k = CameraIntrinsics::D435I_640X480;
         let target = Point3::new(0.0, 0.0, 4.0);
         let lateral_r = |wander: f64| {
-            let mut f = Fusion::new(FusionConfig { latency_aware: true, ..immediate() }, k, t_cam_lidar());
-            let cluster = |step: usize| target + Vector3::new(0.05 + wander * (step as f64 * 2.7).sin(), 0.0, 0.0);
+            let mut f =
+                Fusion::new(FusionConfig { latency_aware: true, ..immediate() }, k, t_cam_lidar());
+            let cluster = |step: usize| {
+                target + Vector3::new(0.05 + wander * (step as f64 * 2.7).sin(), 0.0, 0.0)
+            };
             let mut last = None;
             for step in 0..80 {
                 let t = 0.02 * step as f64;
@@ -1545,15 +1955,23 @@ mod tests {
                 last = Some(points);
             }
             let kf = f.kf.clone().expect("tracking");
-            let c = f.corrected_cluster(&kf, &f.frame_points(&last.unwrap(), None).1, 1.58).expect("a cluster");
+            let c = f
+                .corrected_cluster(&kf, &f.frame_points(&last.unwrap(), None).1, 1.58)
+                .expect("a cluster");
             let across: Vector3<f64> = Vector3::x();
             (across.dot(&(c.r * across)).sqrt(), f.cluster_offset.expect("learned").mean.x)
         };
         let (steady, steady_offset) = lateral_r(0.0);
         let (wandering, wandering_offset) = lateral_r(0.06);
-        assert!((steady_offset + 0.05).abs() < 0.01 && (wandering_offset + 0.05).abs() < 0.03, "offsets {steady_offset:.3}, {wandering_offset:.3}");
+        assert!(
+            (steady_offset + 0.05).abs() < 0.01 && (wandering_offset + 0.05).abs() < 0.03,
+            "offsets {steady_offset:.3}, {wandering_offset:.3}"
+        );
         assert!(steady < 0.05, "steady clusters: R across {steady:.3} m");
-        assert!(wandering > 2.0 * steady && wandering > 0.08, "wandering clusters: R across {wandering:.3} m against {steady:.3} m");
+        assert!(
+            wandering > 2.0 * steady && wandering > 0.08,
+            "wandering clusters: R across {wandering:.3} m against {steady:.3} m"
+        );
     }
 
     #[test]
@@ -1567,18 +1985,34 @@ mod tests {
         let k = CameraIntrinsics::D435I_640X480;
         let at = |t: f64| Point3::new(-1.0 + 1.8 * t, 0.0, 5.5);
         let scene = |t: f64| {
-            let body = (0..12).map(|i| at(t) + Vector3::new(-0.06 + 0.01 * i as f64, 0.01 * (i % 3) as f64, 0.0));
-            let wall = (0..60).flat_map(|i| (0..9).map(move |j| Point3::new(-1.5 + 0.05 * i as f64, -0.04 + 0.01 * j as f64, 5.77)));
+            let body = (0..12)
+                .map(|i| at(t) + Vector3::new(-0.06 + 0.01 * i as f64, 0.01 * (i % 3) as f64, 0.0));
+            let wall = (0..60).flat_map(|i| {
+                (0..9).map(move |j| {
+                    Point3::new(-1.5 + 0.05 * i as f64, -0.04 + 0.01 * j as f64, 5.77)
+                })
+            });
             cloud(t, body.chain(wall))
         };
-        let mut f = Fusion::new(FusionConfig { static_map: StaticMapConfig { enabled: false, ..Default::default() }, ..immediate() }, k, t_cam_lidar());
+        let mut f = Fusion::new(
+            FusionConfig {
+                static_map: StaticMapConfig { enabled: false, ..Default::default() },
+                ..immediate()
+            },
+            k,
+            t_cam_lidar(),
+        );
         let (mut sum, mut n) = (0.0, 0.0);
         for step in 0..40 {
             let t = 0.02 * step as f64;
             if step % 3 == 0 {
                 let image_s = if step == 0 { t } else { t - 0.08 };
                 let uv = k.project(&at(image_s)).unwrap();
-                f.on_box(BBox { u0: uv.x - 18.0, v0: uv.y - 9.0, u1: uv.x + 18.0, v1: uv.y + 9.0 }, image_s, None);
+                f.on_box(
+                    BBox { u0: uv.x - 18.0, v0: uv.y - 9.0, u1: uv.x + 18.0, v1: uv.y + 9.0 },
+                    image_s,
+                    None,
+                );
             }
             let e = f.on_lidar(&scene(t));
             if t > 0.3 {
@@ -1591,7 +2025,14 @@ mod tests {
 
     /// A wall of returns 0.5 m behind a drone at 3 m, in the camera frame (z forward).
     fn wall_behind(stamp: f64, drone: Option<Point3<f64>>) -> PointCloud {
-        let mut c = cloud(stamp, (0..15).flat_map(|i| (0..15).map(move |j| Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5))));
+        let mut c = cloud(
+            stamp,
+            (0..15).flat_map(|i| {
+                (0..15).map(move |j| {
+                    Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5)
+                })
+            }),
+        );
         c.points.extend(frame(stamp, drone, 8).points);
         c
     }
@@ -1614,8 +2055,18 @@ mod tests {
             cluster_lateral_m: 0.04,
             cluster_range_m: 0.04,
         };
-        for (gate, takes_wall) in [(Gate::Distance { m2: 0.8 }, true), (Gate::Mahalanobis { chi2: 11.34 }, false)] {
-            let cfg = FusionConfig { gate, measurement_noise: noise, frame: Frame::Camera, search_radius_m: 0.6, cluster_max_points: 400, cluster_max_extent_m: f64::INFINITY, ..Default::default() };
+        for (gate, takes_wall) in
+            [(Gate::Distance { m2: 0.8 }, true), (Gate::Mahalanobis { chi2: 11.34 }, false)]
+        {
+            let cfg = FusionConfig {
+                gate,
+                measurement_noise: noise,
+                frame: Frame::Camera,
+                search_radius_m: 0.6,
+                cluster_max_points: 400,
+                cluster_max_extent_m: f64::INFINITY,
+                ..Default::default()
+            };
             let mut f = Fusion::new(cfg, k, t_cam_lidar());
             for i in 0..30 {
                 if i % 3 == 0 {
@@ -1624,7 +2075,12 @@ mod tests {
                 f.on_lidar(&frame(0.02 * i as f64, Some(target), 8));
             }
             let e = f.on_lidar(&wall_behind(0.6, None));
-            assert_eq!(e.step == Step::Updated(Source::Cluster), takes_wall, "{gate:?}: {:?}", e.step);
+            assert_eq!(
+                e.step == Step::Updated(Source::Cluster),
+                takes_wall,
+                "{gate:?}: {:?}",
+                e.step
+            );
         }
     }
 
@@ -1654,7 +2110,12 @@ mod tests {
             }
             f.on_pose(0.62, RigidTransform::identity());
             let e = f.on_lidar(&wall_behind(0.6, None));
-            assert_eq!(e.step == Step::Updated(Source::Cluster), takes_wall, "static map {map}: {:?}", e.step);
+            assert_eq!(
+                e.step == Step::Updated(Source::Cluster),
+                takes_wall,
+                "static map {map}: {:?}",
+                e.step
+            );
         }
     }
 
@@ -1662,11 +2123,21 @@ mod tests {
     fn a_wide_cluster_is_not_the_drone() {
         let k = CameraIntrinsics::D435I_640X480;
         let target = Point3::new(0.0, 0.0, 3.0);
-        let cfg = FusionConfig { gate: Gate::Distance { m2: 0.8 }, frame: Frame::Camera, search_radius_m: 0.6, cluster_max_points: 400, ..immediate() };
+        let cfg = FusionConfig {
+            gate: Gate::Distance { m2: 0.8 },
+            frame: Frame::Camera,
+            search_radius_m: 0.6,
+            cluster_max_points: 400,
+            ..immediate()
+        };
         let mut f = Fusion::new(cfg, k, t_cam_lidar());
         f.on_box(box_around(&k, &target), 0.0, None);
         f.on_lidar(&frame(0.0, Some(target), 8));
-        assert_eq!(f.on_lidar(&wall_behind(0.02, None)).step, Step::Predicted, "a 0.7 m patch is wider than the airframe");
+        assert_eq!(
+            f.on_lidar(&wall_behind(0.02, None)).step,
+            Step::Predicted,
+            "a 0.7 m patch is wider than the airframe"
+        );
     }
 
     #[test]
@@ -1676,7 +2147,12 @@ mod tests {
         // the drone's returns; seen from where it was at the image, it holds them.
         let k = CameraIntrinsics::D435I_640X480;
         let drone_world = Point3::new(0.0, 0.0, 4.0);
-        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
+        let head = |t: f64| {
+            RigidTransform::from_parts(
+                Default::default(),
+                nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0),
+            )
+        };
         let mut f = Fusion::new(immediate(), k, t_cam_lidar());
         for i in 0..=21 {
             f.on_pose(0.02 * i as f64, head(0.02 * i as f64));
@@ -1693,7 +2169,12 @@ mod tests {
         // chosen in a slice's LiDAR frame are the de-skewed frame's within the radius, each
         // where the whole frame has it.
         let k = CameraIntrinsics::D435I_640X480;
-        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, 3.0 * t, 0.0));
+        let head = |t: f64| {
+            RigidTransform::from_parts(
+                Default::default(),
+                nalgebra::UnitQuaternion::from_euler_angles(0.0, 3.0 * t, 0.0),
+            )
+        };
         let mut f = Fusion::new(immediate(), k, t_cam_lidar());
         for i in 0..=4 {
             f.on_pose(0.005 * i as f64, head(0.005 * i as f64));
@@ -1701,7 +2182,15 @@ mod tests {
         let points = (0..400)
             .map(|i| {
                 let a = i as f64 * 0.37;
-                LidarPoint { p: Point3::new(2.0 + 0.01 * i as f32, (1.5 * a.sin()) as f32, (0.8 * a.cos()) as f32), offset_s: 0.02 * (i % 97) as f32 / 97.0, intensity: 50 }
+                LidarPoint {
+                    p: Point3::new(
+                        2.0 + 0.01 * i as f32,
+                        (1.5 * a.sin()) as f32,
+                        (0.8 * a.cos()) as f32,
+                    ),
+                    offset_s: 0.02 * (i % 97) as f32 / 97.0,
+                    intensity: 50,
+                }
             })
             .collect();
         let c = PointCloud { stamp_s: 0.0, duration_s: 0.02, points };
@@ -1710,8 +2199,14 @@ mod tests {
         let centre = Point3::new(0.3, -0.2, 3.5);
         let (index, near) = f.frame_points(&c, Some((centre, 1.0)));
         let index = index.expect("indices with a centre");
-        let expected: Vec<usize> = (0..all.len()).filter(|&i| (all[i] - centre).norm() <= 1.0).collect();
-        assert!(!expected.is_empty() && expected.len() < all.len() / 2, "{} of {}", expected.len(), all.len());
+        let expected: Vec<usize> =
+            (0..all.len()).filter(|&i| (all[i] - centre).norm() <= 1.0).collect();
+        assert!(
+            !expected.is_empty() && expected.len() < all.len() / 2,
+            "{} of {}",
+            expected.len(),
+            all.len()
+        );
         assert_eq!(index, expected);
         for (q, &i) in near.iter().zip(&index) {
             assert!((q - all[i]).norm() < 1e-9);
@@ -1722,7 +2217,9 @@ mod tests {
     fn a_look_radius_within_the_search_radius_is_refused() {
         let bad = FusionConfig { look_radius_m: 0.3, ..Default::default() };
         assert_eq!(bad.validate().unwrap_err().0, "look_radius_m");
-        assert!(FusionConfig { look_radius_m: f64::INFINITY, ..Default::default() }.validate().is_ok());
+        assert!(
+            FusionConfig { look_radius_m: f64::INFINITY, ..Default::default() }.validate().is_ok()
+        );
     }
 
     #[test]
@@ -1732,12 +2229,26 @@ mod tests {
         // by the turn), the world-frame one keeps it where it is.
         let k = CameraIntrinsics::D435I_640X480;
         let drone_world = Point3::new(0.0, 0.0, 3.0);
-        let head = |t: f64| RigidTransform::from_parts(Default::default(), nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0));
+        let head = |t: f64| {
+            RigidTransform::from_parts(
+                Default::default(),
+                nalgebra::UnitQuaternion::from_euler_angles(0.0, t, 0.0),
+            )
+        };
         let mut worst = [0.0f64; 2];
         for (i, frame_kind) in [Frame::Camera, Frame::World].into_iter().enumerate() {
             // (lost_sigma_m and max_unseen_s off: the point is the prediction, which would be
             // dropped after 0.4 s, or 0.1 s without a return where it is.)
-            let mut f = Fusion::new(FusionConfig { frame: frame_kind, lost_sigma_m: f64::INFINITY, max_unseen_s: f64::INFINITY, ..immediate() }, k, t_cam_lidar());
+            let mut f = Fusion::new(
+                FusionConfig {
+                    frame: frame_kind,
+                    lost_sigma_m: f64::INFINITY,
+                    max_unseen_s: f64::INFINITY,
+                    ..immediate()
+                },
+                k,
+                t_cam_lidar(),
+            );
             f.on_pose(0.0, head(0.0));
             f.on_box(box_around(&k, &(head(0.0).inverse() * drone_world)), 0.0, None);
             f.on_lidar(&frame(0.0, Some(drone_world), 8));

@@ -6,7 +6,9 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
 /// The process noise: the scenario's `[tracker.noise]`, tagged by `kind` (default
 /// "white-acceleration" with σ_a = 2; the paper's is "paper").
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum ProcessNoise {
     /// Q = diag(q_pos, q_pos, q_pos, q_vel, q_vel, q_vel) each step, whatever dt (the authors' code).
@@ -21,7 +23,7 @@ pub enum ProcessNoise {
     /// Q from white acceleration of spectral density σ_a² (m²/s³): q·[[dt³/3, dt²/2], [dt²/2, dt]].
     WhiteAcceleration {
         /// σ_a, m/s^1.5 (default 2: a drone turning a 2 m/s figure-eight pulls 6 m/s² at its ends;
-    /// measured best of 1–8 on the indoor scenarios, docs/PERFORMANCE.md).
+        /// measured best of 1–8 on the indoor scenarios, docs/PERFORMANCE.md).
         #[serde(default = "default_sigma_a")]
         sigma_a: f64,
     },
@@ -53,9 +55,17 @@ impl ProcessNoise {
 impl ProcessNoise {
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let positive = |v: f64, key: &'static str| if v.is_finite() && v > 0.0 { Ok(()) } else { Err((key, format!("expected a positive number, found {v}"))) };
+        let positive = |v: f64, key: &'static str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err((key, format!("expected a positive number, found {v}")))
+            }
+        };
         match *self {
-            ProcessNoise::Paper { q_pos, q_vel } => positive(q_pos, "noise.q_pos").and(positive(q_vel, "noise.q_vel")),
+            ProcessNoise::Paper { q_pos, q_vel } => {
+                positive(q_pos, "noise.q_pos").and(positive(q_vel, "noise.q_vel"))
+            }
             ProcessNoise::WhiteAcceleration { sigma_a } => positive(sigma_a, "noise.sigma_a"),
         }
     }
@@ -103,7 +113,8 @@ impl KalmanFilter {
     pub fn new(p0: &Vector3<f64>, noise: ProcessNoise, p0_pos: f64, p0_vel: f64) -> Self {
         let mut x = Vector6::zeros();
         x.fixed_rows_mut::<3>(0).copy_from(p0);
-        let p = Matrix6::from_diagonal(&Vector6::new(p0_pos, p0_pos, p0_pos, p0_vel, p0_vel, p0_vel));
+        let p =
+            Matrix6::from_diagonal(&Vector6::new(p0_pos, p0_pos, p0_pos, p0_vel, p0_vel, p0_vel));
         KalmanFilter { x, p, noise }
     }
 
@@ -157,9 +168,18 @@ mod tests {
         // Per axis: P0 = I, dt = 0.1, paper Q = diag(0.01, 5), R = 0.1, z = 1.5 from p = 1, v = 0.
         // P⁻ = [[1.02, 0.1], [0.1, 6]]; S = 1.12; K = [0.910714, 0.0892857];
         // x = [1.455357, 0.0446429]; P = [[0.0910714, 0.00892857], [·, 5.991071]].
-        let mut kf = KalmanFilter::new(&Vector3::new(1.0, 1.0, 1.0), ProcessNoise::Paper { q_pos: 0.01, q_vel: 5.0 }, 1.0, 1.0);
+        let mut kf = KalmanFilter::new(
+            &Vector3::new(1.0, 1.0, 1.0),
+            ProcessNoise::Paper { q_pos: 0.01, q_vel: 5.0 },
+            1.0,
+            1.0,
+        );
         kf.predict(0.1);
-        assert!((kf.p[(0, 0)] - 1.02).abs() < 1e-12 && (kf.p[(0, 3)] - 0.1).abs() < 1e-12 && (kf.p[(3, 3)] - 6.0).abs() < 1e-12);
+        assert!(
+            (kf.p[(0, 0)] - 1.02).abs() < 1e-12
+                && (kf.p[(0, 3)] - 0.1).abs() < 1e-12
+                && (kf.p[(3, 3)] - 6.0).abs() < 1e-12
+        );
         kf.update(&Vector3::new(1.5, 1.5, 1.5), &(Matrix3::identity() * 0.1));
         for i in 0..3 {
             assert!((kf.x[i] - 1.455357142857).abs() < 1e-9, "p {}", kf.x[i]);
@@ -181,13 +201,21 @@ mod tests {
 
     #[test]
     fn tracks_a_constant_velocity_target() {
-        let mut kf = KalmanFilter::new(&Vector3::zeros(), ProcessNoise::WhiteAcceleration { sigma_a: 0.5 }, 0.1, 1.0);
+        let mut kf = KalmanFilter::new(
+            &Vector3::zeros(),
+            ProcessNoise::WhiteAcceleration { sigma_a: 0.5 },
+            0.1,
+            1.0,
+        );
         let r = Matrix3::identity() * 0.01;
         for k in 1..=200 {
             kf.predict(0.02);
             kf.update(&Vector3::new(0.02 * k as f64, 0.0, 1.0), &r);
         }
         assert!((kf.velocity() - Vector3::new(1.0, 0.0, 0.0)).norm() < 0.01);
-        assert!(kf.mahalanobis2(&(kf.position() + Vector3::new(0.0, 0.0, 1.0)), &r) > kf.mahalanobis2(&kf.position(), &r));
+        assert!(
+            kf.mahalanobis2(&(kf.position() + Vector3::new(0.0, 0.0, 1.0)), &r)
+                > kf.mahalanobis2(&kf.position(), &r)
+        );
     }
 }

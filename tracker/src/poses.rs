@@ -25,7 +25,9 @@ impl PoseBuffer {
             self.poses.pop_back();
         }
         self.poses.push_back((t, pose));
-        while self.poses.front().is_some_and(|(t0, _)| *t0 < t - self.keep_s) && self.poses.len() > 2 {
+        while self.poses.front().is_some_and(|(t0, _)| *t0 < t - self.keep_s)
+            && self.poses.len() > 2
+        {
             self.poses.pop_front();
         }
     }
@@ -38,7 +40,10 @@ impl PoseBuffer {
             (Some((t0, a)), Some((t1, b))) => {
                 let u = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
                 let p = a.translation.vector.lerp(&b.translation.vector, u);
-                Some(RigidTransform::from_parts(Translation3::from(p), a.rotation.slerp(&b.rotation, u)))
+                Some(RigidTransform::from_parts(
+                    Translation3::from(p),
+                    a.rotation.slerp(&b.rotation, u),
+                ))
             }
             (Some((_, a)), None) => Some(*a),
             (None, Some((_, b))) => Some(*b),
@@ -61,7 +66,13 @@ mod tests {
         let mut b = PoseBuffer::new(1.0);
         assert!(b.at(0.0).is_none());
         b.push(0.0, RigidTransform::identity());
-        b.push(0.1, RigidTransform::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::from_euler_angles(0.0, 0.0, 0.2)));
+        b.push(
+            0.1,
+            RigidTransform::from_parts(
+                Translation3::new(1.0, 0.0, 0.0),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.2),
+            ),
+        );
         let mid = b.at(0.05).unwrap();
         assert!((mid.translation.vector - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-12);
         assert!((mid.rotation.angle() - 0.1).abs() < 1e-12);

@@ -93,7 +93,18 @@ pub struct RoiConfig {
 
 impl Default for RoiConfig {
     fn default() -> Self {
-        RoiConfig { tau: 0.25, min_lidar_points: 2, outlier_mads: 3.0, depth_gap_m: 0.15, depth_gap_per_m2: 0.0042, surface_offset_m: 0.0, outline: Vec::new(), max_span_m: 0.8, min_span_m: 0.2, check_lidar_with_image: true }
+        RoiConfig {
+            tau: 0.25,
+            min_lidar_points: 2,
+            outlier_mads: 3.0,
+            depth_gap_m: 0.15,
+            depth_gap_per_m2: 0.0042,
+            surface_offset_m: 0.0,
+            outline: Vec::new(),
+            max_span_m: 0.8,
+            min_span_m: 0.2,
+            check_lidar_with_image: true,
+        }
     }
 }
 
@@ -113,25 +124,53 @@ impl RoiConfig {
             return Err(("roi.min_lidar_points", "expected at least 1 point".into()));
         }
         if !(self.outlier_mads.is_finite() && self.outlier_mads > 0.0) {
-            return Err(("roi.outlier_mads", format!("expected a positive number, found {}", self.outlier_mads)));
+            return Err((
+                "roi.outlier_mads",
+                format!("expected a positive number, found {}", self.outlier_mads),
+            ));
         }
         if !(self.depth_gap_m.is_finite() && self.depth_gap_m > 0.0) {
-            return Err(("roi.depth_gap_m", format!("expected a positive distance, found {}", self.depth_gap_m)));
+            return Err((
+                "roi.depth_gap_m",
+                format!("expected a positive distance, found {}", self.depth_gap_m),
+            ));
         }
         if !(self.depth_gap_per_m2.is_finite() && self.depth_gap_per_m2 >= 0.0) {
-            return Err(("roi.depth_gap_per_m2", format!("expected a non-negative number, found {}", self.depth_gap_per_m2)));
+            return Err((
+                "roi.depth_gap_per_m2",
+                format!("expected a non-negative number, found {}", self.depth_gap_per_m2),
+            ));
         }
         if !(self.surface_offset_m.is_finite() && self.surface_offset_m.abs() <= 0.5) {
-            return Err(("roi.surface_offset_m", format!("expected at most 0.5 m either way, found {}", self.surface_offset_m)));
+            return Err((
+                "roi.surface_offset_m",
+                format!("expected at most 0.5 m either way, found {}", self.surface_offset_m),
+            ));
         }
-        if let Some([reach, height]) = self.outline.iter().find(|[r, h]| !(r.is_finite() && *r >= 0.0 && *r <= 2.0 && h.is_finite() && h.abs() <= 2.0)) {
-            return Err(("roi.outline", format!("expected [horizontal reach 0 to 2 m, height within 2 m] pairs, found [{reach}, {height}]")));
+        if let Some([reach, height]) = self.outline.iter().find(|[r, h]| {
+            !(r.is_finite() && *r >= 0.0 && *r <= 2.0 && h.is_finite() && h.abs() <= 2.0)
+        }) {
+            return Err((
+                "roi.outline",
+                format!(
+                    "expected [horizontal reach 0 to 2 m, height within 2 m] pairs, found [{reach}, {height}]"
+                ),
+            ));
         }
         if !(self.max_span_m > 0.0) {
-            return Err(("roi.max_span_m", format!("expected a positive distance or inf, found {}", self.max_span_m)));
+            return Err((
+                "roi.max_span_m",
+                format!("expected a positive distance or inf, found {}", self.max_span_m),
+            ));
         }
         if !(self.min_span_m >= 0.0 && self.min_span_m < self.max_span_m) {
-            return Err(("roi.min_span_m", format!("expected a distance from 0 to below roi.max_span_m ({}), found {}", self.max_span_m, self.min_span_m)));
+            return Err((
+                "roi.min_span_m",
+                format!(
+                    "expected a distance from 0 to below roi.max_span_m ({}), found {}",
+                    self.max_span_m, self.min_span_m
+                ),
+            ));
         }
         Ok(())
     }
@@ -147,8 +186,13 @@ impl RoiConfig {
         let ray = p_cam.normalize();
         let Some(u) = across_toward_up(&ray, up_cam) else { return Vector3::zeros() };
         let (cos_e, sin_e) = (u.dot(up_cam), ray.dot(up_cam).abs());
-        let top = self.outline.iter().map(|[r, h]| h * cos_e + r * sin_e).fold(f64::NEG_INFINITY, f64::max);
-        let bottom = self.outline.iter().map(|[r, h]| h * cos_e - r * sin_e).fold(f64::INFINITY, f64::min);
+        let top = self
+            .outline
+            .iter()
+            .map(|[r, h]| h * cos_e + r * sin_e)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let bottom =
+            self.outline.iter().map(|[r, h]| h * cos_e - r * sin_e).fold(f64::INFINITY, f64::min);
         u * ((top + bottom) / 2.0)
     }
 
@@ -182,7 +226,12 @@ pub fn robust_mean(samples: &mut [f64], mads: f64) -> Option<(f64, usize)> {
 
 /// The nearest group of at least `min_count` depths (consecutive sorted depths closer than
 /// `gap(z)` at the nearer one), then its robust mean.
-pub fn foreground_mean(samples: &mut [f64], gap: impl Fn(f64) -> f64, min_count: usize, mads: f64) -> Option<(f64, usize)> {
+pub fn foreground_mean(
+    samples: &mut [f64],
+    gap: impl Fn(f64) -> f64,
+    min_count: usize,
+    mads: f64,
+) -> Option<(f64, usize)> {
     samples.sort_by(f64::total_cmp);
     let mut start = 0;
     for i in 1..=samples.len() {
@@ -198,13 +247,25 @@ pub fn foreground_mean(samples: &mut [f64], gap: impl Fn(f64) -> f64, min_count:
 
 /// Depth in the ROI from the aligned depth image, from its pixels at `z_min` or farther (0, no
 /// data, is dropped).
-pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig, z_min: f64) -> Option<(f64, usize)> {
+pub fn depth_from_image(
+    depth: &DepthImage,
+    r: &BBox,
+    cfg: &RoiConfig,
+    z_min: f64,
+) -> Option<(f64, usize)> {
     let (u0, v0) = (r.u0.ceil().max(0.0) as u32, r.v0.ceil().max(0.0) as u32);
-    let (u1, v1) = ((r.u1.floor() as u32).min(depth.width - 1), (r.v1.floor() as u32).min(depth.height - 1));
+    let (u1, v1) =
+        ((r.u1.floor() as u32).min(depth.width - 1), (r.v1.floor() as u32).min(depth.height - 1));
     if r.u1 < 0.0 || r.v1 < 0.0 || u0 > u1 || v0 > v1 {
         return None;
     }
-    let mut z: Vec<f64> = (v0..=v1).flat_map(|v| (u0..=u1).map(move |u| (u, v))).map(|(u, v)| depth.at(u, v)).filter(|&d| d > 0).map(|d| d as f64 / 1000.0).filter(|&z| z >= z_min).collect();
+    let mut z: Vec<f64> = (v0..=v1)
+        .flat_map(|v| (u0..=u1).map(move |u| (u, v)))
+        .map(|(u, v)| depth.at(u, v))
+        .filter(|&d| d > 0)
+        .map(|d| d as f64 / 1000.0)
+        .filter(|&z| z >= z_min)
+        .collect();
     // Depth noise grows as z², so a foreground group needs a few pixels, not a fixed count.
     let min = (z.len() / 10).max(3);
     foreground_mean(&mut z, |z| cfg.image_depth_gap(z), min, cfg.outlier_mads)
@@ -212,32 +273,65 @@ pub fn depth_from_image(depth: &DepthImage, r: &BBox, cfg: &RoiConfig, z_min: f6
 
 /// The cloud's points in the camera frame.
 pub fn to_camera(cloud: &PointCloud, t_cam_lidar: &RigidTransform) -> Vec<Point3<f64>> {
-    cloud.points.iter().map(|p| t_cam_lidar * Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64)).collect()
+    cloud
+        .points
+        .iter()
+        .map(|p| t_cam_lidar * Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64))
+        .collect()
 }
 
 /// Indices of the points (camera frame) that project into the ROI.
-pub fn points_in_roi<'a>(points_cam: &'a [Point3<f64>], k: &'a CameraIntrinsics, r: &'a BBox) -> impl Iterator<Item = usize> + 'a {
-    points_cam.iter().enumerate().filter_map(|(i, p)| k.project(p).filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1).map(|_| i))
+pub fn points_in_roi<'a>(
+    points_cam: &'a [Point3<f64>],
+    k: &'a CameraIntrinsics,
+    r: &'a BBox,
+) -> impl Iterator<Item = usize> + 'a {
+    points_cam.iter().enumerate().filter_map(|(i, p)| {
+        k.project(p)
+            .filter(|uv| uv.x >= r.u0 && uv.x <= r.u1 && uv.y >= r.v0 && uv.y <= r.v1)
+            .map(|_| i)
+    })
 }
 
 /// Depth (camera z) in the ROI from LiDAR points already in the camera frame, from the points at
 /// `z_min` or farther.
-pub fn depth_from_lidar(points_cam: &[Point3<f64>], k: &CameraIntrinsics, r: &BBox, cfg: &RoiConfig, z_min: f64) -> Option<(f64, usize)> {
-    let mut z: Vec<f64> = points_in_roi(points_cam, k, r).map(|i| points_cam[i].z).filter(|&z| z >= z_min).collect();
+pub fn depth_from_lidar(
+    points_cam: &[Point3<f64>],
+    k: &CameraIntrinsics,
+    r: &BBox,
+    cfg: &RoiConfig,
+    z_min: f64,
+) -> Option<(f64, usize)> {
+    let mut z: Vec<f64> =
+        points_in_roi(points_cam, k, r).map(|i| points_cam[i].z).filter(|&z| z >= z_min).collect();
     foreground_mean(&mut z, |_| cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
 }
 
 /// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
-pub fn measure(b: &BBox, cfg: &RoiConfig, k: &CameraIntrinsics, points_cam: Option<&[Point3<f64>]>, depth: Option<&DepthImage>) -> Option<Measurement> {
+pub fn measure(
+    b: &BBox,
+    cfg: &RoiConfig,
+    k: &CameraIntrinsics,
+    points_cam: Option<&[Point3<f64>]>,
+    depth: Option<&DepthImage>,
+) -> Option<Measurement> {
     let r = roi(b, cfg.tau);
     // The depths at which the box's wider side spans the airframe's largest and smallest size:
     // beyond the first it is the background, before the second something in front of the drone.
     let per_m = (k.fx / b.width()).min(k.fy / b.height());
     let (z_min, z_max) = (cfg.min_span_m * per_m, cfg.max_span_m * per_m);
-    let image = || depth.and_then(|d| depth_from_image(d, &r, cfg, z_min)).filter(|&(z, _)| z <= z_max);
-    let lidar = points_cam.and_then(|p| depth_from_lidar(p, k, &r, cfg, z_min)).filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
+    let image =
+        || depth.and_then(|d| depth_from_image(d, &r, cfg, z_min)).filter(|&(z, _)| z <= z_max);
+    let lidar = points_cam
+        .and_then(|p| depth_from_lidar(p, k, &r, cfg, z_min))
+        .filter(|&(z, n)| n >= cfg.min_lidar_points && z <= z_max);
     // The image's depth when the LiDAR's lies behind it (read only when the check is on).
-    let behind = |z: f64| cfg.check_lidar_with_image.then(image).flatten().filter(|&(zi, _)| z > zi + cfg.image_depth_gap(zi));
+    let behind = |z: f64| {
+        cfg.check_lidar_with_image
+            .then(image)
+            .flatten()
+            .filter(|&(zi, _)| z > zi + cfg.image_depth_gap(zi))
+    };
     let (z, samples, source) = match lidar {
         Some((z, n)) => match behind(z) {
             Some((zi, ni)) => (zi, ni, Source::DepthImage),
@@ -270,17 +364,24 @@ mod tests {
 
     #[test]
     fn image_depth_drops_invalid_pixels_and_outliers() {
-        let mut d = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![0; 640 * 480] };
+        let mut d =
+            DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![0; 640 * 480] };
         for v in 200..220 {
             for u in 300..320 {
                 d.depth_mm[v * 640 + u] = match (u + v) % 10 {
-                    0 => 0,     // no data
-                    1 => 9000,  // the wall behind, seen past the airframe
+                    0 => 0,    // no data
+                    1 => 9000, // the wall behind, seen past the airframe
                     _ => 3000 + ((u * 7 + v) % 5) as u16,
                 };
             }
         }
-        let (z, n) = depth_from_image(&d, &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 }, &RoiConfig::default(), 0.0).unwrap();
+        let (z, n) = depth_from_image(
+            &d,
+            &BBox { u0: 300.0, v0: 200.0, u1: 319.0, v1: 219.0 },
+            &RoiConfig::default(),
+            0.0,
+        )
+        .unwrap();
         assert!((z - 3.002).abs() < 0.002, "{z}");
         assert_eq!(n, 320, "zeros and the 9 m outliers are dropped");
     }
@@ -288,11 +389,16 @@ mod tests {
     #[test]
     fn the_foreground_wins_even_when_the_background_outnumbers_it() {
         // 4 returns on the airframe at ~3 m, 10 on the wall 0.3 m behind it.
-        let mut z = vec![3.00, 3.01, 3.02, 2.99, 3.30, 3.31, 3.29, 3.30, 3.32, 3.28, 3.30, 3.31, 3.29, 3.30];
+        let mut z = vec![
+            3.00, 3.01, 3.02, 2.99, 3.30, 3.31, 3.29, 3.30, 3.32, 3.28, 3.30, 3.31, 3.29, 3.30,
+        ];
         let (d, n) = foreground_mean(&mut z, |_| 0.15, 2, 3.0).unwrap();
         assert!((d - 3.005).abs() < 1e-9 && n == 4, "{d} from {n}");
         let mut lone = vec![2.0, 3.3, 3.31, 3.29];
-        assert!((foreground_mean(&mut lone, |_| 0.15, 2, 3.0).unwrap().0 - 3.3).abs() < 0.01, "one stray point is not a foreground");
+        assert!(
+            (foreground_mean(&mut lone, |_| 0.15, 2, 3.0).unwrap().0 - 3.3).abs() < 0.01,
+            "one stray point is not a foreground"
+        );
     }
 
     #[test]
@@ -302,20 +408,32 @@ mod tests {
         let b = BBox { u0: 240.0, v0: 200.0, u1: 400.0, v1: 280.0 };
         let (cu, cv) = roi(&b, 0.25).center();
         let target = k.back_project(cu, cv, 2.0);
-        let near: Vec<Point3<f64>> = (0..5).map(|i| target + Vector3::new(0.002 * i as f64, 0.0, 0.01 * i as f64)).collect();
-        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![2500; 640 * 480] };
+        let near: Vec<Point3<f64>> =
+            (0..5).map(|i| target + Vector3::new(0.002 * i as f64, 0.0, 0.01 * i as f64)).collect();
+        let depth =
+            DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![2500; 640 * 480] };
         let cfg = RoiConfig::default();
         let m = measure(&b, &cfg, &k, Some(&near), Some(&depth)).unwrap();
         let from_lidar = m;
         assert_eq!(m.source, Source::Lidar);
         assert!((m.p_cam.z - 2.02).abs() < 1e-9 && m.samples == 5);
-        assert!((k.project(&m.p_cam).unwrap() - nalgebra::Vector2::new(cu, cv)).norm() < 1e-9, "on the ROI centre's ray");
+        assert!(
+            (k.project(&m.p_cam).unwrap() - nalgebra::Vector2::new(cu, cv)).norm() < 1e-9,
+            "on the ROI centre's ray"
+        );
         let m = measure(&b, &cfg, &k, Some(&near[..1]), Some(&depth)).unwrap();
         assert_eq!(m.source, Source::DepthImage, "one LiDAR point is too few");
         assert!((m.p_cam.z - 2.5).abs() < 1e-9);
-        let pushed = measure(&b, &RoiConfig { surface_offset_m: 0.1, ..cfg.clone() }, &k, Some(&near), None).unwrap();
-        assert!(((pushed.p_cam - from_lidar.p_cam).norm() - 0.1).abs() < 1e-9, "pushed 0.1 m along the ray");
-        assert!((pushed.p_cam.coords.normalize() - from_lidar.p_cam.coords.normalize()).norm() < 1e-12);
+        let pushed =
+            measure(&b, &RoiConfig { surface_offset_m: 0.1, ..cfg.clone() }, &k, Some(&near), None)
+                .unwrap();
+        assert!(
+            ((pushed.p_cam - from_lidar.p_cam).norm() - 0.1).abs() < 1e-9,
+            "pushed 0.1 m along the ray"
+        );
+        assert!(
+            (pushed.p_cam.coords.normalize() - from_lidar.p_cam.coords.normalize()).norm() < 1e-12
+        );
         assert!(measure(&b, &cfg, &k, Some(&[]), None).is_none());
     }
 
@@ -326,17 +444,26 @@ mod tests {
         let k = k();
         let b = BBox { u0: 290.0, v0: 225.0, u1: 350.0, v1: 255.0 };
         let (cu, cv) = roi(&b, 0.25).center();
-        let wall: Vec<Point3<f64>> = (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv, 9.0)).collect();
-        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![5400; 640 * 480] };
+        let wall: Vec<Point3<f64>> =
+            (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv, 9.0)).collect();
+        let depth =
+            DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![5400; 640 * 480] };
         let cfg = RoiConfig::default();
         let m = measure(&b, &cfg, &k, Some(&wall), Some(&depth)).unwrap();
         assert_eq!(m.source, Source::DepthImage, "the wall's depth is refused");
         assert!((m.p_cam.z - 5.4).abs() < 1e-9);
         assert!(measure(&b, &cfg, &k, Some(&wall), None).is_none(), "nothing else to take");
         let far = DepthImage { depth_mm: vec![9000; 640 * 480], ..depth };
-        assert!(measure(&b, &cfg, &k, None, Some(&far)).is_none(), "the depth image's wall neither");
+        assert!(
+            measure(&b, &cfg, &k, None, Some(&far)).is_none(),
+            "the depth image's wall neither"
+        );
         let paper = RoiConfig { max_span_m: f64::INFINITY, ..cfg };
-        assert_eq!(measure(&b, &paper, &k, Some(&wall), None).map(|m| m.source), Some(Source::Lidar), "the paper takes it");
+        assert_eq!(
+            measure(&b, &paper, &k, Some(&wall), None).map(|m| m.source),
+            Some(Source::Lidar),
+            "the paper takes it"
+        );
     }
 
     #[test]
@@ -347,9 +474,12 @@ mod tests {
         let k = k();
         let b = BBox { u0: 304.0, v0: 232.0, u1: 336.0, v1: 248.0 };
         let (cu, cv) = roi(&b, 0.25).center();
-        let at = |z: f64, dv: f64| -> Vec<Point3<f64>> { (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv + dv, z)).collect() };
+        let at = |z: f64, dv: f64| -> Vec<Point3<f64>> {
+            (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv + dv, z)).collect()
+        };
         let points = [at(3.0, 0.5), at(10.0, -0.5)].concat();
-        let mut depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![10_000; 640 * 480] };
+        let mut depth =
+            DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![10_000; 640 * 480] };
         for v in 240..480 {
             depth.depth_mm[v * 640..(v + 1) * 640].fill(3000);
         }
@@ -358,11 +488,24 @@ mod tests {
         assert_eq!(m.source, Source::Lidar);
         assert!((m.p_cam.z - 10.0).abs() < 1e-9, "the drone behind the cone: {}", m.p_cam.z);
         let m = measure(&b, &cfg, &k, None, Some(&depth)).unwrap();
-        assert!((m.p_cam.z - 10.0).abs() < 0.05, "the depth image's drone past the cone: {}", m.p_cam.z);
-        assert!(measure(&b, &cfg, &k, Some(&at(3.0, 0.5)), None).is_none(), "the cone alone is not the drone");
+        assert!(
+            (m.p_cam.z - 10.0).abs() < 0.05,
+            "the depth image's drone past the cone: {}",
+            m.p_cam.z
+        );
+        assert!(
+            measure(&b, &cfg, &k, Some(&at(3.0, 0.5)), None).is_none(),
+            "the cone alone is not the drone"
+        );
         let paper = RoiConfig { min_span_m: 0.0, ..cfg.clone() };
-        assert!((measure(&b, &paper, &k, Some(&points), None).unwrap().p_cam.z - 3.0).abs() < 1e-9, "the paper takes the cone");
-        assert_eq!(RoiConfig { min_span_m: 0.9, ..cfg }.validate().unwrap_err().0, "roi.min_span_m");
+        assert!(
+            (measure(&b, &paper, &k, Some(&points), None).unwrap().p_cam.z - 3.0).abs() < 1e-9,
+            "the paper takes the cone"
+        );
+        assert_eq!(
+            RoiConfig { min_span_m: 0.9, ..cfg }.validate().unwrap_err().0,
+            "roi.min_span_m"
+        );
     }
 
     #[test]
@@ -372,8 +515,11 @@ mod tests {
         let k = k();
         let b = BBox { u0: 290.0, v0: 225.0, u1: 350.0, v1: 255.0 };
         let (cu, cv) = roi(&b, 0.25).center();
-        let at = |z: f64| -> Vec<Point3<f64>> { (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv, z)).collect() };
-        let depth = DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![5000; 640 * 480] };
+        let at = |z: f64| -> Vec<Point3<f64>> {
+            (0..6).map(|i| k.back_project(cu + i as f64 * 0.5, cv, z)).collect()
+        };
+        let depth =
+            DepthImage { stamp_s: 0.0, width: 640, height: 480, depth_mm: vec![5000; 640 * 480] };
         let cfg = RoiConfig::default();
         let m = measure(&b, &cfg, &k, Some(&at(5.5)), Some(&depth)).unwrap();
         assert_eq!((m.source, m.p_cam.z), (Source::DepthImage, 5.0));
@@ -381,13 +527,20 @@ mod tests {
         let m = measure(&b, &cfg, &k, Some(&at(5.1)), Some(&depth)).unwrap();
         assert_eq!(m.source, Source::Lidar);
         let paper = RoiConfig { check_lidar_with_image: false, ..cfg };
-        assert_eq!(measure(&b, &paper, &k, Some(&at(5.5)), Some(&depth)).map(|m| m.source), Some(Source::Lidar), "the paper takes the wall");
+        assert_eq!(
+            measure(&b, &paper, &k, Some(&at(5.5)), Some(&depth)).map(|m| m.source),
+            Some(Source::Lidar),
+            "the paper takes the wall"
+        );
     }
 
     #[test]
     fn a_box_centre_is_where_the_silhouette_seen_along_the_ray_is_centred() {
         // The F330's: propeller tips, GPS mast, leg feet.
-        let cfg = RoiConfig { outline: vec![[0.24, 0.0425], [0.04, 0.062], [0.085, -0.099]], ..Default::default() };
+        let cfg = RoiConfig {
+            outline: vec![[0.24, 0.0425], [0.04, 0.062], [0.085, -0.099]],
+            ..Default::default()
+        };
         let up = -Vector3::y();
         // Level: from the mast's top (6.2 cm) to the feet (−9.9 cm), 1.85 cm low, straight down.
         let level = cfg.box_centre_offset(&Vector3::new(0.0, 0.0, 4.0), &up);
@@ -398,7 +551,12 @@ mod tests {
         let below = cfg.box_centre_offset(&(ray * 5.0), &up);
         assert!(below.norm() < 0.003 && below.dot(&ray).abs() < 1e-12, "{below}");
         // No outline: the box's centre is the drone's, as the paper.
-        assert_eq!(RoiConfig::default().box_centre_offset(&Vector3::new(0.0, 0.0, 4.0), &up), Vector3::zeros());
-        assert!(RoiConfig { outline: vec![[0.1, f64::NAN]], ..Default::default() }.validate().is_err());
+        assert_eq!(
+            RoiConfig::default().box_centre_offset(&Vector3::new(0.0, 0.0, 4.0), &up),
+            Vector3::zeros()
+        );
+        assert!(
+            RoiConfig { outline: vec![[0.1, f64::NAN]], ..Default::default() }.validate().is_err()
+        );
     }
 }

@@ -7,7 +7,9 @@ use nalgebra::{Isometry3, Point3, Vector2};
 
 /// Pinhole intrinsics of the colour camera (OpenCV optical frame: x right, y down, z forward).
 /// Defaults: the D435i at 640×480 as the authors calibrated it.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraIntrinsics {
     /// Image width, pixels (default 640).
@@ -32,17 +34,30 @@ impl Default for CameraIntrinsics {
 
 impl CameraIntrinsics {
     /// The D435i colour stream at 640×480 as the authors used it.
-    pub const D435I_640X480: CameraIntrinsics =
-        CameraIntrinsics { width: 640, height: 480, fx: 607.505, fy: 607.673, cx: 319.462, cy: 240.815 };
+    pub const D435I_640X480: CameraIntrinsics = CameraIntrinsics {
+        width: 640,
+        height: 480,
+        fx: 607.505,
+        fy: 607.673,
+        cx: 319.462,
+        cy: 240.815,
+    };
 
     /// Pixel coordinates (u right, v down) of a point in the camera frame; None behind the camera.
     pub fn project(&self, p_cam: &Point3<f64>) -> Option<Vector2<f64>> {
-        (p_cam.z > 0.0).then(|| Vector2::new(self.fx * p_cam.x / p_cam.z + self.cx, self.fy * p_cam.y / p_cam.z + self.cy))
+        (p_cam.z > 0.0).then(|| {
+            Vector2::new(
+                self.fx * p_cam.x / p_cam.z + self.cx,
+                self.fy * p_cam.y / p_cam.z + self.cy,
+            )
+        })
     }
 
     /// Whether a point in the camera frame falls inside the image.
     pub fn sees(&self, p_cam: &Point3<f64>) -> bool {
-        self.project(p_cam).is_some_and(|uv| uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.width as f64 && uv.y < self.height as f64)
+        self.project(p_cam).is_some_and(|uv| {
+            uv.x >= 0.0 && uv.y >= 0.0 && uv.x < self.width as f64 && uv.y < self.height as f64
+        })
     }
 
     /// The point at depth z (m) seen at pixel (u, v).

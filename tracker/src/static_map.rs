@@ -41,14 +41,26 @@ pub struct StaticMapConfig {
 
 impl Default for StaticMapConfig {
     fn default() -> Self {
-        StaticMapConfig { enabled: true, voxel_m: 0.15, min_frames: 3, clear_m: 0.4, forget_m: 40.0, keep_s: 5.0 }
+        StaticMapConfig {
+            enabled: true,
+            voxel_m: 0.15,
+            min_frames: 3,
+            clear_m: 0.4,
+            forget_m: 40.0,
+            keep_s: 5.0,
+        }
     }
 }
 
 impl StaticMapConfig {
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        for (v, key, what) in [(self.voxel_m, "static_map.voxel_m", "distance"), (self.clear_m, "static_map.clear_m", "distance"), (self.forget_m, "static_map.forget_m", "distance"), (self.keep_s, "static_map.keep_s", "time")] {
+        for (v, key, what) in [
+            (self.voxel_m, "static_map.voxel_m", "distance"),
+            (self.clear_m, "static_map.clear_m", "distance"),
+            (self.forget_m, "static_map.forget_m", "distance"),
+            (self.keep_s, "static_map.keep_s", "time"),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err((key, format!("expected a positive {what}, found {v}")));
             }
@@ -104,7 +116,10 @@ type Block = [Cell; BLOCK_CELLS];
 /// The block holding a voxel, and the voxel's place in it (the shift floors negative indices too).
 fn block_of(k: &Voxel) -> (Voxel, usize) {
     let (b, m) = (BLOCK_BITS, BLOCK_MASK);
-    ((k.0 >> b, k.1 >> b, k.2 >> b), (((k.0 & m) << (2 * b)) | ((k.1 & m) << b) | (k.2 & m)) as usize)
+    (
+        (k.0 >> b, k.1 >> b, k.2 >> b),
+        (((k.0 & m) << (2 * b)) | ((k.1 & m) << b) | (k.2 & m)) as usize,
+    )
 }
 
 /// The voxel at place `i` of a block: `block_of`'s inverse.
@@ -129,7 +144,9 @@ impl Recent {
     /// A slot from three independent products (not the map's chained hash: this is asked for
     /// every return, the map only on a miss).
     fn slot(key: &Voxel) -> usize {
-        let h = (key.0 as u32).wrapping_mul(0x9E37_79B1) ^ (key.1 as u32).wrapping_mul(0x85EB_CA77) ^ (key.2 as u32).wrapping_mul(0xC2B2_AE3D);
+        let h = (key.0 as u32).wrapping_mul(0x9E37_79B1)
+            ^ (key.1 as u32).wrapping_mul(0x85EB_CA77)
+            ^ (key.2 as u32).wrapping_mul(0xC2B2_AE3D);
         (h >> (32 - RECENT.trailing_zeros())) as usize
     }
 
@@ -161,7 +178,14 @@ pub struct StaticMap {
 
 impl StaticMap {
     pub fn new(cfg: StaticMapConfig) -> Self {
-        StaticMap { per_m: 1.0 / cfg.voxel_m, cfg, index: VoxelMap::default(), blocks: Vec::new(), frame: 0, origin_s: None }
+        StaticMap {
+            per_m: 1.0 / cfg.voxel_m,
+            cfg,
+            index: VoxelMap::default(),
+            blocks: Vec::new(),
+            frame: 0,
+            origin_s: None,
+        }
     }
 
     /// Time `t_s` on the cells' clock.
@@ -206,7 +230,14 @@ impl StaticMap {
     /// Counts one frame's world points (with their places from `classify`, made before this
     /// frame changed the map) at time `t_s`, except those within `clear_m` of the track; forgets
     /// the voxels far from the sensor or long without a return now and then.
-    pub fn observe(&mut self, points: &[Point3<f64>], places: &[Place], track: &Point3<f64>, sensor: &Point3<f64>, t_s: f64) {
+    pub fn observe(
+        &mut self,
+        points: &[Point3<f64>],
+        places: &[Place],
+        track: &Point3<f64>,
+        sensor: &Point3<f64>,
+        t_s: f64,
+    ) {
         self.frame += 1;
         self.origin_s.get_or_insert(t_s);
         let (now, keep) = (self.clock(t_s), self.cfg.keep_s as f32);
@@ -243,13 +274,22 @@ impl StaticMap {
             self.blocks.retain_mut(|(key, block)| {
                 for (i, c) in block.iter_mut().enumerate() {
                     let k = voxel_in(key, i);
-                    if !c.fresh(now, keep) || (Point3::new(k.0 as f64 * v, k.1 as f64 * v, k.2 as f64 * v) - sensor).norm_squared() >= forget2 {
+                    if !c.fresh(now, keep)
+                        || (Point3::new(k.0 as f64 * v, k.1 as f64 * v, k.2 as f64 * v) - sensor)
+                            .norm_squared()
+                            >= forget2
+                    {
                         *c = Cell::default();
                     }
                 }
                 block.iter().any(|c| c.frames > 0)
             });
-            self.index = self.blocks.iter().enumerate().map(|(place, (key, _))| (*key, place as u32)).collect();
+            self.index = self
+                .blocks
+                .iter()
+                .enumerate()
+                .map(|(place, (key, _))| (*key, place as u32))
+                .collect();
         }
     }
 
@@ -268,18 +308,30 @@ mod tests {
     use super::*;
 
     fn wall(x0: f64) -> Vec<Point3<f64>> {
-        (0..20).flat_map(|i| (0..20).map(move |j| Point3::new(x0, -1.0 + 0.1 * i as f64, 0.1 * j as f64))).collect()
+        (0..20)
+            .flat_map(|i| {
+                (0..20).map(move |j| Point3::new(x0, -1.0 + 0.1 * i as f64, 0.1 * j as f64))
+            })
+            .collect()
     }
 
     #[test]
     fn a_wall_seen_in_a_few_frames_is_static_and_the_hovering_drone_never_is() {
         let mut m = StaticMap::new(StaticMapConfig::default());
         let drone = Point3::new(4.5, 0.0, 1.0);
-        let drone_points: Vec<Point3<f64>> = (0..10).map(|i| drone + nalgebra::Vector3::new(-0.1, 0.02 * i as f64 - 0.1, 0.0)).collect();
+        let drone_points: Vec<Point3<f64>> = (0..10)
+            .map(|i| drone + nalgebra::Vector3::new(-0.1, 0.02 * i as f64 - 0.1, 0.0))
+            .collect();
         for f in 0..100 {
             let mut frame = wall(5.0);
             frame.extend_from_slice(&drone_points);
-            m.observe(&frame, &m.classify(&frame, 0.0).0, &drone, &Point3::origin(), f as f64 * 0.02);
+            m.observe(
+                &frame,
+                &m.classify(&frame, 0.0).0,
+                &drone,
+                &Point3::origin(),
+                f as f64 * 0.02,
+            );
         }
         assert!(m.is_static(&Point3::new(5.0, 0.7, 1.5), 2.0), "the wall far from the track");
         assert!(!m.is_static(&drone_points[3], 2.0), "the drone's own returns");
@@ -287,7 +339,13 @@ mod tests {
         // Two frames are not enough.
         let mut young = StaticMap::new(StaticMapConfig::default());
         for f in 0..2 {
-            young.observe(&wall(5.0), &young.classify(&wall(5.0), 0.0).0, &drone, &Point3::origin(), f as f64 * 0.02);
+            young.observe(
+                &wall(5.0),
+                &young.classify(&wall(5.0), 0.0).0,
+                &drone,
+                &Point3::origin(),
+                f as f64 * 0.02,
+            );
         }
         assert!(!young.is_static(&Point3::new(5.0, 0.7, 1.5), 0.04));
     }
@@ -310,11 +368,23 @@ mod tests {
     fn voxels_far_from_the_sensor_are_forgotten() {
         let mut m = StaticMap::new(StaticMapConfig { forget_m: 10.0, ..Default::default() });
         for f in 0..256 {
-            m.observe(&wall(5.0), &m.classify(&wall(5.0), 0.0).0, &Point3::new(0.0, 0.0, -9.0), &Point3::origin(), f as f64 * 0.01);
+            m.observe(
+                &wall(5.0),
+                &m.classify(&wall(5.0), 0.0).0,
+                &Point3::new(0.0, 0.0, -9.0),
+                &Point3::origin(),
+                f as f64 * 0.01,
+            );
         }
         let before = m.len();
         for f in 0..256 {
-            m.observe(&[], &[], &Point3::origin(), &Point3::new(100.0, 0.0, 0.0), 2.56 + f as f64 * 0.01);
+            m.observe(
+                &[],
+                &[],
+                &Point3::origin(),
+                &Point3::new(100.0, 0.0, 0.0),
+                2.56 + f as f64 * 0.01,
+            );
         }
         assert!(before > 0 && m.is_empty(), "{before} voxels, then {}", m.len());
     }
@@ -333,9 +403,15 @@ mod tests {
             m.observe(&frame, &m.classify(&frame, 0.0).0, &far, &Point3::origin(), f as f64 * 0.02);
         }
         let now = 60.0;
-        assert!(m.is_static(&Point3::new(at(2999), 0.7, 1.5), now), "the wall where it is seen now");
+        assert!(
+            m.is_static(&Point3::new(at(2999), 0.7, 1.5), now),
+            "the wall where it is seen now"
+        );
         for x in [4.6, 4.8, 5.0] {
-            assert!(!m.is_static(&Point3::new(x, 0.7, 1.5), now), "where the wall was seen at {x} m");
+            assert!(
+                !m.is_static(&Point3::new(x, 0.7, 1.5), now),
+                "where the wall was seen at {x} m"
+            );
         }
         // Seen again after that long, a voxel needs its frames again.
         let back = wall(5.0);

@@ -50,7 +50,27 @@ mod tests {
 
     #[test]
     fn the_fast_floor_is_floor() {
-        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999999, -2.000001, 1e12, -1e12, 1e30, -1e30, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -2147483648.5, 2147483647.5, -9.3e18, 9.3e18] {
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999999,
+            -2.000001,
+            1e12,
+            -1e12,
+            1e30,
+            -1e30,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            -2147483648.5,
+            2147483647.5,
+            -9.3e18,
+            9.3e18,
+        ] {
             assert_eq!(floor_i32(x), x.floor() as i32, "{x}");
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
         }

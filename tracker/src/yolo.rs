@@ -61,7 +61,9 @@ fn triangle_taps(src: u32, dst: u32) -> Vec<(usize, Vec<f32>)> {
             let centre = (o as f32 + 0.5) * ratio;
             let left = ((centre - widen).floor() as i64).clamp(0, src as i64 - 1);
             let right = ((centre + widen).ceil() as i64).clamp(left + 1, src as i64);
-            let mut w: Vec<f32> = (left..right).map(|i| (1.0 - ((i as f32 - (centre - 0.5)) / widen).abs()).max(0.0)).collect();
+            let mut w: Vec<f32> = (left..right)
+                .map(|i| (1.0 - ((i as f32 - (centre - 0.5)) / widen).abs()).max(0.0))
+                .collect();
             let sum = w.iter().fold(0.0f32, |s, x| s + x);
             w.iter_mut().for_each(|x| *x /= sum);
             (left as usize, w)
@@ -100,8 +102,13 @@ fn resize_rgb(rgb: &[u8], w: u32, h: u32, nw: u32, nh: u32) -> Vec<u8> {
 /// The letterboxed input as CHW floats in [0, 1], with the scale and padding used.
 pub fn letterbox(img: &ColorImage, size: u32) -> (Vec<f32>, f64, (u32, u32)) {
     let s = size as f64 / img.width.max(img.height) as f64;
-    let (nw, nh) = (((img.width as f64) * s).round() as u32, ((img.height as f64) * s).round() as u32);
-    let resized = if (nw, nh) == (img.width, img.height) { img.rgb.clone() } else { resize_rgb(&img.rgb, img.width, img.height, nw, nh) };
+    let (nw, nh) =
+        (((img.width as f64) * s).round() as u32, ((img.height as f64) * s).round() as u32);
+    let resized = if (nw, nh) == (img.width, img.height) {
+        img.rgb.clone()
+    } else {
+        resize_rgb(&img.rgb, img.width, img.height, nw, nh)
+    };
     let (px, py) = ((size - nw) / 2, (size - nh) / 2);
     let plane = (size * size) as usize;
     let mut chw = vec![114.0 / 255.0; 3 * plane];
@@ -135,7 +142,10 @@ impl YoloDetector {
             return Err(format!("input size {}: expected a multiple of 32", cfg.input_size));
         }
         if !model.is_file() {
-            return Err(format!("{}: detector model not found (an .onnx file from models/train.py)", model.display()));
+            return Err(format!(
+                "{}: detector model not found (an .onnx file from models/train.py)",
+                model.display()
+            ));
         }
         let env = environment(library)?;
         let session = Session::builder(env)
@@ -150,9 +160,14 @@ impl YoloDetector {
     /// The graph's rows (score, cx, cy, w, h) for a CHW input of side `size`.
     pub fn raw(&mut self, chw: &[f32], size: u32) -> Result<Vec<[f32; 5]>, String> {
         let shape = [1usize, 3, size as usize, size as usize];
-        let input = TensorRef::from_array_view((shape, chw)).map_err(|e| format!("input tensor: {e}"))?;
-        let outputs = self.session.run(ort::inputs![input]).map_err(|e| format!("running the detector: {e}"))?;
-        let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(|e| format!("detector output: {e}"))?;
+        let input =
+            TensorRef::from_array_view((shape, chw)).map_err(|e| format!("input tensor: {e}"))?;
+        let outputs = self
+            .session
+            .run(ort::inputs![input])
+            .map_err(|e| format!("running the detector: {e}"))?;
+        let (shape, data) =
+            outputs[0].try_extract_tensor::<f32>().map_err(|e| format!("detector output: {e}"))?;
         if shape.len() != 3 || shape[2] != 5 {
             return Err(format!("detector output shape {shape:?}: expected [1, N, 5]"));
         }
@@ -169,10 +184,24 @@ impl YoloDetector {
             .iter()
             .filter(|r| r[0] as f64 >= self.cfg.score_floor)
             .filter_map(|r| {
-                let (cx, cy, bw, bh) = ((r[1] as f64 - px as f64) / s, (r[2] as f64 - py as f64) / s, r[3] as f64 / s, r[4] as f64 / s);
+                let (cx, cy, bw, bh) = (
+                    (r[1] as f64 - px as f64) / s,
+                    (r[2] as f64 - py as f64) / s,
+                    r[3] as f64 / s,
+                    r[4] as f64 / s,
+                );
                 // Pixel edges to pixel centres: shift by half a pixel.
-                let b = BBox { u0: (cx - bw / 2.0 - 0.5).max(0.0), v0: (cy - bh / 2.0 - 0.5).max(0.0), u1: (cx + bw / 2.0 - 0.5).min(w), v1: (cy + bh / 2.0 - 0.5).min(h) };
-                (b.u1 > b.u0 && b.v1 > b.v0).then_some(Detection { class: Class::Uav, confidence: r[0] as f64, bbox: b })
+                let b = BBox {
+                    u0: (cx - bw / 2.0 - 0.5).max(0.0),
+                    v0: (cy - bh / 2.0 - 0.5).max(0.0),
+                    u1: (cx + bw / 2.0 - 0.5).min(w),
+                    v1: (cy + bh / 2.0 - 0.5).min(h),
+                };
+                (b.u1 > b.u0 && b.v1 > b.v0).then_some(Detection {
+                    class: Class::Uav,
+                    confidence: r[0] as f64,
+                    bbox: b,
+                })
             })
             .collect();
         Ok(nms(dets, self.cfg.nms_iou))
@@ -192,20 +221,31 @@ mod tests {
     use super::*;
 
     fn det(confidence: f64, u0: f64) -> Detection {
-        Detection { class: Class::Uav, confidence, bbox: BBox { u0, v0: 0.0, u1: u0 + 10.0, v1: 10.0 } }
+        Detection {
+            class: Class::Uav,
+            confidence,
+            bbox: BBox { u0, v0: 0.0, u1: u0 + 10.0, v1: 10.0 },
+        }
     }
 
     #[test]
     fn resize_matches_the_image_crates_triangle_filter_bit_for_bit() {
         let mut state = 7u32;
-        for (w, h, nw, nh) in [(640, 480, 416, 312), (640, 480, 320, 240), (97, 61, 50, 31), (30, 20, 45, 33)] {
+        for (w, h, nw, nh) in
+            [(640, 480, 416, 312), (640, 480, 320, 240), (97, 61, 50, 31), (30, 20, 45, 33)]
+        {
             let rgb: Vec<u8> = (0..w * h * 3)
                 .map(|_| {
                     state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
                     (state >> 24) as u8
                 })
                 .collect();
-            let theirs = image::imageops::resize(&image::RgbImage::from_raw(w, h, rgb.clone()).unwrap(), nw, nh, image::imageops::FilterType::Triangle);
+            let theirs = image::imageops::resize(
+                &image::RgbImage::from_raw(w, h, rgb.clone()).unwrap(),
+                nw,
+                nh,
+                image::imageops::FilterType::Triangle,
+            );
             assert!(resize_rgb(&rgb, w, h, nw, nh) == theirs.into_raw(), "{w}x{h} to {nw}x{nh}");
         }
     }
@@ -219,7 +259,8 @@ mod tests {
 
     #[test]
     fn letterbox_centres_the_image_on_grey() {
-        let img = ColorImage { stamp_s: 0.0, width: 640, height: 480, rgb: vec![255; 640 * 480 * 3] };
+        let img =
+            ColorImage { stamp_s: 0.0, width: 640, height: 480, rgb: vec![255; 640 * 480 * 3] };
         let (chw, s, (px, py)) = letterbox(&img, 416);
         assert_eq!((s, px, py), (0.65, 0, 52));
         let at = |c: usize, x: u32, y: u32| chw[c * 416 * 416 + (y * 416 + x) as usize];
@@ -229,8 +270,23 @@ mod tests {
 
     #[test]
     fn a_missing_model_is_an_error_not_a_panic() {
-        let e = YoloDetector::load(Path::new("/nonexistent/model.onnx"), Path::new("/nonexistent/lib.so"), YoloConfig::default()).err().unwrap();
+        let e = YoloDetector::load(
+            Path::new("/nonexistent/model.onnx"),
+            Path::new("/nonexistent/lib.so"),
+            YoloConfig::default(),
+        )
+        .err()
+        .unwrap();
         assert!(e.contains("model.onnx") && e.contains("not found"), "{e}");
-        assert!(YoloDetector::load(Path::new("x.onnx"), Path::new("y.so"), YoloConfig { input_size: 100, ..Default::default() }).err().unwrap().contains("multiple of 32"));
+        assert!(
+            YoloDetector::load(
+                Path::new("x.onnx"),
+                Path::new("y.so"),
+                YoloConfig { input_size: 100, ..Default::default() }
+            )
+            .err()
+            .unwrap()
+            .contains("multiple of 32")
+        );
     }
 }

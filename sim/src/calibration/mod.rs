@@ -2,7 +2,9 @@
 //! `[calibration]` table in front of the sensor head; while it is still the Avia's scans are
 //! accumulated and the D435i takes one colour image; the tracker's calibration finds the corners
 //! in both and solves T_cam_lidar, scored against the true extrinsic.
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
+};
 use serde::Serialize;
 use tracker::calibration::{BoardView, image_corners, lidar_corners, solve};
 
@@ -55,16 +57,25 @@ fn rpy(deg: &[f64; 3]) -> UnitQuaternion<f64> {
 /// The board facing the sensor: its normal (z) back toward the head (−x), its width (x) to the
 /// head's right (−y) and its height (y) up (z).
 fn facing() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[-Vector3::y(), Vector3::z(), -Vector3::x()])))
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
+        &[-Vector3::y(), Vector3::z(), -Vector3::x()],
+    )))
 }
 
 /// (rotation error in degrees, translation error in metres) of `t` against `truth`.
 pub fn errors(t: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f64) {
-    ((t.rotation * truth.rotation.inverse()).angle().to_degrees(), (t.translation.vector - truth.translation.vector).norm())
+    (
+        (t.rotation * truth.rotation.inverse()).angle().to_degrees(),
+        (t.translation.vector - truth.translation.vector).norm(),
+    )
 }
 
 pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
-    let cfg = sc.cfg.calibration.as_ref().ok_or_else(|| sc.err("calibration", "table required by `tandem calibrate`"))?;
+    let cfg = sc
+        .cfg
+        .calibration
+        .as_ref()
+        .ok_or_else(|| sc.err("calibration", "table required by `tandem calibrate`"))?;
     let mut sim = Simulation::new(sc)?;
     let board = sim.world.mocap(names::CALIBRATION_BOARD)?;
     let mounts = sim.world.sensor_mounts()?;
@@ -81,7 +92,10 @@ pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
     let mut views = Vec::new();
     let mut reports = Vec::new();
     for (index, pose) in cfg.poses.iter().enumerate() {
-        let t_head_board = Isometry3::from_parts(Translation3::from(Vector3::from(pose.at)), facing() * rpy(&pose.rpy_deg));
+        let t_head_board = Isometry3::from_parts(
+            Translation3::from(Vector3::from(pose.at)),
+            facing() * rpy(&pose.rpy_deg),
+        );
         let t_world_board = head * t_head_board;
         sim.world.set_mocap_pose(board, &t_world_board.translation.vector, &t_world_board.rotation);
         for _ in 0..(cfg.settle_s / dt).round() as u64 {
@@ -92,39 +106,94 @@ pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
         let mut points: Vec<Point3<f64>> = Vec::new();
         for _ in 0..(cfg.hold_s / dt).round() as u64 {
             sim.step()?;
-            if let Some(f) = sim.last_lidar().filter(|f| f.cloud.stamp_s > last_stamp && f.cloud.stamp_s >= hold_from) {
+            if let Some(f) = sim
+                .last_lidar()
+                .filter(|f| f.cloud.stamp_s > last_stamp && f.cloud.stamp_s >= hold_from)
+            {
                 last_stamp = f.cloud.stamp_s;
-                points.extend(f.cloud.points.iter().map(|p| Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64)));
+                points.extend(
+                    f.cloud
+                        .points
+                        .iter()
+                        .map(|p| Point3::new(p.p.x as f64, p.p.y as f64, p.p.z as f64)),
+                );
             }
         }
         let frame = camera.capture(&sim.world, sim.time(), &(head * mounts.head_cam))?;
         // The true corners, to report each detector's own error.
-        let true_corners: Vec<Point3<f64>> = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)].iter().map(|(sx, sy)| t_head_board * Point3::new(sx * w / 2.0, sy * h / 2.0, 0.0)).map(|p| mounts.head_lidar.inverse() * p).collect();
-        let mut report = PoseReport { index, used: false, rejected: None, residual_px: None, image_corners_px: None, lidar_board_points: None, lidar_corner_error_m: None, image_corner_error_px: None };
-        let image = image_corners::board_corners(&frame.color, cfg.min_board_pixels).map_err(|e| format!("image: {e}"));
+        let true_corners: Vec<Point3<f64>> = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+            .iter()
+            .map(|(sx, sy)| t_head_board * Point3::new(sx * w / 2.0, sy * h / 2.0, 0.0))
+            .map(|p| mounts.head_lidar.inverse() * p)
+            .collect();
+        let mut report = PoseReport {
+            index,
+            used: false,
+            rejected: None,
+            residual_px: None,
+            image_corners_px: None,
+            lidar_board_points: None,
+            lidar_corner_error_m: None,
+            image_corner_error_px: None,
+        };
+        let image = image_corners::board_corners(&frame.color, cfg.min_board_pixels)
+            .map_err(|e| format!("image: {e}"));
         if let Ok(c) = &image {
             report.image_corners_px = Some(c.map(|v| [v.x, v.y]));
-            let projected: Vec<Vector2<f64>> = true_corners.iter().filter_map(|p| k.project(&(truth * p))).collect();
-            report.image_corner_error_px = Some(c.iter().map(|v| projected.iter().map(|t| (v - t).norm()).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max));
+            let projected: Vec<Vector2<f64>> =
+                true_corners.iter().filter_map(|p| k.project(&(truth * p))).collect();
+            report.image_corner_error_px = Some(
+                c.iter()
+                    .map(|v| projected.iter().map(|t| (v - t).norm()).fold(f64::INFINITY, f64::min))
+                    .fold(0.0, f64::max),
+            );
         }
-        let lidar = lidar_corners::board_corners(&points, w, h).map_err(|e| format!("LiDAR ({} points accumulated): {e}", points.len()));
+        let lidar = lidar_corners::board_corners(&points, w, h)
+            .map_err(|e| format!("LiDAR ({} points accumulated): {e}", points.len()));
         if let Ok(b) = &lidar {
             report.lidar_board_points = Some(b.points);
-            report.lidar_corner_error_m = Some(b.corners.iter().map(|c| true_corners.iter().map(|t| (c - t).norm()).fold(f64::INFINITY, f64::min)).fold(0.0, f64::max));
+            report.lidar_corner_error_m = Some(
+                b.corners
+                    .iter()
+                    .map(|c| {
+                        true_corners.iter().map(|t| (c - t).norm()).fold(f64::INFINITY, f64::min)
+                    })
+                    .fold(0.0, f64::max),
+            );
         }
         match (image, lidar) {
-            (Ok(image), Ok(lidar)) => views.push((index, BoardView { image, lidar: lidar.corners })),
+            (Ok(image), Ok(lidar)) => {
+                views.push((index, BoardView { image, lidar: lidar.corners }))
+            }
             (Err(e), _) | (_, Err(e)) => report.rejected = Some(e),
         }
         reports.push(report);
     }
 
-    let guess = Isometry3::from_parts(Translation3::from(Vector3::from(cfg.guess_translation_error_m)), rpy(&cfg.guess_rotation_error_deg)) * truth;
+    let guess = Isometry3::from_parts(
+        Translation3::from(Vector3::from(cfg.guess_translation_error_m)),
+        rpy(&cfg.guess_rotation_error_deg),
+    ) * truth;
     let only: Vec<BoardView> = views.iter().map(|(_, v)| v.clone()).collect();
-    let solution = solve(&k, &only, (cfg.initial == Initial::Guess).then_some(&guess)).ok_or_else(|| Error::Simulation {
-        time_s: sim.time(),
-        msg: format!("calibration needs at least two usable board poses; {} of {} were usable ({})", only.len(), cfg.poses.len(), reports.iter().filter_map(|r| r.rejected.as_ref().map(|e| format!("pose {}: {e}", r.index))).collect::<Vec<_>>().join("; ")),
-    })?;
+    let solution =
+        solve(&k, &only, (cfg.initial == Initial::Guess).then_some(&guess)).ok_or_else(|| {
+            Error::Simulation {
+                time_s: sim.time(),
+                msg: format!(
+                    "calibration needs at least two usable board poses; {} of {} were usable ({})",
+                    only.len(),
+                    cfg.poses.len(),
+                    reports
+                        .iter()
+                        .filter_map(|r| r
+                            .rejected
+                            .as_ref()
+                            .map(|e| format!("pose {}: {e}", r.index)))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                ),
+            }
+        })?;
     for ((index, _), result) in views.iter().zip(&solution.per_view) {
         let r = &mut reports[*index];
         match result {

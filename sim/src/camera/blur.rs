@@ -19,7 +19,14 @@ pub struct Motion {
 }
 
 /// Blurs the RGB image `rgb` (camera z `z_m`, 0: sky) over `exposure_s`.
-pub fn blur(rgb: &mut [u8], z_m: &[f32], k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>, motion: &Motion, exposure_s: f64) {
+pub fn blur(
+    rgb: &mut [u8],
+    z_m: &[f32],
+    k: &CameraIntrinsics,
+    t_world_cam: &Isometry3<f64>,
+    motion: &Motion,
+    exposure_s: f64,
+) {
     let (w, h) = (k.width as usize, k.height as usize);
     let cam_from_world = t_world_cam.inverse();
     let eye = t_world_cam.translation.vector;
@@ -36,8 +43,13 @@ pub fn blur(rgb: &mut [u8], z_m: &[f32], k: &CameraIntrinsics, t_world_cam: &Iso
             let p = t_world_cam * p_cam;
             let rel = p.coords - motion.drone.p_world;
             let on_drone = z_m[v * w + u] > 0.0 && rel.norm() < motion.drone_radius_m;
-            let v_point = if on_drone { motion.drone.v_world + w_drone.cross(&rel) } else { Vector3::zeros() };
-            let v_rel = cam_from_world.rotation * (v_point - motion.camera_v - motion.camera_w.cross(&(p.coords - eye)));
+            let v_point = if on_drone {
+                motion.drone.v_world + w_drone.cross(&rel)
+            } else {
+                Vector3::zeros()
+            };
+            let v_rel = cam_from_world.rotation
+                * (v_point - motion.camera_v - motion.camera_w.cross(&(p.coords - eye)));
             let du = k.fx * (v_rel.x * z - p_cam.x * v_rel.z) / (z * z) * exposure_s;
             let dv = k.fy * (v_rel.y * z - p_cam.y * v_rel.z) / (z * z) * exposure_s;
             flow[v * w + u] = (du as f32, dv as f32, on_drone);
@@ -46,7 +58,8 @@ pub fn blur(rgb: &mut [u8], z_m: &[f32], k: &CameraIntrinsics, t_world_cam: &Iso
     let sharp = rgb.to_vec();
     let at = |x: f32, y: f32| -> Option<usize> {
         let (xi, yi) = (x.round() as i64, y.round() as i64);
-        (xi >= 0 && yi >= 0 && xi < w as i64 && yi < h as i64).then(|| yi as usize * w + xi as usize)
+        (xi >= 0 && yi >= 0 && xi < w as i64 && yi < h as i64)
+            .then(|| yi as usize * w + xi as usize)
     };
     let taps = |du: f32, dv: f32| (du.hypot(dv).ceil() as usize + 1).min(33);
     // The scene: averaged along its own motion, drone pixels left out.
@@ -93,7 +106,8 @@ pub fn blur(rgb: &mut [u8], z_m: &[f32], k: &CameraIntrinsics, t_world_cam: &Iso
         };
         for c in 0..3 {
             let front = if cover > 0.0 { acc[c] / cover } else { 0.0 };
-            rgb[i * 3 + c] = (alpha * front + (1.0 - alpha) * behind[c]).round().clamp(0.0, 255.0) as u8;
+            rgb[i * 3 + c] =
+                (alpha * front + (1.0 - alpha) * behind[c]).round().clamp(0.0, 255.0) as u8;
         }
     }
 }
@@ -106,7 +120,8 @@ mod tests {
     /// A white 20 px square 2 m out (the "drone", centred on the optical axis) before a black
     /// wall 6 m out, 200 × 100 pixels, f = 400.
     fn square() -> (Vec<u8>, Vec<f32>, CameraIntrinsics) {
-        let k = CameraIntrinsics { width: 200, height: 100, fx: 400.0, fy: 400.0, cx: 99.5, cy: 49.5 };
+        let k =
+            CameraIntrinsics { width: 200, height: 100, fx: 400.0, fy: 400.0, cx: 99.5, cy: 49.5 };
         let (mut rgb, mut z) = (vec![0u8; 200 * 100 * 3], vec![6.0f32; 200 * 100]);
         for v in 40..60 {
             for u in 90..110 {
@@ -118,7 +133,12 @@ mod tests {
     }
 
     fn drone(v: Vector3<f64>) -> RigidState {
-        RigidState { p_world: Vector3::new(0.0, 0.0, 2.0), q_world_body: UnitQuaternion::identity(), v_world: v, w_body: Vector3::zeros() }
+        RigidState {
+            p_world: Vector3::new(0.0, 0.0, 2.0),
+            q_world_body: UnitQuaternion::identity(),
+            v_world: v,
+            w_body: Vector3::zeros(),
+        }
     }
 
     /// Columns of row 50 brighter than `level`.
@@ -132,12 +152,39 @@ mod tests {
         // The camera frame is the world frame; the drone moves 2 m/s along x: 400·2·0.02/2 = 8 px.
         let at_rest = Isometry3::identity();
         let mut rgb = sharp.clone();
-        blur(&mut rgb, &z, &k, &at_rest, &Motion { camera_v: Vector3::zeros(), camera_w: Vector3::zeros(), drone: drone(Vector3::new(2.0, 0.0, 0.0)), drone_radius_m: 0.3 }, 0.02);
+        blur(
+            &mut rgb,
+            &z,
+            &k,
+            &at_rest,
+            &Motion {
+                camera_v: Vector3::zeros(),
+                camera_w: Vector3::zeros(),
+                drone: drone(Vector3::new(2.0, 0.0, 0.0)),
+                drone_radius_m: 0.3,
+            },
+            0.02,
+        );
         let touched = lit(&rgb, 0);
         assert_eq!((touched[0], *touched.last().unwrap()), (86, 113), "smeared 4 px each way");
-        assert!(rgb[(50 * 200 + 86) * 3] < 60 && rgb[(50 * 200 + 100) * 3] == 255, "the smear fades at its ends, the middle stays covered");
+        assert!(
+            rgb[(50 * 200 + 86) * 3] < 60 && rgb[(50 * 200 + 100) * 3] == 255,
+            "the smear fades at its ends, the middle stays covered"
+        );
         let mut still = sharp.clone();
-        blur(&mut still, &z, &k, &at_rest, &Motion { camera_v: Vector3::zeros(), camera_w: Vector3::zeros(), drone: drone(Vector3::zeros()), drone_radius_m: 0.3 }, 0.02);
+        blur(
+            &mut still,
+            &z,
+            &k,
+            &at_rest,
+            &Motion {
+                camera_v: Vector3::zeros(),
+                camera_w: Vector3::zeros(),
+                drone: drone(Vector3::zeros()),
+                drone_radius_m: 0.3,
+            },
+            0.02,
+        );
         assert_eq!(still, sharp);
     }
 
@@ -146,7 +193,19 @@ mod tests {
         let (sharp, z, k) = square();
         let mut rgb = sharp.clone();
         // Turning 1 rad/s about the vertical (the optical y axis) for 20 ms: 400·0.02 = 8 px.
-        blur(&mut rgb, &z, &k, &Isometry3::identity(), &Motion { camera_v: Vector3::zeros(), camera_w: Vector3::new(0.0, 1.0, 0.0), drone: drone(Vector3::zeros()), drone_radius_m: 0.0 }, 0.02);
+        blur(
+            &mut rgb,
+            &z,
+            &k,
+            &Isometry3::identity(),
+            &Motion {
+                camera_v: Vector3::zeros(),
+                camera_w: Vector3::new(0.0, 1.0, 0.0),
+                drone: drone(Vector3::zeros()),
+                drone_radius_m: 0.0,
+            },
+            0.02,
+        );
         let touched = lit(&rgb, 0);
         assert_eq!(*touched.last().unwrap() - touched[0], 19 + 8, "{touched:?}");
     }

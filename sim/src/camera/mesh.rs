@@ -84,7 +84,11 @@ impl Mesh {
         let n = segments(r);
         for k in 0..=n {
             let ph = k as f64 / n as f64 * std::f64::consts::TAU;
-            self.vertex([r * ph.cos(), r * ph.sin(), z], [0.0, 0.0, up], [0.5 + 0.5 * ph.cos(), 0.5 + 0.5 * ph.sin()]);
+            self.vertex(
+                [r * ph.cos(), r * ph.sin(), z],
+                [0.0, 0.0, up],
+                [0.5 + 0.5 * ph.cos(), 0.5 + 0.5 * ph.sin()],
+            );
         }
         for k in 0..n as u32 {
             self.indices.extend_from_slice(&[centre, base + k, base + k + 1]);
@@ -117,10 +121,15 @@ impl Mesh {
         match model.geom_type()[g] {
             MjtGeomBase::mjGEOM_PLANE => {
                 // An unbounded plane (size 0) is drawn 500 m wide.
-                let (hx, hy) = (if s[0] > 0.0 { s[0] } else { 250.0 }, if s[1] > 0.0 { s[1] } else { 250.0 });
+                let (hx, hy) =
+                    (if s[0] > 0.0 { s[0] } else { 250.0 }, if s[1] > 0.0 { s[1] } else { 250.0 });
                 let base = m.vertices.len() as u32;
                 for (x, y) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
-                    m.vertex([x * hx, y * hy, 0.0], [0.0, 0.0, 1.0], [(x + 1.0) / 2.0, (y + 1.0) / 2.0]);
+                    m.vertex(
+                        [x * hx, y * hy, 0.0],
+                        [0.0, 0.0, 1.0],
+                        [(x + 1.0) / 2.0, (y + 1.0) / 2.0],
+                    );
                 }
                 m.quad(base, base + 1, base + 2, base + 3);
             }
@@ -139,12 +148,24 @@ impl Mesh {
             MjtGeomBase::mjGEOM_BOX => m.boxed([s[0], s[1], s[2]]),
             MjtGeomBase::mjGEOM_MESH => {
                 let id = model.geom_dataid()[g] as usize;
-                let (va, fa, fnum) = (model.mesh_vertadr()[id] as usize, model.mesh_faceadr()[id] as usize, model.mesh_facenum()[id] as usize);
+                let (va, fa, fnum) = (
+                    model.mesh_vertadr()[id] as usize,
+                    model.mesh_faceadr()[id] as usize,
+                    model.mesh_facenum()[id] as usize,
+                );
                 let vert = &model.mesh_vert()[va..];
                 for f in &model.mesh_face()[fa..fa + fnum] {
-                    let p: Vec<[f64; 3]> = f.iter().map(|&i| vert[i as usize].map(|x| x as f64)).collect();
-                    let (e1, e2) = ([p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]], [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]]);
-                    let n = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+                    let p: Vec<[f64; 3]> =
+                        f.iter().map(|&i| vert[i as usize].map(|x| x as f64)).collect();
+                    let (e1, e2) = (
+                        [p[1][0] - p[0][0], p[1][1] - p[0][1], p[1][2] - p[0][2]],
+                        [p[2][0] - p[0][0], p[2][1] - p[0][1], p[2][2] - p[0][2]],
+                    );
+                    let n = [
+                        e1[1] * e2[2] - e1[2] * e2[1],
+                        e1[2] * e2[0] - e1[0] * e2[2],
+                        e1[0] * e2[1] - e1[1] * e2[0],
+                    ];
                     let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt().max(1e-12);
                     let n = n.map(|x| x / l);
                     let ids: Vec<u32> = p.iter().map(|q| m.vertex(*q, n, [q[0], q[1]])).collect();

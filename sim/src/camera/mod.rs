@@ -64,7 +64,16 @@ pub struct DepthModel {
 
 impl Default for DepthModel {
     fn default() -> Self {
-        DepthModel { model: DepthKind::Noise, subpixel: 0.08, baseline_m: 0.05, depth_focal_px: 382.7, min_range_m: 0.3, max_range_m: 10.0, edge_jump: 0.05, edge_dropout: 0.5 }
+        DepthModel {
+            model: DepthKind::Noise,
+            subpixel: 0.08,
+            baseline_m: 0.05,
+            depth_focal_px: 382.7,
+            min_range_m: 0.3,
+            max_range_m: 10.0,
+            edge_jump: 0.05,
+            edge_dropout: 0.5,
+        }
     }
 }
 
@@ -81,7 +90,17 @@ impl DepthModel {
 
     /// True camera z as a depth image within the range limits, without error (`ideal`).
     pub fn exact(&self, z_true: &[f32]) -> Vec<u16> {
-        z_true.iter().map(|&z| z as f64).map(|z| if z > 0.0 && z >= self.min_range_m && z <= self.max_range_m { (z * 1000.0).round().clamp(1.0, 65535.0) as u16 } else { 0 }).collect()
+        z_true
+            .iter()
+            .map(|&z| z as f64)
+            .map(|z| {
+                if z > 0.0 && z >= self.min_range_m && z <= self.max_range_m {
+                    (z * 1000.0).round().clamp(1.0, 65535.0) as u16
+                } else {
+                    0
+                }
+            })
+            .collect()
     }
 
     /// Turns true camera z (m, 0 = nothing) into a D435i depth image (mm, 0 = no data). Rows are
@@ -92,23 +111,30 @@ impl DepthModel {
         let frame_seed: u64 = rng.random();
         let mut out = vec![0u16; w * h];
         out.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
-            let mut rng = ChaCha8Rng::seed_from_u64(frame_seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                frame_seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
             for (u, px) in row.iter_mut().enumerate() {
                 let z = z_true[v * w + u] as f64;
                 // Draw the noise for every pixel so the stream does not depend on the scene.
                 let n: f64 = StandardNormal.sample(&mut rng);
                 let drop = rng.random::<f64>() < self.edge_dropout;
-                if z <= 0.0 || z < self.min_range_m || z > self.max_range_m || (u as f64) < self.invalid_band_px(z) {
+                if z <= 0.0
+                    || z < self.min_range_m
+                    || z > self.max_range_m
+                    || (u as f64) < self.invalid_band_px(z)
+                {
                     continue;
                 }
-                let on_edge = [(0isize, -1isize), (0, 1), (-1, 0), (1, 0)].iter().any(|(du, dv)| {
-                    let (nu, nv) = (u as isize + du, v as isize + dv);
-                    if nu < 0 || nv < 0 || nu >= w as isize || nv >= h as isize {
-                        return false;
-                    }
-                    let zn = z_true[nv as usize * w + nu as usize] as f64;
-                    zn <= 0.0 || (zn - z).abs() > self.edge_jump * z
-                });
+                let on_edge =
+                    [(0isize, -1isize), (0, 1), (-1, 0), (1, 0)].iter().any(|(du, dv)| {
+                        let (nu, nv) = (u as isize + du, v as isize + dv);
+                        if nu < 0 || nv < 0 || nu >= w as isize || nv >= h as isize {
+                            return false;
+                        }
+                        let zn = z_true[nv as usize * w + nu as usize] as f64;
+                        zn <= 0.0 || (zn - z).abs() > self.edge_jump * z
+                    });
                 if on_edge && drop {
                     continue;
                 }
@@ -141,31 +167,84 @@ pub struct CameraSpec {
 impl CameraSpec {
     /// The first value out of range, as (key within `[camera]`, what is expected).
     pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
-        let check = |ok: bool, key: &'static str, msg: &str| if ok { Ok(()) } else { Err((key, msg.to_string())) };
+        let check = |ok: bool, key: &'static str, msg: &str| {
+            if ok { Ok(()) } else { Err((key, msg.to_string())) }
+        };
         let (k, d) = (&self.intrinsics, &self.depth);
         check((16..=4096).contains(&k.width), "intrinsics.width", "expected 16 to 4096 pixels")?;
         check((16..=4096).contains(&k.height), "intrinsics.height", "expected 16 to 4096 pixels")?;
         check(k.fx.is_finite() && k.fx > 0.0, "intrinsics.fx", "expected a positive focal length")?;
         check(k.fy.is_finite() && k.fy > 0.0, "intrinsics.fy", "expected a positive focal length")?;
-        check(k.cx.is_finite() && k.cx >= 0.0 && k.cx < k.width as f64, "intrinsics.cx", "expected a column inside the image")?;
-        check(k.cy.is_finite() && k.cy >= 0.0 && k.cy < k.height as f64, "intrinsics.cy", "expected a row inside the image")?;
-        check(self.rate_hz.is_finite() && (1.0..=90.0).contains(&self.rate_hz), "rate_hz", "expected 1 to 90 Hz")?;
-        check(d.subpixel.is_finite() && d.subpixel >= 0.0, "depth.subpixel", "expected a non-negative number")?;
-        check(d.baseline_m.is_finite() && d.baseline_m > 0.0, "depth.baseline_m", "expected a positive length")?;
-        check(d.depth_focal_px.is_finite() && d.depth_focal_px > 0.0, "depth.depth_focal_px", "expected a positive focal length")?;
-        check(d.min_range_m.is_finite() && d.min_range_m >= 0.0, "depth.min_range_m", "expected a non-negative range")?;
-        check(d.max_range_m.is_finite() && d.max_range_m > d.min_range_m && d.max_range_m <= 65.0, "depth.max_range_m", "expected a range above min_range_m, at most 65 m (z16 mm)")?;
-        check(d.edge_jump.is_finite() && d.edge_jump > 0.0, "depth.edge_jump", "expected a positive fraction")?;
-        check((0.0..=1.0).contains(&d.edge_dropout), "depth.edge_dropout", "expected a probability in [0, 1]")?;
+        check(
+            k.cx.is_finite() && k.cx >= 0.0 && k.cx < k.width as f64,
+            "intrinsics.cx",
+            "expected a column inside the image",
+        )?;
+        check(
+            k.cy.is_finite() && k.cy >= 0.0 && k.cy < k.height as f64,
+            "intrinsics.cy",
+            "expected a row inside the image",
+        )?;
+        check(
+            self.rate_hz.is_finite() && (1.0..=90.0).contains(&self.rate_hz),
+            "rate_hz",
+            "expected 1 to 90 Hz",
+        )?;
+        check(
+            d.subpixel.is_finite() && d.subpixel >= 0.0,
+            "depth.subpixel",
+            "expected a non-negative number",
+        )?;
+        check(
+            d.baseline_m.is_finite() && d.baseline_m > 0.0,
+            "depth.baseline_m",
+            "expected a positive length",
+        )?;
+        check(
+            d.depth_focal_px.is_finite() && d.depth_focal_px > 0.0,
+            "depth.depth_focal_px",
+            "expected a positive focal length",
+        )?;
+        check(
+            d.min_range_m.is_finite() && d.min_range_m >= 0.0,
+            "depth.min_range_m",
+            "expected a non-negative range",
+        )?;
+        check(
+            d.max_range_m.is_finite() && d.max_range_m > d.min_range_m && d.max_range_m <= 65.0,
+            "depth.max_range_m",
+            "expected a range above min_range_m, at most 65 m (z16 mm)",
+        )?;
+        check(
+            d.edge_jump.is_finite() && d.edge_jump > 0.0,
+            "depth.edge_jump",
+            "expected a positive fraction",
+        )?;
+        check(
+            (0.0..=1.0).contains(&d.edge_dropout),
+            "depth.edge_dropout",
+            "expected a probability in [0, 1]",
+        )?;
         self.stereo.validate()?;
         self.clock.validate()?;
-        check(self.exposure_s.is_finite() && (0.0..=0.1).contains(&self.exposure_s), "exposure_s", "expected 0 to 0.1 s")
+        check(
+            self.exposure_s.is_finite() && (0.0..=0.1).contains(&self.exposure_s),
+            "exposure_s",
+            "expected 0 to 0.1 s",
+        )
     }
 }
 
 impl Default for CameraSpec {
     fn default() -> Self {
-        CameraSpec { intrinsics: CameraIntrinsics::D435I_640X480, rate_hz: 30.0, depth: DepthModel::default(), stereo: StereoSpec::default(), clock: ClockSpec::default(), exposure_s: 0.0 }
+        CameraSpec {
+            intrinsics: CameraIntrinsics::D435I_640X480,
+            rate_hz: 30.0,
+            depth: DepthModel::default(),
+            stereo: StereoSpec::default(),
+            clock: ClockSpec::default(),
+            exposure_s: 0.0,
+        }
     }
 }
 
@@ -193,7 +272,8 @@ pub struct D435i {
 impl D435i {
     pub fn new(world: &World, spec: CameraSpec, seed: u64) -> Result<D435i> {
         let ambient = world.custom_numeric("ir_ambient").unwrap_or(stereo::INDOOR_AMBIENT);
-        let stereo = ActiveStereo::new(spec.stereo.clone(), spec.depth.clone(), spec.intrinsics, ambient);
+        let stereo =
+            ActiveStereo::new(spec.stereo.clone(), spec.depth.clone(), spec.intrinsics, ambient);
         let renderer = Renderer::new(world, spec.intrinsics)?;
         Ok(D435i { spec, renderer, stereo, rng: ChaCha8Rng::seed_from_u64(seed) })
     }
@@ -204,32 +284,66 @@ impl D435i {
 
     /// Captures the world as it is now from the colour optical frame at `t_world_cam`, with the
     /// whole frame's depth.
-    pub fn capture(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<CameraFrame> {
-        let (color, z_true_m, pending) = self.capture_deferred(world, stamp_s, t_world_cam, None)?;
+    pub fn capture(
+        &mut self,
+        world: &World,
+        stamp_s: f64,
+        t_world_cam: &Isometry3<f64>,
+    ) -> Result<CameraFrame> {
+        let (color, z_true_m, pending) =
+            self.capture_deferred(world, stamp_s, t_world_cam, None)?;
         let depth = self.resolve(pending, &self.full_frame())?;
         Ok(CameraFrame { color, depth, z_true_m })
     }
 
     /// Captures the colour image now (blurred over the exposure by `motion`, when given); the
     /// depth is made by `resolve` where it is needed.
-    pub fn capture_deferred(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>, motion: Option<&Motion>) -> Result<(ColorImage, Vec<f32>, PendingDepth)> {
+    pub fn capture_deferred(
+        &mut self,
+        world: &World,
+        stamp_s: f64,
+        t_world_cam: &Isometry3<f64>,
+        motion: Option<&Motion>,
+    ) -> Result<(ColorImage, Vec<f32>, PendingDepth)> {
         // One scene state for the colour frame and, for stereo, the IR pair made later.
         let state = self.renderer.scene_state(world);
         let mut frame = self.renderer.render_state(&state, t_world_cam)?;
         if let (Some(m), true) = (motion, self.spec.exposure_s > 0.0) {
-            blur::blur(&mut frame.rgb, &frame.z_m, &self.spec.intrinsics, t_world_cam, m, self.spec.exposure_s);
+            blur::blur(
+                &mut frame.rgb,
+                &frame.z_m,
+                &self.spec.intrinsics,
+                t_world_cam,
+                m,
+                self.spec.exposure_s,
+            );
         }
         let k = &self.spec.intrinsics;
         let image = |depth_mm| DepthImage { stamp_s, width: k.width, height: k.height, depth_mm };
         let pending = match self.spec.depth.model {
-            DepthKind::Noise => PendingDepth::Ready(image(self.spec.depth.apply(&frame.z_m, k.width, k.height, &mut self.rng))),
+            DepthKind::Noise => PendingDepth::Ready(image(self.spec.depth.apply(
+                &frame.z_m,
+                k.width,
+                k.height,
+                &mut self.rng,
+            ))),
             DepthKind::Ideal => PendingDepth::Ready(image(self.spec.depth.exact(&frame.z_m))),
             DepthKind::Stereo => {
                 let gain = self.stereo.exposure(&frame.rgb, &frame.z_m);
-                PendingDepth::Stereo(Box::new(StereoShot { state, t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain }))
+                PendingDepth::Stereo(Box::new(StereoShot {
+                    state,
+                    t_world_color: *t_world_cam,
+                    stamp_s,
+                    seed: self.rng.random(),
+                    gain,
+                }))
             }
         };
-        Ok((ColorImage { stamp_s, width: k.width, height: k.height, rgb: frame.rgb }, frame.z_m, pending))
+        Ok((
+            ColorImage { stamp_s, width: k.width, height: k.height, rgb: frame.rgb },
+            frame.z_m,
+            pending,
+        ))
     }
 
     /// The whole colour image as a region.
@@ -242,16 +356,29 @@ impl D435i {
     pub fn resolve(&mut self, pending: PendingDepth, region: &BBox) -> Result<DepthImage> {
         match pending {
             PendingDepth::Ready(d) => Ok(d),
-            PendingDepth::Stereo(shot) => Ok(self.stereo.depth(&mut self.renderer, &shot, region)?.depth),
+            PendingDepth::Stereo(shot) => {
+                Ok(self.stereo.depth(&mut self.renderer, &shot, region)?.depth)
+            }
         }
     }
 
     /// The stereo depth of the whole frame now, with the IR pair that made it.
-    pub fn stereo_snapshot(&mut self, world: &World, stamp_s: f64, t_world_cam: &Isometry3<f64>) -> Result<StereoOutput> {
+    pub fn stereo_snapshot(
+        &mut self,
+        world: &World,
+        stamp_s: f64,
+        t_world_cam: &Isometry3<f64>,
+    ) -> Result<StereoOutput> {
         let state = self.renderer.scene_state(world);
         let frame = self.renderer.render_state(&state, t_world_cam)?;
         let gain = self.stereo.exposure(&frame.rgb, &frame.z_m);
-        let shot = StereoShot { state, t_world_color: *t_world_cam, stamp_s, seed: self.rng.random(), gain };
+        let shot = StereoShot {
+            state,
+            t_world_color: *t_world_cam,
+            stamp_s,
+            seed: self.rng.random(),
+            gain,
+        };
         let full = self.full_frame();
         self.stereo.depth(&mut self.renderer, &shot, &full)
     }
@@ -270,14 +397,31 @@ impl BodyOutline {
             .sensed_geoms()
             .into_iter()
             .filter(|&g| world.geom_body(g) == body)
-            .filter_map(|g| mesh::Mesh::of_geom(world.model(), g).map(|m| (g, m.vertices.iter().map(|v| Vector3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64)).collect())))
+            .filter_map(|g| {
+                mesh::Mesh::of_geom(world.model(), g).map(|m| {
+                    (
+                        g,
+                        m.vertices
+                            .iter()
+                            .map(|v| {
+                                Vector3::new(v.pos[0] as f64, v.pos[1] as f64, v.pos[2] as f64)
+                            })
+                            .collect(),
+                    )
+                })
+            })
             .collect();
         BodyOutline { parts }
     }
 
     /// The tight box around the body as drawn now, clipped to the image; None when no part of it
     /// is in front of the camera and inside the image.
-    pub fn image_box(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<BBox> {
+    pub fn image_box(
+        &self,
+        world: &World,
+        k: &CameraIntrinsics,
+        t_world_cam: &Isometry3<f64>,
+    ) -> Option<BBox> {
         let b = self.extent(world, k, t_world_cam)?;
         let (w, h) = (k.width as f64 - 1.0, k.height as f64 - 1.0);
         let b = BBox { u0: b.u0.max(0.0), v0: b.v0.max(0.0), u1: b.u1.min(w), v1: b.v1.min(h) };
@@ -286,7 +430,12 @@ impl BodyOutline {
 
     /// The box around the body's projection, not clipped to the image; None when no part of it is
     /// in front of the camera.
-    pub fn extent(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>) -> Option<BBox> {
+    pub fn extent(
+        &self,
+        world: &World,
+        k: &CameraIntrinsics,
+        t_world_cam: &Isometry3<f64>,
+    ) -> Option<BBox> {
         let cam_from_world = t_world_cam.inverse();
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
         for (g, vertices) in &self.parts {
@@ -304,7 +453,13 @@ impl BodyOutline {
     /// The box of the vertices nothing nearer hides, given the frame's true camera z per pixel
     /// (transparent parts such as the propeller discs do not write z, so they count as seen when
     /// what lies behind them is farther); None when every vertex is hidden or outside the image.
-    pub fn visible_box(&self, world: &World, k: &CameraIntrinsics, t_world_cam: &Isometry3<f64>, z_true: &[f32]) -> Option<BBox> {
+    pub fn visible_box(
+        &self,
+        world: &World,
+        k: &CameraIntrinsics,
+        t_world_cam: &Isometry3<f64>,
+        z_true: &[f32],
+    ) -> Option<BBox> {
         let cam_from_world = t_world_cam.inverse();
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
         let mut seen = false;
@@ -316,7 +471,11 @@ impl BodyOutline {
                 let (u, vv) = (uv.x.round(), uv.y.round());
                 // Beyond the border nothing is known: the part there reaches the border.
                 let outside = u < 0.0 || vv < 0.0 || u >= k.width as f64 || vv >= k.height as f64;
-                let z = if outside { 0.0 } else { z_true[vv as usize * k.width as usize + u as usize] as f64 };
+                let z = if outside {
+                    0.0
+                } else {
+                    z_true[vv as usize * k.width as usize + u as usize] as f64
+                };
                 // 3 cm of slack: the vertex may sit on the surface that wrote the pixel.
                 seen |= !outside && (z <= 0.0 || z >= pc.z - 0.03);
                 if outside || z <= 0.0 || z >= pc.z - 0.03 {
@@ -347,7 +506,10 @@ mod tests {
         for z in [1.0f32, 2.0, 4.0] {
             let out = m.apply(&vec![z; w * h], w as u32, h as u32, &mut rng);
             let band = m.invalid_band_px(z as f64).ceil() as usize;
-            assert!((0..h).all(|v| out[v * w + band - 1] == 0 && out[v * w + band] > 0), "band at {z} m");
+            assert!(
+                (0..h).all(|v| out[v * w + band - 1] == 0 && out[v * w + band] > 0),
+                "band at {z} m"
+            );
         }
         let near = m.apply(&vec![0.2; w * h], w as u32, h as u32, &mut rng);
         let far = m.apply(&vec![12.0; w * h], w as u32, h as u32, &mut rng);

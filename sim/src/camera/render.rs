@@ -106,12 +106,27 @@ impl Targets {
         let copy_src = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
         let color = target(wgpu::TextureFormat::Rgba8Unorm, copy_src);
         let z = target(wgpu::TextureFormat::R32Uint, copy_src);
-        let depth = target(wgpu::TextureFormat::Depth32Float, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
+        let depth =
+            target(wgpu::TextureFormat::Depth32Float, wgpu::TextureUsages::RENDER_ATTACHMENT)
+                .create_view(&Default::default());
         let row = Renderer::padded_row(w);
         let readback = std::array::from_fn(|_| {
-            device.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: row * h as u64, usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ, mapped_at_creation: false })
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: row * h as u64,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            })
         });
-        Targets { size: (w, h), color_view: color.create_view(&Default::default()), z_view: z.create_view(&Default::default()), color, z, depth, readback }
+        Targets {
+            size: (w, h),
+            color_view: color.create_view(&Default::default()),
+            z_view: z.create_view(&Default::default()),
+            color,
+            z,
+            depth,
+            readback,
+        }
     }
 }
 
@@ -160,7 +175,11 @@ fn render_error(msg: impl std::fmt::Display) -> Error {
 
 /// RGBA8 mip chain of a MuJoCo 2D texture (box filter), so far floors do not shimmer.
 fn mip_chain(model: &MjModel, t: usize) -> Vec<(u32, u32, Vec<u8>)> {
-    let (w, h, nc) = (model.tex_width()[t] as usize, model.tex_height()[t] as usize, model.tex_nchannel()[t] as usize);
+    let (w, h, nc) = (
+        model.tex_width()[t] as usize,
+        model.tex_height()[t] as usize,
+        model.tex_nchannel()[t] as usize,
+    );
     let adr = model.tex_adr()[t] as usize;
     let src = &model.tex_data()[adr..adr + w * h * nc];
     let mut level: Vec<u8> = (0..w * h)
@@ -201,7 +220,11 @@ fn sky_colors(model: &MjModel) -> ([f32; 4], [f32; 4]) {
     let ntex = model.ffi().ntex as usize;
     for t in 0..ntex {
         if model.tex_type()[t] == MjtTexture::mjTEXTURE_SKYBOX {
-            let (w, h, nc) = (model.tex_width()[t] as usize, model.tex_height()[t] as usize, model.tex_nchannel()[t] as usize);
+            let (w, h, nc) = (
+                model.tex_width()[t] as usize,
+                model.tex_height()[t] as usize,
+                model.tex_nchannel()[t] as usize,
+            );
             if h == 6 * w && nc >= 3 {
                 let adr = model.tex_adr()[t] as usize;
                 let px = |face: usize| {
@@ -219,9 +242,15 @@ fn sky_colors(model: &MjModel) -> ([f32; 4], [f32; 4]) {
 impl Renderer {
     /// A renderer of `intrinsics` views, whose targets also hold views up to `target_size`.
     pub fn new(world: &World, intrinsics: CameraIntrinsics) -> Result<Renderer> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-        let adapter = pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(&instance, None))
-            .map_err(|e| render_error(format!("no graphics adapter (install mesa-vulkan-drivers: `make setup`): {e}")))?;
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter =
+            pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(&instance, None))
+                .map_err(|e| {
+                    render_error(format!(
+                        "no graphics adapter (install mesa-vulkan-drivers: `make setup`): {e}"
+                    ))
+                })?;
         let info = adapter.get_info();
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("tandem"),
@@ -233,7 +262,8 @@ impl Renderer {
 
         let model = world.model();
         // Geometry: every geom the sensors see, in its own frame.
-        let (mut vertices, mut indices, mut draws) = (Vec::<Vertex>::new(), Vec::<u32>::new(), Vec::new());
+        let (mut vertices, mut indices, mut draws) =
+            (Vec::<Vertex>::new(), Vec::<u32>::new(), Vec::new());
         let mut texture_of_material = std::collections::HashMap::new();
         let mut texture_levels = vec![vec![(1u32, 1u32, vec![255u8; 4])]]; // 0: white
         for g in world.sensed_geoms() {
@@ -241,7 +271,9 @@ impl Renderer {
             let mat = model.geom_matid()[g];
             let texture = match mat {
                 m if m >= 0 => {
-                    let tex = model.mat_texid()[m as usize].iter().copied().find(|&t| t >= 0 && model.tex_type()[t as usize] == MjtTexture::mjTEXTURE_2D);
+                    let tex = model.mat_texid()[m as usize].iter().copied().find(|&t| {
+                        t >= 0 && model.tex_type()[t as usize] == MjtTexture::mjTEXTURE_2D
+                    });
                     match tex {
                         Some(t) => *texture_of_material.entry(t).or_insert_with(|| {
                             texture_levels.push(mip_chain(model, t as usize));
@@ -259,7 +291,13 @@ impl Renderer {
                 base_vertex: vertices.len() as i32,
                 texture,
                 transparent: world.geom_color(g)[3] < 0.999,
-                radius: mesh.vertices.iter().map(|v| (v.pos[0] * v.pos[0] + v.pos[1] * v.pos[1] + v.pos[2] * v.pos[2]).sqrt()).fold(0.0, f32::max),
+                radius: mesh
+                    .vertices
+                    .iter()
+                    .map(|v| {
+                        (v.pos[0] * v.pos[0] + v.pos[1] * v.pos[1] + v.pos[2] * v.pos[2]).sqrt()
+                    })
+                    .fold(0.0, f32::max),
                 nir_scale: match world.geom_grey(g) {
                     grey if grey > 1e-6 => (world.geom_reflectivity(g) / grey) as f32,
                     _ => 0.0,
@@ -269,8 +307,16 @@ impl Renderer {
             indices.extend_from_slice(&mesh.indices);
         }
         draws.sort_by_key(|d| (d.transparent, d.texture));
-        let vbuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("vertices"), contents: bytemuck::cast_slice(&vertices), usage: wgpu::BufferUsages::VERTEX });
-        let ibuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("indices"), contents: bytemuck::cast_slice(&indices), usage: wgpu::BufferUsages::INDEX });
+        let vbuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vertices"),
+            contents: bytemuck::cast_slice(&vertices),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let ibuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("indices"),
+            contents: bytemuck::cast_slice(&indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
         let ngeom = (model.ffi().ngeom as usize).max(1);
         let geom_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("geoms"),
@@ -293,13 +339,21 @@ impl Renderer {
                     visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
                     // Storage, not uniform: see the camera's binding in shader.wgsl.
                     // One slot per view of a pass, picked by a dynamic offset.
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: true, min_binding_size: None },
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: true,
+                        min_binding_size: None,
+                    },
                     count: None,
                 },
                 wgpu::BindGroupLayoutEntry {
                     binding: 1,
                     visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                    ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Storage { read_only: true }, has_dynamic_offset: false, min_binding_size: None },
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
                     count: None,
                 },
             ],
@@ -310,10 +364,19 @@ impl Renderer {
                 wgpu::BindGroupLayoutEntry {
                     binding: 0,
                     visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: true }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
                     count: None,
                 },
-                wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
             ],
         });
         let globals = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -322,7 +385,11 @@ impl Renderer {
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 0,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: &camera_buf, offset: 0, size: wgpu::BufferSize::new(std::mem::size_of::<CameraGpu>() as u64) }),
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &camera_buf,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(std::mem::size_of::<CameraGpu>() as u64),
+                    }),
                 },
                 wgpu::BindGroupEntry { binding: 1, resource: geom_buf.as_entire_binding() },
             ],
@@ -352,9 +419,18 @@ impl Renderer {
                 });
                 for (level, (lw, lh, data)) in levels.iter().enumerate() {
                     queue.write_texture(
-                        wgpu::TexelCopyTextureInfo { texture: &tex, mip_level: level as u32, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
+                        wgpu::TexelCopyTextureInfo {
+                            texture: &tex,
+                            mip_level: level as u32,
+                            origin: wgpu::Origin3d::ZERO,
+                            aspect: wgpu::TextureAspect::All,
+                        },
                         data,
-                        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(lw * 4), rows_per_image: Some(*lh) },
+                        wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(lw * 4),
+                            rows_per_image: Some(*lh),
+                        },
                         wgpu::Extent3d { width: *lw, height: *lh, depth_or_array_layers: 1 },
                     );
                 }
@@ -362,12 +438,24 @@ impl Renderer {
                 device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("material"),
                     layout: &texture_layout,
-                    entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&view) }, wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&sampler) }],
+                    entries: &[
+                        wgpu::BindGroupEntry {
+                            binding: 0,
+                            resource: wgpu::BindingResource::TextureView(&view),
+                        },
+                        wgpu::BindGroupEntry {
+                            binding: 1,
+                            resource: wgpu::BindingResource::Sampler(&sampler),
+                        },
+                    ],
                 })
             })
             .collect();
 
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("camera"), source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()) });
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("camera"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("camera"),
             bind_group_layouts: &[Some(&global_layout), Some(&texture_layout)],
@@ -378,17 +466,31 @@ impl Renderer {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x2],
         };
-        let pipeline = |vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], blend: bool, depth_write: bool, depth_compare: wgpu::CompareFunction| {
+        let pipeline = |vs: &str,
+                        fs: &str,
+                        buffers: &[Option<wgpu::VertexBufferLayout>],
+                        blend: bool,
+                        depth_write: bool,
+                        depth_compare: wgpu::CompareFunction| {
             let color = wgpu::ColorTargetState {
                 format: wgpu::TextureFormat::Rgba8Unorm,
                 blend: blend.then_some(wgpu::BlendState::ALPHA_BLENDING),
                 write_mask: wgpu::ColorWrites::ALL,
             };
-            let z = wgpu::ColorTargetState { format: wgpu::TextureFormat::R32Uint, blend: None, write_mask: if blend { wgpu::ColorWrites::empty() } else { wgpu::ColorWrites::ALL } };
+            let z = wgpu::ColorTargetState {
+                format: wgpu::TextureFormat::R32Uint,
+                blend: None,
+                write_mask: if blend { wgpu::ColorWrites::empty() } else { wgpu::ColorWrites::ALL },
+            };
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(vs),
                 layout: Some(&layout),
-                vertex: wgpu::VertexState { module: &shader, entry_point: Some(vs), compilation_options: Default::default(), buffers },
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers,
+                },
                 primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
                 depth_stencil: Some(wgpu::DepthStencilState {
                     format: wgpu::TextureFormat::Depth32Float,
@@ -398,17 +500,50 @@ impl Renderer {
                     bias: Default::default(),
                 }),
                 multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState { module: &shader, entry_point: Some(fs), compilation_options: Default::default(), targets: &[Some(color), Some(z)] }),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(color), Some(z)],
+                }),
                 multiview_mask: None,
                 cache: None,
             })
         };
         // The sky is drawn last at the far plane, so only pixels no geom covered are shaded.
         let sky = pipeline("vs_sky", "fs_sky", &[], false, false, wgpu::CompareFunction::LessEqual);
-        let opaque = pipeline("vs_geom", "fs_geom", &[Some(vertex_layout.clone())], false, true, wgpu::CompareFunction::Less);
-        let transparent = pipeline("vs_geom", "fs_geom", &[Some(vertex_layout.clone())], true, false, wgpu::CompareFunction::Less);
-        let ir_opaque = pipeline("vs_geom", "fs_ir", &[Some(vertex_layout.clone())], false, true, wgpu::CompareFunction::Less);
-        let ir_transparent = pipeline("vs_geom", "fs_ir", &[Some(vertex_layout.clone())], true, false, wgpu::CompareFunction::Less);
+        let opaque = pipeline(
+            "vs_geom",
+            "fs_geom",
+            &[Some(vertex_layout.clone())],
+            false,
+            true,
+            wgpu::CompareFunction::Less,
+        );
+        let transparent = pipeline(
+            "vs_geom",
+            "fs_geom",
+            &[Some(vertex_layout.clone())],
+            true,
+            false,
+            wgpu::CompareFunction::Less,
+        );
+        let ir_opaque = pipeline(
+            "vs_geom",
+            "fs_ir",
+            &[Some(vertex_layout.clone())],
+            false,
+            true,
+            wgpu::CompareFunction::Less,
+        );
+        let ir_transparent = pipeline(
+            "vs_geom",
+            "fs_ir",
+            &[Some(vertex_layout.clone())],
+            true,
+            false,
+            wgpu::CompareFunction::Less,
+        );
 
         let targets = Targets::new(&device, intrinsics.width, intrinsics.height);
         let headlight = model.ffi().vis.headlight.ambient;
@@ -417,7 +552,12 @@ impl Renderer {
             let la = model.light_ambient()[l];
             [a[0] + la[0], a[1] + la[1], a[2] + la[2]]
         });
-        let ambient = [headlight[0] + light_ambient[0], headlight[1] + light_ambient[1], headlight[2] + light_ambient[2], 1.0];
+        let ambient = [
+            headlight[0] + light_ambient[0],
+            headlight[1] + light_ambient[1],
+            headlight[2] + light_ambient[2],
+            1.0,
+        ];
         Ok(Renderer {
             device,
             queue,
@@ -477,7 +617,11 @@ impl Renderer {
         for (l, slot) in (0..nlight).filter(|&l| model.light_active()[l]).zip(lights.iter_mut()) {
             let d = world.data.light_xdir()[l];
             let (df, sp) = (model.light_diffuse()[l], model.light_specular()[l]);
-            *slot = LightGpu { dir: [d[0] as f32, d[1] as f32, d[2] as f32, 1.0], diffuse: [df[0], df[1], df[2], 1.0], specular: [sp[0], sp[1], sp[2], 1.0] };
+            *slot = LightGpu {
+                dir: [d[0] as f32, d[1] as f32, d[2] as f32, 1.0],
+                diffuse: [df[0], df[1], df[2], 1.0],
+                specular: [sp[0], sp[1], sp[2], 1.0],
+            };
         }
         SceneState { geoms, lights }
     }
@@ -489,7 +633,11 @@ impl Renderer {
     }
 
     /// Renders the scene `state` from the camera pose `t_world_cam`.
-    pub fn render_state(&mut self, state: &SceneState, t_world_cam: &Isometry3<f64>) -> Result<Frame> {
+    pub fn render_state(
+        &mut self,
+        state: &SceneState,
+        t_world_cam: &Isometry3<f64>,
+    ) -> Result<Frame> {
         let k = self.intrinsics;
         let (rgba, z_m) = self.draw(state, &[(*t_world_cam, k)], false)?.pop().expect("one view");
         Ok(Frame { rgb: rgba.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect(), z_m })
@@ -497,20 +645,43 @@ impl Renderer {
 
     /// What IR imagers with intrinsics `k` at `t_world_cam` see of the scene `state`, drawn in one
     /// pass (at most two). Each `k` may be a window of a larger imager (its principal point shifted).
-    pub fn render_ir(&mut self, state: &SceneState, views: &[(Isometry3<f64>, CameraIntrinsics)]) -> Result<Vec<IrFrame>> {
-        let (w, h) = (views.iter().map(|v| v.1.width).sum::<u32>(), views.iter().map(|v| v.1.height).max().unwrap_or(0));
+    pub fn render_ir(
+        &mut self,
+        state: &SceneState,
+        views: &[(Isometry3<f64>, CameraIntrinsics)],
+    ) -> Result<Vec<IrFrame>> {
+        let (w, h) = (
+            views.iter().map(|v| v.1.width).sum::<u32>(),
+            views.iter().map(|v| v.1.height).max().unwrap_or(0),
+        );
         if !self.ir_targets.as_ref().is_some_and(|t| w <= t.size.0 && h <= t.size.1) {
             let old = self.ir_targets.as_ref().map_or((0, 0), |t| t.size);
-            self.ir_targets = Some(Targets::new(&self.device, w.max(old.0).next_multiple_of(64), h.max(old.1).next_multiple_of(64)));
+            self.ir_targets = Some(Targets::new(
+                &self.device,
+                w.max(old.0).next_multiple_of(64),
+                h.max(old.1).next_multiple_of(64),
+            ));
         }
-        Ok(self.draw(state, views, true)?.into_iter().map(|(rgba, z_m)| IrFrame { rgba, z_m }).collect())
+        Ok(self
+            .draw(state, views, true)?
+            .into_iter()
+            .map(|(rgba, z_m)| IrFrame { rgba, z_m })
+            .collect())
     }
 
     /// Draws `state` from each view, side by side from the targets' top-left corner, in one pass,
     /// and reads back each view's RGBA8 and camera z, row by row.
-    fn draw(&mut self, state: &SceneState, views: &[(Isometry3<f64>, CameraIntrinsics)], ir: bool) -> Result<Vec<(Vec<u8>, Vec<f32>)>> {
+    fn draw(
+        &mut self,
+        state: &SceneState,
+        views: &[(Isometry3<f64>, CameraIntrinsics)],
+        ir: bool,
+    ) -> Result<Vec<(Vec<u8>, Vec<f32>)>> {
         if views.is_empty() || views.len() > MAX_VIEWS {
-            return Err(render_error(format!("{} views in one pass: expected 1 to {MAX_VIEWS}", views.len())));
+            return Err(render_error(format!(
+                "{} views in one pass: expected 1 to {MAX_VIEWS}",
+                views.len()
+            )));
         }
         let mut origin = 0u32;
         for (i, (t_world_cam, k)) in views.iter().enumerate() {
@@ -525,11 +696,19 @@ impl Renderer {
                 sky_bottom: self.sky_colors.1,
                 lights: state.lights,
             };
-            self.queue.write_buffer(&self.camera_buf, i as u64 * CAMERA_SLOT, bytemuck::bytes_of(&cam));
+            self.queue.write_buffer(
+                &self.camera_buf,
+                i as u64 * CAMERA_SLOT,
+                bytemuck::bytes_of(&cam),
+            );
             origin += k.width;
         }
         self.queue.write_buffer(&self.geom_buf, 0, bytemuck::cast_slice(&state.geoms));
-        let (opaque, transparent) = if ir { (&self.ir_opaque, &self.ir_transparent) } else { (&self.opaque, &self.transparent) };
+        let (opaque, transparent) = if ir {
+            (&self.ir_opaque, &self.ir_transparent)
+        } else {
+            (&self.opaque, &self.transparent)
+        };
         // An IR window is a narrow view: geoms whose bounding sphere lies outside it are not drawn
         // (on a CPU rasteriser every vertex costs, in view or not).
         let in_view = |d: &Draw, t_world_cam: &Isometry3<f64>, k: &CameraIntrinsics| {
@@ -537,23 +716,50 @@ impl Renderer {
                 return true;
             }
             let m = &state.geoms[d.geom].model;
-            let c = t_world_cam.inverse() * nalgebra::Point3::new(m[3][0] as f64, m[3][1] as f64, m[3][2] as f64);
+            let c = t_world_cam.inverse()
+                * nalgebra::Point3::new(m[3][0] as f64, m[3][1] as f64, m[3][2] as f64);
             let r = d.radius as f64;
-            let edges = [(-k.cx - 0.5) / k.fx, (k.width as f64 - k.cx - 0.5) / k.fx, (-k.cy - 0.5) / k.fy, (k.height as f64 - k.cy - 0.5) / k.fy];
+            let edges = [
+                (-k.cx - 0.5) / k.fx,
+                (k.width as f64 - k.cx - 0.5) / k.fx,
+                (-k.cy - 0.5) / k.fy,
+                (k.height as f64 - k.cy - 0.5) / k.fy,
+            ];
             // Signed distance to each side plane x = a·z (normal (1, 0, −a) normalised), and so on.
-            let outside = |x: f64, a: f64, sign: f64| sign * (x - a * c.z) / (1.0 + a * a).sqrt() > r;
-            !(c.z < NEAR_M as f64 - r || outside(c.x, edges[0], -1.0) || outside(c.x, edges[1], 1.0) || outside(c.y, edges[2], -1.0) || outside(c.y, edges[3], 1.0))
+            let outside =
+                |x: f64, a: f64, sign: f64| sign * (x - a * c.z) / (1.0 + a * a).sqrt() > r;
+            !(c.z < NEAR_M as f64 - r
+                || outside(c.x, edges[0], -1.0)
+                || outside(c.x, edges[1], 1.0)
+                || outside(c.y, edges[2], -1.0)
+                || outside(c.y, edges[3], 1.0))
         };
-        let t = if ir { self.ir_targets.as_ref().expect("made by render_ir") } else { &self.targets };
-        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        let t =
+            if ir { self.ir_targets.as_ref().expect("made by render_ir") } else { &self.targets };
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
-            let attach = |view| Some(wgpu::RenderPassColorAttachment { view, depth_slice: None, resolve_target: None, ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store } });
+            let attach = |view| {
+                Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })
+            };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("frame"),
                 color_attachments: &[attach(&t.color_view), attach(&t.z_view)],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &t.depth,
-                    depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Store }),
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
                     stencil_ops: None,
                 }),
                 timestamp_writes: None,
@@ -570,10 +776,15 @@ impl Renderer {
                 // The draws keep one fixed order (grouped by texture): re-sorting them per frame (near
                 // to far, for early depth rejection) made lavapipe ten times slower on a moving camera.
                 pass.set_pipeline(opaque);
-                for d in self.draws.iter().filter(|d| !d.transparent && in_view(d, t_world_cam, k)) {
+                for d in self.draws.iter().filter(|d| !d.transparent && in_view(d, t_world_cam, k))
+                {
                     pass.set_bind_group(1, &self.textures[d.texture], &[]);
                     let g = d.geom as u32;
-                    pass.draw_indexed(d.first_index..d.first_index + d.index_count, d.base_vertex, g..g + 1);
+                    pass.draw_indexed(
+                        d.first_index..d.first_index + d.index_count,
+                        d.base_vertex,
+                        g..g + 1,
+                    );
                 }
                 pass.set_bind_group(1, &self.textures[0], &[]);
                 pass.set_pipeline(&self.sky);
@@ -582,7 +793,11 @@ impl Renderer {
                 for d in self.draws.iter().filter(|d| d.transparent && in_view(d, t_world_cam, k)) {
                     pass.set_bind_group(1, &self.textures[d.texture], &[]);
                     let g = d.geom as u32;
-                    pass.draw_indexed(d.first_index..d.first_index + d.index_count, d.base_vertex, g..g + 1);
+                    pass.draw_indexed(
+                        d.first_index..d.first_index + d.index_count,
+                        d.base_vertex,
+                        g..g + 1,
+                    );
                 }
             }
         }
@@ -590,8 +805,20 @@ impl Renderer {
         let row = Self::padded_row(tw);
         for (tex, buf) in [(&t.color, &t.readback[0]), (&t.z, &t.readback[1])] {
             encoder.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo { texture: tex, mip_level: 0, origin: wgpu::Origin3d::ZERO, aspect: wgpu::TextureAspect::All },
-                wgpu::TexelCopyBufferInfo { buffer: buf, layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row as u32), rows_per_image: Some(th) } },
+                wgpu::TexelCopyTextureInfo {
+                    texture: tex,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: buf,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row as u32),
+                        rows_per_image: Some(th),
+                    },
+                },
                 wgpu::Extent3d { width: tw, height: th, depth_or_array_layers: 1 },
             );
         }
@@ -599,7 +826,9 @@ impl Renderer {
         for buf in &t.readback {
             buf.slice(..).map_async(wgpu::MapMode::Read, |r| r.expect("readback mapping"));
         }
-        self.device.poll(wgpu::PollType::Wait { submission_index: None, timeout: None }).map_err(render_error)?;
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: None, timeout: None })
+            .map_err(render_error)?;
         let mut out = Vec::with_capacity(views.len());
         {
             let map = |b: &wgpu::Buffer| b.slice(..).get_mapped_range().map_err(render_error);
@@ -610,9 +839,15 @@ impl Renderer {
                 let mut rgba = Vec::with_capacity(w * h * 4);
                 let mut z_m = Vec::with_capacity(w * h);
                 for y in 0..h {
-                    let (cr, zr) = (&c[y * row as usize + x0 * 4..][..w * 4], &z[y * row as usize + x0 * 4..][..w * 4]);
+                    let (cr, zr) = (
+                        &c[y * row as usize + x0 * 4..][..w * 4],
+                        &z[y * row as usize + x0 * 4..][..w * 4],
+                    );
                     rgba.extend_from_slice(cr);
-                    z_m.extend(zr.chunks_exact(4).map(|b| f32::from_bits(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))));
+                    z_m.extend(
+                        zr.chunks_exact(4)
+                            .map(|b| f32::from_bits(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))),
+                    );
                 }
                 out.push((rgba, z_m));
                 x0 += w;

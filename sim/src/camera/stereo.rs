@@ -11,8 +11,8 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use tracker::detect::BBox;
 use tracker::sensors::{CameraIntrinsics, DepthImage};
 
-use super::render::{IrFrame, Renderer, SceneState};
 use super::DepthModel;
+use super::render::{IrFrame, Renderer, SceneState};
 use crate::error::Result;
 use crate::hash::{gaussian, mix, unit};
 
@@ -94,29 +94,80 @@ impl Default for StereoSpec {
 impl StereoSpec {
     /// The first value out of range, as (key within `[camera.stereo]`, what is expected).
     pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
-        let check = |ok: bool, key: &'static str, msg: &str| if ok { Ok(()) } else { Err((key, msg.to_string())) };
+        let check = |ok: bool, key: &'static str, msg: &str| {
+            if ok { Ok(()) } else { Err((key, msg.to_string())) }
+        };
         let fin = |v: &[f64; 3]| v.iter().all(|x| x.is_finite());
-        check((16..=4096).contains(&self.ir_width), "stereo.ir_width", "expected 16 to 4096 pixels")?;
-        check((16..=4096).contains(&self.ir_height), "stereo.ir_height", "expected 16 to 4096 pixels")?;
+        check(
+            (16..=4096).contains(&self.ir_width),
+            "stereo.ir_width",
+            "expected 16 to 4096 pixels",
+        )?;
+        check(
+            (16..=4096).contains(&self.ir_height),
+            "stereo.ir_height",
+            "expected 16 to 4096 pixels",
+        )?;
         check(fin(&self.left_imager_m), "stereo.left_imager_m", "expected three finite numbers")?;
         check(fin(&self.emitter_m), "stereo.emitter_m", "expected three finite numbers")?;
-        check(self.emitter_power.is_finite() && self.emitter_power >= 0.0, "stereo.emitter_power", "expected a non-negative number (0: emitter off)")?;
-        check(self.dot_pitch_px.is_finite() && self.dot_pitch_px >= 1.0, "stereo.dot_pitch_px", "expected at least 1 pixel")?;
-        check(self.dot_sigma_px.is_finite() && self.dot_sigma_px > 0.0 && self.dot_sigma_px <= self.dot_pitch_px, "stereo.dot_sigma_px", "expected a positive radius no larger than dot_pitch_px")?;
-        check(self.read_noise_dn.is_finite() && self.read_noise_dn >= 0.0, "stereo.read_noise_dn", "expected a non-negative number")?;
-        check(self.shot_noise.is_finite() && self.shot_noise >= 0.0, "stereo.shot_noise", "expected a non-negative number")?;
+        check(
+            self.emitter_power.is_finite() && self.emitter_power >= 0.0,
+            "stereo.emitter_power",
+            "expected a non-negative number (0: emitter off)",
+        )?;
+        check(
+            self.dot_pitch_px.is_finite() && self.dot_pitch_px >= 1.0,
+            "stereo.dot_pitch_px",
+            "expected at least 1 pixel",
+        )?;
+        check(
+            self.dot_sigma_px.is_finite()
+                && self.dot_sigma_px > 0.0
+                && self.dot_sigma_px <= self.dot_pitch_px,
+            "stereo.dot_sigma_px",
+            "expected a positive radius no larger than dot_pitch_px",
+        )?;
+        check(
+            self.read_noise_dn.is_finite() && self.read_noise_dn >= 0.0,
+            "stereo.read_noise_dn",
+            "expected a non-negative number",
+        )?;
+        check(
+            self.shot_noise.is_finite() && self.shot_noise >= 0.0,
+            "stereo.shot_noise",
+            "expected a non-negative number",
+        )?;
         check((2..=256).contains(&self.disparities), "stereo.disparities", "expected 2 to 256")?;
         check(self.p1 <= self.p2 && self.p2 <= 1000, "stereo.p1", "expected p1 <= p2 <= 1000")?;
-        check((0.0..1.0).contains(&self.uniqueness), "stereo.uniqueness", "expected a fraction in [0, 1)")?;
-        check(self.texture_threshold_dn.is_finite() && self.texture_threshold_dn >= 0.0, "stereo.texture_threshold_dn", "expected a non-negative number")?;
-        check(self.lr_max_diff_px.is_finite() && self.lr_max_diff_px >= 0.0, "stereo.lr_max_diff_px", "expected a non-negative number")?;
+        check(
+            (0.0..1.0).contains(&self.uniqueness),
+            "stereo.uniqueness",
+            "expected a fraction in [0, 1)",
+        )?;
+        check(
+            self.texture_threshold_dn.is_finite() && self.texture_threshold_dn >= 0.0,
+            "stereo.texture_threshold_dn",
+            "expected a non-negative number",
+        )?;
+        check(
+            self.lr_max_diff_px.is_finite() && self.lr_max_diff_px >= 0.0,
+            "stereo.lr_max_diff_px",
+            "expected a non-negative number",
+        )?;
         check(self.speckle_px <= 100_000, "stereo.speckle_px", "expected at most 100000")
     }
 
     /// The full left (and right) imager's pinhole.
     pub fn ir_intrinsics(&self, depth: &DepthModel) -> CameraIntrinsics {
         let f = depth.depth_focal_px;
-        CameraIntrinsics { width: self.ir_width, height: self.ir_height, fx: f, fy: f, cx: (self.ir_width as f64 - 1.0) / 2.0, cy: (self.ir_height as f64 - 1.0) / 2.0 }
+        CameraIntrinsics {
+            width: self.ir_width,
+            height: self.ir_height,
+            fx: f,
+            fy: f,
+            cx: (self.ir_width as f64 - 1.0) / 2.0,
+            cy: (self.ir_height as f64 - 1.0) / 2.0,
+        }
     }
 }
 
@@ -138,7 +189,14 @@ impl Window {
     }
     /// The pinhole of this window of an imager `k`.
     fn intrinsics(&self, k: &CameraIntrinsics) -> CameraIntrinsics {
-        CameraIntrinsics { width: self.width() as u32, height: self.height() as u32, fx: k.fx, fy: k.fy, cx: k.cx - self.u0 as f64, cy: k.cy - self.v0 as f64 }
+        CameraIntrinsics {
+            width: self.width() as u32,
+            height: self.height() as u32,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx - self.u0 as f64,
+            cy: k.cy - self.v0 as f64,
+        }
     }
 }
 
@@ -151,8 +209,10 @@ fn dots(a: f64, b: f64, f: f64, spec: &StereoSpec) -> f64 {
     let mut sum = 0.0;
     for j in cj - 1..=cj + 1 {
         for i in ci - 1..=ci + 1 {
-            let h = mix((i as u64).wrapping_mul(0x1_0000_0001) ^ (j as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
-            let (dx, dy) = (i as f64 + 0.15 + 0.7 * unit(h) - x, j as f64 + 0.15 + 0.7 * unit(mix(h)) - y);
+            let h = mix((i as u64).wrapping_mul(0x1_0000_0001)
+                ^ (j as u64).wrapping_mul(0x2545_F491_4F6C_DD1D));
+            let (dx, dy) =
+                (i as f64 + 0.15 + 0.7 * unit(h) - x, j as f64 + 0.15 + 0.7 * unit(mix(h)) - y);
             sum += (0.5 + 0.5 * unit(mix(h ^ 1))) * (-(dx * dx + dy * dy) / s2).exp();
         }
     }
@@ -191,7 +251,15 @@ fn census(img: &[f32], w: usize, h: usize) -> (Vec<u64>, Vec<f32>) {
 /// Semi-global matching of the left window against the right one (which starts `shift` columns
 /// further left in the imager, so right column of left pixel x at disparity d is x + shift − d).
 /// Returns the disparity per left pixel, NaN where there is none.
-fn sgm(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, shift: usize, spec: &StereoSpec) -> Vec<f32> {
+fn sgm(
+    left: &[f32],
+    right: &[f32],
+    w: usize,
+    wr: usize,
+    h: usize,
+    shift: usize,
+    spec: &StereoSpec,
+) -> Vec<f32> {
     let nd = spec.disparities as usize;
     let (cl, tex) = census(left, w, h);
     let (cr, _) = census(right, wr, h);
@@ -228,7 +296,8 @@ fn sgm(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, shift: usize,
     let mut next = vec![0u16; nd];
     for y in 0..h {
         for dir in [false, true] {
-            let xs: Box<dyn Iterator<Item = usize>> = if dir { Box::new((0..w).rev()) } else { Box::new(0..w) };
+            let xs: Box<dyn Iterator<Item = usize>> =
+                if dir { Box::new((0..w).rev()) } else { Box::new(0..w) };
             for (i, x) in xs.enumerate() {
                 let c = &cost[(y * w + x) * nd..][..nd];
                 if i == 0 {
@@ -246,7 +315,8 @@ fn sgm(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, shift: usize,
     let mut rows = vec![0u16; w * nd];
     let mut fresh = vec![0u16; w * nd];
     for dir in [false, true] {
-        let ys: Box<dyn Iterator<Item = usize>> = if dir { Box::new((0..h).rev()) } else { Box::new(0..h) };
+        let ys: Box<dyn Iterator<Item = usize>> =
+            if dir { Box::new((0..h).rev()) } else { Box::new(0..h) };
         for (i, y) in ys.enumerate() {
             for x in 0..w {
                 let c = &cost[(y * w + x) * nd..][..nd];
@@ -271,9 +341,19 @@ fn sgm(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, shift: usize,
         let s = &sum[i * nd..][..nd];
         let x = i % w;
         let valid_nd = nd.min(x + shift + 1);
-        let (d, &best) = s[..valid_nd].iter().enumerate().min_by_key(|(_, v)| **v).expect("disparities > 0");
-        let second = s[..valid_nd].iter().enumerate().filter(|(k, _)| k.abs_diff(d) > 1).map(|(_, v)| *v).min().unwrap_or(u32::MAX);
-        if (tex[i] as f64) < spec.texture_threshold_dn || (second as f64) * (1.0 - spec.uniqueness) <= best as f64 || cost[i * nd + d] >= INVALID {
+        let (d, &best) =
+            s[..valid_nd].iter().enumerate().min_by_key(|(_, v)| **v).expect("disparities > 0");
+        let second = s[..valid_nd]
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k.abs_diff(d) > 1)
+            .map(|(_, v)| *v)
+            .min()
+            .unwrap_or(u32::MAX);
+        if (tex[i] as f64) < spec.texture_threshold_dn
+            || (second as f64) * (1.0 - spec.uniqueness) <= best as f64
+            || cost[i * nd + d] >= INVALID
+        {
             continue;
         }
         if let Some(delta) = ssd_parabola(left, right, w, wr, h, x, i / w, x + shift - d) {
@@ -291,7 +371,12 @@ fn sgm(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, shift: usize,
         let xr = x + shift - d;
         // The right pixel xr's costs at every disparity: left pixel xr − shift + d'.
         let right_best = (0..nd)
-            .filter_map(|dd| (xr + dd).checked_sub(shift).filter(|&xl| xl < w).map(|xl| (dd, sum[(y * w + xl) * nd + dd])))
+            .filter_map(|dd| {
+                (xr + dd)
+                    .checked_sub(shift)
+                    .filter(|&xl| xl < w)
+                    .map(|xl| (dd, sum[(y * w + xl) * nd + dd]))
+            })
             .min_by_key(|(_, v)| *v)
             .map(|(dd, _)| dd);
         if right_best.is_none_or(|dr| (dr as f64 - d as f64).abs() > spec.lr_max_diff_px) {
@@ -305,7 +390,16 @@ fn sgm(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, shift: usize,
 /// Sub-pixel offset from a parabola through the window's squared differences at the integer
 /// match (right column `xr`) and its two neighbours: no interpolation, so no noise-smoothing bias.
 #[allow(clippy::too_many_arguments)]
-fn ssd_parabola(left: &[f32], right: &[f32], w: usize, wr: usize, h: usize, x: usize, y: usize, xr: usize) -> Option<f64> {
+fn ssd_parabola(
+    left: &[f32],
+    right: &[f32],
+    w: usize,
+    wr: usize,
+    h: usize,
+    x: usize,
+    y: usize,
+    xr: usize,
+) -> Option<f64> {
     let ssd = |off: i64| -> Option<f64> {
         let mut sum = 0.0;
         for yy in y.saturating_sub(HALF)..(y + HALF + 1).min(h) {
@@ -347,7 +441,12 @@ fn remove_speckles(disp: &mut [f32], w: usize, h: usize, min_px: usize) {
         while let Some(i) = stack.pop() {
             region.push(i);
             let (x, y) = (i % w, i / w);
-            let around = [(x > 0).then(|| i - 1), (x + 1 < w).then(|| i + 1), (y > 0).then(|| i - w), (y + 1 < h).then(|| i + w)];
+            let around = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (y + 1 < h).then(|| i + w),
+            ];
             for j in around.into_iter().flatten() {
                 if !label[j] && !disp[j].is_nan() && (disp[j] - disp[i]).abs() <= 1.0 {
                     label[j] = true;
@@ -395,7 +494,12 @@ pub struct StereoOutput {
 }
 
 impl ActiveStereo {
-    pub fn new(spec: StereoSpec, depth: DepthModel, color: CameraIntrinsics, ambient: f64) -> ActiveStereo {
+    pub fn new(
+        spec: StereoSpec,
+        depth: DepthModel,
+        color: CameraIntrinsics,
+        ambient: f64,
+    ) -> ActiveStereo {
         ActiveStereo { spec, depth, color, ambient }
     }
 
@@ -408,7 +512,11 @@ impl ActiveStereo {
         for (i, &z) in z_m.iter().enumerate().step_by(7) {
             let p = &rgb[i * 3..i * 3 + 3];
             let grey = (0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64) / 255.0;
-            let dots = if z > 0.0 { grey * self.spec.emitter_power * MEAN_DOT / (z as f64).max(0.1).powi(2) } else { 0.0 };
+            let dots = if z > 0.0 {
+                grey * self.spec.emitter_power * MEAN_DOT / (z as f64).max(0.1).powi(2)
+            } else {
+                0.0
+            };
             sum += self.ambient * grey + dots;
             n += 1;
         }
@@ -417,16 +525,28 @@ impl ActiveStereo {
 
     /// Left imager in the colour optical frame.
     fn t_color_left(&self) -> Isometry3<f64> {
-        Isometry3::from_parts(Translation3::from(Vector3::from(self.spec.left_imager_m)), Default::default())
+        Isometry3::from_parts(
+            Translation3::from(Vector3::from(self.spec.left_imager_m)),
+            Default::default(),
+        )
     }
 
     /// The left window that sees `region` of the colour image at any range, with SGM's run-in.
     fn left_window(&self, region: &BBox, k_ir: &CameraIntrinsics) -> Window {
         let left_from_color = self.t_color_left().inverse();
         let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-        for (u, v) in [(region.u0, region.v0), (region.u1, region.v0), (region.u0, region.v1), (region.u1, region.v1)] {
+        for (u, v) in [
+            (region.u0, region.v0),
+            (region.u1, region.v0),
+            (region.u0, region.v1),
+            (region.u1, region.v1),
+        ] {
             for z in [self.depth.min_range_m.max(0.1), self.depth.max_range_m] {
-                let p = Point3::new((u - self.color.cx) / self.color.fx * z, (v - self.color.cy) / self.color.fy * z, z);
+                let p = Point3::new(
+                    (u - self.color.cx) / self.color.fx * z,
+                    (v - self.color.cy) / self.color.fy * z,
+                    z,
+                );
                 if let Some(uv) = k_ir.project(&(left_from_color * p)) {
                     lo = [lo[0].min(uv.x), lo[1].min(uv.y)];
                     hi = [hi[0].max(uv.x), hi[1].max(uv.y)];
@@ -443,7 +563,15 @@ impl ActiveStereo {
 
     /// One IR image (grey levels, 8-bit) of a window from what the renderer saw and the emitter.
     /// `imager` is this imager's origin in the left imager's frame; `view` and `seed` key its noise.
-    fn ir_image(&self, frame: &IrFrame, win: &Window, k: &CameraIntrinsics, imager: &Vector3<f64>, shot: &StereoShot, view: u64) -> Vec<f32> {
+    fn ir_image(
+        &self,
+        frame: &IrFrame,
+        win: &Window,
+        k: &CameraIntrinsics,
+        imager: &Vector3<f64>,
+        shot: &StereoShot,
+        view: u64,
+    ) -> Vec<f32> {
         let (spec, ambient) = (&self.spec, self.ambient);
         let (gain, seed) = (shot.gain, shot.seed);
         let emitter = Vector3::from(spec.emitter_m);
@@ -455,12 +583,19 @@ impl ActiveStereo {
                 let px = &frame.rgba[i * 4..i * 4 + 4];
                 let z = frame.z_m[i] as f64;
                 let radiance = if z <= 0.0 {
-                    ambient * (0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64) / 255.0
+                    ambient * (0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64)
+                        / 255.0
                 } else {
-                    let (lit, albedo, facing) = (px[0] as f64 / 255.0, px[1] as f64 / 255.0, px[2] as f64 / 255.0);
-                    let p = Vector3::new((x as f64 - k.cx) / k.fx * z, (y as f64 - k.cy) / k.fy * z, z) + imager - emitter;
-                    let pattern = if p.z > 0.0 { dots(p.x / p.z, p.y / p.z, k.fx, spec) } else { 0.0 };
-                    ambient * lit + albedo * facing * spec.emitter_power * pattern / p.norm_squared()
+                    let (lit, albedo, facing) =
+                        (px[0] as f64 / 255.0, px[1] as f64 / 255.0, px[2] as f64 / 255.0);
+                    let p =
+                        Vector3::new((x as f64 - k.cx) / k.fx * z, (y as f64 - k.cy) / k.fy * z, z)
+                            + imager
+                            - emitter;
+                    let pattern =
+                        if p.z > 0.0 { dots(p.x / p.z, p.y / p.z, k.fx, spec) } else { 0.0 };
+                    ambient * lit
+                        + albedo * facing * spec.emitter_power * pattern / p.norm_squared()
                 };
                 let dn = gain * radiance;
                 // Keyed by the pixel's place in the imager, not in the window.
@@ -474,16 +609,32 @@ impl ActiveStereo {
     }
 
     /// Depth aligned to colour for the colour-image `region` of `shot` (zero elsewhere).
-    pub fn depth(&self, renderer: &mut Renderer, shot: &StereoShot, region: &BBox) -> Result<StereoOutput> {
+    pub fn depth(
+        &self,
+        renderer: &mut Renderer,
+        shot: &StereoShot,
+        region: &BBox,
+    ) -> Result<StereoOutput> {
         let k_ir = self.spec.ir_intrinsics(&self.depth);
         let lw = self.left_window(region, &k_ir);
         let nd = self.spec.disparities as i64;
         let rw = Window { u0: (lw.u0 - nd + 1).max(0), ..lw };
         let (w, h) = (lw.width(), lw.height());
-        let mut out = DepthImage { stamp_s: shot.stamp_s, width: self.color.width, height: self.color.height, depth_mm: vec![0; (self.color.width * self.color.height) as usize] };
+        let mut out = DepthImage {
+            stamp_s: shot.stamp_s,
+            width: self.color.width,
+            height: self.color.height,
+            depth_mm: vec![0; (self.color.width * self.color.height) as usize],
+        };
         let window = |w: &Window| (w.u0 as u32, w.v0 as u32, w.width() as u32, w.height() as u32);
         if w == 0 || h == 0 {
-            return Ok(StereoOutput { depth: out, ir_left: vec![], ir_right: vec![], left_window: window(&lw), right_window: window(&rw) });
+            return Ok(StereoOutput {
+                depth: out,
+                ir_left: vec![],
+                ir_right: vec![],
+                left_window: window(&lw),
+                right_window: window(&rw),
+            });
         }
         let t_world_left = shot.t_world_color * self.t_color_left();
         let baseline = Vector3::new(self.depth.baseline_m, 0.0, 0.0);
@@ -510,14 +661,24 @@ impl ActiveStereo {
                 }
                 let (u, v) = ((x as i64 + lw.u0) as f64, (y as i64 + lw.v0) as f64);
                 let corner = |du: f64, dv: f64| {
-                    let p = Point3::new((u + du - k_ir.cx) / k_ir.fx * z, (v + dv - k_ir.cy) / k_ir.fy * z, z);
+                    let p = Point3::new(
+                        (u + du - k_ir.cx) / k_ir.fx * z,
+                        (v + dv - k_ir.cy) / k_ir.fy * z,
+                        z,
+                    );
                     self.color.project(&(color_from_left * p))
                 };
                 let (Some(a), Some(b)) = (corner(-0.5, -0.5), corner(0.5, 0.5)) else { continue };
-                let z_color = (color_from_left * Point3::new((u - k_ir.cx) / k_ir.fx * z, (v - k_ir.cy) / k_ir.fy * z, z)).z;
+                let z_color = (color_from_left
+                    * Point3::new((u - k_ir.cx) / k_ir.fx * z, (v - k_ir.cy) / k_ir.fy * z, z))
+                .z;
                 let mm = (z_color * 1000.0).round().clamp(1.0, 65535.0) as u16;
-                for cv in (a.y.round() as i64).max(0)..=(b.y.round() as i64 - 1).max(a.y.round() as i64).min(ch - 1) {
-                    for cu in (a.x.round() as i64).max(0)..=(b.x.round() as i64 - 1).max(a.x.round() as i64).min(cw - 1) {
+                for cv in (a.y.round() as i64).max(0)
+                    ..=(b.y.round() as i64 - 1).max(a.y.round() as i64).min(ch - 1)
+                {
+                    for cu in (a.x.round() as i64).max(0)
+                        ..=(b.x.round() as i64 - 1).max(a.x.round() as i64).min(cw - 1)
+                    {
                         let px = &mut out.depth_mm[(cv * cw + cu) as usize];
                         if *px == 0 || mm < *px {
                             *px = mm;
@@ -526,6 +687,12 @@ impl ActiveStereo {
                 }
             }
         }
-        Ok(StereoOutput { depth: out, ir_left: left, ir_right: right, left_window: window(&lw), right_window: window(&rw) })
+        Ok(StereoOutput {
+            depth: out,
+            ir_left: left,
+            ir_right: right,
+            left_window: window(&lw),
+            right_window: window(&rw),
+        })
     }
 }

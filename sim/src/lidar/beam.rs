@@ -37,11 +37,25 @@ impl Default for BeamSpec {
 impl BeamSpec {
     /// The first value out of range, as (key within `[lidar]`, what is expected).
     pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
-        let check = |ok: bool, key: &'static str, msg: &str| if ok { Ok(()) } else { Err((key, msg.to_string())) };
-        check(self.divergence_deg.is_finite() && (0.0..=10.0).contains(&self.divergence_deg), "beam.divergence_deg", "expected 0 to 10 degrees")?;
+        let check = |ok: bool, key: &'static str, msg: &str| {
+            if ok { Ok(()) } else { Err((key, msg.to_string())) }
+        };
+        check(
+            self.divergence_deg.is_finite() && (0.0..=10.0).contains(&self.divergence_deg),
+            "beam.divergence_deg",
+            "expected 0 to 10 degrees",
+        )?;
         check((1..=31).contains(&self.sub_rays), "beam.sub_rays", "expected 1 to 31 sub-rays")?;
-        check(self.merge_m.is_finite() && self.merge_m >= 0.0, "beam.merge_m", "expected a non-negative length")?;
-        check(self.range_at_10_percent_m.is_finite() && self.range_at_10_percent_m > 0.0, "beam.range_at_10_percent_m", "expected a positive range")
+        check(
+            self.merge_m.is_finite() && self.merge_m >= 0.0,
+            "beam.merge_m",
+            "expected a non-negative length",
+        )?;
+        check(
+            self.range_at_10_percent_m.is_finite() && self.range_at_10_percent_m > 0.0,
+            "beam.range_at_10_percent_m",
+            "expected a positive range",
+        )
     }
 
     /// Each sub-ray's angle off the beam axis (radians) and weight (summing to 1): the footprint
@@ -49,8 +63,13 @@ impl BeamSpec {
     pub fn sub_rays(&self) -> Vec<(f64, f64)> {
         let n = self.sub_rays as usize;
         let half = self.divergence_deg.to_radians() / 2.0;
-        let offsets: Vec<f64> = (0..n).map(|i| if n == 1 { 0.0 } else { -half + 2.0 * half * i as f64 / (n - 1) as f64 }).collect();
-        let w: Vec<f64> = offsets.iter().map(|&a| if half > 0.0 { (-2.0 * (a / half).powi(2)).exp() } else { 1.0 }).collect();
+        let offsets: Vec<f64> = (0..n)
+            .map(|i| if n == 1 { 0.0 } else { -half + 2.0 * half * i as f64 / (n - 1) as f64 })
+            .collect();
+        let w: Vec<f64> = offsets
+            .iter()
+            .map(|&a| if half > 0.0 { (-2.0 * (a / half).powi(2)).exp() } else { 1.0 })
+            .collect();
         let sum: f64 = w.iter().sum();
         offsets.into_iter().zip(w).map(|(a, w)| (a, w / sum)).collect()
     }
@@ -75,7 +94,15 @@ struct Echo {
     hit: Hit,
 }
 
-fn echoes_of(scene: &RayScene, world: &World, origin: &Point3<f64>, dir: &Vector3<f64>, weight: f64, max_m: f64, out: &mut Vec<Echo>) {
+fn echoes_of(
+    scene: &RayScene,
+    world: &World,
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    weight: f64,
+    max_m: f64,
+    out: &mut Vec<Echo>,
+) {
     let (mut from, mut left, mut travelled) = (*origin, weight, 0.0);
     // At most a few layers: a propeller disc, then what is behind it.
     for _ in 0..3 {
@@ -96,7 +123,17 @@ fn echoes_of(scene: &RayScene, world: &World, origin: &Point3<f64>, dir: &Vector
 /// The return of the shot along `dir` from `origin`, `across` the unit vector of the footprint's
 /// wide axis; `uniform` in [0, 1) draws the detection. None: nothing detected.
 #[allow(clippy::too_many_arguments)]
-pub fn shoot(scene: &RayScene, world: &World, spec: &BeamSpec, subs: &[(f64, f64)], origin: &Point3<f64>, dir: &Vector3<f64>, across: &Vector3<f64>, max_m: f64, uniform: impl Fn(usize) -> f64) -> Option<Return> {
+pub fn shoot(
+    scene: &RayScene,
+    world: &World,
+    spec: &BeamSpec,
+    subs: &[(f64, f64)],
+    origin: &Point3<f64>,
+    dir: &Vector3<f64>,
+    across: &Vector3<f64>,
+    max_m: f64,
+    uniform: impl Fn(usize) -> f64,
+) -> Option<Return> {
     let sub_dir = |a: f64| (dir + across * a.tan()).normalize();
     let mut echoes = Vec::with_capacity(subs.len() + 1);
     let (first, last) = (subs[0], subs[subs.len() - 1]);
@@ -106,11 +143,17 @@ pub fn shoot(scene: &RayScene, world: &World, spec: &BeamSpec, subs: &[(f64, f64
         echoes_of(scene, world, origin, &sub_dir(last.0), last.1, max_m, &mut echoes);
         // The footprint's two edges on one opaque surface: so is all between (to the curvature
         // of a 1.5 cm strip at 3 m), and the other sub-rays need not be cast.
-        let same = n == 1 && echoes.len() == 2 && echoes[0].hit.geom == echoes[1].hit.geom && scene.opacity(echoes[0].hit.geom) >= 1.0 && (echoes[0].range - echoes[1].range).abs() < spec.merge_m;
+        let same = n == 1
+            && echoes.len() == 2
+            && echoes[0].hit.geom == echoes[1].hit.geom
+            && scene.opacity(echoes[0].hit.geom) >= 1.0
+            && (echoes[0].range - echoes[1].range).abs() < spec.merge_m;
         if same {
             let (a, b) = (&echoes[0], &echoes[1]);
             let range = 0.5 * (a.range + b.range);
-            let strength = scene.reflectivity(a.hit.geom) * 0.5 * (a.hit.normal.dot(dir).abs() + b.hit.normal.dot(dir).abs());
+            let strength = scene.reflectivity(a.hit.geom)
+                * 0.5
+                * (a.hit.normal.dot(dir).abs() + b.hit.normal.dot(dir).abs());
             echoes[0] = Echo { range, strength, hit: a.hit };
             echoes.truncate(1);
         } else {
@@ -133,11 +176,20 @@ pub fn shoot(scene: &RayScene, world: &World, spec: &BeamSpec, subs: &[(f64, f64
         // The received energy falls as 1/r²; the merged echo's range is its energy's centroid.
         let energy: f64 = group.iter().map(|e| e.strength / e.range.powi(2)).sum();
         if energy > 0.0 {
-            let range = group.iter().map(|e| e.strength / e.range.powi(2) * e.range).sum::<f64>() / energy;
+            let range =
+                group.iter().map(|e| e.strength / e.range.powi(2) * e.range).sum::<f64>() / energy;
             let s = energy / floor;
             if uniform(cluster) < 1.0 - (-s * s).exp() {
-                let main = group.iter().max_by(|a, b| a.strength.total_cmp(&b.strength)).expect("a group has echoes");
-                return Some(Return { distance_m: range, geom: main.hit.geom, normal: main.hit.normal, strength });
+                let main = group
+                    .iter()
+                    .max_by(|a, b| a.strength.total_cmp(&b.strength))
+                    .expect("a group has echoes");
+                return Some(Return {
+                    distance_m: range,
+                    geom: main.hit.geom,
+                    normal: main.hit.normal,
+                    strength,
+                });
             }
         }
         cluster += 1;

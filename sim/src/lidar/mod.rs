@@ -13,13 +13,13 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use tracker::sensors::{LidarPoint, PointCloud};
 
-use crate::world::World;
-pub use beam::BeamSpec;
-pub use pattern::{Rosette, ScanPattern};
-pub use raycast::{Hit, RayBackend, RayScene};
-use beam::Return;
 use crate::clock::ClockSpec;
 use crate::hash::{mix, unit};
+use crate::world::World;
+pub use beam::BeamSpec;
+use beam::Return;
+pub use pattern::{Rosette, ScanPattern};
+pub use raycast::{Hit, RayBackend, RayScene};
 
 /// Which scan pattern the Avia replays.
 #[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
@@ -90,17 +90,41 @@ impl Default for LidarSpec {
 impl LidarSpec {
     /// The first value out of range, as (key within `[lidar]`, what is expected).
     pub fn validate(&self) -> std::result::Result<(), (&'static str, String)> {
-        let check = |ok: bool, key: &'static str, msg: String| if ok { Ok(()) } else { Err((key, msg)) };
-        check(self.frame_hz.is_finite() && (1.0..=100.0).contains(&self.frame_hz), "frame_hz", "expected a frame rate between 1 and 100 Hz".into())?;
+        let check =
+            |ok: bool, key: &'static str, msg: String| if ok { Ok(()) } else { Err((key, msg)) };
+        check(
+            self.frame_hz.is_finite() && (1.0..=100.0).contains(&self.frame_hz),
+            "frame_hz",
+            "expected a frame rate between 1 and 100 Hz".into(),
+        )?;
         check(
             self.points_per_s.is_finite() && self.points_per_s > 0.0 && self.points_per_s <= 5e6,
             "points_per_s",
-            format!("expected 1 to 5,000,000 points a second (the Avia gives 240,000), found {}", self.points_per_s),
+            format!(
+                "expected 1 to 5,000,000 points a second (the Avia gives 240,000), found {}",
+                self.points_per_s
+            ),
         )?;
-        check(self.range_noise_m.is_finite() && self.range_noise_m >= 0.0, "range_noise_m", "expected a non-negative length".into())?;
-        check(self.angular_noise_deg.is_finite() && self.angular_noise_deg >= 0.0, "angular_noise_deg", "expected a non-negative angle".into())?;
-        check(self.blind_zone_m.is_finite() && self.blind_zone_m >= 0.0, "blind_zone_m", "expected a non-negative length".into())?;
-        check(self.max_range_m.is_finite() && self.max_range_m > self.blind_zone_m, "max_range_m", "expected a range beyond the blind zone".into())?;
+        check(
+            self.range_noise_m.is_finite() && self.range_noise_m >= 0.0,
+            "range_noise_m",
+            "expected a non-negative length".into(),
+        )?;
+        check(
+            self.angular_noise_deg.is_finite() && self.angular_noise_deg >= 0.0,
+            "angular_noise_deg",
+            "expected a non-negative angle".into(),
+        )?;
+        check(
+            self.blind_zone_m.is_finite() && self.blind_zone_m >= 0.0,
+            "blind_zone_m",
+            "expected a non-negative length".into(),
+        )?;
+        check(
+            self.max_range_m.is_finite() && self.max_range_m > self.blind_zone_m,
+            "max_range_m",
+            "expected a range beyond the blind zone".into(),
+        )?;
         self.beam.validate()?;
         self.clock.validate()
     }
@@ -134,9 +158,27 @@ pub struct Avia {
 impl Avia {
     pub fn new(world: &World, spec: LidarSpec, pattern: ScanPattern, seed: u64) -> Self {
         let detection_seed = seed ^ 0xDE7E_C7ED;
-        let frame = LidarFrame { cloud: PointCloud { stamp_s: spec.clock.stamp(0.0, detection_seed ^ 0xC10C, 0), duration_s: 1.0 / spec.frame_hz, points: vec![] }, hit_geoms: vec![], start_s: 0.0 };
+        let frame = LidarFrame {
+            cloud: PointCloud {
+                stamp_s: spec.clock.stamp(0.0, detection_seed ^ 0xC10C, 0),
+                duration_s: 1.0 / spec.frame_hz,
+                points: vec![],
+            },
+            hit_geoms: vec![],
+            start_s: 0.0,
+        };
         let subs = spec.beam.sub_rays();
-        Avia { scene: RayScene::new(world, spec.backend), spec, pattern, rng: ChaCha8Rng::seed_from_u64(seed), detection_seed, subs, next: 0, frame, frame_index: 0 }
+        Avia {
+            scene: RayScene::new(world, spec.backend),
+            spec,
+            pattern,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            detection_seed,
+            subs,
+            next: 0,
+            frame,
+            frame_index: 0,
+        }
     }
 
     pub fn pattern(&self) -> &ScanPattern {
@@ -147,14 +189,22 @@ impl Avia {
     /// (at t1), and returns the frames completed by t1. One physics step holds ~480 rays (0.1 ms):
     /// too little to pay for waking worker threads 500 times a second (measured: 10× real time
     /// with rayon, 16× without), so they are cast on this thread.
-    pub fn scan(&mut self, world: &World, t0: f64, t1: f64, pose0: &Isometry3<f64>, pose1: &Isometry3<f64>) -> Vec<LidarFrame> {
+    pub fn scan(
+        &mut self,
+        world: &World,
+        t0: f64,
+        t1: f64,
+        pose0: &Isometry3<f64>,
+        pose1: &Isometry3<f64>,
+    ) -> Vec<LidarFrame> {
         self.scene.update(world);
         let pps = self.spec.points_per_s;
         let end = (t1 * pps - 1e-6).ceil().max(0.0) as u64;
         // Two passes, casting first: the tight casting loop runs faster than one interleaved with
         // the noise draws (measured: 15.7× vs 11.5× real time on outdoor_drive).
         // Per shot: index, origin, direction in the sensor and in the world, the footprint's axis.
-        let rays: Vec<(u64, Point3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>)> = (self.next..end)
+        let rays: Vec<(u64, Point3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>)> = (self.next
+            ..end)
             .map(|k| {
                 let s = ((k as f64 / pps - t0) / (t1 - t0)).clamp(0.0, 1.0);
                 let origin = pose0.translation.vector.lerp(&pose1.translation.vector, s);
@@ -167,10 +217,15 @@ impl Avia {
             })
             .collect();
         let max = self.spec.max_range_m;
-        let (scene, beam, subs, seed) = (&self.scene, &self.spec.beam, &self.subs, self.detection_seed);
+        let (scene, beam, subs, seed) =
+            (&self.scene, &self.spec.beam, &self.subs, self.detection_seed);
         let hits: Vec<Option<Return>> = rays
             .iter()
-            .map(|(k, o, _, d, across)| beam::shoot(scene, world, beam, subs, o, d, across, max, |echo| unit(mix(seed ^ mix(k.wrapping_mul(64) + echo as u64)))))
+            .map(|(k, o, _, d, across)| {
+                beam::shoot(scene, world, beam, subs, o, d, across, max, |echo| {
+                    unit(mix(seed ^ mix(k.wrapping_mul(64) + echo as u64)))
+                })
+            })
             .collect();
         self.next = end;
 
@@ -182,15 +237,23 @@ impl Avia {
                 done.push(self.finish_frame());
             }
             let Some(hit) = hit else { continue };
-            let range = hit.distance_m + self.spec.range_noise_m * Distribution::<f64>::sample(&StandardNormal, &mut self.rng);
-            let jitter: Vector3<f64> = Vector3::from_fn(|_, _| sigma_ang * Distribution::<f64>::sample(&StandardNormal, &mut self.rng));
+            let range = hit.distance_m
+                + self.spec.range_noise_m
+                    * Distribution::<f64>::sample(&StandardNormal, &mut self.rng);
+            let jitter: Vector3<f64> = Vector3::from_fn(|_, _| {
+                sigma_ang * Distribution::<f64>::sample(&StandardNormal, &mut self.rng)
+            });
             if range < self.spec.blind_zone_m || range > max {
                 continue;
             }
             let p = UnitQuaternion::from_scaled_axis(jitter) * dir_sensor * range;
             let intensity = (100.0 * hit.strength).round().clamp(0.0, 150.0) as u8;
             let offset_s = (t - self.frame.start_s) as f32;
-            self.frame.cloud.points.push(LidarPoint { p: Point3::new(p.x as f32, p.y as f32, p.z as f32), offset_s, intensity });
+            self.frame.cloud.points.push(LidarPoint {
+                p: Point3::new(p.x as f32, p.y as f32, p.z as f32),
+                offset_s,
+                intensity,
+            });
             self.frame.hit_geoms.push(hit.geom);
         }
         if end as f64 / pps >= (self.frame_index + 1) as f64 / self.spec.frame_hz - 1e-12 {
@@ -202,7 +265,19 @@ impl Avia {
     fn finish_frame(&mut self) -> LidarFrame {
         self.frame_index += 1;
         let stamp = self.frame_index as f64 / self.spec.frame_hz;
-        let next = LidarFrame { cloud: PointCloud { stamp_s: self.spec.clock.stamp(stamp, self.detection_seed ^ 0xC10C, self.frame_index), duration_s: 1.0 / self.spec.frame_hz, points: vec![] }, hit_geoms: vec![], start_s: stamp };
+        let next = LidarFrame {
+            cloud: PointCloud {
+                stamp_s: self.spec.clock.stamp(
+                    stamp,
+                    self.detection_seed ^ 0xC10C,
+                    self.frame_index,
+                ),
+                duration_s: 1.0 / self.spec.frame_hz,
+                points: vec![],
+            },
+            hit_geoms: vec![],
+            start_s: stamp,
+        };
         std::mem::replace(&mut self.frame, next)
     }
 }

@@ -89,22 +89,29 @@ impl ScanPattern {
 /// Reads the recorded pattern: a NumPy `.npy` of little-endian float32, shape (N, 2).
 pub fn read_npy_pattern(file: &Path) -> Result<Vec<[f32; 2]>> {
     let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
-    let bytes = std::fs::read(file).map_err(|e| fail(format!("cannot read the scan pattern: {e}")))?;
+    let bytes =
+        std::fs::read(file).map_err(|e| fail(format!("cannot read the scan pattern: {e}")))?;
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(fail("not a NumPy .npy file".into()));
     }
     let (header_len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 if bytes.len() >= 12 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        2 | 3 if bytes.len() >= 12 => {
+            (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
+        }
         v => return Err(fail(format!("unsupported .npy version {v}"))),
     };
-    let header = bytes.get(start..start + header_len).ok_or_else(|| fail("truncated .npy header".into()))?;
+    let header =
+        bytes.get(start..start + header_len).ok_or_else(|| fail("truncated .npy header".into()))?;
     let header = String::from_utf8_lossy(header).replace(' ', "");
     if !header.contains("'descr':'<f4'") || !header.contains("'fortran_order':False") {
-        return Err(fail(format!("expected little-endian float32 in C order, found header {header}")));
+        return Err(fail(format!(
+            "expected little-endian float32 in C order, found header {header}"
+        )));
     }
     let shape = header.split("'shape':(").nth(1).and_then(|s| s.split(')').next()).unwrap_or("");
-    let dims: Vec<usize> = shape.split(',').filter(|s| !s.is_empty()).filter_map(|s| s.parse().ok()).collect();
+    let dims: Vec<usize> =
+        shape.split(',').filter(|s| !s.is_empty()).filter_map(|s| s.parse().ok()).collect();
     let [n, 2] = dims[..] else {
         return Err(fail(format!("expected shape (N, 2) of (theta, phi) rows, found ({shape})")));
     };
@@ -114,9 +121,17 @@ pub fn read_npy_pattern(file: &Path) -> Result<Vec<[f32; 2]>> {
     }
     let rows: Vec<[f32; 2]> = data
         .chunks_exact(8)
-        .map(|c| [f32::from_le_bytes([c[0], c[1], c[2], c[3]]), f32::from_le_bytes([c[4], c[5], c[6], c[7]])])
+        .map(|c| {
+            [
+                f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+                f32::from_le_bytes([c[4], c[5], c[6], c[7]]),
+            ]
+        })
         .collect();
-    if rows.iter().any(|r| !r[0].is_finite() || !r[1].is_finite() || r[0].abs() > 1.6 || r[1].abs() > 1.6) {
+    if rows
+        .iter()
+        .any(|r| !r[0].is_finite() || !r[1].is_finite() || r[0].abs() > 1.6 || r[1].abs() > 1.6)
+    {
         return Err(fail("rows must be finite angles in radians".into()));
     }
     Ok(rows)
@@ -156,6 +171,11 @@ mod tests {
         v.extend([0u8; 32]);
         std::fs::write(&f, &v).unwrap();
         assert!(read_npy_pattern(&f).unwrap_err().to_string().contains("float32"));
-        assert!(read_npy_pattern(&dir.join("absent.npy")).unwrap_err().to_string().contains("absent.npy"));
+        assert!(
+            read_npy_pattern(&dir.join("absent.npy"))
+                .unwrap_err()
+                .to_string()
+                .contains("absent.npy")
+        );
     }
 }

@@ -16,7 +16,9 @@ use parry3d::shape::SharedShape;
 
 use crate::world::World;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum RayBackend {
     Bvh,
@@ -79,7 +81,10 @@ pub struct RayScene {
 type Best = Option<(usize, f64, Vector3<f64>)>;
 
 fn parry_ray(o: &Vector3<f64>, d: &Vector3<f64>) -> Ray {
-    Ray::new(Vector::new(o.x as f32, o.y as f32, o.z as f32), Vector::new(d.x as f32, d.y as f32, d.z as f32))
+    Ray::new(
+        Vector::new(o.x as f32, o.y as f32, o.z as f32),
+        Vector::new(d.x as f32, d.y as f32, d.z as f32),
+    )
 }
 
 /// Whether a ray from `o` along unit `d` can meet the sphere (center, radius).
@@ -98,7 +103,13 @@ fn ray_unit_sphere(o: &Vector3<f64>, d: &Vector3<f64>) -> Option<f64> {
         return None;
     }
     let (t0, t1) = ((-b - disc.sqrt()) / a, (-b + disc.sqrt()) / a);
-    if t0 >= 0.0 { Some(t0) } else if t1 >= 0.0 { Some(t1) } else { None }
+    if t0 >= 0.0 {
+        Some(t0)
+    } else if t1 >= 0.0 {
+        Some(t1)
+    } else {
+        None
+    }
 }
 
 fn ray_sphere(o: &Vector3<f64>, d: &Vector3<f64>, r: f64) -> Option<f64> {
@@ -157,7 +168,11 @@ fn ray_cylinder(o: &Vector3<f64>, d: &Vector3<f64>, r: f64, h: f64) -> Option<(f
         for side in [-1.0, 1.0] {
             let t = (side * h - o.z) / d.z;
             let p = o + d * t;
-            if t >= 0.0 && o.z * side > h && p.x * p.x + p.y * p.y <= r * r && best.is_none_or(|(b, _)| t < b) {
+            if t >= 0.0
+                && o.z * side > h
+                && p.x * p.x + p.y * p.y <= r * r
+                && best.is_none_or(|(b, _)| t < b)
+            {
                 best = Some((t, Vector3::new(0.0, 0.0, side)));
             }
         }
@@ -199,10 +214,18 @@ impl RayScene {
                 MjtGeomBase::mjGEOM_BOX => Shape::Box(Vector3::new(s[0], s[1], s[2])),
                 MjtGeomBase::mjGEOM_MESH => {
                     let mesh = m.geom_dataid()[g] as usize;
-                    let (va, vn) = (m.mesh_vertadr()[mesh] as usize, m.mesh_vertnum()[mesh] as usize);
-                    let (fa, fnum) = (m.mesh_faceadr()[mesh] as usize, m.mesh_facenum()[mesh] as usize);
-                    let verts = m.mesh_vert()[va..va + vn].iter().map(|v| Vector::new(v[0], v[1], v[2])).collect();
-                    let faces = m.mesh_face()[fa..fa + fnum].iter().map(|f| [f[0] as u32, f[1] as u32, f[2] as u32]).collect();
+                    let (va, vn) =
+                        (m.mesh_vertadr()[mesh] as usize, m.mesh_vertnum()[mesh] as usize);
+                    let (fa, fnum) =
+                        (m.mesh_faceadr()[mesh] as usize, m.mesh_facenum()[mesh] as usize);
+                    let verts = m.mesh_vert()[va..va + vn]
+                        .iter()
+                        .map(|v| Vector::new(v[0], v[1], v[2]))
+                        .collect();
+                    let faces = m.mesh_face()[fa..fa + fnum]
+                        .iter()
+                        .map(|f| [f[0] as u32, f[1] as u32, f[2] as u32])
+                        .collect();
                     match SharedShape::trimesh(verts, faces) {
                         Ok(t) => Shape::Mesh(t),
                         Err(_) => continue, // a degenerate mesh has no surface to hit
@@ -218,20 +241,39 @@ impl RayScene {
             let b = m.geom_bodyid()[g] as usize;
             m.body_weldid()[b] == 0 && m.body_mocapid()[m.body_rootid()[b] as usize] < 0
         };
-        let planes: Vec<usize> = (0..parts.len()).filter(|&i| matches!(parts[i].shape, Shape::Plane(..))).collect();
-        let statics: Vec<usize> = (0..parts.len()).filter(|&i| is_static(parts[i].geom) && !planes.contains(&i)).collect();
+        let planes: Vec<usize> =
+            (0..parts.len()).filter(|&i| matches!(parts[i].shape, Shape::Plane(..))).collect();
+        let statics: Vec<usize> = (0..parts.len())
+            .filter(|&i| is_static(parts[i].geom) && !planes.contains(&i))
+            .collect();
         let mut moving: Vec<Moving> = Vec::new();
         for i in (0..parts.len()).filter(|&i| !is_static(parts[i].geom) && !planes.contains(&i)) {
             let body = m.geom_bodyid()[parts[i].geom] as usize;
             match moving.iter_mut().find(|mv| mv.body == body) {
                 Some(mv) => mv.parts.push(i),
-                None => moving.push(Moving { body, parts: vec![i], center: Vector3::zeros(), radius: 0.0 }),
+                None => moving.push(Moving {
+                    body,
+                    parts: vec![i],
+                    center: Vector3::zeros(),
+                    radius: 0.0,
+                }),
             }
         }
         let aabbs: Vec<Aabb> = statics.iter().map(|&i| Self::aabb(&parts[i])).collect();
         let static_bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
         let geomgroup = [1, 1, 1, 0, 0, 0];
-        let mut scene = RayScene { backend, geomgroup, exclude_body, reflectivity, opacity, parts, statics, static_bvh, planes, moving };
+        let mut scene = RayScene {
+            backend,
+            geomgroup,
+            exclude_body,
+            reflectivity,
+            opacity,
+            parts,
+            statics,
+            static_bvh,
+            planes,
+            moving,
+        };
         scene.update(world);
         scene
     }
@@ -245,7 +287,10 @@ impl RayScene {
             Shape::Cylinder(r, h) => (Vector3::zeros(), Vector3::new(*r, *r, *h)),
             Shape::Mesh(mesh) => {
                 let a = mesh.compute_local_aabb();
-                let (lo, hi) = (Vector3::new(a.mins.x, a.mins.y, a.mins.z), Vector3::new(a.maxs.x, a.maxs.y, a.maxs.z));
+                let (lo, hi) = (
+                    Vector3::new(a.mins.x, a.mins.y, a.mins.z),
+                    Vector3::new(a.maxs.x, a.maxs.y, a.maxs.z),
+                );
                 ((lo + hi).cast::<f64>() / 2.0, (hi - lo).cast::<f64>() / 2.0)
             }
             Shape::Plane(..) => unreachable!("planes are not in the hierarchy"),
@@ -279,15 +324,20 @@ impl RayScene {
     }
 
     /// Distance along the ray to part i and the hit normal in the part's frame.
-    fn cast_part(&self, i: usize, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<(f64, Vector3<f64>)> {
+    fn cast_part(
+        &self,
+        i: usize,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_m: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
         let part = &self.parts[i];
         let o = part.rot.tr_mul(&(origin.coords - part.pos));
         let d = part.rot.tr_mul(dir);
         let hit = match &part.shape {
             Shape::Sphere(r) => ray_sphere(&o, &d, *r).map(|t| (t, o + d * t)),
-            Shape::Ellipsoid(r) => {
-                ray_unit_sphere(&o.component_div(r), &d.component_div(r)).map(|t| (t, (o + d * t).component_div(&r.component_mul(r))))
-            }
+            Shape::Ellipsoid(r) => ray_unit_sphere(&o.component_div(r), &d.component_div(r))
+                .map(|t| (t, (o + d * t).component_div(&r.component_mul(r)))),
             Shape::Box(h) => ray_box(&o, &d, h),
             Shape::Cylinder(r, h) => ray_cylinder(&o, &d, *r, *h),
             Shape::Capsule(r, h) => ray_capsule(&o, &d, *r, *h),
@@ -297,18 +347,30 @@ impl RayScene {
                 }
                 let t = -o.z / d.z;
                 let p = o + d * t;
-                ((*hx <= 0.0 || p.x.abs() <= *hx) && (*hy <= 0.0 || p.y.abs() <= *hy)).then_some((t, Vector3::z()))
+                ((*hx <= 0.0 || p.x.abs() <= *hx) && (*hy <= 0.0 || p.y.abs() <= *hy))
+                    .then_some((t, Vector3::z()))
             }
             Shape::Mesh(mesh) => mesh
                 .cast_local_ray_and_get_normal(&parry_ray(&o, &d), max_m as f32, true)
-                .map(|h| (h.time_of_impact as f64, Vector3::new(h.normal.x, h.normal.y, h.normal.z).cast::<f64>())),
+                .map(|h| {
+                    (
+                        h.time_of_impact as f64,
+                        Vector3::new(h.normal.x, h.normal.y, h.normal.z).cast::<f64>(),
+                    )
+                }),
         }?;
         (hit.0 >= 0.0 && hit.0 <= max_m).then_some(hit)
     }
 
     /// Nearest hit along `dir` (unit) from `origin` within `max_m`. Reads the world only, so it
     /// can run on many threads at once.
-    pub fn cast(&self, world: &World, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
+    pub fn cast(
+        &self,
+        world: &World,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_m: f64,
+    ) -> Option<Hit> {
         match self.backend {
             RayBackend::Mujoco => self.cast_mujoco(world, origin, dir, max_m),
             RayBackend::Bvh => self.cast_bvh(origin, dir, max_m),
@@ -331,7 +393,8 @@ impl RayScene {
         let lim = limit(&best);
         let ray = parry_ray(&origin.coords, dir);
         if let Some((leaf, _)) = self.static_bvh.cast_ray(&ray, lim as f32, |leaf, l| {
-            self.cast_part(self.statics[leaf as usize], origin, dir, (l as f64).min(lim)).map(|(t, _)| t as f32)
+            self.cast_part(self.statics[leaf as usize], origin, dir, (l as f64).min(lim))
+                .map(|(t, _)| t as f32)
         }) {
             let i = self.statics[leaf as usize];
             consider(&mut best, i, self.cast_part(i, origin, dir, lim));
@@ -354,7 +417,13 @@ impl RayScene {
         })
     }
 
-    fn cast_mujoco(&self, world: &World, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
+    fn cast_mujoco(
+        &self,
+        world: &World,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_m: f64,
+    ) -> Option<Hit> {
         let (pnt, vec) = ([origin.x, origin.y, origin.z], [dir.x, dir.y, dir.z]);
         let mut geom = -1;
         let mut normal = [0.0; 3];
@@ -373,7 +442,11 @@ impl RayScene {
                 &mut normal,
             )
         };
-        (geom >= 0 && d >= 0.0 && d <= max_m).then(|| Hit { distance_m: d, geom: geom as usize, normal: Vector3::from(normal) })
+        (geom >= 0 && d >= 0.0 && d <= max_m).then(|| Hit {
+            distance_m: d,
+            geom: geom as usize,
+            normal: Vector3::from(normal),
+        })
     }
 
     /// The geom's NIR reflectivity (`World::geom_reflectivity`).

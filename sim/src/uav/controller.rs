@@ -58,17 +58,31 @@ impl Default for Gains {
 impl Gains {
     /// The first value out of range, as (key within `[uav.controller]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let gains = [("pos_p", self.pos_p), ("vel_p", self.vel_p), ("vel_i", self.vel_i), ("vel_d", self.vel_d), ("att_p", self.att_p), ("rate_p", self.rate_p), ("rate_i", self.rate_i)];
+        let gains = [
+            ("pos_p", self.pos_p),
+            ("vel_p", self.vel_p),
+            ("vel_i", self.vel_i),
+            ("vel_d", self.vel_d),
+            ("att_p", self.att_p),
+            ("rate_p", self.rate_p),
+            ("rate_i", self.rate_i),
+        ];
         for (key, g) in gains {
             if !g.iter().all(|v| v.is_finite() && *v >= 0.0) {
                 return Err((key, format!("expected three non-negative gains, found {g:?}")));
             }
         }
         if !(self.vel_i_limit.is_finite() && self.vel_i_limit >= 0.0) {
-            return Err(("vel_i_limit", format!("expected a non-negative acceleration, found {}", self.vel_i_limit)));
+            return Err((
+                "vel_i_limit",
+                format!("expected a non-negative acceleration, found {}", self.vel_i_limit),
+            ));
         }
         if !(self.max_tilt_deg.is_finite() && self.max_tilt_deg > 0.0 && self.max_tilt_deg < 90.0) {
-            return Err(("max_tilt_deg", format!("expected a tilt in (0, 90) degrees, found {}", self.max_tilt_deg)));
+            return Err((
+                "max_tilt_deg",
+                format!("expected a tilt in (0, 90) degrees, found {}", self.max_tilt_deg),
+            ));
         }
         Ok(())
     }
@@ -98,8 +112,17 @@ impl FlightController {
             let r = params.rotor_pos[i];
             alloc.set_column(i, &Vector4::new(1.0, r.y, -r.x, params.rotor_yaw_coeff[i]));
         }
-        let alloc_inv = alloc.try_inverse().expect("rotor layout must control thrust, roll, pitch and yaw");
-        FlightController { params, gains, alloc_inv, vel_int: Vector3::zeros(), rate_int: Vector3::zeros(), prev_vel_err: None, prev_ref_acc: None }
+        let alloc_inv =
+            alloc.try_inverse().expect("rotor layout must control thrust, roll, pitch and yaw");
+        FlightController {
+            params,
+            gains,
+            alloc_inv,
+            vel_int: Vector3::zeros(),
+            rate_int: Vector3::zeros(),
+            prev_vel_err: None,
+            prev_ref_acc: None,
+        }
     }
 
     pub fn hover_throttle(&self) -> f64 {
@@ -120,7 +143,10 @@ impl FlightController {
         self.prev_vel_err = Some(e_v);
         self.vel_int += Vector3::from(g.vel_i).component_mul(&e_v) * dt;
         self.vel_int = self.vel_int.map(|x| x.clamp(-g.vel_i_limit, g.vel_i_limit));
-        let a_sp = r.a + Vector3::from(g.vel_p).component_mul(&e_v) + self.vel_int + Vector3::from(g.vel_d).component_mul(&d_term);
+        let a_sp = r.a
+            + Vector3::from(g.vel_p).component_mul(&e_v)
+            + self.vel_int
+            + Vector3::from(g.vel_d).component_mul(&d_term);
 
         // Acceleration → thrust vector, with the drag the airframe will feel fed forward.
         let mut f = (a_sp + Vector3::new(0.0, 0.0, GRAVITY)) * m;
@@ -154,7 +180,8 @@ impl FlightController {
         self.prev_ref_acc = Some(r.a);
         let jerk = if jerk.norm() > 50.0 { jerk * (50.0 / jerk.norm()) } else { jerk };
         let h = (jerk - z_d * z_d.dot(&jerk)) * (m / f.norm());
-        let w_ff = Vector3::new(-h.dot(&y_d), h.dot(&x_d), 0.0) + r_b.transpose() * Vector3::new(0.0, 0.0, r.yaw_rate);
+        let w_ff = Vector3::new(-h.dot(&y_d), h.dot(&x_d), 0.0)
+            + r_b.transpose() * Vector3::new(0.0, 0.0, r.yaw_rate);
         let w_sp = -Vector3::from(g.att_p).component_mul(&e_r) + w_ff;
 
         // Rates → torque (PI on angular acceleration, plus ω × Jω).
@@ -213,7 +240,12 @@ mod tests {
         UavParams {
             mass_kg: 1.0,
             inertia: Matrix3::from_diagonal(&Vector3::new(0.01, 0.01, 0.018)),
-            rotor_pos: [Vector3::new(a, -a, 0.0), Vector3::new(-a, a, 0.0), Vector3::new(a, a, 0.0), Vector3::new(-a, -a, 0.0)],
+            rotor_pos: [
+                Vector3::new(a, -a, 0.0),
+                Vector3::new(-a, a, 0.0),
+                Vector3::new(a, a, 0.0),
+                Vector3::new(-a, -a, 0.0),
+            ],
             rotor_yaw_coeff: [-0.016, -0.016, 0.016, 0.016],
             rotor_max_thrust_n: 7.0,
             motor_time_constant_s: 0.03,
@@ -230,7 +262,9 @@ mod tests {
         let p = params();
         let tx: f64 = (0..4).map(|i| p.rotor_pos[i].y * f[i]).sum();
         let tz: f64 = (0..4).map(|i| p.rotor_yaw_coeff[i] * f[i]).sum();
-        assert!((total - 10.0).abs() < 1e-9 && (tx - 0.05).abs() < 1e-9 && (tz - 0.02).abs() < 1e-9);
+        assert!(
+            (total - 10.0).abs() < 1e-9 && (tx - 0.05).abs() < 1e-9 && (tz - 0.02).abs() < 1e-9
+        );
     }
 
     #[test]

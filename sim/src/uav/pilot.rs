@@ -51,7 +51,8 @@ pub fn pilot(spec: &PilotSpec, start_yaw: f64) -> Piecewise {
         total += dur + hold;
     }
     let n = points.len();
-    let mut knots: Vec<Knot> = points.iter().map(|p| Knot { p: *p, ..Default::default() }).collect();
+    let mut knots: Vec<Knot> =
+        points.iter().map(|p| Knot { p: *p, ..Default::default() }).collect();
     for i in 1..n - 1 {
         if holds[i] > 0.0 {
             continue; // stops here

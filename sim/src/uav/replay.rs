@@ -57,7 +57,9 @@ pub struct Replay {
 pub fn read_positions(file: &Path) -> Result<Vec<Vector3<f64>>> {
     let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
     if !file.is_file() {
-        return Err(fail("recorded path not found (expected a CSV of x,y,z rows in metres)".into()));
+        return Err(fail(
+            "recorded path not found (expected a CSV of x,y,z rows in metres)".into(),
+        ));
     }
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
@@ -69,7 +71,8 @@ pub fn read_positions(file: &Path) -> Result<Vec<Vector3<f64>>> {
     for (i, rec) in reader.records().enumerate() {
         let rec = rec.map_err(|e| fail(e.to_string()))?;
         let fields: Vec<&str> = rec.iter().filter(|f| !f.is_empty()).collect();
-        let nums: Vec<Option<f64>> = fields.iter().map(|f| f.parse::<f64>().ok().filter(|x| x.is_finite())).collect();
+        let nums: Vec<Option<f64>> =
+            fields.iter().map(|f| f.parse::<f64>().ok().filter(|x| x.is_finite())).collect();
         if i == 0 && nums.iter().all(Option::is_none) {
             continue; // header row
         }
@@ -151,9 +154,19 @@ fn gaussian(rows: &[Vector3<f64>], sigma: f64) -> Vec<Vector3<f64>> {
 /// Uniform cubic B-spline span through control points p0..p3 at local parameter u ∈ [0, 1].
 fn bspline(p: &[Vector3<f64>], u: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
     let (u2, u3, m) = (u * u, u * u * u, 1.0 - u);
-    let pos = (p[0] * m.powi(3) + p[1] * (3.0 * u3 - 6.0 * u2 + 4.0) + p[2] * (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) + p[3] * u3) / 6.0;
-    let vel = (p[0] * (-3.0 * m * m) + p[1] * (9.0 * u2 - 12.0 * u) + p[2] * (-9.0 * u2 + 6.0 * u + 3.0) + p[3] * (3.0 * u2)) / (6.0 * dt);
-    let acc = (p[0] * (6.0 * m) + p[1] * (18.0 * u - 12.0) + p[2] * (6.0 - 18.0 * u) + p[3] * (6.0 * u)) / (6.0 * dt * dt);
+    let pos = (p[0] * m.powi(3)
+        + p[1] * (3.0 * u3 - 6.0 * u2 + 4.0)
+        + p[2] * (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0)
+        + p[3] * u3)
+        / 6.0;
+    let vel = (p[0] * (-3.0 * m * m)
+        + p[1] * (9.0 * u2 - 12.0 * u)
+        + p[2] * (-9.0 * u2 + 6.0 * u + 3.0)
+        + p[3] * (3.0 * u2))
+        / (6.0 * dt);
+    let acc =
+        (p[0] * (6.0 * m) + p[1] * (18.0 * u - 12.0) + p[2] * (6.0 - 18.0 * u) + p[3] * (6.0 * u))
+            / (6.0 * dt * dt);
     (pos, vel, acc)
 }
 
@@ -192,7 +205,12 @@ impl Replay {
                     Piece::Transfer(_) => unreachable!("transfers sit between splines"),
                 };
                 let dur = (1.875 * (first - from).norm() / spec.transfer_speed_mps).max(1.0);
-                pieces.push(Piece::Transfer(Quintic::new(t, dur, &Knot::rest(from, spec.yaw), &Knot::rest(first, spec.yaw))));
+                pieces.push(Piece::Transfer(Quintic::new(
+                    t,
+                    dur,
+                    &Knot::rest(from, spec.yaw),
+                    &Knot::rest(first, spec.yaw),
+                )));
                 excluded.push((t, t + dur + spec.settle_s));
                 t += dur;
             }
@@ -258,7 +276,8 @@ mod tests {
 
     #[test]
     fn splits_at_jumps_and_excludes_the_transfer() {
-        let mut rows: Vec<Vector3<f64>> = (0..60).map(|i| Vector3::new(i as f64 * 0.03, 0.0, 1.0)).collect();
+        let mut rows: Vec<Vector3<f64>> =
+            (0..60).map(|i| Vector3::new(i as f64 * 0.03, 0.0, 1.0)).collect();
         rows.extend((0..60).map(|i| Vector3::new(-1.0, i as f64 * 0.03, 1.0)));
         let r = Replay::from_rows(&rows, &spec());
         assert_eq!(r.segments, 2);
@@ -278,7 +297,8 @@ mod tests {
     #[test]
     fn rows_too_far_apart_for_the_speed_cap_are_slowed_down() {
         // 0.1 m per row at 30 rows/s would be 3 m/s; the cap of 1.5 m/s doubles the time.
-        let rows: Vec<Vector3<f64>> = (0..60).map(|i| Vector3::new(i as f64 * 0.1, 0.0, 1.0)).collect();
+        let rows: Vec<Vector3<f64>> =
+            (0..60).map(|i| Vector3::new(i as f64 * 0.1, 0.0, 1.0)).collect();
         let r = Replay::from_rows(&rows, &spec());
         assert!((r.at(2.0).v.norm() - 1.5).abs() < 0.05, "speed {}", r.at(2.0).v.norm());
         // The path's time at the cap, plus the 3σ hovers padded at both ends.
@@ -288,11 +308,16 @@ mod tests {
 
     #[test]
     fn isolated_outlier_rows_are_removed() {
-        let mut rows: Vec<Vector3<f64>> = (0..90).map(|i| Vector3::new(i as f64 * 0.02, 0.0, 1.0)).collect();
+        let mut rows: Vec<Vector3<f64>> =
+            (0..90).map(|i| Vector3::new(i as f64 * 0.02, 0.0, 1.0)).collect();
         rows[40].z += 0.3;
         rows[41].z -= 0.25;
         let r = Replay::from_rows(&rows, &spec());
         let t40 = (40.0 + 2.0) / 30.0;
-        assert!((r.at(t40).p.z - 1.0).abs() < 0.01, "outliers leak into the reference: {}", r.at(t40).p.z);
+        assert!(
+            (r.at(t40).p.z - 1.0).abs() < 0.01,
+            "outliers leak into the reference: {}",
+            r.at(t40).p.z
+        );
     }
 }

@@ -45,9 +45,13 @@ impl Quintic {
     pub fn new(t0: f64, duration: f64, k0: &Knot, k1: &Knot) -> Self {
         let t = duration;
         let (p0, v0, a0, p1, v1, a1) = (k0.p, k0.v, k0.a, k1.p, k1.v, k1.a);
-        let c3 = (p1 * 20.0 - p0 * 20.0 - (v1 * 8.0 + v0 * 12.0) * t - (a0 * 3.0 - a1) * t * t) / (2.0 * t.powi(3));
-        let c4 = (p0 * 30.0 - p1 * 30.0 + (v1 * 14.0 + v0 * 16.0) * t + (a0 * 3.0 - a1 * 2.0) * t * t) / (2.0 * t.powi(4));
-        let c5 = (p1 * 12.0 - p0 * 12.0 - (v1 * 6.0 + v0 * 6.0) * t - (a0 - a1) * t * t) / (2.0 * t.powi(5));
+        let c3 = (p1 * 20.0 - p0 * 20.0 - (v1 * 8.0 + v0 * 12.0) * t - (a0 * 3.0 - a1) * t * t)
+            / (2.0 * t.powi(3));
+        let c4 =
+            (p0 * 30.0 - p1 * 30.0 + (v1 * 14.0 + v0 * 16.0) * t + (a0 * 3.0 - a1 * 2.0) * t * t)
+                / (2.0 * t.powi(4));
+        let c5 = (p1 * 12.0 - p0 * 12.0 - (v1 * 6.0 + v0 * 6.0) * t - (a0 - a1) * t * t)
+            / (2.0 * t.powi(5));
         Quintic { t0, duration, c: [p0, v0, a0 * 0.5, c3, c4, c5] }
     }
 
@@ -137,18 +141,36 @@ pub(crate) mod tests {
 
     #[test]
     fn quintic_meets_its_boundary_conditions() {
-        let k0 = Knot { p: Vector4::new(0.0, 1.0, 2.0, 0.0), v: Vector4::new(1.0, 0.0, 0.0, 0.1), a: Vector4::zeros() };
-        let k1 = Knot { p: Vector4::new(3.0, -1.0, 1.0, 1.0), v: Vector4::zeros(), a: Vector4::new(0.0, 1.0, 0.0, 0.0) };
+        let k0 = Knot {
+            p: Vector4::new(0.0, 1.0, 2.0, 0.0),
+            v: Vector4::new(1.0, 0.0, 0.0, 0.1),
+            a: Vector4::zeros(),
+        };
+        let k1 = Knot {
+            p: Vector4::new(3.0, -1.0, 1.0, 1.0),
+            v: Vector4::zeros(),
+            a: Vector4::new(0.0, 1.0, 0.0, 0.0),
+        };
         let q = Quintic::new(2.0, 3.0, &k0, &k1);
         let (s, e) = (q.knot_at(2.0), q.knot_at(5.0));
-        assert!((s.p - k0.p).norm() < 1e-12 && (s.v - k0.v).norm() < 1e-12 && (s.a - k0.a).norm() < 1e-12);
-        assert!((e.p - k1.p).norm() < 1e-9 && (e.v - k1.v).norm() < 1e-9 && (e.a - k1.a).norm() < 1e-9);
+        assert!(
+            (s.p - k0.p).norm() < 1e-12
+                && (s.v - k0.v).norm() < 1e-12
+                && (s.a - k0.a).norm() < 1e-12
+        );
+        assert!(
+            (e.p - k1.p).norm() < 1e-9 && (e.v - k1.v).norm() < 1e-9 && (e.a - k1.a).norm() < 1e-9
+        );
         numeric_check(|t| q.reference(t), 3.3);
     }
 
     #[test]
     fn waypoint_moves_respect_the_speed_limit() {
-        let pts = [Vector4::new(0.0, 0.0, 1.0, 0.0), Vector4::new(2.0, 1.0, 1.5, 0.5), Vector4::new(-1.0, 0.0, 0.5, 0.0)];
+        let pts = [
+            Vector4::new(0.0, 0.0, 1.0, 0.0),
+            Vector4::new(2.0, 1.0, 1.5, 0.5),
+            Vector4::new(-1.0, 0.0, 0.5, 0.0),
+        ];
         let p = Piecewise::through_points(&pts, 1.2, 0.5);
         let mut vmax: f64 = 0.0;
         let mut t = 0.0;

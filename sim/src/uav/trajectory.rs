@@ -66,8 +66,23 @@ pub struct Figure8 {
 impl Figure8 {
     const SAMPLES: usize = 4097;
 
-    pub fn new(center: Vector3<f64>, length_m: f64, width_m: f64, speed_mps: f64, ramp_s: f64, yaw: f64) -> Self {
-        let mut f = Figure8 { center, half_length: length_m / 2.0, width: width_m, speed_mps, ramp_s, yaw, arc: vec![] };
+    pub fn new(
+        center: Vector3<f64>,
+        length_m: f64,
+        width_m: f64,
+        speed_mps: f64,
+        ramp_s: f64,
+        yaw: f64,
+    ) -> Self {
+        let mut f = Figure8 {
+            center,
+            half_length: length_m / 2.0,
+            width: width_m,
+            speed_mps,
+            ramp_s,
+            yaw,
+            arc: vec![],
+        };
         let n = Self::SAMPLES;
         let h = std::f64::consts::TAU / (n - 1) as f64;
         let mut arc = vec![0.0; n];
@@ -133,7 +148,10 @@ impl Figure8 {
 /// Every flight the scenario can ask for.
 #[derive(Clone, Debug)]
 pub enum Trajectory {
-    Hover { p: Vector3<f64>, yaw: f64 },
+    Hover {
+        p: Vector3<f64>,
+        yaw: f64,
+    },
     Circle(Circle),
     Figure8(Figure8),
     /// Waypoints, climb/descend and the seeded pilot are all chains of quintic moves.
@@ -199,5 +217,4 @@ mod tests {
             assert!(r.p.x.abs() <= 2.5 + 1e-9 && r.p.y.abs() <= 1.25 + 1e-9);
         }
     }
-
 }

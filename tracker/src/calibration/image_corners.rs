@@ -14,7 +14,11 @@ struct Gray {
 
 impl Gray {
     fn of(img: &ColorImage) -> Gray {
-        let v = img.rgb.chunks_exact(3).map(|p| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).collect();
+        let v = img
+            .rgb
+            .chunks_exact(3)
+            .map(|p| 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32)
+            .collect();
         Gray { w: img.width as usize, h: img.height as usize, v }
     }
 
@@ -27,7 +31,10 @@ impl Gray {
         let (fx, fy) = (p.x - x0, p.y - y0);
         let i = y0 as usize * self.w + x0 as usize;
         let g = |j: usize| self.v[j] as f64;
-        Some((g(i) * (1.0 - fx) + g(i + 1) * fx) * (1.0 - fy) + (g(i + self.w) * (1.0 - fx) + g(i + self.w + 1) * fx) * fy)
+        Some(
+            (g(i) * (1.0 - fx) + g(i + 1) * fx) * (1.0 - fy)
+                + (g(i + self.w) * (1.0 - fx) + g(i + self.w + 1) * fx) * fy,
+        )
     }
 }
 
@@ -68,7 +75,8 @@ fn largest_component(g: &Gray, threshold: f32) -> Vec<(usize, usize)> {
         let mut k = 0;
         while k < comp.len() {
             let (x, y) = comp[k];
-            let neighbours = [(x.wrapping_sub(1), y), (x + 1, y), (x, y.wrapping_sub(1)), (x, y + 1)];
+            let neighbours =
+                [(x.wrapping_sub(1), y), (x + 1, y), (x, y.wrapping_sub(1)), (x, y + 1)];
             for (nx, ny) in neighbours {
                 if nx < g.w && ny < g.h {
                     let j = ny * g.w + nx;
@@ -90,9 +98,14 @@ fn largest_component(g: &Gray, threshold: f32) -> Vec<(usize, usize)> {
 /// Rough quadrilateral corners of a convex blob: the farthest pixel from the centroid, the
 /// farthest from that, then the farthest on either side of the diagonal between them.
 fn rough_corners(px: &[(usize, usize)]) -> [Vector2<f64>; 4] {
-    let pts: Vec<Vector2<f64>> = px.iter().map(|&(x, y)| Vector2::new(x as f64, y as f64)).collect();
+    let pts: Vec<Vector2<f64>> =
+        px.iter().map(|&(x, y)| Vector2::new(x as f64, y as f64)).collect();
     let c = pts.iter().sum::<Vector2<f64>>() / pts.len() as f64;
-    let far = |from: Vector2<f64>| *pts.iter().max_by(|a, b| (*a - from).norm_squared().total_cmp(&(*b - from).norm_squared())).unwrap();
+    let far = |from: Vector2<f64>| {
+        *pts.iter()
+            .max_by(|a, b| (*a - from).norm_squared().total_cmp(&(*b - from).norm_squared()))
+            .unwrap()
+    };
     let a = far(c);
     let b = far(a);
     let d = (b - a).normalize();
@@ -143,7 +156,12 @@ impl Line2 {
 /// Sub-pixel points on the edge from `a` to `b`: along the normal, where the intensity crosses
 /// halfway between the panel's and the background's levels next to it (a global threshold would
 /// shift the crossing toward the darker side by a fraction of a pixel).
-fn edge_points(g: &Gray, a: Vector2<f64>, b: Vector2<f64>, inside: Vector2<f64>) -> Vec<Vector2<f64>> {
+fn edge_points(
+    g: &Gray,
+    a: Vector2<f64>,
+    b: Vector2<f64>,
+    inside: Vector2<f64>,
+) -> Vec<Vector2<f64>> {
     let along = (b - a).normalize();
     let mut n = Vector2::new(-along.y, along.x);
     if n.dot(&(inside - a)) < 0.0 {
@@ -156,11 +174,16 @@ fn edge_points(g: &Gray, a: Vector2<f64>, b: Vector2<f64>, inside: Vector2<f64>)
         // Stay clear of the corners, where two edges blur together.
         let s = 0.12 + 0.76 * (i as f64 + 0.5) / samples as f64;
         let base = a + (b - a) * s;
-        let profile: Option<Vec<f64>> = (-24..=24).map(|j| g.at(base + n * (j as f64 * 0.25))).collect();
+        let profile: Option<Vec<f64>> =
+            (-24..=24).map(|j| g.at(base + n * (j as f64 * 0.25))).collect();
         let Some(profile) = profile else { continue };
-        let (outside, inside) = (profile[..8].iter().sum::<f64>() / 8.0, profile[profile.len() - 8..].iter().sum::<f64>() / 8.0);
+        let (outside, inside) = (
+            profile[..8].iter().sum::<f64>() / 8.0,
+            profile[profile.len() - 8..].iter().sum::<f64>() / 8.0,
+        );
         let mid = 0.5 * (outside + inside);
-        let crossing = profile.windows(2).position(|w| (w[0] - mid) * (w[1] - mid) <= 0.0 && w[0] != w[1]);
+        let crossing =
+            profile.windows(2).position(|w| (w[0] - mid) * (w[1] - mid) <= 0.0 && w[0] != w[1]);
         if let Some(j) = crossing.filter(|_| inside - outside > 10.0) {
             let f = (mid - profile[j]) / (profile[j + 1] - profile[j]);
             out.push(base + n * ((j as f64 + f - 24.0) * 0.25));
@@ -175,7 +198,10 @@ pub fn board_corners(img: &ColorImage, min_pixels: usize) -> Result<[Vector2<f64
     let threshold = otsu(&g);
     let blob = largest_component(&g, threshold);
     if blob.len() < min_pixels {
-        return Err(format!("no bright panel of at least {min_pixels} px in the image (largest: {} px)", blob.len()));
+        return Err(format!(
+            "no bright panel of at least {min_pixels} px in the image (largest: {} px)",
+            blob.len()
+        ));
     }
     if blob.iter().any(|&(x, y)| x == 0 || y == 0 || x + 1 == g.w || y + 1 == g.h) {
         return Err("the board is not fully visible: it touches the image border".into());
@@ -186,22 +212,35 @@ pub fn board_corners(img: &ColorImage, min_pixels: usize) -> Result<[Vector2<f64
     for i in 0..4 {
         let (a, b) = (rough[i], rough[(i + 1) % 4]);
         let pts = edge_points(&g, a, b, centre);
-        let first = Line2::fit(&pts).ok_or_else(|| format!("edge {i} of the board has no sub-pixel points"))?;
-        let kept: Vec<Vector2<f64>> = pts.iter().copied().filter(|p| first.distance(p) < 1.0).collect();
+        let first = Line2::fit(&pts)
+            .ok_or_else(|| format!("edge {i} of the board has no sub-pixel points"))?;
+        let kept: Vec<Vector2<f64>> =
+            pts.iter().copied().filter(|p| first.distance(p) < 1.0).collect();
         if kept.len() < pts.len() / 2 || kept.len() < 5 {
-            return Err(format!("edge {i} of the board is not straight ({} of {} points on one line)", kept.len(), pts.len()));
+            return Err(format!(
+                "edge {i} of the board is not straight ({} of {} points on one line)",
+                kept.len(),
+                pts.len()
+            ));
         }
         lines.push(Line2::fit(&kept).unwrap());
     }
     let mut corners = [Vector2::zeros(); 4];
     for i in 0..4 {
-        corners[i] = lines[(i + 3) % 4].intersect(&lines[i]).ok_or("two board edges are parallel in the image")?;
+        corners[i] = lines[(i + 3) % 4]
+            .intersect(&lines[i])
+            .ok_or("two board edges are parallel in the image")?;
         if (corners[i] - rough[i]).norm() > 6.0 {
-            return Err(format!("corner {i} moved {:.1} px from its outline: not a clean quadrilateral", (corners[i] - rough[i]).norm()));
+            return Err(format!(
+                "corner {i} moved {:.1} px from its outline: not a clean quadrilateral",
+                (corners[i] - rough[i]).norm()
+            ));
         }
     }
     // Clockwise on screen (v down): positive shoelace area.
-    let area: f64 = (0..4).map(|i| corners[i].x * corners[(i + 1) % 4].y - corners[(i + 1) % 4].x * corners[i].y).sum();
+    let area: f64 = (0..4)
+        .map(|i| corners[i].x * corners[(i + 1) % 4].y - corners[(i + 1) % 4].x * corners[i].y)
+        .sum();
     if area < 0.0 {
         corners.swap(1, 3);
     }
@@ -226,7 +265,10 @@ mod tests {
                 let mut c = 0.0;
                 for sy in 0..8 {
                     for sx in 0..8 {
-                        c += inside(u as f64 - 0.5 + (sx as f64 + 0.5) / 8.0, v as f64 - 0.5 + (sy as f64 + 0.5) / 8.0) as u8 as f64;
+                        c += inside(
+                            u as f64 - 0.5 + (sx as f64 + 0.5) / 8.0,
+                            v as f64 - 0.5 + (sy as f64 + 0.5) / 8.0,
+                        ) as u8 as f64;
                     }
                 }
                 let level = (30.0 + 200.0 * c / 64.0) as u8;
@@ -238,7 +280,12 @@ mod tests {
 
     #[test]
     fn finds_a_tilted_quadrilateral_to_a_tenth_of_a_pixel() {
-        let truth = [Vector2::new(200.3, 120.7), Vector2::new(420.6, 140.2), Vector2::new(400.1, 330.9), Vector2::new(190.4, 300.5)];
+        let truth = [
+            Vector2::new(200.3, 120.7),
+            Vector2::new(420.6, 140.2),
+            Vector2::new(400.1, 330.9),
+            Vector2::new(190.4, 300.5),
+        ];
         let found = board_corners(&draw(&truth, 640, 480), 500).unwrap();
         for (f, t) in found.iter().zip(&truth) {
             assert!((f - t).norm() < 0.1, "corner {f:?} vs {t:?}");
@@ -247,7 +294,12 @@ mod tests {
 
     #[test]
     fn reports_a_board_cut_by_the_border() {
-        let cut = [Vector2::new(-20.0, 100.0), Vector2::new(200.0, 110.0), Vector2::new(190.0, 300.0), Vector2::new(-30.0, 290.0)];
+        let cut = [
+            Vector2::new(-20.0, 100.0),
+            Vector2::new(200.0, 110.0),
+            Vector2::new(190.0, 300.0),
+            Vector2::new(-30.0, 290.0),
+        ];
         let e = board_corners(&draw(&cut, 640, 480), 500).unwrap_err();
         assert!(e.contains("not fully visible"), "{e}");
         let dark = ColorImage { stamp_s: 0.0, width: 64, height: 48, rgb: vec![20; 64 * 48 * 3] };

@@ -1,7 +1,10 @@
 //! PnP for the camera–LiDAR extrinsic (the paper's eq. 1–5): find T_cam_lidar minimising the
 //! reprojection error of LiDAR-frame points against their pixels, by Levenberg–Marquardt over SE(3)
 //! from a guess, or from a closed-form DLT when there is none.
-use nalgebra::{DMatrix, Isometry3, Matrix3, Matrix4, Point3, Rotation3, SMatrix, SVector, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{
+    DMatrix, Isometry3, Matrix3, Matrix4, Point3, Rotation3, SMatrix, SVector, Translation3,
+    UnitQuaternion, Vector2, Vector3,
+};
 
 use crate::sensors::CameraIntrinsics;
 
@@ -14,7 +17,11 @@ pub struct Correspondence {
 
 /// Pixel residual (projection − observation); a point behind the camera gets a large residual so
 /// the solver turns away from it.
-pub fn residual(k: &CameraIntrinsics, t_cam_lidar: &Isometry3<f64>, c: &Correspondence) -> Vector2<f64> {
+pub fn residual(
+    k: &CameraIntrinsics,
+    t_cam_lidar: &Isometry3<f64>,
+    c: &Correspondence,
+) -> Vector2<f64> {
     let p = t_cam_lidar * c.p_lidar;
     if p.z <= 1e-6 {
         return Vector2::repeat(1e4);
@@ -24,18 +31,27 @@ pub fn residual(k: &CameraIntrinsics, t_cam_lidar: &Isometry3<f64>, c: &Correspo
 
 /// Root-mean-square reprojection error in pixels (per point, both axes).
 pub fn rmse_px(k: &CameraIntrinsics, t: &Isometry3<f64>, cs: &[Correspondence]) -> f64 {
-    (cs.iter().map(|c| residual(k, t, c).norm_squared()).sum::<f64>() / cs.len().max(1) as f64).sqrt()
+    (cs.iter().map(|c| residual(k, t, c).norm_squared()).sum::<f64>() / cs.len().max(1) as f64)
+        .sqrt()
 }
 
 /// The pose moved by a 6-vector (rotation vector, translation), applied on the left.
 fn perturb(t: &Isometry3<f64>, d: &SVector<f64, 6>) -> Isometry3<f64> {
     let dr = UnitQuaternion::from_scaled_axis(Vector3::new(d[0], d[1], d[2]));
-    Isometry3::from_parts(Translation3::from(dr * t.translation.vector + Vector3::new(d[3], d[4], d[5])), dr * t.rotation)
+    Isometry3::from_parts(
+        Translation3::from(dr * t.translation.vector + Vector3::new(d[3], d[4], d[5])),
+        dr * t.rotation,
+    )
 }
 
 /// Levenberg–Marquardt on the reprojection error from `initial`; returns the refined pose.
-pub fn refine(k: &CameraIntrinsics, cs: &[Correspondence], initial: &Isometry3<f64>) -> Isometry3<f64> {
-    let cost = |t: &Isometry3<f64>| cs.iter().map(|c| residual(k, t, c).norm_squared()).sum::<f64>();
+pub fn refine(
+    k: &CameraIntrinsics,
+    cs: &[Correspondence],
+    initial: &Isometry3<f64>,
+) -> Isometry3<f64> {
+    let cost =
+        |t: &Isometry3<f64>| cs.iter().map(|c| residual(k, t, c).norm_squared()).sum::<f64>();
     let mut t = *initial;
     let mut f = cost(&t);
     let mut lambda = 1e-3;
@@ -49,7 +65,8 @@ pub fn refine(k: &CameraIntrinsics, cs: &[Correspondence], initial: &Isometry3<f
             for i in 0..6 {
                 let mut d = SVector::<f64, 6>::zeros();
                 d[i] = h;
-                let (plus, minus) = (residual(k, &perturb(&t, &d), c), residual(k, &perturb(&t, &-d), c));
+                let (plus, minus) =
+                    (residual(k, &perturb(&t, &d), c), residual(k, &perturb(&t, &-d), c));
                 j.set_column(i, &((plus - minus) / (2.0 * h)));
             }
             jtj += j.transpose() * j;
@@ -91,7 +108,8 @@ pub fn dlt(k: &CameraIntrinsics, cs: &[Correspondence]) -> Option<Isometry3<f64>
     }
     let n = cs.len() as f64;
     let centre = cs.iter().fold(Vector3::zeros(), |a, c| a + c.p_lidar.coords) / n;
-    let scale = (cs.iter().map(|c| (c.p_lidar.coords - centre).norm()).sum::<f64>() / n).max(1e-9) / 3f64.sqrt();
+    let scale = (cs.iter().map(|c| (c.p_lidar.coords - centre).norm()).sum::<f64>() / n).max(1e-9)
+        / 3f64.sqrt();
     let mut a = DMatrix::<f64>::zeros(2 * cs.len(), 12);
     for (i, c) in cs.iter().enumerate() {
         let x = (c.p_lidar.coords - centre) / scale;
@@ -142,7 +160,9 @@ mod tests {
 
     fn truth() -> Isometry3<f64> {
         // The authors' extrinsic: LiDAR x forward → camera z, a few cm apart.
-        let r = UnitQuaternion::from_matrix(&Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0));
+        let r = UnitQuaternion::from_matrix(&Matrix3::new(
+            0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0,
+        ));
         Isometry3::from_parts(Translation3::new(0.029, 0.030, -0.006), r)
     }
 
@@ -159,11 +179,21 @@ mod tests {
             (-2.0 * u().ln()).sqrt() * (std::f64::consts::TAU * u()).cos()
         };
         let mut out = Vec::new();
-        for (x, y, z) in [(1.5, 0.3, 0.1), (2.5, -0.4, 0.3), (3.5, 0.6, -0.2), (2.0, 0.0, 0.5), (4.0, -0.8, 0.0), (1.2, -0.2, -0.3)] {
+        for (x, y, z) in [
+            (1.5, 0.3, 0.1),
+            (2.5, -0.4, 0.3),
+            (3.5, 0.6, -0.2),
+            (2.0, 0.0, 0.5),
+            (4.0, -0.8, 0.0),
+            (1.2, -0.2, -0.3),
+        ] {
             for (dy, dz) in [(-0.45, -0.35), (0.45, -0.35), (0.45, 0.35), (-0.45, 0.35)] {
                 let p = Point3::new(x + 0.2 * dy, y + dy, z + dz);
                 let uv = k.project(&(truth() * p)).unwrap();
-                out.push(Correspondence { p_lidar: p, uv: uv + Vector2::new(gauss(), gauss()) * noise_px });
+                out.push(Correspondence {
+                    p_lidar: p,
+                    uv: uv + Vector2::new(gauss(), gauss()) * noise_px,
+                });
             }
         }
         out
@@ -171,11 +201,17 @@ mod tests {
 
     fn errors(t: &Isometry3<f64>) -> (f64, f64) {
         let d = t * truth().inverse();
-        (d.rotation.angle().to_degrees(), (t.translation.vector - truth().translation.vector).norm())
+        (
+            d.rotation.angle().to_degrees(),
+            (t.translation.vector - truth().translation.vector).norm(),
+        )
     }
 
     fn guess() -> Isometry3<f64> {
-        let off = Isometry3::from_parts(Translation3::new(0.03, -0.04, 0.02), UnitQuaternion::from_euler_angles(0.04, -0.05, 0.03));
+        let off = Isometry3::from_parts(
+            Translation3::new(0.03, -0.04, 0.02),
+            UnitQuaternion::from_euler_angles(0.04, -0.05, 0.03),
+        );
         off * truth()
     }
 
@@ -200,10 +236,16 @@ mod tests {
             let t = refine(&k, &cs, &guess());
             let (r, tr) = errors(&t);
             // Roughly linear in the noise, and small: 24 points at 1–4 m.
-            assert!(r < 0.5 * noise && tr < 0.02 * noise, "{noise} px: rotation {r}°, translation {tr} m");
+            assert!(
+                r < 0.5 * noise && tr < 0.02 * noise,
+                "{noise} px: rotation {r}°, translation {tr} m"
+            );
             // Per point the residual is 2D: about √2 σ.
             let rmse = rmse_px(&k, &t, &cs);
-            assert!((rmse / (2f64.sqrt() * noise) - 1.0).abs() < 0.3, "{noise} px noise: residual {rmse} px");
+            assert!(
+                (rmse / (2f64.sqrt() * noise) - 1.0).abs() < 0.3,
+                "{noise} px noise: residual {rmse} px"
+            );
             let from_dlt = refine(&k, &cs, &dlt(&k, &cs).unwrap());
             assert!((errors(&from_dlt).0 - r).abs() < 1e-4, "DLT start reaches the same minimum");
         }
