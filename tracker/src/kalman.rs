@@ -46,13 +46,6 @@ impl Default for ProcessNoise {
 }
 
 impl ProcessNoise {
-    /// The authors' Q.
-    pub fn paper() -> Self {
-        ProcessNoise::Paper { q_pos: default_q_pos(), q_vel: default_q_vel() }
-    }
-}
-
-impl ProcessNoise {
     /// The first value out of range, as (key within `[tracker]`, what is expected).
     pub fn validate(&self) -> Result<(), (&'static str, String)> {
         let positive = |v: f64, key: &'static str| {
