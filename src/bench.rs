@@ -267,7 +267,8 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
             sc.cfg.tracker.clone(),
             sc.cfg.camera.intrinsics,
             extrinsic,
-        );
+        )
+        .with_lidar_blind_zone(sc.cfg.lidar.blind_zone_m);
         for input in &inputs {
             match input {
                 Input::Box { bbox, image_stamp_s, depth } => {

@@ -53,6 +53,7 @@ pub fn run_metadata(sc: &sim::scenario::Scenario, end_time_s: f64) -> BTreeMap<S
         // `{:?}` writes the shortest decimal that reads back to the same f64.
         ("duration_s".into(), format!("{end_time_s:?}")),
         ("lidar_hz".into(), format!("{:?}", c.lidar.frame_hz)),
+        ("lidar_blind_zone_m".into(), format!("{:?}", c.lidar.blind_zone_m)),
         ("false_lock_m".into(), format!("{:?}", c.score.false_lock_m)),
         ("confidence_gate".into(), format!("{:?}", c.detector.confidence_gate)),
         ("tracker".into(), toml::to_string(&c.tracker).expect("the tracker's settings serialise")),

@@ -632,7 +632,9 @@ pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliErro
     };
 
     let mode = tracker_cfg.mode;
-    let mut fusion = Fusion::new(tracker_cfg, k, t_cam_lidar);
+    // The LiDAR's blind zone: the tandem run's, else the Avia's.
+    let blind_zone_m = bag.meta("lidar_blind_zone_m")?.unwrap_or(tracker::sensors::AVIA_BLIND_ZONE_M);
+    let mut fusion = Fusion::new(tracker_cfg, k, t_cam_lidar).with_lidar_blind_zone(blind_zone_m);
     let mut scorer = TrackerScorer::new(false_lock_m);
     let mut depth: VecDeque<(i64, DepthImage)> = VecDeque::new();
     // The learned detector's boxes, due at a log time: (due, image stamp, box).

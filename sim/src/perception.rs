@@ -79,6 +79,8 @@ pub struct PerceptionSetup {
     /// The camera's dropouts are applied here, the LiDAR's by the run.
     pub dropouts: Vec<Dropout>,
     pub lidar_hz: f64,
+    /// The LiDAR's blind zone, m (`lidar.blind_zone_m`).
+    pub lidar_blind_zone_m: f64,
     /// An estimate farther than this from the drone is a false lock.
     pub false_lock_m: f64,
     pub seed: u64,
@@ -182,7 +184,8 @@ impl Perception {
         let spec = setup.camera;
         let k = spec.intrinsics;
         let t_cam_lidar = setup.extrinsic.unwrap_or_else(|| mounts.cam_lidar());
-        let fusion = Fusion::new(setup.tracker, k, setup.extrinsic_error * t_cam_lidar);
+        let fusion = Fusion::new(setup.tracker, k, setup.extrinsic_error * t_cam_lidar)
+            .with_lidar_blind_zone(setup.lidar_blind_zone_m);
         let follower = setup.follow.map(|f| Follower::new(f, setup.base_accel_mps2));
         Perception {
             t_head_cam: mounts.head_cam,
@@ -484,6 +487,7 @@ mod tests {
             handheld: true,
             dropouts,
             lidar_hz: 50.0,
+            lidar_blind_zone_m: tracker::sensors::AVIA_BLIND_ZONE_M,
             false_lock_m: 0.5,
             seed: 7,
         };

@@ -1097,6 +1097,7 @@ impl Scenario {
             handheld: matches!(c.rig, Rig::Handheld(_)),
             dropouts: c.dropout.clone(),
             lidar_hz: c.lidar.frame_hz,
+            lidar_blind_zone_m: c.lidar.blind_zone_m,
             false_lock_m: c.score.false_lock_m,
             seed: c.seed,
         })

@@ -90,6 +90,9 @@ impl DepthImage {
     }
 }
 
+/// The Livox Avia's blind zone, m: no return comes from nearer (its datasheet).
+pub const AVIA_BLIND_ZONE_M: f64 = 1.0;
+
 /// One LiDAR return, in the sensor frame at the time the point was measured.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LidarPoint {

@@ -75,7 +75,7 @@ impl Default for LidarSpec {
             frame_hz: 50.0,
             range_noise_m: 0.02,
             angular_noise_deg: 0.05,
-            blind_zone_m: 1.0,
+            blind_zone_m: tracker::sensors::AVIA_BLIND_ZONE_M,
             max_range_m: 190.0,
             start_offset: 0,
             pattern: PatternKind::Auto,

@@ -286,7 +286,7 @@ pub struct FusionConfig {
     /// few tenths of a second, before its 1σ tells.
     pub max_out_of_view_s: f64,
     /// The track is dropped when its prediction, inside the camera's image and beyond the
-    /// Avia's 1 m blind zone, has had no admissible LiDAR return within `search_radius_m` (nor a
+    /// LiDAR's blind zone (the Avia's 1 m), has had no admissible LiDAR return within `search_radius_m` (nor a
     /// LiDAR measurement) for this long, s (default 0.1; `inf`: never, as the paper). The drone
     /// there returns points in nearly every frame; when none come the beams pass through the
     /// place, so the drone has left it (or the track sits on the static scene, whose returns

@@ -66,7 +66,7 @@ use crate::detect::BBox;
 use crate::kalman::KalmanFilter;
 use crate::poses::PoseBuffer;
 use crate::roi::{Measurement, Source};
-use crate::sensors::{CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
+use crate::sensors::{AVIA_BLIND_ZONE_M, CameraIntrinsics, DepthImage, PointCloud, RigidTransform};
 use crate::static_map::StaticMap;
 
 /// What a frame's step did.
@@ -146,12 +146,12 @@ pub struct Fusion {
     /// Latency-aware: how far a box's measurement lies from the cluster of the same instant
     /// across the ray, smoothed; added to the clusters between boxes (filter frame).
     cluster_offset: Option<ClusterOffset>,
+    /// The LiDAR's blind zone, m: a drone nearer returns nothing.
+    lidar_blind_m: f64,
 }
 
 /// A LiDAR frame is de-skewed in this many slices of time, each with its own sensor pose.
 const DESKEW_SLICES: usize = 8;
-/// The Avia's blind zone, m: no return comes from nearer.
-const LIDAR_BLIND_M: f64 = 1.0;
 
 /// Whether `condition` has held for longer than `limit_s` at `t`; `since` keeps when it began.
 fn held_for(since: &mut Option<f64>, condition: bool, t: f64, limit_s: f64) -> bool {
@@ -187,7 +187,13 @@ impl Fusion {
             out_of_view_since: None,
             unseen_since: None,
             boxes_taken: 0,
+            lidar_blind_m: AVIA_BLIND_ZONE_M,
         }
+    }
+
+    /// The tracker for a LiDAR whose blind zone is not the Avia's.
+    pub fn with_lidar_blind_zone(self, blind_m: f64) -> Self {
+        Fusion { lidar_blind_m: blind_m, ..self }
     }
 
     /// The camera–LiDAR extrinsic the tracker was given.
@@ -322,7 +328,7 @@ impl Fusion {
         let range =
             self.t_f_cam(t).map_or(*prediction, |pose| pose.inverse() * prediction).coords.norm();
         let radius2 = self.cfg.search_radius_m * self.cfg.search_radius_m;
-        range > LIDAR_BLIND_M && !points.iter().any(|p| (p - prediction).norm_squared() <= radius2)
+        range > self.lidar_blind_m && !points.iter().any(|p| (p - prediction).norm_squared() <= radius2)
     }
 
     /// Whether a point of the filter's frame is inside the camera's image at time t.
