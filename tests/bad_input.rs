@@ -125,22 +125,17 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
         2,
         &["--set", "camera.intrinsics.cx", "inside the image"],
     );
-    // A key of the old flat layout names its new place.
+    // A key of an earlier layout is unknown (CHANGELOG.md lists where each moved).
     assert_exit(
         &tandem(&["run", &ok, "--set", "camera.fx=600"]),
         2,
-        &["--set", "camera.fx", "now `camera.intrinsics.fx`"],
+        &["--set", "camera.fx", "unknown field `fx`"],
     );
     let old = write(dir.path(), "old.toml", &format!("{}[camera]\ndepth_min_m = 0.2\n", base()));
     assert_exit(
         &tandem(&["run", &old]),
         2,
-        &["old.toml", "camera.depth_min_m", "now `camera.depth.min_range_m`"],
-    );
-    assert_exit(
-        &tandem(&["run", &ok, "--set", "detector.miss_probability=0.1"]),
-        2,
-        &["--set", "detector.miss_probability", "now `detector.oracle.miss_probability`"],
+        &["old.toml", "camera.depth_min_m", "unknown field `depth_min_m`"],
     );
     assert_exit(
         &tandem(&["run", &ok, "--set", "detector.learned.input_size=400"]),
@@ -148,40 +143,14 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
         &["--set", "detector.learned.input_size", "multiple of 32"],
     );
     assert_exit(
-        &tandem(&["run", &ok, "--set", "follow.pose_source=lio"]),
-        2,
-        &["--set", "follow.pose_source", "now `ugv.pose_source", "kind = \"lio\""],
-    );
-    assert_exit(
-        &tandem(&["run", &ok, "--set", "follow.lio_drift_per_m=0.02"]),
-        2,
-        &["follow.lio_drift_per_m", "now `ugv.pose_source.drift_per_m"],
-    );
-    assert_exit(
         &tandem(&["run", &ok, "--set", "ugv.pose_source={kind = \"lio\", noise_m = 0.1}"]),
         2,
         &["ugv.pose_source", "unknown field `noise_m`"],
     );
-    // The tracker's and the flight's keys of the old flat layout name theirs.
-    assert_exit(
-        &tandem(&["run", &ok, "--set", "tracker.tau=0.3"]),
-        2,
-        &["--set", "tracker.tau", "now `tracker.roi.tau`"],
-    );
     assert_exit(
         &tandem(&["run", &ok, "--set", "mode=camera-only"]),
         2,
-        &["--set", "`mode`", "now `tracker.mode`"],
-    );
-    assert_exit(
-        &tandem(&["run", &ok, "--set", "tracker.enabled=true"]),
-        2,
-        &["tracker.enabled", "now `perception.enabled`"],
-    );
-    assert_exit(
-        &tandem(&["run", &ok, "--set", "follow.enabled=true"]),
-        2,
-        &["follow.enabled", "now `ugv.follow`"],
+        &["--set", "`mode`", "unknown field `mode`"],
     );
     let old_flight = write(
         dir.path(),
@@ -194,7 +163,7 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     assert_exit(
         &tandem(&["run", &old_flight]),
         2,
-        &["flight.toml", "uav.trajectory", "now `uav.flight.kind"],
+        &["flight.toml", "uav.hover", "unknown field `hover`"],
     );
     // A tagged table's default kind lets a --set reach inside it; a key of another kind is named.
     assert_exit(
@@ -206,11 +175,6 @@ fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
         &tandem(&["run", &ok, "--set", "tracker.noise.sigma_a=-1"]),
         2,
         &["--set", "tracker.noise.sigma_a", "positive"],
-    );
-    assert_exit(
-        &tandem(&["run", &ok, "--set", "tracker.r=0.2"]),
-        2,
-        &["--set", "tracker.r", "now `tracker.measurement_noise.r"],
     );
     assert_exit(
         &tandem(&["run", &ok, "--set", "uav.controller.max_tilt_deg=95"]),

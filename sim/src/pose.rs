@@ -9,7 +9,7 @@ use rand_distr::{Distribution, StandardNormal};
 use tracker::follow::{Pose2, wrap};
 
 /// The UGV's pose source: the scenario's `[follow.pose_source]` table, tagged by `kind`.
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum PoseSourceSpec {
     /// Motion capture: the true pose with white noise (the default).

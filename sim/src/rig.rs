@@ -1,9 +1,56 @@
 //! Where the sensor head (D435i above Avia) is: on the Scout-mini's mast, or carried by hand along
 //! a scripted path as in the paper's indoor test, where the operator kept the drone in view.
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3, Vector4};
 use tracker::follow::wrap;
 
 use crate::uav::spline::Piecewise;
+
+/// Where the sensor head rides: the scenario's `[rig]`, tagged by `kind` (default: on the UGV).
+#[derive(Debug, Clone, Default, serde::Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum Rig {
+    /// On the Scout-mini's mast, as on the robot.
+    #[default]
+    Ugv,
+    /// Carried by hand along a path (the authors' indoor experiment), aimed at the drone or fixed.
+    Handheld(HandheldSpec),
+}
+
+#[derive(Debug, Clone, Copy, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
+#[serde(rename_all = "kebab-case")]
+pub enum AimKind {
+    /// Kept on the drone with a first-order lag.
+    Drone,
+    /// A fixed heading and pitch.
+    Fixed,
+}
+
+/// The hand-held head's path and aim: `[rig]` with `kind = "handheld"`.
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct HandheldSpec {
+    /// [[x, y, z], ...], m; one point: held still.
+    pub path: Vec<[f64; 3]>,
+    /// Walking speed, m/s.
+    pub speed_mps: f64,
+    /// Pause at each point of the path, s (default 0).
+    #[serde(default)]
+    pub hold_s: f64,
+    pub aim: AimKind,
+    /// The aim's lag behind the drone, s (default 0.3).
+    #[serde(default = "default_lag")]
+    pub lag_s: f64,
+    /// The fixed aim's heading, degrees (default 0).
+    #[serde(default)]
+    pub yaw_deg: f64,
+    /// The fixed aim's pitch, degrees up (default 0).
+    #[serde(default)]
+    pub pitch_deg: f64,
+}
+
+fn default_lag() -> f64 {
+    0.3
+}
 
 #[derive(Clone, Debug)]
 pub enum Aim {
@@ -23,7 +70,20 @@ pub struct Handheld {
 }
 
 impl Handheld {
-    pub fn new(path: Piecewise, aim: Aim) -> Self {
+    pub fn new(spec: &HandheldSpec) -> Self {
+        let pts: Vec<Vector4<f64>> =
+            spec.path.iter().map(|p| Vector4::new(p[0], p[1], p[2], 0.0)).collect();
+        let path = if pts.len() == 1 {
+            Piecewise::through_points(&[pts[0], pts[0]], 1.0, 0.0)
+        } else {
+            Piecewise::through_points(&pts, spec.speed_mps, spec.hold_s)
+        };
+        let aim = match spec.aim {
+            AimKind::Drone => Aim::Drone { lag_s: spec.lag_s },
+            AimKind::Fixed => {
+                Aim::Fixed { yaw: spec.yaw_deg.to_radians(), pitch: spec.pitch_deg.to_radians() }
+            }
+        };
         Handheld { path, aim, yaw: 0.0, pitch: 0.0, started: false }
     }
 

@@ -108,19 +108,28 @@ pub fn achieved_twist(s: &RigidState) -> Twist {
     Twist { v_mps: s.v_world.dot(&heading), w_radps: (s.q_world_body * s.w_body).z }
 }
 
-/// A scripted twist profile: each entry holds from its time until the next.
+/// One scripted command: the scenario's `[[ugv.twist]]`, held from `at_s` until the next.
+#[derive(Clone, Copy, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TwistStep {
+    pub at_s: f64,
+    pub v_mps: f64,
+    pub w_radps: f64,
+}
+
+/// A scripted twist profile: each step holds from its time until the next.
 #[derive(Clone, Debug, Default)]
 pub struct TwistProfile {
-    pub steps: Vec<(f64, Twist)>,
+    pub steps: Vec<TwistStep>,
 }
 
 impl TwistProfile {
     pub fn at(&self, t: f64) -> Twist {
         self.steps
             .iter()
-            .take_while(|(at, _)| *at <= t)
+            .take_while(|s| s.at_s <= t)
             .last()
-            .map_or(Twist::default(), |(_, tw)| *tw)
+            .map_or(Twist::default(), |s| Twist { v_mps: s.v_mps, w_radps: s.w_radps })
     }
 }
 

@@ -8,32 +8,47 @@ use rand_chacha::ChaCha8Rng;
 
 use super::spline::{Knot, Piecewise, Quintic};
 
-#[derive(Clone, Debug)]
-pub struct PilotSpec {
-    pub start: Vector3<f64>,
-    pub box_min: Vector3<f64>,
-    pub box_max: Vector3<f64>,
+/// The pilot's box and limits: the scenario's `[uav.flight]` with `kind = "pilot"`.
+#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Pilot {
+    /// The box the via points are drawn in, its lowest corner [x, y, z], m.
+    pub box_min: [f64; 3],
+    /// Its highest corner, m (at least 1 m above `box_min` on every axis).
+    pub box_max: [f64; 3],
+    /// The peak speed of any leg, m/s.
     pub max_speed_mps: f64,
-    /// Largest yaw change per leg.
-    pub max_yaw_step: f64,
-    pub duration_s: f64,
-    pub seed: u64,
+    /// Largest yaw change per leg, degrees (default 60).
+    #[serde(default = "default_yaw_step")]
+    pub max_yaw_step_deg: f64,
+}
+
+fn default_yaw_step() -> f64 {
+    60.0
 }
 
 fn peak_speed(q: &Quintic) -> f64 {
     (0..=40).map(|k| q.eval(q.t0 + q.duration * k as f64 / 40.0).1.xyz().norm()).fold(0.0, f64::max)
 }
 
-pub fn pilot(spec: &PilotSpec, start_yaw: f64) -> Piecewise {
-    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+/// The pilot's flight from `start` (position, yaw) for at least `duration_s`, drawn from `seed`.
+pub fn pilot(
+    spec: &Pilot,
+    start: Vector3<f64>,
+    start_yaw: f64,
+    duration_s: f64,
+    seed: u64,
+) -> Piecewise {
+    let max_yaw_step = spec.max_yaw_step_deg.to_radians();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut uniform = |a: f64, b: f64| a + (b - a) * rng.random::<f64>();
     let vmax = spec.max_speed_mps;
     // Via points first, then velocities through them, then timing.
-    let mut points = vec![Vector4::new(spec.start.x, spec.start.y, spec.start.z, start_yaw)];
+    let mut points = vec![Vector4::new(start.x, start.y, start.z, start_yaw)];
     let mut holds = vec![0.0];
     let mut durations = vec![];
     let mut total = 0.0;
-    while total < spec.duration_s + 2.0 {
+    while total < duration_s + 2.0 {
         let prev = points[points.len() - 1];
         let target = loop {
             let p = Vector3::from_fn(|k, _| uniform(spec.box_min[k], spec.box_max[k]));
@@ -41,7 +56,7 @@ pub fn pilot(spec: &PilotSpec, start_yaw: f64) -> Piecewise {
                 break p;
             }
         };
-        let yaw = prev.w + uniform(-spec.max_yaw_step, spec.max_yaw_step);
+        let yaw = prev.w + uniform(-max_yaw_step, max_yaw_step);
         let d = (target - prev.xyz()).norm();
         let dur = (1.875 * d / vmax) * uniform(1.0, 1.6);
         let hold = if uniform(0.0, 1.0) < 0.3 { uniform(0.5, 2.0) } else { 0.0 };
@@ -92,22 +107,23 @@ pub fn pilot(spec: &PilotSpec, start_yaw: f64) -> Piecewise {
 mod tests {
     use super::*;
 
-    fn spec(seed: u64) -> PilotSpec {
-        PilotSpec {
-            start: Vector3::new(0.0, 0.0, 1.0),
-            box_min: Vector3::new(-2.0, -2.0, 0.5),
-            box_max: Vector3::new(2.0, 2.0, 1.8),
+    fn spec() -> Pilot {
+        Pilot {
+            box_min: [-2.0, -2.0, 0.5],
+            box_max: [2.0, 2.0, 1.8],
             max_speed_mps: 1.0,
-            max_yaw_step: 1.0,
-            duration_s: 60.0,
-            seed,
+            max_yaw_step_deg: 1f64.to_degrees(),
         }
+    }
+
+    fn fly(seed: u64) -> Piecewise {
+        pilot(&spec(), Vector3::new(0.0, 0.0, 1.0), 0.0, 60.0, seed)
     }
 
     #[test]
     fn stays_in_its_box_under_its_speed_limit_and_depends_on_the_seed() {
-        let a = pilot(&spec(1), 0.0);
-        let b = pilot(&spec(2), 0.0);
+        let a = fly(1);
+        let b = fly(2);
         assert!(a.duration() >= 60.0);
         let mut differs = false;
         let mut t = 0.0;
@@ -115,11 +131,11 @@ mod tests {
             let r = a.at(t);
             assert!(r.v.norm() <= 1.0 + 1e-6, "speed {} at {t}", r.v.norm());
             // Pass-through velocities can overshoot the via points slightly.
-            assert!((0..3).all(|k| r.p[k] > spec(1).box_min[k] - 0.4 && r.p[k] < spec(1).box_max[k] + 0.4));
+            assert!((0..3).all(|k| r.p[k] > spec().box_min[k] - 0.4 && r.p[k] < spec().box_max[k] + 0.4));
             differs |= (r.p - b.at(t).p).norm() > 0.1;
             t += 0.05;
         }
         assert!(differs);
-        assert_eq!(pilot(&spec(1), 0.0).at(17.3), a.at(17.3), "same seed, same flight");
+        assert_eq!(fly(1).at(17.3), a.at(17.3), "same seed, same flight");
     }
 }

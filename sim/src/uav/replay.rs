@@ -5,27 +5,56 @@
 //! segment is then resampled at the row rate, padded with a short hover at both ends,
 //! Gaussian-smoothed, and becomes a uniform cubic B-spline (C2) that starts and ends at rest. Segments are joined by minimum-jerk
 //! transfers, which (plus a settling time) are left out of the score.
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use nalgebra::Vector3;
 
 use super::spline::{Knot, Quintic, Reference};
 use crate::error::{Error, Result};
 
-/// How to read and condition a recorded path.
-#[derive(Clone, Debug)]
+/// How to read and condition a recorded path: the scenario's `[uav.flight]` with
+/// `kind = "replay"`.
+#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ReplaySpec {
-    pub file: PathBuf,
+    /// CSV of x,y,z rows in metres, relative to the scenario file (or `data:PATH`).
+    pub file: String,
+    /// The rate the rows were logged at, Hz.
     pub rate_hz: f64,
-    /// A row-to-row step longer than this is a discontinuity, not flight.
+    /// Added to every row, m (default [0, 0, 0]).
+    #[serde(default)]
+    pub offset: [f64; 3],
+    /// A row-to-row step longer than this is a discontinuity, not flight, m (default 0.5).
+    #[serde(default = "default_jump_m")]
     pub jump_m: f64,
-    /// Fastest the replayed drone moves between two rows.
+    /// Fastest the replayed drone moves between two rows, m/s (default 1.5).
+    #[serde(default = "default_max_speed")]
     pub max_speed_mps: f64,
+    /// The Gaussian smoothing's σ, s (default 0.2).
+    #[serde(default = "default_smooth_s")]
     pub smooth_s: f64,
+    /// The minimum-jerk flight across a discontinuity, m/s (default 1.0).
+    #[serde(default = "default_transfer_speed")]
     pub transfer_speed_mps: f64,
+    /// Time after a transfer also left out of the score, s (default 1.0).
+    #[serde(default = "default_settle_s")]
     pub settle_s: f64,
-    pub offset: Vector3<f64>,
-    pub yaw: f64,
+}
+
+fn default_jump_m() -> f64 {
+    0.5
+}
+fn default_max_speed() -> f64 {
+    1.5
+}
+fn default_smooth_s() -> f64 {
+    0.2
+}
+fn default_transfer_speed() -> f64 {
+    1.0
+}
+fn default_settle_s() -> f64 {
+    1.0
 }
 
 #[derive(Clone, Debug)]
@@ -171,13 +200,15 @@ fn bspline(p: &[Vector3<f64>], u: f64, dt: f64) -> (Vector3<f64>, Vector3<f64>, 
 }
 
 impl Replay {
-    pub fn load(spec: &ReplaySpec) -> Result<Replay> {
-        let raw = read_positions(&spec.file)?;
-        Ok(Replay::from_rows(&raw, spec))
+    /// The path in `file` (the spec's, resolved), flown at heading `yaw`.
+    pub fn load(spec: &ReplaySpec, file: &Path, yaw: f64) -> Result<Replay> {
+        let raw = read_positions(file)?;
+        Ok(Replay::from_rows(&raw, spec, yaw))
     }
 
-    pub fn from_rows(raw: &[Vector3<f64>], spec: &ReplaySpec) -> Replay {
-        let rows: Vec<Vector3<f64>> = median5(raw).into_iter().map(|p| p + spec.offset).collect();
+    pub fn from_rows(raw: &[Vector3<f64>], spec: &ReplaySpec, yaw: f64) -> Replay {
+        let offset = Vector3::from(spec.offset);
+        let rows: Vec<Vector3<f64>> = median5(raw).into_iter().map(|p| p + offset).collect();
         let mut cuts = vec![0];
         cuts.extend((1..rows.len()).filter(|&i| (rows[i] - rows[i - 1]).norm() > spec.jump_m));
         cuts.push(rows.len());
@@ -208,8 +239,8 @@ impl Replay {
                 pieces.push(Piece::Transfer(Quintic::new(
                     t,
                     dur,
-                    &Knot::rest(from, spec.yaw),
-                    &Knot::rest(first, spec.yaw),
+                    &Knot::rest(from, yaw),
+                    &Knot::rest(first, yaw),
                 )));
                 excluded.push((t, t + dur + spec.settle_s));
                 t += dur;
@@ -222,7 +253,7 @@ impl Replay {
             pieces.push(piece);
             segments += 1;
         }
-        Replay { pieces, excluded, yaw: spec.yaw, rows: raw.len(), segments }
+        Replay { pieces, excluded, yaw, rows: raw.len(), segments }
     }
 
     pub fn duration(&self) -> f64 {
@@ -262,15 +293,14 @@ mod tests {
 
     fn spec() -> ReplaySpec {
         ReplaySpec {
-            file: PathBuf::new(),
+            file: String::new(),
             rate_hz: 30.0,
+            offset: [0.0; 3],
             jump_m: 0.5,
             max_speed_mps: 1.5,
             smooth_s: 0.15,
             transfer_speed_mps: 1.0,
             settle_s: 1.0,
-            offset: Vector3::zeros(),
-            yaw: 0.0,
         }
     }
 
@@ -279,7 +309,7 @@ mod tests {
         let mut rows: Vec<Vector3<f64>> =
             (0..60).map(|i| Vector3::new(i as f64 * 0.03, 0.0, 1.0)).collect();
         rows.extend((0..60).map(|i| Vector3::new(-1.0, i as f64 * 0.03, 1.0)));
-        let r = Replay::from_rows(&rows, &spec());
+        let r = Replay::from_rows(&rows, &spec(), 0.0);
         assert_eq!(r.segments, 2);
         assert_eq!(r.excluded().len(), 1);
         let (a, b) = r.excluded()[0];
@@ -299,7 +329,7 @@ mod tests {
         // 0.1 m per row at 30 rows/s would be 3 m/s; the cap of 1.5 m/s doubles the time.
         let rows: Vec<Vector3<f64>> =
             (0..60).map(|i| Vector3::new(i as f64 * 0.1, 0.0, 1.0)).collect();
-        let r = Replay::from_rows(&rows, &spec());
+        let r = Replay::from_rows(&rows, &spec(), 0.0);
         assert!((r.at(2.0).v.norm() - 1.5).abs() < 0.05, "speed {}", r.at(2.0).v.norm());
         // The path's time at the cap, plus the 3σ hovers padded at both ends.
         let pad = 2.0 * (3.0_f64 * 0.15 * 30.0).ceil() / 30.0;
@@ -312,7 +342,7 @@ mod tests {
             (0..90).map(|i| Vector3::new(i as f64 * 0.02, 0.0, 1.0)).collect();
         rows[40].z += 0.3;
         rows[41].z -= 0.25;
-        let r = Replay::from_rows(&rows, &spec());
+        let r = Replay::from_rows(&rows, &spec(), 0.0);
         let t40 = (40.0 + 2.0) / 30.0;
         assert!(
             (r.at(t40).p.z - 1.0).abs() < 0.01,

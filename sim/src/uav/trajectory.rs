@@ -1,6 +1,6 @@
 //! Flight references: what the drone is told to fly, as position, velocity, acceleration and yaw
 //! over sim time. Every shape is C2 in position so the controller's feed-forward is smooth.
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 
 use super::replay::Replay;
 use super::spline::{Piecewise, Reference};
@@ -16,34 +16,48 @@ fn ramped(t: f64, speed: f64, ramp_s: f64) -> (f64, f64, f64) {
     (s, speed * (3.0 * u * u - 2.0 * u.powi(3)), speed / ramp_s * (6.0 * u - 6.0 * u * u))
 }
 
-/// A horizontal circle at constant speed after a smooth ramp-in.
-#[derive(Clone, Debug)]
+/// A horizontal circle at constant speed after a smooth ramp-in: the scenario's `[uav.flight]`
+/// with `kind = "circle"`.
+#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Circle {
-    pub center: Vector2<f64>,
+    /// [x, y] of the centre, m.
+    pub center: [f64; 2],
     pub radius_m: f64,
     pub speed_mps: f64,
     pub height_m: f64,
-    pub start_angle: f64,
-    /// +1 counter-clockwise seen from above, −1 clockwise.
-    pub direction: f64,
+    /// Clockwise seen from above (default false).
+    #[serde(default)]
+    pub clockwise: bool,
+    /// Where on the circle the drone starts, degrees from +x (default 0).
+    #[serde(default)]
+    pub start_angle_deg: f64,
+    /// The speed rises smoothly over this time, s (default 2).
+    #[serde(default = "default_ramp_s")]
     pub ramp_s: f64,
-    pub yaw: f64,
+}
+
+/// The ramp-in of the circle and the figure-eight, s.
+pub fn default_ramp_s() -> f64 {
+    2.0
 }
 
 impl Circle {
-    pub fn at(&self, t: f64) -> Reference {
+    /// The reference at time t, flown at heading `yaw`.
+    pub fn at(&self, t: f64, yaw: f64) -> Reference {
         let (s, sd, sdd) = ramped(t, self.speed_mps, self.ramp_s);
         let r = self.radius_m;
-        let th = self.start_angle + self.direction * s / r;
-        let thd = self.direction * sd / r;
-        let thdd = self.direction * sdd / r;
+        let direction = if self.clockwise { -1.0 } else { 1.0 };
+        let th = self.start_angle_deg.to_radians() + direction * s / r;
+        let thd = direction * sd / r;
+        let thdd = direction * sdd / r;
         let u = Vector3::new(th.cos(), th.sin(), 0.0);
         let du = Vector3::new(-th.sin(), th.cos(), 0.0);
         Reference {
-            p: Vector3::new(self.center.x, self.center.y, self.height_m) + u * r,
+            p: Vector3::new(self.center[0], self.center[1], self.height_m) + u * r,
             v: du * (r * thd),
             a: du * (r * thdd) - u * (r * thd * thd),
-            yaw: self.yaw,
+            yaw,
             yaw_rate: 0.0,
         }
     }
@@ -152,7 +166,10 @@ pub enum Trajectory {
         p: Vector3<f64>,
         yaw: f64,
     },
-    Circle(Circle),
+    Circle {
+        circle: Circle,
+        yaw: f64,
+    },
     Figure8(Figure8),
     /// Waypoints, climb/descend and the seeded pilot are all chains of quintic moves.
     Piecewise(Piecewise),
@@ -163,7 +180,7 @@ impl Trajectory {
     pub fn at(&self, t: f64) -> Reference {
         match self {
             Trajectory::Hover { p, yaw } => Reference::hold(*p, *yaw),
-            Trajectory::Circle(c) => c.at(t),
+            Trajectory::Circle { circle, yaw } => circle.at(t, *yaw),
             Trajectory::Figure8(f) => f.at(t),
             Trajectory::Piecewise(p) => p.at(t),
             Trajectory::Replay(r) => r.at(t),
@@ -182,28 +199,28 @@ impl Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector2;
     use crate::uav::spline::tests::numeric_check;
 
     #[test]
     fn circle_has_the_commanded_radius_speed_and_derivatives() {
         let c = Circle {
-            center: Vector2::new(0.5, -0.5),
+            center: [0.5, -0.5],
             radius_m: 2.0,
             speed_mps: 1.0,
             height_m: 1.2,
-            start_angle: 0.0,
-            direction: 1.0,
+            clockwise: false,
+            start_angle_deg: 0.0,
             ramp_s: 2.0,
-            yaw: 0.0,
         };
         for t in [0.5, 1.9, 4.0, 11.0] {
-            numeric_check(|t| c.at(t), t);
-            let r = c.at(t);
-            assert!(((r.p.xy() - c.center).norm() - 2.0).abs() < 1e-12);
+            numeric_check(|t| c.at(t, 0.0), t);
+            let r = c.at(t, 0.0);
+            assert!(((r.p.xy() - Vector2::from(c.center)).norm() - 2.0).abs() < 1e-12);
         }
-        assert!((c.at(5.0).v.norm() - 1.0).abs() < 1e-12);
-        assert!((c.at(5.0).a.norm() - 0.5).abs() < 1e-12, "centripetal v²/r");
-        assert_eq!(c.at(0.0).v.norm(), 0.0);
+        assert!((c.at(5.0, 0.0).v.norm() - 1.0).abs() < 1e-12);
+        assert!((c.at(5.0, 0.0).a.norm() - 0.5).abs() < 1e-12, "centripetal v²/r");
+        assert_eq!(c.at(0.0, 0.0).v.norm(), 0.0);
     }
 
     #[test]
