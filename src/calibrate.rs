@@ -1,6 +1,6 @@
 //! `tandem calibrate`: the camera–LiDAR extrinsic from a board scenario, printed as JSON with its
 //! error against the truth, and written as the extrinsic file the tracker reads.
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use sim::scenario::Scenario;
@@ -8,8 +8,22 @@ use tracker::extrinsic::ExtrinsicFile;
 
 use crate::CliError;
 
-pub fn calibrate(scenario: &Path, set: &[String], out: Option<PathBuf>) -> Result<(), CliError> {
-    let sc = Scenario::load(scenario, set)?;
+#[derive(clap::Args)]
+pub struct CalibrateArgs {
+    /// Scenario file (TOML), e.g. scenes/calibrate.toml.
+    scenario: PathBuf,
+    /// Override a scenario key, validated like the file.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Extrinsic file to write (default: runs/<scenario name>/extrinsic.toml).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+pub fn calibrate(a: CalibrateArgs) -> Result<(), CliError> {
+    let CalibrateArgs { scenario, set, out } = a;
+    let scenario = scenario.as_path();
+    let sc = Scenario::load(scenario, &set)?;
     let file = crate::output::OutFile::prepare(
         &out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml")),
         "--out",

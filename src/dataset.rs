@@ -16,13 +16,29 @@ use crate::CliError;
 const TRAINING_SCENES: [&str; 3] =
     ["scenes/indoor_vicon.xml", "scenes/outdoor_field.xml", "scenes/warehouse.xml"];
 
+#[derive(clap::Args)]
 pub struct DatasetArgs {
+    /// Output folder.
+    #[arg(long)]
     pub out: PathBuf,
+    /// Images to render.
+    #[arg(long, default_value_t = 12000)]
     pub n: usize,
+    /// Seeds the poses, exposures and scenes drawn.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Scenes to render (default: the training scenes scenes/indoor_vicon.xml,
+    /// scenes/outdoor_field.xml and scenes/warehouse.xml); repeatable.
+    #[arg(long = "scene")]
     pub scenes: Vec<PathBuf>,
+    /// The share of images without the drone.
+    #[arg(long = "background-fraction", default_value_t = 0.4)]
     pub background_fraction: f64,
+    /// The nearest drone, m.
+    #[arg(long = "min-distance", default_value_t = 1.0)]
     pub min_distance_m: f64,
+    /// The farthest drone, m.
+    #[arg(long = "max-distance", default_value_t = 12.0)]
     pub max_distance_m: f64,
 }
 

@@ -184,14 +184,31 @@ fn match_image(dets: &[(f64, BBox)], truth: &[BBox]) -> Vec<(f64, bool)> {
         .collect()
 }
 
-pub fn eval_detector(
-    data: &Path,
-    model: &Path,
-    sizes: &[u32],
+#[derive(clap::Args)]
+pub struct EvalDetectorArgs {
+    /// The labelled folder (from `tandem dataset`).
+    #[arg(long)]
+    data: PathBuf,
+    /// The ONNX model.
+    #[arg(long, default_value = "models/uav_detector.onnx")]
+    model: PathBuf,
+    /// Input sizes to score, each a multiple of 32.
+    #[arg(long, value_delimiter = ',', default_value = "320,416,512,608")]
+    sizes: Vec<u32>,
+    /// ONNX Runtime's inference threads.
+    #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// The confidence gate for precision and recall (the scenarios' `detector.confidence_gate`).
+    #[arg(long, default_value_t = sim::detector::DetectorSpec::default().confidence_gate)]
     gate: f64,
-    split: &str,
-) -> Result<(), CliError> {
+    /// Which images: train, val, or all (a held-out set).
+    #[arg(long, default_value = "val", value_parser = ["train", "val", "all"])]
+    split: String,
+}
+
+pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
+    let EvalDetectorArgs { data, model, sizes, threads, gate, split } = a;
+    let (data, model, sizes, split) = (data.as_path(), model.as_path(), sizes.as_slice(), split.as_str());
     if !(0.0..1.0).contains(&gate) {
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }

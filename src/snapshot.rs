@@ -1,6 +1,6 @@
 //! `tandem snapshot`: the sensors' view at one instant of a scenario, written as files to look at.
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::PathBuf;
 
 use anyhow::Context;
 use nalgebra::Point3;
@@ -11,8 +11,25 @@ use sim::scenario::Scenario;
 
 use crate::CliError;
 
-pub fn snapshot(scenario: &Path, set: &[String], time_s: f64, out: &Path) -> Result<(), CliError> {
-    let sc = Scenario::load(scenario, set)?;
+#[derive(clap::Args)]
+pub struct SnapshotArgs {
+    /// Scenario file (TOML).
+    scenario: PathBuf,
+    /// Sim time of the snapshot, seconds.
+    #[arg(long)]
+    time: f64,
+    /// Override a scenario key, validated like the file.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn snapshot(a: SnapshotArgs) -> Result<(), CliError> {
+    let SnapshotArgs { scenario, time: time_s, set, out } = a;
+    let (scenario, out) = (scenario.as_path(), out.as_path());
+    let sc = Scenario::load(scenario, &set)?;
     if !(time_s.is_finite() && time_s >= 0.0 && time_s <= sc.cfg.duration_s) {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "--time: expected a time within the scenario's 0..{} s, found {time_s}",

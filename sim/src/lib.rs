@@ -4,6 +4,7 @@ pub mod calibration;
 pub mod camera;
 pub mod clock;
 pub mod dataset;
+pub mod delivery;
 pub mod detector;
 pub mod dropout;
 pub mod error;

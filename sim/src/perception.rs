@@ -3,16 +3,16 @@
 //! estimate, moved to the world with the UGV's pose source, drives the follower. Scored against
 //! the truth on every LiDAR frame. It holds no simulator: the run hands it the images when it
 //! asks for them (`sense`'s capture) and the truth with each LiDAR frame, so it is tested alone.
-use std::collections::VecDeque;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use tracker::detect::{BBox, gate};
 use tracker::follow::{FollowConfig, Follower, Pose2, Twist};
-use tracker::fusion::{Frame, Fusion, FusionConfig, Mode};
+use tracker::fusion::{Frame, Fusion, FusionConfig};
 use tracker::sensors::{CameraIntrinsics, ColorImage, DepthImage, PointCloud, RigidTransform};
 
 use crate::camera::{CameraSpec, PendingDepth};
+use crate::delivery::BoxDelivery;
 use crate::detector::DetectorSpec;
 use crate::detector::SimDetector;
 use crate::dropout::{Dropout, Sensor};
@@ -111,13 +111,6 @@ struct Captured {
     truth_box: Option<BBox>,
 }
 
-/// An image handed to the detector, due to deliver its box at `at_s`.
-struct Delivery {
-    at_s: f64,
-    image_stamp_s: f64,
-    depth: PendingDepth,
-}
-
 #[derive(Default)]
 struct Stats {
     update_us: Vec<f64>,
@@ -146,7 +139,8 @@ pub struct Perception {
     /// The LiDAR's frame rate: the follower is stepped on each frame, so its PI terms integrate
     /// over the frame period.
     lidar_hz: f64,
-    queue: VecDeque<Delivery>,
+    /// The images handed to the detector, each with its depth, until their boxes are due.
+    boxes: BoxDelivery<PendingDepth>,
     fusion: Fusion,
     follower: Option<Follower>,
     pose_source: PoseSource,
@@ -203,7 +197,7 @@ impl Perception {
             latest: None,
             dropouts: setup.dropouts,
             lidar_hz: setup.lidar_hz,
-            queue: VecDeque::new(),
+            boxes: BoxDelivery::new(fusion.cfg.mode),
             fusion,
             follower,
             pose_source: PoseSource::new(setup.pose_source, setup.seed ^ 0x9051),
@@ -298,11 +292,8 @@ impl Perception {
                 } else {
                     0.0
                 };
-                self.queue.push_back(Delivery {
-                    at_s: t + (self.latency_s + jitter).max(0.0),
-                    image_stamp_s: img.stamp_s,
-                    depth: img.depth.clone(),
-                });
+                let at_s = t + (self.latency_s + jitter).max(0.0);
+                self.boxes.schedule(at_s, img.stamp_s, img.depth.clone());
             }
         }
         Ok(())
@@ -322,8 +313,7 @@ impl Perception {
         // The tracker and the score see the time a driver would stamp.
         let t = tracker::stamp::on_grid(t);
         let mut rois = Vec::new();
-        while self.queue.front().is_some_and(|d| d.at_s <= t + 1e-9) {
-            let d = self.queue.pop_front().expect("front exists");
+        while let Some(d) = self.boxes.next_due(t + 1e-9) {
             let (detector, gate_at) = (&mut self.detector, self.confidence_gate);
             let Some(detection) =
                 self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at))
@@ -336,15 +326,18 @@ impl Perception {
                     .time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection, &roi));
             }
             rois.push(roi);
-            // LiDAR-only tracking never reads the depth image: do not make it.
-            let depth = match self.fusion.cfg.mode {
-                Mode::LidarOnly => None,
-                _ => Some(self.stages.time(|s| &mut s.stereo, || resolve(d.depth, &roi))?),
-            };
-            let fusion = &mut self.fusion;
-            self.stages
-                .time(|s| &mut s.tracker, || fusion.on_box(detection.bbox, d.image_stamp_s, depth));
-            self.scorer.detection();
+            // The tracker's stage is the hand-over less the depth image's stereo matching.
+            let (wall, stereo) = (Instant::now(), self.stages.stereo);
+            let stages = &mut self.stages;
+            let depth = || stages.time(|s| &mut s.stereo, || resolve(d.item, &roi)).map(Some);
+            self.boxes.hand_over(
+                &mut self.fusion,
+                &mut self.scorer,
+                detection.bbox,
+                d.image_stamp_s,
+                depth,
+            )?;
+            self.stages.tracker += wall.elapsed() - (self.stages.stereo - stereo);
         }
         let wall = Instant::now();
         let est = self.fusion.on_lidar(cloud);

@@ -131,27 +131,76 @@ fn expand(globs: &[String]) -> Result<Vec<PathBuf>, String> {
     Ok(files)
 }
 
-pub enum ExecutorArgs {
-    Local { jobs: usize },
-    Ray { address: String, python: PathBuf, cpus_per_run: f64 },
+/// Where a sweep's runs go.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum ExecutorKind {
+    /// `--jobs` processes at a time on this machine.
+    Local,
+    /// Each run a task on a Ray cluster.
+    Ray,
 }
 
+#[derive(clap::Args)]
 pub struct TuneArgs {
+    /// Scenario files (a glob, e.g. 'scenes/ci/*.toml'); repeatable.
+    #[arg(long = "scenarios", required = true)]
     pub scenarios: Vec<String>,
+    /// KEY=LO..HI (linear), KEY=log:LO..HI or KEY=int:LO..HI; repeatable.
+    #[arg(long = "param", required = true)]
     pub params: Vec<String>,
+    /// Trials besides the scenarios' own values.
+    #[arg(long, default_value_t = 50)]
     pub trials: usize,
+    /// lhs: Latin hypercube (stratified random); tpe: Tree-structured Parzen Estimator.
+    #[arg(long, value_enum, default_value = "lhs")]
     pub optimizer: OptimizerKind,
+    /// TPE: the Latin-hypercube trials it starts from.
+    #[arg(long, default_value_t = 10)]
     pub startup: usize,
+    /// Trials proposed at a time; TPE learns from whole rounds, so the trials depend on it and
+    /// the seed, not on --jobs or the executor.
+    #[arg(long, default_value_t = 8)]
     pub batch: usize,
-    pub executor: ExecutorArgs,
+    /// local: --jobs runs at a time on this machine; ray: each run a task on a Ray cluster.
+    #[arg(long, value_enum, default_value = "local")]
+    pub executor: ExecutorKind,
+    /// Runs in parallel (local executor).
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// The Ray cluster (ray executor): auto (the one `ray start` made here, or RAY_ADDRESS) or
+    /// HOST:PORT.
+    #[arg(long = "ray-address", default_value = "auto")]
+    pub ray_address: String,
+    /// The Python that has Ray (`make ray-env` installs it there).
+    #[arg(long = "ray-python", default_value = ".venv-ray/bin/python")]
+    pub ray_python: PathBuf,
+    /// CPUs a run reserves on the Ray cluster.
+    #[arg(long = "ray-cpus-per-run", default_value_t = 1.0)]
+    pub ray_cpus_per_run: f64,
+    /// Scenario seeds each trial is scored on.
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     pub seeds: Vec<u64>,
+    /// Seeds the baseline and the best are scored on afterwards.
+    #[arg(long = "holdout-seeds", value_delimiter = ',')]
     pub holdout_seeds: Vec<u64>,
+    /// SCORE_KEY=WEIGHT terms of the cost (default tracker.rmse_3d_m=1); repeatable.
+    #[arg(long = "weight")]
     pub weights: Vec<String>,
-    /// Overlays applied to every run before `set`.
+    /// Overlay applied to every run (before --set), e.g. scenes/overlays/paper_tracker.toml;
+    /// repeatable.
+    #[arg(long = "config", value_name = "OVERLAY")]
     pub config: Vec<PathBuf>,
+    /// Override applied to every run, e.g. --set duration_s=8.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Seed of the search itself.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Output folder.
+    #[arg(long, default_value = "runs/tune")]
     pub out: PathBuf,
+    /// Continue the interrupted sweep in --out (same arguments): its recorded trials are kept.
+    #[arg(long)]
     pub resume: bool,
 }
 
@@ -423,14 +472,14 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         || a.batch == 0
         || a.startup == 0
         || a.seeds.is_empty()
-        || matches!(a.executor, ExecutorArgs::Local { jobs: 0 })
+        || (matches!(a.executor, ExecutorKind::Local) && a.jobs == 0)
     {
         return Err(bad(
             "--trials, --batch, --startup, --jobs and --seeds need at least one".into()
         ));
     }
-    if let ExecutorArgs::Ray { cpus_per_run, .. } = a.executor
-        && !(cpus_per_run > 0.0 && cpus_per_run.is_finite())
+    let cpus_per_run = a.ray_cpus_per_run;
+    if matches!(a.executor, ExecutorKind::Ray) && !(cpus_per_run > 0.0 && cpus_per_run.is_finite())
     {
         return Err(bad(format!("--ray-cpus-per-run {cpus_per_run}: expected a positive number")));
     }
@@ -483,11 +532,12 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         ProgressStyle::with_template("{bar:40} {pos}/{len} runs  {elapsed_precise} (eta {eta})")
             .expect("a valid template"),
     );
-    let executor = match &a.executor {
-        ExecutorArgs::Local { jobs } => Executor::local(*jobs)?,
-        ExecutorArgs::Ray { address, python, cpus_per_run } => {
+    let executor = match a.executor {
+        ExecutorKind::Local => Executor::local(a.jobs)?,
+        ExecutorKind::Ray => {
             let exe = std::env::current_exe().context("finding the tandem executable")?;
-            Executor::ray(python, address, *cpus_per_run, &exe, &a.out.join("ray.log"))?
+            let log = a.out.join("ray.log");
+            Executor::ray(&a.ray_python, &a.ray_address, cpus_per_run, &exe, &log)?
         }
     };
     let mut sweep =

@@ -1,0 +1,173 @@
+//! The topics file of `tandem track`: which topic of a bag holds what, the frames, the detector
+//! and the tracker's settings, each with tandem's own as its default.
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use tracker::fusion::FusionConfig;
+use tracker::yolo::YoloConfig;
+
+use super::bad;
+use crate::CliError;
+use crate::mcap_record::topic;
+
+/// The topics file: which topic holds what. Every key has tandem's own name as its default; a
+/// topic named here must be in the file, a default one that is absent is done without where it
+/// can be (boxes, pose, truth).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TopicsFile {
+    pub topics: Topics,
+    /// Frame ids of the camera's optical frame and the LiDAR (their transform in /tf_static).
+    pub frames: Frames,
+    /// T_cam_lidar from an extrinsic file (`tandem calibrate` writes one) instead of /tf_static,
+    /// relative to the topics file.
+    pub extrinsic: Option<PathBuf>,
+    /// The learned detector, used when no box topic is recorded.
+    pub detector: TrackDetector,
+    /// The tracker's settings (a scenario's `[tracker]`), laid key by key over those of the
+    /// tandem run that wrote the file as a scenario's overlay is (`sim::scenario::lay_over`),
+    /// else over the defaults; default: the run's.
+    pub tracker: Option<toml::Table>,
+    /// The LiDAR's frame rate, Hz (a frame's duration is its period); default: the tandem run's,
+    /// else 10 (the Livox driver's default publish rate).
+    pub lidar_hz: Option<f64>,
+    /// An estimate farther than this from the truth is a false lock, m (default: the run's, else 0.5).
+    pub false_lock_m: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Topics {
+    pub color: String,
+    pub depth: String,
+    pub camera_info: String,
+    pub lidar: String,
+    pub tf_static: String,
+    /// vision_msgs/Detection2DArray, each stamped with its image's stamp.
+    pub detections: String,
+    /// geometry_msgs/PoseStamped of the camera's optical frame in the world (mocap, odometry).
+    pub pose: String,
+    /// geometry_msgs/PoseStamped of the drone and of the camera's optical frame, true.
+    pub truth_drone: String,
+    pub truth_camera: String,
+}
+
+impl Default for Topics {
+    fn default() -> Self {
+        Topics {
+            color: topic::COLOR.into(),
+            depth: topic::DEPTH.into(),
+            camera_info: topic::COLOR_INFO.into(),
+            lidar: topic::LIDAR.into(),
+            tf_static: topic::TF_STATIC.into(),
+            detections: topic::DETECTIONS.into(),
+            pose: topic::TRACKER_POSE.into(),
+            truth_drone: topic::TRUTH_DRONE.into(),
+            truth_camera: topic::TRUTH_CAMERA.into(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Frames {
+    pub camera: String,
+    pub lidar: String,
+}
+
+impl Default for Frames {
+    fn default() -> Self {
+        Frames { camera: topic::CAMERA_FRAME.into(), lidar: topic::LIDAR_FRAME.into() }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackDetector {
+    /// The ONNX model, relative to the topics file (default: the shipped models/uav_detector.onnx).
+    pub model: Option<PathBuf>,
+    /// Images a second it takes at most (default 0: every image).
+    pub rate_hz: f64,
+    /// A box reaches the tracker this long after its image's log time, s (default 0.06, the
+    /// shipped scenarios').
+    pub latency_s: f64,
+    /// The paper's confidence gate (default: the run's, else 0.9).
+    pub confidence_gate: Option<f64>,
+    pub learned: YoloConfig,
+}
+
+impl Default for TrackDetector {
+    fn default() -> Self {
+        TrackDetector {
+            model: None,
+            rate_hz: 0.0,
+            latency_s: 0.06,
+            confidence_gate: None,
+            learned: YoloConfig::default(),
+        }
+    }
+}
+
+/// The topics file, and the topic keys it names (those topics must be in the bag).
+pub(super) fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<String>), CliError> {
+    let Some(p) = path else { return Ok((TopicsFile::default(), vec![])) };
+    let text = std::fs::read_to_string(p)
+        .map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
+    let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    Ok((
+        cfg,
+        table
+            .get("topics")
+            .and_then(|t| t.as_table())
+            .map_or(vec![], |t| t.keys().cloned().collect()),
+    ))
+}
+
+/// The tracker's settings: the topics file's `[tracker]` laid over the run's (the bag's metadata
+/// `tandem.tracker`), so that one key changes one thing; either alone; else the defaults.
+pub(super) fn tracker_settings(
+    file: &Path,
+    metadata: Option<&String>,
+    keys: Option<&toml::Table>,
+    topics_file: Option<&Path>,
+) -> Result<FusionConfig, CliError> {
+    let in_metadata = |msg: String| {
+        bad(format!(
+            "{}: metadata tandem.tracker is not a tracker's settings ({msg})",
+            file.display()
+        ))
+    };
+    let mut root = toml::Table::new();
+    if let Some(text) = metadata {
+        root.insert(
+            "tracker".into(),
+            toml::Value::Table(toml::from_str(text).map_err(|e| in_metadata(e.to_string()))?),
+        );
+    }
+    let where_ = topics_file.map_or(String::new(), |p| p.display().to_string());
+    if let Some(keys) = keys {
+        sim::scenario::lay_over(
+            &mut root,
+            &toml::Table::from_iter([("tracker".to_string(), toml::Value::Table(keys.clone()))]),
+        )
+        .map_err(|(path, msg)| {
+            bad(format!("{where_}: {}: {msg}", sim::scenario::key_string(&path)))
+        })?;
+    }
+    let tracker = toml::Value::Table(
+        root.remove("tracker").and_then(|t| t.as_table().cloned()).unwrap_or_default(),
+    );
+    serde_path_to_error::deserialize(tracker).map_err(|e| {
+        let key = e.path().to_string();
+        let msg = e.into_inner().to_string();
+        match (keys, metadata) {
+            (Some(_), Some(_)) => {
+                bad(format!("{where_}: tracker.{key}: {msg} (laid over the run's [tracker])"))
+            }
+            (Some(_), None) => bad(format!("{where_}: tracker.{key}: {msg}")),
+            (None, _) => in_metadata(format!("tracker.{key}: {msg}")),
+        }
+    })
+}
