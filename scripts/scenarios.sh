@@ -18,7 +18,8 @@ for f in ${SCENARIOS:-scenes/*.toml scenes/ci/*.toml}; do
     verdict=FAIL
     failed+=("$f")
   fi
-  printf '%-36s %s  %5.1f s wall\n' "$f" "$verdict" "$(awk -v a="$start" -v b="$(date +%s%N)" 'BEGIN { print (b - a) / 1e9 }')"
+  printf '%-36s %s  %5.1f s wall  %s\n' "$f" "$verdict" "$(awk -v a="$start" -v b="$(date +%s%N)" 'BEGIN { print (b - a) / 1e9 }')" \
+    "$(printf '%s\n' "$out" | sed -n 's/^  expect: //p')"
   [ "$verdict" = FAIL ] && printf '%s\n' "$out" | grep -E "expect|error|^  " | tail -8 | sed 's/^/    /'
 done
 if ((${#failed[@]})); then

@@ -259,19 +259,21 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
 /// The scenario's `[expect]` thresholds against the score, each line to `say`: exit 1 when one
 /// fails. The keys were checked against the score's when the scenario was loaded; a value the run
 /// could not give (null: no lock) fails its threshold, one of a section the run does not score
-/// (the tracker turned off) is skipped with a line that says so.
+/// (the tracker turned off) is skipped with a line that says so. A last line counts those met,
+/// failed and skipped: a skipped threshold is not a met one.
 fn check_expectations(
     sc: &sim::scenario::Scenario,
     score: &serde_json::Value,
     say: fn(&str),
 ) -> Result<(), CliError> {
-    let mut failed = Vec::new();
+    let (mut failed, mut skipped, mut met) = (Vec::new(), Vec::new(), 0);
     for (key, rule) in &sc.cfg.expect {
         let (op, limit) = sim::scenario::parse_expectation(rule).expect("validated when loading");
         // Booleans compare as 0 (false) and 1 (true).
         let section = key.split('.').next().unwrap_or_default();
         if key.contains('.') && score.get(section).is_none() {
             say(&format!("  expect {key} {rule}: skipped, this run has no `{section}` score"));
+            skipped.push(key.as_str());
             continue;
         }
         let value = key
@@ -286,9 +288,22 @@ fn check_expectations(
         });
         let shown = value.map_or_else(|| "none".to_string(), |v| format!("{v:.4}"));
         say(&format!("  expect {key} {rule}: {shown} {}", if ok { "ok" } else { "FAILED" }));
-        if !ok {
+        if ok {
+            met += 1;
+        } else {
             failed.push(key.clone());
         }
+    }
+    if !sc.cfg.expect.is_empty() {
+        let skipped = match skipped.len() {
+            0 => String::new(),
+            n => format!(", {n} skipped, not scored by this run: {}", skipped.join(", ")),
+        };
+        say(&format!(
+            "  expect: {met} of {} met, {} failed{skipped}",
+            sc.cfg.expect.len(),
+            failed.len()
+        ));
     }
     if failed.is_empty() {
         Ok(())

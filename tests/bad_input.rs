@@ -226,9 +226,14 @@ fn thresholds_are_checked_before_the_run_and_by_score_too() {
         out_dir.to_str().unwrap(),
     ]);
     assert_eq!(skipped.status.code(), Some(0), "{}", stderr(&skipped));
+    let said = String::from_utf8_lossy(&skipped.stdout);
     assert!(
-        String::from_utf8_lossy(&skipped.stdout)
-            .contains("expect tracker.rmse_3d_m <= 1: skipped, this run has no `tracker` score")
+        said.contains("expect tracker.rmse_3d_m <= 1: skipped, this run has no `tracker` score"),
+        "{said}"
+    );
+    assert!(
+        said.contains("expect: 0 of 1 met, 0 failed, 1 skipped, not scored by this run: tracker.rmse_3d_m"),
+        "a skipped threshold is counted apart from those met: {said}"
     );
     assert_exit(
         &tandem(&["run", &with_expect("\"uav.max_error_m\" = \"about 1\"")]),
