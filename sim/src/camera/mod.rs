@@ -6,6 +6,7 @@
 //! wide (the region the right imager does not see; drawn in the aligned image's columns), and
 //! dropouts at depth edges. Noise is seeded; z16 millimetres, 0 = no data.
 pub mod blur;
+mod matcher;
 pub mod mesh;
 pub mod render;
 pub mod stereo;
