@@ -12,7 +12,9 @@
 //! hand-held head (inside the Avia's blind zone), or one the drone cannot fly (more than
 //! `FLYABLE_M` off its reference over the run) is drawn again. The table gives per
 //! flight the 3D RMSE, p95, the false-lock share and the RMSE at ranges ≤ 5 m.
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use tracker::sensors::CameraIntrinsics;
 
 use anyhow::Context;
 use rand::{RngExt, SeedableRng};
@@ -45,6 +47,7 @@ pub struct StressArgs {
     config: Vec<PathBuf>,
 }
 
+#[derive(serde::Serialize)]
 struct FlightResult {
     name: String,
     sets: Vec<String>,
@@ -213,79 +216,8 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let mut results = Vec::new();
     for i in a.start..a.start + a.flights {
-        let mut rng =
-            ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
-        let indoor_flight = i % 2 == 0;
-        let base = repo.join(if indoor_flight {
-            "scenes/indoor_tracking.toml"
-        } else {
-            "scenes/outdoor_follow.toml"
-        });
-        let mut attempt = 0;
-        let (name, sets, out, k) = loop {
-            attempt += 1;
-            let (name, drawn) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
-            let mut sets = drawn.clone();
-            sets.extend([
-                format!("duration_s={}", a.duration_s),
-                format!("seed={}", a.seed * 1000 + i as u64),
-                format!("detector.kind=\"{}\"", a.detector),
-            ]);
-            sets.extend(a.set.iter().cloned());
-            let sc = sim::scenario::Scenario::load_with(&base, &a.config, &sets)?;
-            // Indoors the drone stays 1–8 m from the head (the Avia is blind within 1 m).
-            if let Some(h) = sc.handheld() {
-                let trajectory = sc.trajectory()?;
-                let ranges = (0..=(a.duration_s * 10.0) as usize)
-                    .map(|k| k as f64 / 10.0)
-                    .map(|t| (trajectory.at(t).p - h.path.at(t).p.xyz()).norm());
-                let (lo, hi) =
-                    ranges.fold((f64::MAX, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
-                if (lo < 1.2 || hi > 8.0) && attempt < 50 {
-                    continue;
-                }
-            }
-            match sim::run::run(&sc) {
-                // A flight the drone cannot fly (it overshoots its reference by metres, flips,
-                // or strikes the wall: a tight figure-eight at 2.5 m/s) is outside what the
-                // suite stands for, drones flying at up to 3 m/s: draw another.
-                Ok(out) if out.score.uav.reference_rmse_m > FLYABLE_M && attempt < 50 => continue,
-                Ok(out) => break (name, drawn, out, sc.cfg.camera.intrinsics),
-                // A flight the scene cannot hold: draw another.
-                Err(e) if e.is_bad_input() && attempt < 50 => continue,
-                Err(e) => {
-                    return Err(e)
-                        .with_context(|| format!("flight {i} ({name})"))
-                        .map_err(CliError::Failed);
-                }
-            }
-        };
-        let t = out.score.tracker.as_ref().context("the tracker did not run")?;
-        let (within, n5) = rmse_within(&out.tracker_trace, 5.0);
-        let mut ranges: Vec<f64> =
-            out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
-        ranges.sort_by(f64::total_cmp);
-        // Over the frames `locked_fraction` counts: from the first lock (the whole flight without one).
-        let since_lock = &out.tracker_trace
-            [out.tracker_trace.iter().position(|s| s.estimate.is_some()).unwrap_or(0)..];
-        let in_view =
-            since_lock.iter().filter(|s| sim::perception::drone_in_view(&k, &s.truth)).count()
-                as f64
-                / since_lock.len().max(1) as f64;
-        let r = FlightResult {
-            name: format!("{i:02} {name}"),
-            sets,
-            rmse_3d_m: t.rmse_3d_m,
-            p95_error_m: t.p95_error_m,
-            false_lock_fraction: t.false_lock_fraction,
-            locked_fraction: t.locked_fraction,
-            in_view_fraction: in_view,
-            rmse_within_5m: within,
-            seconds_within_5m: n5 as f64 / t.lidar_rate_hz.max(1e-9),
-            median_range_m: ranges.get(ranges.len() / 2).copied().unwrap_or(f64::NAN),
-            uav_reference_rmse_m: out.score.uav.reference_rmse_m,
-            uav_max_tilt_deg: out.score.uav.max_tilt_deg,
-        };
+        let (name, sets, out, k) = fly(&a, &repo, i)?;
+        let r = flight_result(i, name, sets, &out, &k)?;
         let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
         eprintln!(
             "{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference",
@@ -311,21 +243,97 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         "flights_with_false_locks": results.iter().filter(|r| r.false_lock_fraction > 0.0).count(),
         "median_rmse_within_5m": within.get(within.len() / 2),
         "worst_false_lock_fraction": results.iter().map(|r| r.false_lock_fraction).fold(0.0, f64::max),
-        "results": results.iter().map(|r| serde_json::json!({
-            "name": r.name,
-            "sets": r.sets,
-            "rmse_3d_m": r.rmse_3d_m,
-            "p95_error_m": r.p95_error_m,
-            "false_lock_fraction": r.false_lock_fraction,
-            "locked_fraction": r.locked_fraction,
-            "in_view_fraction": r.in_view_fraction,
-            "rmse_within_5m": r.rmse_within_5m,
-            "seconds_within_5m": r.seconds_within_5m,
-            "median_range_m": r.median_range_m,
-            "uav_reference_rmse_m": r.uav_reference_rmse_m,
-            "uav_max_tilt_deg": r.uav_max_tilt_deg,
-        })).collect::<Vec<_>>(),
+        "results": results,
     });
     println!("{}", serde_json::to_string_pretty(&summary).context("printing the results")?);
     Ok(())
+}
+
+/// Flight `i` of the suite: drawn (again, until the drone can fly it and the scene hold it) and
+/// run; its name, the keys it set, the run and the camera's intrinsics.
+fn fly(
+    a: &StressArgs,
+    repo: &Path,
+    i: usize,
+) -> Result<(String, Vec<String>, sim::run::RunOutput, CameraIntrinsics), CliError> {
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
+    let indoor_flight = i % 2 == 0;
+    let base = repo.join(if indoor_flight {
+        "scenes/indoor_tracking.toml"
+    } else {
+        "scenes/outdoor_follow.toml"
+    });
+    let mut attempt = 0;
+    loop {
+        attempt += 1;
+        let (name, drawn) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
+        let mut sets = drawn.clone();
+        sets.extend([
+            format!("duration_s={}", a.duration_s),
+            format!("seed={}", a.seed * 1000 + i as u64),
+            format!("detector.kind=\"{}\"", a.detector),
+        ]);
+        sets.extend(a.set.iter().cloned());
+        let sc = sim::scenario::Scenario::load_with(&base, &a.config, &sets)?;
+        // Indoors the drone stays 1–8 m from the head (the Avia is blind within 1 m).
+        if let Some(h) = sc.handheld() {
+            let trajectory = sc.trajectory()?;
+            let ranges = (0..=(a.duration_s * 10.0) as usize)
+                .map(|k| k as f64 / 10.0)
+                .map(|t| (trajectory.at(t).p - h.path.at(t).p.xyz()).norm());
+            let (lo, hi) = ranges.fold((f64::MAX, 0.0f64), |(lo, hi), r| (lo.min(r), hi.max(r)));
+            if (lo < 1.2 || hi > 8.0) && attempt < 50 {
+                continue;
+            }
+        }
+        match sim::run::run(&sc) {
+            // A flight the drone cannot fly (it overshoots its reference by metres, flips,
+            // or strikes the wall: a tight figure-eight at 2.5 m/s) is outside what the
+            // suite stands for, drones flying at up to 3 m/s: draw another.
+            Ok(out) if out.score.uav.reference_rmse_m > FLYABLE_M && attempt < 50 => continue,
+            Ok(out) => return Ok((name, drawn, out, sc.cfg.camera.intrinsics)),
+            // A flight the scene cannot hold: draw another.
+            Err(e) if e.is_bad_input() && attempt < 50 => continue,
+            Err(e) => {
+                return Err(e)
+                    .with_context(|| format!("flight {i} ({name})"))
+                    .map_err(CliError::Failed);
+            }
+        }
+    }
+}
+
+/// A flight's figures from its run.
+fn flight_result(
+    i: usize,
+    name: String,
+    sets: Vec<String>,
+    out: &sim::run::RunOutput,
+    k: &CameraIntrinsics,
+) -> Result<FlightResult, CliError> {
+    let t = out.score.tracker.as_ref().context("the tracker did not run")?;
+    let (within, n5) = rmse_within(&out.tracker_trace, 5.0);
+    let mut ranges: Vec<f64> = out.tracker_trace.iter().map(|s| s.truth.coords.norm()).collect();
+    ranges.sort_by(f64::total_cmp);
+    // Over the frames `locked_fraction` counts: from the first lock (the whole flight without one).
+    let since_lock = &out.tracker_trace
+        [out.tracker_trace.iter().position(|s| s.estimate.is_some()).unwrap_or(0)..];
+    let in_view = since_lock.iter().filter(|s| sim::perception::drone_in_view(k, &s.truth)).count()
+        as f64
+        / since_lock.len().max(1) as f64;
+    Ok(FlightResult {
+        name: format!("{i:02} {name}"),
+        sets,
+        rmse_3d_m: t.rmse_3d_m,
+        p95_error_m: t.p95_error_m,
+        false_lock_fraction: t.false_lock_fraction,
+        locked_fraction: t.locked_fraction,
+        in_view_fraction: in_view,
+        rmse_within_5m: within,
+        seconds_within_5m: n5 as f64 / t.lidar_rate_hz.max(1e-9),
+        median_range_m: ranges.get(ranges.len() / 2).copied().unwrap_or(f64::NAN),
+        uav_reference_rmse_m: out.score.uav.reference_rmse_m,
+        uav_max_tilt_deg: out.score.uav.max_tilt_deg,
+    })
 }

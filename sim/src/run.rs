@@ -4,10 +4,11 @@
 //! twist → skid steer → wheels; score against the truth; integrate.
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Rotation3, Translation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use tracker::follow::Twist;
 
 use crate::camera::{BodyOutline, D435i, Motion, PendingDepth};
 use crate::error::Result;
@@ -21,9 +22,10 @@ use crate::record::{Poses, Recorder, Stages};
 use crate::rig::Handheld;
 use crate::scenario::{Scenario, Sensor};
 use crate::score::{ErrorStats, LidarScore, Score, Timing, UavScore, UgvScore};
+use crate::uav::spline::Reference;
 use crate::uav::{FlightController, Trajectory};
 use crate::ugv::{SkidSteer, TwistProfile, achieved_twist};
-use crate::world::{UavParams, World};
+use crate::world::{RigidState, UavParams, World};
 
 /// One row of the run's trace, written at 100 Hz.
 #[derive(Clone, Debug)]
@@ -108,6 +110,16 @@ pub struct Simulation<'a> {
     stats: Stats,
     trace: Vec<Sample>,
     notices: Vec<String>,
+}
+
+/// What a step commanded, and the states it commanded from.
+struct Controls {
+    uav: RigidState,
+    reference: Reference,
+    rot: Rotation3<f64>,
+    ugv: RigidState,
+    achieved: Twist,
+    limited: Twist,
 }
 
 impl<'a> Simulation<'a> {
@@ -239,14 +251,36 @@ impl<'a> Simulation<'a> {
     pub fn step(&mut self) -> Result<()> {
         let (started, before) = (Instant::now(), self.stages);
         let head = self.sense();
-        let (t, dt) = (self.time(), self.dt);
+        let t = self.time();
         let t_world_cam = self.perception.as_ref().map(|p| p.camera_pose(&head));
         // Where the camera was a step ago: its motion blurs a frame over the exposure.
         let cam_then = self
             .head
             .zip(self.perception.as_ref())
             .map(|((t_prev, head_then), p)| (t_prev, p.camera_pose(&head_then)));
-        let mut sensing = Duration::ZERO;
+        let sensing =
+            self.camera_step(t, t_world_cam, cam_then)? + self.lidar_step(t, &head, t_world_cam)?;
+        self.head = Some((t, head));
+        let c = self.control(t);
+        self.account(t, &head, &c);
+        self.world.end_step()?;
+        self.steps += 1;
+        // Physics: what the sensors, the tracker and the logging did not take of this step.
+        let others = (self.stages.ray_casting - before.ray_casting)
+            + (self.stages.logging - before.logging)
+            + sensing;
+        self.stages.physics += started.elapsed().saturating_sub(others);
+        Ok(())
+    }
+
+    /// The tracker's pose and the camera and detector work due at t, from the camera at
+    /// `t_world_cam` (and where it was a step ago); returns the wall time it took.
+    fn camera_step(
+        &mut self,
+        t: f64,
+        t_world_cam: Option<Isometry3<f64>>,
+        cam_then: Option<(f64, Isometry3<f64>)>,
+    ) -> Result<Duration> {
         if let (Some(p), Some(cam), Some((camera, outline))) =
             (self.perception.as_mut(), t_world_cam, self.camera.as_mut())
         {
@@ -284,14 +318,26 @@ impl<'a> Simulation<'a> {
                 Ok(Image { color, depth, truth_box })
             };
             p.sense(t, &cam, &mut capture, self.recorder.as_deref_mut())?;
-            sensing += from.elapsed();
+            return Ok(from.elapsed());
         }
+        Ok(Duration::ZERO)
+    }
+
+    /// The LiDAR's points of the last step, cast from the sensor as it moved then, and each
+    /// finished frame to the tracker; returns the wall time the tracker took.
+    fn lidar_step(
+        &mut self,
+        t: f64,
+        head: &Isometry3<f64>,
+        t_world_cam: Option<Isometry3<f64>>,
+    ) -> Result<Duration> {
+        let mut sensing = Duration::ZERO;
         if let (Some(avia), Some((t_prev, head_then))) = (self.lidar.as_mut(), self.head) {
             // The points of the last step, cast from the sensor as it moved then.
             let world = &self.world;
             let frames = self
                 .stages
-                .time(|s| &mut s.ray_casting, || avia.scan(world, t_prev, t, &head_then, &head));
+                .time(|s| &mut s.ray_casting, || avia.scan(world, t_prev, t, &head_then, head));
             for f in frames {
                 // A silent LiDAR still turns (its pattern keeps its phase) but publishes nothing.
                 if self.sc.silent(Sensor::Lidar, f.start_s + f.cloud.duration_s) {
@@ -323,8 +369,12 @@ impl<'a> Simulation<'a> {
                 self.last_lidar = Some(f);
             }
         }
-        self.head = Some((t, head));
+        Ok(sensing)
+    }
 
+    /// The drone's throttle and drag, and the UGV's wheels, for the step at t.
+    fn control(&mut self, t: f64) -> Controls {
+        let dt = self.dt;
         let s = self.world.uav_state();
         let reference = self.trajectory.at(t);
         let throttle = self.fc.update(&s, &reference, dt);
@@ -344,6 +394,13 @@ impl<'a> Simulation<'a> {
         let (wheels, limited) = self.drive.command(command, achieved, dt);
         self.world.set_wheel_speeds(&wheels);
 
+        Controls { uav: s, reference, rot, ugv, achieved, limited }
+    }
+
+    /// The step's errors into the score and, every 10 ms, the trace and the recorder.
+    fn account(&mut self, t: f64, head: &Isometry3<f64>, c: &Controls) {
+        let dt = self.dt;
+        let Controls { uav: s, reference, rot, ugv, achieved, limited } = c;
         let scored = self.trajectory.scored(t);
         if scored {
             self.stats.pos_err.add((s.p_world - reference.p).norm());
@@ -360,7 +417,10 @@ impl<'a> Simulation<'a> {
                 let pose = |st: &crate::world::RigidState| {
                     Isometry3::from_parts(Translation3::from(st.p_world), st.q_world_body)
                 };
-                r.poses(t, &Poses { uav: pose(&s), ugv: pose(&ugv), head, reference: reference.p });
+                r.poses(
+                    t,
+                    &Poses { uav: pose(&s), ugv: pose(&ugv), head: *head, reference: reference.p },
+                );
             }
             let (_, _, yaw) = ugv.q_world_body.euler_angles();
             self.trace.push(Sample {
@@ -378,14 +438,6 @@ impl<'a> Simulation<'a> {
             });
         }
         self.stages.logging += logging.elapsed();
-        self.world.end_step()?;
-        self.steps += 1;
-        // Physics: what the sensors, the tracker and the logging did not take of this step.
-        let others = (self.stages.ray_casting - before.ray_casting)
-            + (self.stages.logging - before.logging)
-            + sensing;
-        self.stages.physics += started.elapsed().saturating_sub(others);
-        Ok(())
     }
 
     fn score(&self) -> Score {

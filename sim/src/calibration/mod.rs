@@ -7,15 +7,16 @@ use nalgebra::{
 };
 use serde::Serialize;
 use tracker::calibration::{BoardView, image_corners, lidar_corners, solve};
+use tracker::sensors::CameraIntrinsics;
 
 use crate::camera::D435i;
 use crate::error::{Error, Result};
 use crate::run::Simulation;
 use crate::scenario::Scenario;
-use crate::world::names;
+use crate::world::{SensorMounts, names};
 
 pub mod plan;
-use plan::Initial;
+use plan::{BoardPose, CalibrationConfig, Initial};
 
 /// What happened at one pose.
 #[derive(Debug, Clone, Serialize)]
@@ -70,28 +71,31 @@ pub fn errors(t: &Isometry3<f64>, truth: &Isometry3<f64>) -> (f64, f64) {
     )
 }
 
-pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
-    let cfg = sc
-        .cfg
-        .calibration
-        .as_ref()
-        .ok_or_else(|| sc.err("calibration", "table required by `tandem calibrate`"))?;
-    let mut sim = Simulation::new(sc)?;
-    let board = sim.world.mocap(names::CALIBRATION_BOARD)?;
-    let mounts = sim.world.sensor_mounts()?;
-    let truth = mounts.cam_lidar();
-    let spec = sc.cfg.camera.clone();
-    let k = spec.intrinsics;
-    let mut camera = D435i::new(&sim.world, spec, sc.cfg.seed ^ 0xCA11)?;
-    sim.step()?;
-    let (p, q) = sim.world.sensor_head_pose();
-    let head = Isometry3::from_parts(Translation3::from(p), q);
-    let dt = 1.0 / sc.cfg.physics_hz;
-    let (w, h) = (cfg.board_size_m[0], cfg.board_size_m[1]);
+/// The calibration bay: the board's mocap body, the sensor head held still, its mounts and the
+/// true extrinsic, the camera's intrinsics and the physics step.
+struct Bay {
+    board: usize,
+    head: Isometry3<f64>,
+    mounts: SensorMounts,
+    truth: Isometry3<f64>,
+    k: CameraIntrinsics,
+    dt: f64,
+}
 
-    let mut views = Vec::new();
-    let mut reports = Vec::new();
-    for (index, pose) in cfg.poses.iter().enumerate() {
+impl Bay {
+    /// The board moved to `pose`, settled and held: its corners found in the image and in the
+    /// LiDAR points accumulated while it was held, each against the truth; the view for the
+    /// solver, or why there is none.
+    fn view(
+        &self,
+        sim: &mut Simulation,
+        camera: &mut D435i,
+        cfg: &CalibrationConfig,
+        index: usize,
+        pose: &BoardPose,
+    ) -> Result<(PoseReport, Option<BoardView>)> {
+        let Bay { board, head, mounts, truth, k, dt } = *self;
+        let (w, h) = (cfg.board_size_m[0], cfg.board_size_m[1]);
         let t_head_board = Isometry3::from_parts(
             Translation3::from(Vector3::from(pose.at)),
             facing() * rpy(&pose.rpy_deg),
@@ -161,12 +165,40 @@ pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
                     .fold(0.0, f64::max),
             );
         }
-        match (image, lidar) {
-            (Ok(image), Ok(lidar)) => {
-                views.push((index, BoardView { image, lidar: lidar.corners }))
+        let view = match (image, lidar) {
+            (Ok(image), Ok(lidar)) => Some(BoardView { image, lidar: lidar.corners }),
+            (Err(e), _) | (_, Err(e)) => {
+                report.rejected = Some(e);
+                None
             }
-            (Err(e), _) | (_, Err(e)) => report.rejected = Some(e),
-        }
+        };
+        Ok((report, view))
+    }
+}
+
+pub fn calibrate(sc: &Scenario) -> Result<CalibrationReport> {
+    let cfg = sc
+        .cfg
+        .calibration
+        .as_ref()
+        .ok_or_else(|| sc.err("calibration", "table required by `tandem calibrate`"))?;
+    let mut sim = Simulation::new(sc)?;
+    let board = sim.world.mocap(names::CALIBRATION_BOARD)?;
+    let mounts = sim.world.sensor_mounts()?;
+    let truth = mounts.cam_lidar();
+    let spec = sc.cfg.camera.clone();
+    let k = spec.intrinsics;
+    let mut camera = D435i::new(&sim.world, spec, sc.cfg.seed ^ 0xCA11)?;
+    sim.step()?;
+    let (p, q) = sim.world.sensor_head_pose();
+    let head = Isometry3::from_parts(Translation3::from(p), q);
+    let bay = Bay { board, head, mounts, truth, k, dt: 1.0 / sc.cfg.physics_hz };
+
+    let mut views = Vec::new();
+    let mut reports = Vec::new();
+    for (index, pose) in cfg.poses.iter().enumerate() {
+        let (report, view) = bay.view(&mut sim, &mut camera, cfg, index, pose)?;
+        views.extend(view.map(|v| (index, v)));
         reports.push(report);
     }
 
