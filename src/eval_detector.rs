@@ -208,7 +208,8 @@ pub struct EvalDetectorArgs {
 
 pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
     let EvalDetectorArgs { data, model, sizes, threads, gate, split } = a;
-    let (data, model, sizes, split) = (data.as_path(), model.as_path(), sizes.as_slice(), split.as_str());
+    let (data, model, sizes, split) =
+        (data.as_path(), model.as_path(), sizes.as_slice(), split.as_str());
     if !(0.0..1.0).contains(&gate) {
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }

@@ -77,7 +77,10 @@ pub(crate) fn write_trace(path: &Path, trace: &[sim::run::Sample]) -> anyhow::Re
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
-pub(crate) fn write_tracker_trace(path: &Path, samples: &[sim::scorer::TrackSample]) -> anyhow::Result<()> {
+pub(crate) fn write_tracker_trace(
+    path: &Path,
+    samples: &[sim::scorer::TrackSample],
+) -> anyhow::Result<()> {
     use std::fmt::Write;
     let mut s = String::from("t_s,step,est_x,est_y,est_z,truth_x,truth_y,truth_z\n");
     for r in samples {

@@ -232,7 +232,9 @@ fn thresholds_are_checked_before_the_run_and_by_score_too() {
         "{said}"
     );
     assert!(
-        said.contains("expect: 0 of 1 met, 0 failed, 1 skipped, not scored by this run: tracker.rmse_3d_m"),
+        said.contains(
+            "expect: 0 of 1 met, 0 failed, 1 skipped, not scored by this run: tracker.rmse_3d_m"
+        ),
         "a skipped threshold is counted apart from those met: {said}"
     );
     assert_exit(

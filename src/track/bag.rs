@@ -35,7 +35,11 @@ pub(super) struct Bag<'a> {
 const REORDER_NS: u64 = 1_000_000_000;
 
 impl<'a> Bag<'a> {
-    pub(super) fn read(path: &'a Path, bytes: &'a [u8], keep: &[&str]) -> Result<Bag<'a>, CliError> {
+    pub(super) fn read(
+        path: &'a Path,
+        bytes: &'a [u8],
+        keep: &[&str],
+    ) -> Result<Bag<'a>, CliError> {
         let invalid =
             |e: mcap::McapError| bad(format!("{}: not a valid MCAP file ({e})", path.display()));
         // The summary (with the metadata index) is at the end: a file cut short has none.
@@ -79,7 +83,10 @@ impl<'a> Bag<'a> {
 
     /// Every message in log-time order (those logged at one time in file order), read as it
     /// goes: at most `REORDER_NS` of them are held.
-    pub(super) fn replay(&self, mut each: impl FnMut(&Msg) -> Result<(), CliError>) -> Result<(), CliError> {
+    pub(super) fn replay(
+        &self,
+        mut each: impl FnMut(&Msg) -> Result<(), CliError>,
+    ) -> Result<(), CliError> {
         let invalid = |e: mcap::McapError| {
             bad(format!("{}: not a valid MCAP file ({e})", self.path.display()))
         };
@@ -168,7 +175,11 @@ impl<'a> Bag<'a> {
 }
 
 /// T_cam_lidar: the topics file's extrinsic file, else from /tf_static.
-pub(super) fn bag_extrinsic(bag: &Bag, cfg: &TopicsFile, base: &Path) -> Result<RigidTransform, CliError> {
+pub(super) fn bag_extrinsic(
+    bag: &Bag,
+    cfg: &TopicsFile,
+    base: &Path,
+) -> Result<RigidTransform, CliError> {
     if let Some(f) = &cfg.extrinsic {
         let f = base.join(f);
         return tracker::extrinsic::ExtrinsicFile::load(&f)

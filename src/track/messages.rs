@@ -3,9 +3,7 @@
 use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
-use tracker::sensors::{
-    ColorImage, DepthImage, LidarPoint, PointCloud, RigidTransform,
-};
+use tracker::sensors::{ColorImage, DepthImage, LidarPoint, PointCloud, RigidTransform};
 use tracker::stamp::to_s;
 
 use crate::ros2;

@@ -89,15 +89,20 @@ fn check_topics(
 ) -> Result<(Present, FusionConfig), CliError> {
     let named = |key: &str| named.iter().any(|k| k == key);
     let t = &cfg.topics;
-    let optional = |key: &str, name: &str| {
-        bag.topic(key, name, &ros2::POSE_STAMPED, false, named(key))
-    };
+    let optional =
+        |key: &str, name: &str| bag.topic(key, name, &ros2::POSE_STAMPED, false, named(key));
     bag.topic("lidar", &t.lidar, &ros2::POINT_CLOUD2, true, true)?;
     bag.topic("camera_info", &t.camera_info, &ros2::CAMERA_INFO, true, true)?;
-    let boxes =
-        bag.topic("detections", &t.detections, &ros2::DETECTION2D_ARRAY, false, named("detections"))?;
+    let boxes = bag.topic(
+        "detections",
+        &t.detections,
+        &ros2::DETECTION2D_ARRAY,
+        false,
+        named("detections"),
+    )?;
     let pose = optional("pose", &t.pose)?;
-    let truth = optional("truth_drone", &t.truth_drone)? & optional("truth_camera", &t.truth_camera)?;
+    let truth =
+        optional("truth_drone", &t.truth_drone)? & optional("truth_camera", &t.truth_camera)?;
     let tracker_cfg =
         tracker_settings(bag.path, bag.metadata.get("tracker"), cfg.tracker.as_ref(), topics_file)?;
     tracker_cfg.validate().map_err(|(key, msg)| bad(format!("tracker.{key}: {msg}")))?;
@@ -191,7 +196,11 @@ impl<'a> Replayer<'a> {
                 || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/uav_detector.onnx"),
                 |m| base.join(m),
             );
-            let yolo = YoloDetector::load(&model, &sim::detector::ort_library(), cfg.detector.learned.clone());
+            let yolo = YoloDetector::load(
+                &model,
+                &sim::detector::ort_library(),
+                cfg.detector.learned.clone(),
+            );
             Some(yolo.map_err(|e| bad(format!("detector.model {}: {e}", model.display())))?)
         };
         // The LiDAR's blind zone: the tandem run's, else the Avia's.
@@ -227,7 +236,14 @@ impl<'a> Replayer<'a> {
     /// One message of the bag, in log-time order.
     fn message(&mut self, bag: &Bag, m: &Msg) -> Result<(), CliError> {
         let t = &self.cfg.topics;
-        let at = |e: String| bad(format!("{}: topic {}, message at {} ns: {e}", bag.path.display(), m.topic, m.log_time));
+        let at = |e: String| {
+            bad(format!(
+                "{}: topic {}, message at {} ns: {e}",
+                bag.path.display(),
+                m.topic,
+                m.log_time
+            ))
+        };
         let topic = m.topic.as_str();
         if topic == t.pose && self.present.pose && self.fusion.cfg.frame == Frame::World {
             let p: ros2::PoseStamped = bag.decode(m)?;

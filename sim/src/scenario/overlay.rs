@@ -81,7 +81,10 @@ fn drop_other_kinds(table: &mut toml::Table, over: &toml::Table, at: &[String]) 
         let Some(o) = v.as_table() else { continue };
         let path = [at, std::slice::from_ref(k)].concat();
         let kind = |t: &toml::Table| {
-            t.get("kind").and_then(toml::Value::as_str).map(str::to_owned).or_else(|| default_kind(&path))
+            t.get("kind")
+                .and_then(toml::Value::as_str)
+                .map(str::to_owned)
+                .or_else(|| default_kind(&path))
         };
         let other = matches!(table.get(k), Some(toml::Value::Table(t)) if o.contains_key("kind") && kind(o) != kind(t));
         if other {
@@ -136,20 +139,25 @@ fn defaults_with_kind(
     at: &mut KeyPath,
     found: &mut Vec<(KeyPath, String)>,
 ) {
-    fn resolve<'a>(root: &'a serde_json::Value, node: &'a serde_json::Value) -> Option<&'a serde_json::Value> {
+    fn resolve<'a>(
+        root: &'a serde_json::Value,
+        node: &'a serde_json::Value,
+    ) -> Option<&'a serde_json::Value> {
         match node.get("$ref").and_then(|r| r.as_str()) {
             Some(r) => r.strip_prefix("#/$defs/").and_then(|d| root["$defs"].get(d)),
             None => Some(node),
         }
     }
-    let Some(props) = resolve(root, node).and_then(|n| n.get("properties")).and_then(|p| p.as_object())
+    let Some(props) =
+        resolve(root, node).and_then(|n| n.get("properties")).and_then(|p| p.as_object())
     else {
         return;
     };
     for (name, prop) in props {
         at.push(name.clone());
         let tagged = resolve(root, prop).is_some_and(|p| p.get("oneOf").is_some());
-        if let Some(kind) = prop.pointer("/default/kind").and_then(|k| k.as_str()).filter(|_| tagged)
+        if let Some(kind) =
+            prop.pointer("/default/kind").and_then(|k| k.as_str()).filter(|_| tagged)
         {
             found.push((at.clone(), kind.to_string()));
         }
@@ -217,4 +225,3 @@ fn key_covers(a: &str, b: &str) -> bool {
     b.strip_prefix(a)
         .is_some_and(|rest| rest.is_empty() || rest.starts_with('.') || rest.starts_with('['))
 }
-

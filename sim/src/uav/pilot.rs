@@ -131,7 +131,10 @@ mod tests {
             let r = a.at(t);
             assert!(r.v.norm() <= 1.0 + 1e-6, "speed {} at {t}", r.v.norm());
             // Pass-through velocities can overshoot the via points slightly.
-            assert!((0..3).all(|k| r.p[k] > spec().box_min[k] - 0.4 && r.p[k] < spec().box_max[k] + 0.4));
+            assert!(
+                (0..3)
+                    .all(|k| r.p[k] > spec().box_min[k] - 0.4 && r.p[k] < spec().box_max[k] + 0.4)
+            );
             differs |= (r.p - b.at(t).p).norm() > 0.1;
             t += 0.05;
         }

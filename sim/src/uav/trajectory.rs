@@ -199,8 +199,8 @@ impl Trajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector2;
     use crate::uav::spline::tests::numeric_check;
+    use nalgebra::Vector2;
 
     #[test]
     fn circle_has_the_commanded_radius_speed_and_derivatives() {

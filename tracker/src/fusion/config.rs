@@ -173,7 +173,6 @@ impl Default for MeasurementNoise {
 }
 
 impl MeasurementNoise {
-
     pub(super) fn validate(&self) -> Result<(), (&'static str, String)> {
         let positive = |v: f64, key: &'static str| {
             if v.is_finite() && v > 0.0 {

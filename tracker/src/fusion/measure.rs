@@ -13,7 +13,6 @@ use crate::kalman::KalmanFilter;
 use crate::roi::{Measurement, Source, measure};
 use crate::sensors::DepthImage;
 
-
 /// R across and along a viewing ray (unit `ray`): σ_lateral² on the two axes across it, σ_range²
 /// along it.
 fn ray_covariance(ray: &Vector3<f64>, lateral_m: f64, range_m: f64) -> Matrix3<f64> {
@@ -61,7 +60,11 @@ impl MeasurementNoise {
     /// R of a cluster corrected by the learned offset, whose error across the ray the boxes
     /// measured as `spread_m` (latency-aware; None for the paper's one R): known as well as the
     /// boxes' samples scatter about the offset, and never better than the box that corrects it.
-    pub(super) fn corrected_cluster(&self, ray: &Vector3<f64>, spread_m: f64) -> Option<Matrix3<f64>> {
+    pub(super) fn corrected_cluster(
+        &self,
+        ray: &Vector3<f64>,
+        spread_m: f64,
+    ) -> Option<Matrix3<f64>> {
         match *self {
             MeasurementNoise::Paper { .. } => None,
             MeasurementNoise::PerSource { lidar_lateral_m, cluster_range_m, .. } => {
@@ -127,7 +130,13 @@ impl Fusion {
     /// the prediction `toward` (filter frame), not along its box's stale ray: there it would
     /// carry the drone's motion across the ray since the image into the range. A bearing whose
     /// range is the depth image's takes that range too: both are of the image's instant.
-    pub(super) fn take(&self, mut m: Measurement, t: f64, part: Part, toward: Option<Point3<f64>>) -> Taken {
+    pub(super) fn take(
+        &self,
+        mut m: Measurement,
+        t: f64,
+        part: Part,
+        toward: Option<Point3<f64>>,
+    ) -> Taken {
         let part = if part == Part::Bearing && m.source == Source::DepthImage {
             Part::AtImage
         } else {
@@ -200,7 +209,14 @@ impl Fusion {
     /// toward that gap's square as the drone leaves the ROI (a range in front of the prediction
     /// cannot be the background, and keeps its R: grown on both sides, it cost the indoor flights
     /// their range accuracy).
-    pub(super) fn lagged(&self, mut t: Taken, b: &BBox, kf: &KalmanFilter, image_s: f64, now: f64) -> Taken {
+    pub(super) fn lagged(
+        &self,
+        mut t: Taken,
+        b: &BBox,
+        kf: &KalmanFilter,
+        image_s: f64,
+        now: f64,
+    ) -> Taken {
         if !matches!(self.cfg.measurement_noise, MeasurementNoise::PerSource { .. }) {
             return t;
         }
@@ -317,14 +333,12 @@ impl Fusion {
         Some(c)
     }
 
-
     pub(super) fn gated(&self, kf: &KalmanFilter, t: &Taken) -> bool {
         match self.cfg.gate {
             Gate::Mahalanobis { chi2 } => kf.mahalanobis2(&t.z, &t.r) < chi2,
             Gate::Distance { m2 } => (t.z - kf.position()).norm_squared() < m2,
         }
     }
-
 }
 
 #[cfg(test)]

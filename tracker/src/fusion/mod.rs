@@ -328,7 +328,8 @@ impl Fusion {
         let range =
             self.t_f_cam(t).map_or(*prediction, |pose| pose.inverse() * prediction).coords.norm();
         let radius2 = self.cfg.search_radius_m * self.cfg.search_radius_m;
-        range > self.lidar_blind_m && !points.iter().any(|p| (p - prediction).norm_squared() <= radius2)
+        range > self.lidar_blind_m
+            && !points.iter().any(|p| (p - prediction).norm_squared() <= radius2)
     }
 
     /// Whether a point of the filter's frame is inside the camera's image at time t.
@@ -429,7 +430,12 @@ impl Fusion {
             );
         }
         if self.cfg.latency_aware {
-            self.remember(Record { stamp_s: stamp, points: admissible.unwrap_or(all), before, taken });
+            self.remember(Record {
+                stamp_s: stamp,
+                points: admissible.unwrap_or(all),
+                before,
+                taken,
+            });
         }
         self.estimate(stamp, step, taken.map(|t| t.m))
     }
@@ -465,7 +471,6 @@ impl Fusion {
             measurement,
         }
     }
-
 }
 
 #[cfg(test)]

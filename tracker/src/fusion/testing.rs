@@ -9,9 +9,7 @@ use crate::sensors::{CameraIntrinsics, LidarPoint, PointCloud, RigidTransform};
 pub fn t_cam_lidar() -> RigidTransform {
     Isometry3::from_parts(
         Default::default(),
-        UnitQuaternion::from_matrix(&Matrix3::new(
-            0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0,
-        )),
+        UnitQuaternion::from_matrix(&Matrix3::new(0.0, -1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 0.0, 0.0)),
     )
 }
 
@@ -56,9 +54,7 @@ pub fn wall_behind(stamp: f64, drone: Option<Point3<f64>>) -> PointCloud {
     let mut c = cloud(
         stamp,
         (0..15).flat_map(|i| {
-            (0..15).map(move |j| {
-                Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5)
-            })
+            (0..15).map(move |j| Point3::new(-0.35 + 0.05 * i as f64, -0.35 + 0.05 * j as f64, 3.5))
         }),
     );
     c.points.extend(frame(stamp, drone, 8).points);
