@@ -198,10 +198,13 @@ enum Input {
     Pose(f64, nalgebra::Isometry3<f64>),
 }
 
+/// The tracker's inputs in order, and the extrinsic it used.
+type Taped = (Vec<Input>, Option<nalgebra::Isometry3<f64>>);
+
 /// A recorder that keeps the tracker's inputs (and the extrinsic it used).
 #[derive(Default)]
 struct Tape {
-    inputs: std::rc::Rc<std::cell::RefCell<(Vec<Input>, Option<nalgebra::Isometry3<f64>>)>>,
+    inputs: std::rc::Rc<std::cell::RefCell<Taped>>,
     /// Depth images by their capture's stamp.
     depth: Vec<(f64, tracker::sensors::DepthImage)>,
 }

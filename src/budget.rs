@@ -134,10 +134,7 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
         sc.cfg.seed,
         sc.cfg.duration_s
     );
-    println!(
-        "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}",
-        "variant", "3D", "x", "y", "z", "vs all on", ""
-    );
+    println!("{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  ", "variant", "3D", "x", "y", "z", "vs all on");
     for r in &rows {
         let r3 = r["rmse_3d_m"].as_f64();
         let share = match (r3, base) {

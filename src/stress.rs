@@ -8,6 +8,7 @@
 //! - outdoors, following: the Scout-mini starts facing a tree or the building 6–16 m away and
 //!   follows a drone flying waypoints around it, so that trunks, crowns and walls stand along the
 //!   line of sight and behind the drone, while the UGV turns after it.
+//!
 //! A drawn flight the scene cannot hold (placement, speed), one that comes within 1.2 m of the
 //! hand-held head (inside the Avia's blind zone), or one the drone cannot fly (more than
 //! `FLYABLE_M` off its reference over the run) is drawn again. The table gives per
@@ -258,7 +259,7 @@ fn fly(
 ) -> Result<(String, Vec<String>, sim::run::RunOutput, CameraIntrinsics), CliError> {
     let mut rng =
         ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
-    let indoor_flight = i % 2 == 0;
+    let indoor_flight = i.is_multiple_of(2);
     let base = repo.join(if indoor_flight {
         "scenes/indoor_tracking.toml"
     } else {

@@ -186,7 +186,7 @@ pub struct SimDetector {
 }
 
 enum Kind {
-    Oracle(OracleDetector),
+    Oracle(Box<OracleDetector>),
     Learned(DetectorThread),
 }
 
@@ -200,7 +200,7 @@ impl SimDetector {
     ) -> std::result::Result<SimDetector, (&'static str, String)> {
         let kind = match d.kind {
             DetectorKind::Oracle => {
-                Kind::Oracle(OracleDetector::new(d.oracle.clone(), seed ^ 0x0AC1E))
+                Kind::Oracle(Box::new(OracleDetector::new(d.oracle.clone(), seed ^ 0x0AC1E)))
             }
             DetectorKind::Learned => {
                 let model = model.ok_or(("model", "required by kind = \"learned\"".to_string()))?;

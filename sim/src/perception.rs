@@ -252,7 +252,7 @@ impl Perception {
         t: f64,
         t_world_cam: &Isometry3<f64>,
         capture: &mut dyn FnMut() -> Result<Image>,
-        mut rec: Option<&mut (dyn Recorder + '_)>,
+        rec: Option<&mut (dyn Recorder + '_)>,
     ) -> Result<()> {
         let frame_t = |i: u64| i as f64 / self.camera_rate;
         let tick_t = |i: u64| i as f64 / self.detector_rate;
@@ -265,7 +265,7 @@ impl Perception {
                 let f = self.stages.time(|s| &mut s.render, capture)?;
                 // The camera's clock stamps the frame; the tracker knows no other time for it.
                 let stamp_s = self.clock.stamp(t, self.seed ^ 0xC10C_CA3E, self.next_frame);
-                if let (Some(r), PendingDepth::Ready(depth)) = (rec.as_deref_mut(), &f.depth) {
+                if let (Some(r), PendingDepth::Ready(depth)) = (rec, &f.depth) {
                     self.stages.time(
                         |s| &mut s.logging,
                         || r.camera(t, stamp_s, &f.color, depth, t_world_cam),
@@ -406,7 +406,7 @@ impl Perception {
             } else {
                 follower.step(waypoint, &believed, 1.0 / self.lidar_hz)
             };
-            if let Some(r) = rec.as_deref_mut() {
+            if let Some(r) = rec {
                 r.command(t, waypoint, &self.twist);
             }
             self.stats

@@ -86,7 +86,14 @@ impl Recorder for Vec<Box<dyn Recorder + '_>> {
     }
     /// Finishes every one; the first error is reported.
     fn finish(&mut self) -> Result<(), String> {
-        self.iter_mut().map(|r| r.finish()).fold(Ok(()), |acc, r| acc.and(r))
+        let mut first = Ok(());
+        for r in self.iter_mut() {
+            let done = r.finish();
+            if first.is_ok() {
+                first = done;
+            }
+        }
+        first
     }
 }
 

@@ -199,9 +199,7 @@ impl<'a> Simulation<'a> {
     /// samples), which grows with the run by design: a soak tells it apart from a leak.
     pub fn trace_bytes(&self) -> usize {
         self.trace.len() * std::mem::size_of::<Sample>()
-            + self.perception.as_ref().map_or(0, |p| {
-                p.samples().len() * std::mem::size_of::<crate::scorer::TrackSample>()
-            })
+            + self.perception.as_ref().map_or(0, |p| std::mem::size_of_val(p.samples()))
     }
 
     /// The time at the scenario's end (what the score calls `sim_seconds`).
@@ -405,21 +403,21 @@ impl<'a> Simulation<'a> {
         if scored {
             self.stats.pos_err.add((s.p_world - reference.p).norm());
         }
-        let tilt = FlightController::tilt_deg(&rot);
+        let tilt = FlightController::tilt_deg(rot);
         self.stats.max_tilt = self.stats.max_tilt.max(tilt);
         self.stats.v_err.add(achieved.v_mps - limited.v_mps);
         self.stats.w_err.add(achieved.w_radps - limited.w_radps);
         self.stats.distance += ugv.v_world.xy().norm() * dt;
         let logging = Instant::now();
         let trace_every = ((self.sc.cfg.physics_hz / 100.0).round() as u64).max(1);
-        if self.steps % trace_every == 0 {
+        if self.steps.is_multiple_of(trace_every) {
             if let Some(r) = self.recorder.as_deref_mut() {
                 let pose = |st: &crate::world::RigidState| {
                     Isometry3::from_parts(Translation3::from(st.p_world), st.q_world_body)
                 };
                 r.poses(
                     t,
-                    &Poses { uav: pose(&s), ugv: pose(&ugv), head: *head, reference: reference.p },
+                    &Poses { uav: pose(s), ugv: pose(ugv), head: *head, reference: reference.p },
                 );
             }
             let (_, _, yaw) = ugv.q_world_body.euler_angles();

@@ -312,8 +312,7 @@ fn search(
                 None => todo.push(k),
             }
         }
-        let settings: Vec<Vec<String>> =
-            todo.iter().map(|&k| setting(&params, &round[k])).collect();
+        let settings: Vec<Vec<String>> = todo.iter().map(|&k| setting(params, &round[k])).collect();
         for (&k, per_run) in todo.iter().zip(sweep.evaluate(&settings, &a.seeds)?) {
             round[k].per_run = per_run.unwrap_or_default();
         }
@@ -323,7 +322,7 @@ fn search(
             }
         }
         trials.extend(round);
-        write_csv(&a.out.join("trials.csv"), &header, &trials)?;
+        write_csv(&a.out.join("trials.csv"), header, &trials)?;
     }
     Ok((trials, reused))
 }

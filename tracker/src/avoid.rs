@@ -385,11 +385,11 @@ impl Avoidance {
             .filter(|a| clear(*a))
             .min_by(|a, b| {
                 let (ca, cb) = (cost(*a), cost(*b));
-                (ca.0 - cb.0)
-                    .abs()
-                    .lt(&1e-9)
-                    .then(|| ca.1.total_cmp(&cb.1))
-                    .unwrap_or(ca.0.total_cmp(&cb.0))
+                if (ca.0 - cb.0).abs() < 1e-9 {
+                    ca.1.total_cmp(&cb.1)
+                } else {
+                    ca.0.total_cmp(&cb.0)
+                }
             })?;
         let h = wrap(ugv.yaw + best);
         self.last_heading = Some(h);

@@ -269,7 +269,7 @@ impl StaticMap {
                 c.last_s = now;
             }
         }
-        if self.frame % 256 == 0 {
+        if self.frame.is_multiple_of(256) {
             let (v, forget2) = (self.cfg.voxel_m, self.cfg.forget_m * self.cfg.forget_m);
             self.blocks.retain_mut(|(key, block)| {
                 for (i, c) in block.iter_mut().enumerate() {

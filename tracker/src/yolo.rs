@@ -138,7 +138,7 @@ pub fn nms(mut dets: Vec<Detection>, iou: f64) -> Vec<Detection> {
 impl YoloDetector {
     /// Opens the model; a missing or malformed file is an error naming it.
     pub fn load(model: &Path, library: &Path, cfg: YoloConfig) -> Result<YoloDetector, String> {
-        if cfg.input_size == 0 || cfg.input_size % 32 != 0 {
+        if cfg.input_size == 0 || !cfg.input_size.is_multiple_of(32) {
             return Err(format!("input size {}: expected a multiple of 32", cfg.input_size));
         }
         if !model.is_file() {

@@ -203,8 +203,8 @@ impl Avia {
         // Two passes, casting first: the tight casting loop runs faster than one interleaved with
         // the noise draws (measured: 15.7× vs 11.5× real time on outdoor_drive).
         // Per shot: index, origin, direction in the sensor and in the world, the footprint's axis.
-        let rays: Vec<(u64, Point3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>)> = (self.next
-            ..end)
+        type Shot = (u64, Point3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>);
+        let rays: Vec<Shot> = (self.next..end)
             .map(|k| {
                 let s = ((k as f64 / pps - t0) / (t1 - t0)).clamp(0.0, 1.0);
                 let origin = pose0.translation.vector.lerp(&pose1.translation.vector, s);

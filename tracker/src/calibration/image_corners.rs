@@ -47,9 +47,9 @@ fn otsu(g: &Gray) -> f32 {
     let total = g.v.len() as f64;
     let sum_all: f64 = hist.iter().enumerate().map(|(i, h)| i as f64 * h).sum();
     let (mut w0, mut sum0, mut best, mut best_t) = (0.0, 0.0, -1.0, 128);
-    for t in 0..256 {
-        w0 += hist[t];
-        sum0 += t as f64 * hist[t];
+    for (t, &h) in hist.iter().enumerate() {
+        w0 += h;
+        sum0 += t as f64 * h;
         let w1 = total - w0;
         if w0 == 0.0 || w1 == 0.0 {
             continue;

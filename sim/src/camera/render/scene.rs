@@ -143,7 +143,7 @@ pub(super) fn textures(
             let view = tex.create_view(&wgpu::TextureViewDescriptor::default());
             device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("material"),
-                layout: &texture_layout,
+                layout: texture_layout,
                 entries: &[
                     wgpu::BindGroupEntry {
                         binding: 0,
