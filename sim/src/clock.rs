@@ -4,7 +4,9 @@
 use crate::hash::gaussian;
 
 /// `[camera.clock]`, `[lidar.clock]`.
-#[derive(Clone, Debug, Default, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClockSpec {
     /// Added to every stamp, s (default 0).

@@ -15,7 +15,17 @@ use tracker::yolo::{YoloConfig, YoloDetector};
 
 use crate::oracle::{OracleDetector, OracleSpec};
 
-#[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    PartialEq,
+    Eq,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum DetectorKind {
     /// The drone's true projected box, with the errors of `[detector.oracle]`.
@@ -27,7 +37,7 @@ pub enum DetectorKind {
 
 /// The 2D detector the loop runs: the scenario's `[detector]` table, its schedule in sim time, and
 /// the oracle's error model or the learned model's settings.
-#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DetectorSpec {
     /// `oracle` (default) or `learned`.

@@ -8,7 +8,7 @@ use tracker::detect::{BBox, Class, Detection, Detector};
 use tracker::sensors::ColorImage;
 
 /// The oracle's errors: the scenario's `[detector.oracle]` table (defaults: a perfect detector).
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct OracleSpec {
     /// 1σ of each box edge, pixels (default 0).

@@ -26,7 +26,7 @@ use crate::world::{RigidState, SensorMounts};
 
 /// The tracker in the loop as the simulator runs it: the scenario's `[perception]`. These are the
 /// simulator's keys; the method's own are `[tracker]`.
-#[derive(Debug, Clone, Default, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PerceptionSpec {
     /// Run the camera, detector and tracker (default false).

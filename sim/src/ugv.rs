@@ -12,7 +12,7 @@ use tracker::follow::Twist;
 use crate::world::{RigidState, UgvParams};
 
 /// Also the scenario's `[ugv.limits]` table (all four keys together).
-#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DriveLimits {
     pub max_speed_mps: f64,

@@ -12,7 +12,7 @@ use crate::detect::{BBox, Class, Detection, Detector};
 use crate::sensors::ColorImage;
 
 /// How the learned detector runs (in a scenario, the `[detector.learned]` table).
-#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct YoloConfig {
     /// Square input side, a multiple of 32 (default 416; the paper's Tables 1–3: 320, 416, 512, 608).

@@ -27,7 +27,17 @@ pub use render::Renderer;
 pub use stereo::{ActiveStereo, StereoOutput, StereoShot, StereoSpec};
 
 /// How the depth image is made: the scenario's `camera.depth.model`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum DepthKind {
     /// The IR pair rendered with the emitter's pattern and matched by SGM (`[camera.stereo]`).
@@ -41,7 +51,7 @@ pub enum DepthKind {
 }
 
 /// The D435i's depth error model: the scenario's `[camera.depth]` table. Defaults: Intel's figures.
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DepthModel {
     /// `noise` (default), `stereo` or `ideal`.
@@ -147,7 +157,7 @@ impl DepthModel {
 }
 
 /// The D435i colour stream and its aligned depth: the scenario's `[camera]` table.
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraSpec {
     /// `[camera.intrinsics]`: the colour camera's pinhole (default: the authors' 640×480).

@@ -29,7 +29,7 @@ const RUN_IN: i64 = 12;
 
 /// The active-stereo camera: the scenario's `[camera.stereo]`. Defaults: the D435i's geometry and
 /// settings in the spirit of the RealSense D4 defaults (see docs/SENSORS.md).
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct StereoSpec {
     /// IR imager width, pixels (default 640; focal length `depth.depth_focal_px`, centred).
@@ -44,17 +44,17 @@ pub struct StereoSpec {
     pub emitter_power: f64,
     /// Mean spacing of the dots, pixels of the imager (default 4).
     pub dot_pitch_px: f64,
-    /// A dot's Gaussian radius, pixels (default 0.8).
+    /// A dot's Gaussian radius, pixels (default 1).
     pub dot_sigma_px: f64,
-    /// Read noise, 1σ in grey levels of the 8-bit IR image (default 1.5).
+    /// Read noise, 1σ in grey levels of the 8-bit IR image (default 4).
     pub read_noise_dn: f64,
-    /// Shot noise variance per grey level (default 0.05: 2.5 levels 1σ at mid grey).
+    /// Shot noise variance per grey level (default 0.5: 8 levels 1σ at mid grey).
     pub shot_noise: f64,
     /// Disparities searched, pixels (default 64: down to 0.3 m at 640×480).
     pub disparities: u32,
     /// SGM penalty for a disparity step of one pixel (census bits; default 8).
     pub p1: u32,
-    /// SGM penalty for a larger step (default 64).
+    /// SGM penalty for a larger step (default 96).
     pub p2: u32,
     /// The best cost must beat the next best outside ±1 px by this fraction (default 0.1).
     pub uniqueness: f64,

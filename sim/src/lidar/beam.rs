@@ -13,7 +13,7 @@ use super::raycast::{Hit, RayScene};
 use crate::world::World;
 
 /// The beam: the scenario's `[lidar.beam]`. Defaults: the Avia's datasheet.
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BeamSpec {
     /// Full divergence along the wide (vertical) axis, degrees (Avia: 0.28); the 0.03° axis is

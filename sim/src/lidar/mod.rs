@@ -22,7 +22,17 @@ pub use pattern::{Rosette, ScanPattern};
 pub use raycast::{Hit, RayBackend, RayScene};
 
 /// Which scan pattern the Avia replays.
-#[derive(Debug, Clone, Copy, Default, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    PartialEq,
+    Eq,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "kebab-case")]
 pub enum PatternKind {
     /// The recorded pattern when its file is there, else the parametric one (with a notice).
@@ -36,7 +46,7 @@ pub enum PatternKind {
 
 /// The Livox Avia as simulated: the scenario's `[lidar]` table. Defaults are its specification and
 /// the paper's 50 Hz frames. `Scenario` checks it with `validate`.
-#[derive(Clone, Debug, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LidarSpec {
     /// Whether the LiDAR runs (default true; the tracker needs it).

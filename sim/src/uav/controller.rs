@@ -12,7 +12,7 @@ pub const GRAVITY: f64 = 9.81;
 
 /// The controller's gains: the scenario's `[uav.controller]`, per axis [x, y, z] (roll, pitch,
 /// yaw for the attitude and rate loops). Defaults: tuned on the F330 model.
-#[derive(Clone, Debug, PartialEq, serde::Deserialize, schemars::JsonSchema)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Gains {
     /// Position P, 1/s (default [2.5, 2.5, 3]).
