@@ -15,7 +15,10 @@ demo: build
 	./target/release/tandem run scenes/outdoor_follow.toml --out runs/demo
 
 # The Ray executor's test needs the Ray environment; the MCAP test, the Python MCAP readers.
+# Formatting and clippy first: they fail in seconds where the suite takes minutes.
 test: setup ray-env mcap-env
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --release --locked --workspace --all-targets -- -D warnings
 	$(CARGO) test --release --locked --workspace
 
 # Every shipped scenario against its own [expect] with the learned detector at the paper's 0.9 gate.

@@ -67,4 +67,11 @@ from_wheel "mujoco-lidar==$MUJOCO_LIDAR_VERSION" mujoco_lidar/scan_mode/avia.npy
 # 4. The ONNX Runtime library for the learned detector (loaded at run time by ort).
 from_wheel "onnxruntime==$ORT_VERSION" "onnxruntime/capi/libonnxruntime.so.$ORT_VERSION" "$DEPS/onnxruntime/libonnxruntime.so.$ORT_VERSION" \
   "$ORT_SO_SHA256" --python-version 3.11 --platform manylinux_2_28_x86_64
+# 5. rustfmt and clippy, which `make test` runs before the suite (rustup's default profile has them).
+for c in rustfmt clippy; do
+  if ! cargo "${c/rustfmt/fmt}" --version >/dev/null 2>&1; then
+    say "rustup component add $c"
+    rustup component add "$c"
+  fi
+done
 say "ok (MuJoCo $MUJOCO_VERSION, Avia pattern, ONNX Runtime $ORT_VERSION in $DEPS)"
