@@ -6,8 +6,9 @@ use anyhow::Context;
 
 use crate::{CliError, mcap_record, output, plots, recording};
 
+/// A scenario as `run` and `score` take it: the file, its overlays and its `--set` keys.
 #[derive(clap::Args)]
-pub struct RunArgs {
+pub struct ScenarioArgs {
     /// Scenario file (TOML), e.g. scenes/indoor_circle.toml.
     scenario: PathBuf,
     /// Override a scenario key, validated like the file: --set uav.flight.radius_m=3
@@ -17,6 +18,18 @@ pub struct RunArgs {
     /// table given another `kind` replaces the scenario's whole.
     #[arg(long = "config", value_name = "FILE")]
     config: Vec<PathBuf>,
+}
+
+impl ScenarioArgs {
+    fn load(&self) -> Result<sim::scenario::Scenario, CliError> {
+        Ok(sim::scenario::Scenario::load_with(&self.scenario, &self.config, &self.set)?)
+    }
+}
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// Output folder (default: runs/<scenario name>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -34,14 +47,8 @@ pub struct RunArgs {
 
 #[derive(clap::Args)]
 pub struct ScoreArgs {
-    /// Scenario file (TOML).
-    scenario: PathBuf,
-    /// Override a scenario key, validated like the file.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Overlay TOML applied key by key before --set.
-    #[arg(long = "config", value_name = "FILE")]
-    config: Vec<PathBuf>,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// Do not check the scenario's `[expect]` thresholds (exit 0 whatever the score).
     #[arg(long)]
     no_expect: bool,
@@ -116,7 +123,7 @@ pub(crate) fn print_tracker(t: &sim::score::TrackerScore) {
 
 /// The score on stdout (nothing else there); the `[expect]` lines on stderr, unless `no_expect`.
 pub fn score(a: ScoreArgs) -> Result<(), CliError> {
-    let sc = sim::scenario::Scenario::load_with(&a.scenario, &a.config, &a.set)?;
+    let sc = a.scenario.load()?;
     let result = sim::run::run(&sc)?;
     println!("{}", serde_json::to_string_pretty(&result.score).context("serialising the score")?);
     if a.no_expect {
@@ -141,10 +148,11 @@ const RUN_FILES: [&str; 7] = [
 ];
 
 pub fn run(a: RunArgs) -> Result<(), CliError> {
-    let RunArgs { scenario, set, config, out, rerun, spawn, mcap } = a;
+    let RunArgs { scenario, out, rerun, spawn, mcap } = a;
     // Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
     let recording = (rerun.is_some() || spawn).then_some(rerun);
-    let sc = sim::scenario::Scenario::load_with(&scenario, &config, &set)?;
+    let sc = scenario.load()?;
+    let scenario = scenario.scenario;
     if mcap.is_some() && !sc.cfg.perception.enabled {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "--mcap: {} has no sensors to record (perception.enabled = false)",

@@ -72,11 +72,7 @@ impl Scenario {
                     "expected a height above low_m",
                 )?;
                 self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
-                self.check(
-                    k.hold_s.is_finite() && k.hold_s >= 0.0,
-                    "uav.flight.hold_s",
-                    "expected a non-negative time",
-                )?;
+                self.check_time(k.hold_s, "uav.flight.hold_s")?;
             }
             Flight::Waypoints(k) => {
                 self.check(
@@ -86,11 +82,7 @@ impl Scenario {
                 )?;
                 self.check_finite(&k.points.concat(), "uav.flight.points")?;
                 self.check_uav_speed(k.speed_mps, "uav.flight.speed_mps")?;
-                self.check(
-                    k.hold_s.is_finite() && k.hold_s >= 0.0,
-                    "uav.flight.hold_s",
-                    "expected a non-negative time",
-                )?;
+                self.check_time(k.hold_s, "uav.flight.hold_s")?;
             }
             Flight::Pilot(k) => {
                 self.check_finite(&k.box_min, "uav.flight.box_min")?;
@@ -114,17 +106,9 @@ impl Scenario {
                 self.check_finite(&k.offset, "uav.flight.offset")?;
                 self.check_positive(k.jump_m, "uav.flight.jump_m")?;
                 self.check_uav_speed(k.max_speed_mps, "uav.flight.max_speed_mps")?;
-                self.check(
-                    k.smooth_s.is_finite() && k.smooth_s >= 0.0,
-                    "uav.flight.smooth_s",
-                    "expected a non-negative time",
-                )?;
+                self.check_time(k.smooth_s, "uav.flight.smooth_s")?;
                 self.check_uav_speed(k.transfer_speed_mps, "uav.flight.transfer_speed_mps")?;
-                self.check(
-                    k.settle_s.is_finite() && k.settle_s >= 0.0,
-                    "uav.flight.settle_s",
-                    "expected a non-negative time",
-                )?;
+                self.check_time(k.settle_s, "uav.flight.settle_s")?;
             }
         }
         let w = &u.wind;
@@ -226,11 +210,7 @@ impl Scenario {
                 "calibration.board_size_m",
                 "expected [width, height] of 0.1 to 3 m",
             )?;
-            self.check(
-                cal.settle_s.is_finite() && cal.settle_s >= 0.0,
-                "calibration.settle_s",
-                "expected a non-negative time",
-            )?;
+            self.check_time(cal.settle_s, "calibration.settle_s")?;
             self.check(
                 cal.hold_s.is_finite() && cal.hold_s >= 2.0 / c.lidar.frame_hz,
                 "calibration.hold_s",
@@ -344,6 +324,10 @@ impl Scenario {
     /// A speed of the drone's flight: positive, and no faster than the F330 flies.
     fn check_uav_speed(&self, v: f64, key: &str) -> Result<()> {
         self.check(v.is_finite() && v > 0.0 && v <= MAX_UAV_SPEED_MPS, key, &format!("expected a speed above 0 and at most {MAX_UAV_SPEED_MPS} m/s (the F330's top speed), found {v}"))
+    }
+
+    fn check_time(&self, t: f64, key: &str) -> Result<()> {
+        self.check(t.is_finite() && t >= 0.0, key, "expected a non-negative time")
     }
 
     fn check_finite(&self, xs: &[f64], key: &str) -> Result<()> {

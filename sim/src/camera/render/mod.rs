@@ -394,37 +394,23 @@ impl Renderer {
             pass.set_bind_group(0, &self.globals, &[(i as u64 * CAMERA_SLOT) as u32]);
             // The draws keep one fixed order (grouped by texture): re-sorting them per frame (near
             // to far, for early depth rejection) made lavapipe ten times slower on a moving camera.
+            // Opaque geoms, then the sky where none is, then the transparent ones over both.
+            let draw = |pass: &mut wgpu::RenderPass, transparent: bool| {
+                let seen = |d: &&Draw| !ir || in_view(d, state, t_world_cam, k);
+                for d in self.draws.iter().filter(|d| d.transparent == transparent).filter(seen) {
+                    pass.set_bind_group(1, &self.textures[d.texture], &[]);
+                    let g = d.geom as u32;
+                    let indices = d.first_index..d.first_index + d.index_count;
+                    pass.draw_indexed(indices, d.base_vertex, g..g + 1);
+                }
+            };
             pass.set_pipeline(opaque);
-            for d in self
-                .draws
-                .iter()
-                .filter(|d| !d.transparent && (!ir || in_view(d, state, t_world_cam, k)))
-            {
-                pass.set_bind_group(1, &self.textures[d.texture], &[]);
-                let g = d.geom as u32;
-                pass.draw_indexed(
-                    d.first_index..d.first_index + d.index_count,
-                    d.base_vertex,
-                    g..g + 1,
-                );
-            }
+            draw(&mut pass, false);
             pass.set_bind_group(1, &self.textures[0], &[]);
             pass.set_pipeline(&p.sky);
             pass.draw(0..3, 0..1);
             pass.set_pipeline(transparent);
-            for d in self
-                .draws
-                .iter()
-                .filter(|d| d.transparent && (!ir || in_view(d, state, t_world_cam, k)))
-            {
-                pass.set_bind_group(1, &self.textures[d.texture], &[]);
-                let g = d.geom as u32;
-                pass.draw_indexed(
-                    d.first_index..d.first_index + d.index_count,
-                    d.base_vertex,
-                    g..g + 1,
-                );
-            }
+            draw(&mut pass, true);
         }
     }
 }
