@@ -63,7 +63,7 @@ fn respects_the_speed_limit() {
 
 #[test]
 fn backed_into_the_parked_car_it_turns_away_once_told() {
-    // The 600 s follow's wedge (docs/PERFORMANCE.md, 2026-12-23): backed at 0.93 m/s into the
+    // The 600 s follow's wedge (docs/notes/2026-12-23-a-tracker-that-looks-near-its-prediction-the-wedged-base.md): backed at 0.93 m/s into the
     // car's flank for 1.5 s, then told to turn in place. With the base's speed loop wound up
     // against the car it went on pushing back and turned under 0.05 rad a second.
     let profile = "ugv.twist=[{at_s=0.0,v_mps=-0.93,w_radps=0.0},{at_s=3.5,v_mps=0.0,w_radps=-0.5},{at_s=7.0,v_mps=0.0,w_radps=0.0}]";

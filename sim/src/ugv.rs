@@ -83,7 +83,7 @@ impl SkidSteer {
         // Anti-windup: the integral may add at most the limits themselves, and the speed's is not
         // integrated while the chassis is held (driven, not moving): wound up against a parked
         // car it went on pushing back at full torque once commanded to stand, and the UGV could
-        // neither turn nor creep away for a minute (docs/PERFORMANCE.md, 2026-12-23).
+        // neither turn nor creep away for a minute (docs/notes/2026-12-23-a-tracker-that-looks-near-its-prediction-the-wedged-base.md).
         let held =
             self.current.v_mps.abs() >= HELD_DRIVEN_MPS && measured.v_mps.abs() < HELD_MOVING_MPS;
         if !held {

@@ -20,7 +20,7 @@
 //! - backing off, it stops when what it saw ahead before is in the way; with `back_unseen =
 //!   false` also unless the ground behind was seen: it then backs only over what it drove
 //!   toward before (the default backs blind, as the authors' code: standing instead, the UGV
-//!   lets the drone pass over it and loses it, measured in docs/PERFORMANCE.md);
+//!   lets the drone pass over it and loses it, measured in docs/notes/2026-12-16-tandems-tracker-against-the-papers-and-the-600-s-follow.md);
 //! - driven and not moving (the base driving at 0.2 m/s or more, the commands ramped at its
 //!   acceleration limit as it ramps them, the pose source moved it slower than 5 cm/s either
 //!   way for a quarter of a second), the UGV is against something it did not see,

@@ -47,7 +47,7 @@ pub struct FollowConfig {
     /// camera, sits `view_margin_deg` below that edge. A ground robot's fixed camera cannot look
     /// up: a drone flying higher than the stand-off allows leaves the view, and the search, which
     /// keeps the stand-off too, cannot find it again from beneath it (measured: stress flights
-    /// locked only while in view, 15 % and 45 %, docs/PERFORMANCE.md).
+    /// locked only while in view, 15 % and 45 %, docs/notes/2026-12-21-a-late-boxs-bearing-known-as-an-angle.md).
     pub keep_in_view: bool,
     /// How far below the image's top edge the drone is kept, degrees (default 3: the airframe's
     /// half-height at 3 m, and the estimate's error).

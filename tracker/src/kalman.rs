@@ -23,7 +23,7 @@ pub enum ProcessNoise {
     /// Q from white acceleration of spectral density σ_a² (m²/s³): q·[[dt³/3, dt²/2], [dt²/2, dt]].
     WhiteAcceleration {
         /// σ_a, m/s^1.5 (default 2: a drone turning a 2 m/s figure-eight pulls 6 m/s² at its ends;
-        /// measured best of 1–8 on the indoor scenarios, docs/PERFORMANCE.md).
+        /// measured best of 1–8 on the indoor scenarios, docs/notes/2026-12-16-tandems-tracker-against-the-papers-and-the-600-s-follow.md).
         #[serde(default = "default_sigma_a")]
         sigma_a: f64,
     },

@@ -69,7 +69,7 @@ pub struct RoiConfig {
     /// the box's centre is 1.8 cm low; 20° below it, the propeller disks lift the box's top and
     /// the centre is within 3 mm (`vertical_bias_m` in score.json's `measurement_errors`). It
     /// describes exact boxes (the oracle's); the learned detector's box centre moves with the
-    /// flight (0.5 to 2.1 cm low indoors, docs/PERFORMANCE.md), so no shipped scenario sets it.
+    /// flight (0.5 to 2.1 cm low indoors, docs/notes/2026-12-17-where-a-boxs-centre-sits-on-the-airframe.md), so no shipped scenario sets it.
     pub outline: Vec<[f64; 2]>,
     /// A depth at which the box would be wider or taller than this is refused, m: the drone
     /// cannot be that far, so the depth is the background seen past it (default 0.8: the

@@ -3,7 +3,7 @@
 //! bounding-volume hierarchy (the one under rapier's query pipeline) built once, the moving bodies
 //! (drone, UGV, wheels) behind one bounding sphere each and re-posed every step from MuJoCo's geom
 //! poses, each primitive intersected analytically in its own frame (meshes through parry's
-//! triangle mesh). `bvh` is the default: it is the faster one (docs/PERFORMANCE.md; parry's own
+//! triangle mesh). `bvh` is the default: it is the faster one (docs/notes/2026-12-15-lidar-rays-the-bvh-against-mj-ray.md; parry's own
 //! shape casts were measured too, at mj_ray's speed, and dropped).
 use mujoco_rs::mujoco_c;
 use mujoco_rs::prelude::*;

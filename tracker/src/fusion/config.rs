@@ -57,7 +57,7 @@ pub enum Gate {
     /// The innovation's squared Mahalanobis distance under S = HPHᵀ + R below `chi2` (default
     /// 30: the measured errors are not Gaussian, a cluster's centroid is biased across the ray,
     /// and χ²₃'s 99 % point, 11.34, gates out a drone turning hard; measured on the indoor
-    /// scenarios, docs/PERFORMANCE.md).
+    /// scenarios, docs/notes/2026-12-16-tandems-tracker-against-the-papers-and-the-600-s-follow.md).
     Mahalanobis {
         #[serde(default = "default_chi2")]
         chi2: f64,
@@ -95,7 +95,7 @@ pub enum MeasurementNoise {
     },
     /// R per source, 1σ across (`lateral`) and along (`range`) the viewing ray, m. Defaults from
     /// the errors measured on the shipped indoor scenario (`tracker.measurement_errors` in
-    /// score.json; docs/PERFORMANCE.md).
+    /// score.json; docs/notes/2026-12-16-tandems-tracker-against-the-papers-and-the-600-s-follow.md).
     PerSource {
         /// A box's measurement from the ROI's LiDAR points (default 0.015).
         #[serde(default = "default_lidar_lateral")]
@@ -112,7 +112,7 @@ pub enum MeasurementNoise {
         /// boxes' error across the ray is an angle, measured 6 mrad at 2–4 m indoors and 4.4 mrad
         /// at 5 m outdoors (set above both: it repeats from box to box as the silhouette's aspect
         /// changes slowly). A whole box keeps its length: its R across also opens its gate, which
-        /// then took a range from behind the drone (docs/PERFORMANCE.md); a bearing alone carries
+        /// then took a range from behind the drone (docs/notes/2026-12-21-a-late-boxs-bearing-known-as-an-angle.md); a bearing alone carries
         /// no range.
         #[serde(default = "default_bearing")]
         bearing_rad: f64,

@@ -7,7 +7,7 @@
 //! alone's), and the next frame takes its range again if its ROI holds no LiDAR either, as the
 //! plain mode does, with R grown by the lag. That counts one range twice, and the second is stale,
 //! and outdoor_follow did worse without it: taken once only, by 3 mm on seed 1; carried to now by
-//! the range change the filter predicts, on 9 seeds of 12 (docs/notes/2026-12-23-late-depth-image-range.md). A
+//! the range change the filter predicts, on 9 seeds of 12 (docs/notes/2026-12-23-a-late-boxs-depth-image-range-at-its-image-time.md). A
 //! box and the cluster of its instant teach the clusters between boxes their offset from the
 //! airframe's centre, across the ray and level (the box's vertical centre is the silhouette's),
 //! and each cluster takes the part of it across its own ray, shrunk by the share of it that the
@@ -55,14 +55,14 @@ impl ClusterOffset {
     /// The offset for a cluster seen along `ray` (unit): its part across that ray. It was learned
     /// across the rays of earlier boxes; as the sensor turns, the rest of it would lie along the
     /// ray and move the cluster's range, which the offset does not know (measured on a taped
-    /// outdoor_follow, docs/PERFORMANCE.md: range bias +1.15 → +1.0 cm).
+    /// outdoor_follow, docs/notes/2026-12-21-the-latency-aware-mode-outdoors-three-tries.md: range bias +1.15 → +1.0 cm).
     ///
     /// Shrunk toward none by the share of it that its own noise explains: the mean of samples
     /// that scatter by `spread_m`, smoothed with gain g, is itself off by spread·√(g/(2−g)), so
     /// an offset no larger than that is noise, and taken whole it moves every cluster by it.
     /// Indoors the offset stands out of its noise (spread 3.8 cm at 2–4 m) and is taken nearly
     /// whole; outdoors at 5 m the boxes' samples scatter by 13 cm about a 4 cm mean, and adding it
-    /// lost (measured in docs/PERFORMANCE.md).
+    /// lost (measured in docs/notes/2026-12-21-the-follower-deadlock-mended-the-offset-shrunk.md).
     pub(super) fn across(&self, ray: &Vector3<f64>) -> Vector3<f64> {
         let a = self.mean - ray * ray.dot(&self.mean);
         let noise2 = self.spread_m.powi(2) * OFFSET_GAIN / (2.0 - OFFSET_GAIN);
