@@ -88,10 +88,10 @@ pub struct TrackDetector {
     pub model: Option<PathBuf>,
     /// Images a second it takes at most (default 0: every image).
     pub rate_hz: f64,
-    /// A box reaches the tracker this long after its image's log time, s (default 0.06, the
-    /// shipped scenarios').
+    /// A box reaches the tracker this long after its image's log time, s (default: a scenario's
+    /// `detector.latency_s` default, 0.06).
     pub latency_s: f64,
-    /// The paper's confidence gate (default: the run's, else 0.9).
+    /// The paper's confidence gate (default: the run's, else a scenario's default, 0.9).
     pub confidence_gate: Option<f64>,
     pub learned: YoloConfig,
 }
@@ -101,7 +101,7 @@ impl Default for TrackDetector {
         TrackDetector {
             model: None,
             rate_hz: 0.0,
-            latency_s: 0.06,
+            latency_s: sim::detector::DetectorSpec::default().latency_s,
             confidence_gate: None,
             learned: YoloConfig::default(),
         }
