@@ -1,7 +1,9 @@
 //! The command line: one subcommand per job, each with its arguments in the module that does it.
 use clap::{Parser, Subcommand};
 
-use crate::{bench, budget, calibrate, dataset, eval_detector, run, snapshot, stress, track, tune};
+use crate::{
+    bench, budget, calibrate, dataset, eval_detector, run, scene, snapshot, stress, track, tune,
+};
 
 #[derive(Parser)]
 #[command(
@@ -61,6 +63,10 @@ pub enum Command {
     /// Score the learned detector on a labelled folder (from `tandem dataset`): JSON, one object per
     /// input size with input_size, ap50, precision, recall (at the gate), fps, and AP50 per distance band.
     EvalDetector(eval_detector::EvalDetectorArgs),
+    /// Write a procedural scene (MJCF) drawn from a seed: a room or grounds, random materials,
+    /// light from dawn to dusk, clutter of a drone's size; its clear zone (the room less 1.3 m
+    /// along its walls, or 15 m about the origin outdoors) holds nothing but the floor.
+    Scene(scene::SceneArgs),
     /// The JSON Schema of scenario files, generated from the types the scenario is read into: for
     /// editors (Taplo / Even Better TOML complete and check `scenes/**/*.toml` with it through
     /// `.taplo.toml`) and other tools. docs/scenario.schema.json is its output.

@@ -17,6 +17,7 @@ mod plots;
 mod recording;
 mod ros2;
 mod run;
+mod scene;
 mod snapshot;
 mod stress;
 mod track;
@@ -80,6 +81,7 @@ fn main() -> ExitCode {
         Command::Tune(a) => tune::tune(a),
         Command::Dataset(a) => dataset::dataset(a),
         Command::EvalDetector(a) => eval_detector::eval_detector(a),
+        Command::Scene(a) => scene::scene(a),
         Command::Schema => schema(),
         Command::Stress(a) => stress::stress(a),
         Command::Budget(a) => budget::budget(a),

@@ -14,6 +14,7 @@ pub mod oracle;
 pub mod perception;
 pub mod placement;
 pub mod pose;
+pub mod procedural;
 pub mod record;
 pub mod rig;
 pub mod run;
