@@ -40,6 +40,24 @@ pub struct DatasetArgs {
     /// The farthest drone, m.
     #[arg(long = "max-distance", default_value_t = 12.0)]
     pub max_distance_m: f64,
+    /// Procedural scenes to draw from as well (`tandem scene`): seeds 1 to N, indoor and outdoor
+    /// in turn, written to OUT/scenes/. The shipped model was trained with 48; seeds above 100
+    /// are never used for training, for scoring on scenes the model has not seen.
+    #[arg(long, default_value_t = 0)]
+    pub generated: u64,
+    /// Render each scene as a scenario does (only the exposure varies), without the per-image
+    /// materials, lights, drone colours, white balance, noise and blur: for scoring sets.
+    #[arg(long = "no-restyle")]
+    pub no_restyle: bool,
+}
+
+/// The procedural scene a dataset's `--generated` seed draws: odd seeds indoor, even outdoor.
+pub fn generated_kind(seed: u64) -> sim::procedural::SceneKind {
+    if seed % 2 == 1 {
+        sim::procedural::SceneKind::Indoor
+    } else {
+        sim::procedural::SceneKind::Outdoor
+    }
 }
 
 /// YOLO's label line: class, centre and size over the image size, pixel-edge coordinates.
@@ -96,24 +114,30 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
             a.min_distance_m, a.max_distance_m
         )));
     }
-    let scenes = if a.scenes.is_empty() {
+    let mut scenes = if a.scenes.is_empty() && a.generated == 0 {
         TRAINING_SCENES.iter().map(PathBuf::from).collect()
     } else {
         a.scenes.clone()
     };
+    if a.generated > 0 {
+        let dir = a.out.join("scenes");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let models = std::fs::canonicalize("scenes/models")
+            .context("finding scenes/models (run tandem from the checkout's root)")?;
+        for seed in 1..=a.generated {
+            let scene = sim::procedural::generate(generated_kind(seed), seed, &models);
+            let file = dir.join(format!("{}.xml", scene.name));
+            std::fs::write(&file, &scene.mjcf)
+                .with_context(|| format!("writing {}", file.display()))?;
+            scenes.push(file);
+        }
+    }
     let spec = DatasetSpec {
         distance_m: (a.min_distance_m, a.max_distance_m),
         background_fraction: a.background_fraction,
+        restyle: !a.no_restyle,
         ..Default::default()
     };
-    let mut generators = Vec::new();
-    for (i, s) in scenes.iter().enumerate() {
-        let world = sim::world::World::load(s)?;
-        generators.push((
-            s.file_stem().map_or("scene".into(), |n| n.to_string_lossy().into_owned()),
-            Generator::new(world, spec.clone(), a.seed.wrapping_mul(1000).wrapping_add(i as u64))?,
-        ));
-    }
     for split in ["train", "val"] {
         for kind in ["images", "labels"] {
             let d = a.out.join(kind).join(split);
@@ -127,28 +151,43 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     );
     let mut meta = String::from("file,split,scene,distance_m,u0,v0,u1,v1\n");
     let (mut labelled, mut backgrounds) = (0usize, 0usize);
-    // Render in batches on this thread (one GPU context per scene), encode PNGs in parallel.
-    for start in (0..a.n).step_by(64) {
-        let mut batch = Vec::new();
-        for i in start..(start + 64).min(a.n) {
-            let (scene, g) = &mut generators[i % scenes.len()];
-            batch.push((i, scene.clone(), g.sample()?));
+    // Each scene renders its share of the images in turn (one GPU context at a time), on this
+    // thread in batches whose PNGs are encoded in parallel.
+    for (k, file) in scenes.iter().enumerate() {
+        let (first, last) = (a.n * k / scenes.len(), a.n * (k + 1) / scenes.len());
+        if first == last {
+            continue;
         }
-        let rows: Vec<anyhow::Result<String>> =
-            batch.par_iter().map(|(i, scene, s)| write_sample(&a.out, *i, scene, s)).collect();
-        for (row, (_, _, s)) in rows.into_iter().zip(&batch) {
-            meta += &row?;
-            if s.label.is_some() { labelled += 1 } else { backgrounds += 1 }
+        let scene = file.file_stem().map_or("scene".into(), |n| n.to_string_lossy().into_owned());
+        let world = sim::world::World::load(file)?;
+        let mut g =
+            Generator::new(world, spec.clone(), a.seed.wrapping_mul(1000).wrapping_add(k as u64))?;
+        for start in (first..last).step_by(64) {
+            let mut batch = Vec::new();
+            for i in start..(start + 64).min(last) {
+                batch.push((i, g.sample()?));
+            }
+            let rows: Vec<anyhow::Result<String>> =
+                batch.par_iter().map(|(i, s)| write_sample(&a.out, *i, &scene, s)).collect();
+            for (row, (_, s)) in rows.into_iter().zip(&batch) {
+                meta += &row?;
+                if s.label.is_some() { labelled += 1 } else { backgrounds += 1 }
+            }
+            bar.inc(batch.len() as u64);
         }
-        bar.inc(batch.len() as u64);
     }
     bar.finish_and_clear();
     std::fs::write(a.out.join("meta.csv"), meta).context("writing meta.csv")?;
     let mut yaml = String::new();
     writeln!(
         yaml,
-        "# tandem dataset --n {} --seed {} ({} with a drone, {} backgrounds)",
-        a.n, a.seed, labelled, backgrounds
+        "# tandem dataset --n {} --seed {} --generated {}{} ({} with a drone, {} backgrounds)",
+        a.n,
+        a.seed,
+        a.generated,
+        if a.no_restyle { " --no-restyle" } else { "" },
+        labelled,
+        backgrounds
     )
     .ok();
     writeln!(

@@ -2,7 +2,9 @@
 //! it), per input size: VOC-style AP50 (all-point interpolation, IoU 0.5), precision and recall at
 //! the confidence gate, inference fps (letterbox, ONNX Runtime, decoding, NMS), and AP50 per
 //! distance band of the drone (the images with a drone that far) and per scene (its backgrounds
-//! too, so their false positives count). The analogues of the paper's Tables 1–3.
+//! too, so their false positives count), with the false positives per image and the recall per
+//! band at the gate. The analogues of the paper's Tables 1–3. `--sheet` draws the false positives
+//! and misses at the gate (at the first size) on one contact sheet, to look at.
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -184,6 +186,113 @@ fn match_image(dets: &[(f64, BBox)], truth: &[BBox]) -> Vec<(f64, bool)> {
         .collect()
 }
 
+/// An image's failures at the gate: its false positives (confidence, box) and the true boxes
+/// no gated box matched.
+type Failures = (Vec<(f64, BBox)>, Vec<BBox>);
+
+fn failures(dets: &[(f64, BBox)], truth: &[BBox], gate: f64) -> Failures {
+    let gated: Vec<(f64, BBox)> = dets.iter().copied().filter(|(s, _)| *s > gate).collect();
+    let mut order: Vec<usize> = (0..gated.len()).collect();
+    order.sort_by(|&a, &b| gated[b].0.total_cmp(&gated[a].0));
+    let mut used = vec![false; truth.len()];
+    let mut false_positives = Vec::new();
+    for i in order {
+        let best = (0..truth.len())
+            .filter(|&j| !used[j])
+            .map(|j| (j, gated[i].1.iou(&truth[j])))
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        match best {
+            Some((j, iou)) if iou >= 0.5 => used[j] = true,
+            _ => false_positives.push(gated[i]),
+        }
+    }
+    let misses = (0..truth.len()).filter(|&j| !used[j]).map(|j| truth[j]).collect();
+    (false_positives, misses)
+}
+
+/// Tiles on a contact sheet, and their size.
+const SHEET_TILES: usize = 48;
+const TILE: (u32, u32) = (192, 144);
+
+/// The contact sheet: a tile per failure (false positives first, most confident first, framed
+/// red; then misses, framed yellow), each the failure's surroundings (twice its box, 48 px at
+/// least) scaled to the tile.
+fn write_sheet(
+    file: &Path,
+    items: &[Item],
+    failures: &[Failures],
+) -> Result<(usize, usize), CliError> {
+    let mut tiles: Vec<(usize, BBox, [u8; 3])> = Vec::new();
+    let mut fps: Vec<(f64, usize, BBox)> = failures
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (f, _))| f.iter().map(move |(s, b)| (*s, i, *b)))
+        .collect();
+    fps.sort_by(|a, b| b.0.total_cmp(&a.0));
+    tiles.extend(fps.iter().map(|&(_, i, b)| (i, b, [230, 30, 30])));
+    let misses: Vec<(usize, BBox)> = failures
+        .iter()
+        .enumerate()
+        .flat_map(|(i, (_, m))| m.iter().map(move |b| (i, *b)))
+        .collect();
+    // A share of the sheet for each kind, when both have more than their half.
+    let half = SHEET_TILES / 2;
+    let n_fp = tiles.len().min(SHEET_TILES - misses.len().min(half));
+    tiles.truncate(n_fp);
+    tiles.extend(misses.iter().take(SHEET_TILES - n_fp).map(|&(i, b)| (i, b, [240, 220, 20])));
+    let cols = 8u32;
+    let rows = (tiles.len() as u32).div_ceil(cols).max(1);
+    let mut sheet = image::RgbImage::new(cols * TILE.0, rows * TILE.1);
+    for (k, &(i, b, colour)) in tiles.iter().enumerate() {
+        let it = &items[i];
+        let img = image::RgbImage::from_raw(it.image.width, it.image.height, it.image.rgb.clone())
+            .expect("an image of its own size");
+        let (cu, cv) = b.center();
+        let side = (2.0 * b.width().max(b.height())).max(48.0);
+        let (w, h) = (side * TILE.0 as f64 / TILE.1 as f64, side);
+        let (u0, v0) = ((cu - w / 2.0).max(0.0), (cv - h / 2.0).max(0.0));
+        let (cw, ch) = (w.min(it.image.width as f64 - u0), h.min(it.image.height as f64 - v0));
+        let crop = image::imageops::crop_imm(
+            &img,
+            u0 as u32,
+            v0 as u32,
+            cw.max(1.0) as u32,
+            ch.max(1.0) as u32,
+        )
+        .to_image();
+        let mut tile =
+            image::imageops::resize(&crop, TILE.0, TILE.1, image::imageops::FilterType::Triangle);
+        let (sx, sy) = (TILE.0 as f64 / cw.max(1.0), TILE.1 as f64 / ch.max(1.0));
+        let frame = BBox {
+            u0: (b.u0 - u0) * sx,
+            v0: (b.v0 - v0) * sy,
+            u1: (b.u1 - u0) * sx,
+            v1: (b.v1 - v0) * sy,
+        };
+        for (x, y, p) in tile.enumerate_pixels_mut() {
+            let (x, y) = (x as f64, y as f64);
+            let inside = x >= frame.u0 - 1.0
+                && x <= frame.u1 + 1.0
+                && y >= frame.v0 - 1.0
+                && y <= frame.v1 + 1.0;
+            let edge = inside
+                && ((x - frame.u0).abs() <= 1.0
+                    || (x - frame.u1).abs() <= 1.0
+                    || (y - frame.v0).abs() <= 1.0
+                    || (y - frame.v1).abs() <= 1.0);
+            if edge {
+                *p = image::Rgb(colour);
+            }
+        }
+        let (col, row) = (k as u32 % cols, k as u32 / cols);
+        image::imageops::replace(&mut sheet, &tile, (col * TILE.0) as i64, (row * TILE.1) as i64);
+    }
+    sheet
+        .save(file)
+        .map_err(|e| bad(format!("{}: cannot write the sheet: {e}", file.display())))?;
+    Ok((n_fp, tiles.len() - n_fp))
+}
+
 #[derive(clap::Args)]
 pub struct EvalDetectorArgs {
     /// The labelled folder (from `tandem dataset`).
@@ -204,10 +313,13 @@ pub struct EvalDetectorArgs {
     /// Which images: train, val, or all (a held-out set).
     #[arg(long, default_value = "val", value_parser = ["train", "val", "all"])]
     split: String,
+    /// Draw the false positives and misses at the gate (at the first size) on a contact sheet.
+    #[arg(long, value_name = "FILE.png")]
+    sheet: Option<PathBuf>,
 }
 
 pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
-    let EvalDetectorArgs { data, model, sizes, threads, gate, split } = a;
+    let EvalDetectorArgs { data, model, sizes, threads, gate, split, sheet } = a;
     let (data, model, sizes, split) =
         (data.as_path(), model.as_path(), sizes.as_slice(), split.as_str());
     if !(0.0..1.0).contains(&gate) {
@@ -238,6 +350,18 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
         let all: Vec<(f64, bool)> = matched.iter().flatten().copied().collect();
         let tp = all.iter().filter(|(s, hit)| *s > gate && *hit).count() as f64;
         let fp = all.iter().filter(|(s, hit)| *s > gate && !*hit).count() as f64;
+        let failed: Vec<Failures> =
+            items.iter().zip(&per_image).map(|(it, d)| failures(d, &it.truth, gate)).collect();
+        if let (Some(file), true) = (&sheet, results.is_empty()) {
+            let (f, m) = write_sheet(file, &items, &failed)?;
+            eprintln!("wrote {}: {f} false positives, {m} misses at the gate", file.display());
+        }
+        // Recall at the gate per band: the oracle's `miss_by_range` is one minus it.
+        let recall_in = |inside: &[usize]| {
+            let boxes: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
+            let missed: usize = inside.iter().map(|&i| failed[i].1.len()).sum();
+            (boxes > 0).then(|| 1.0 - missed as f64 / boxes as f64)
+        };
         // AP50 over a subset of the images (its backgrounds' false positives included).
         let subset = |inside: Vec<usize>| {
             let pos: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
@@ -259,6 +383,15 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
                 )
             })
             .collect();
+        let recall_by_band: serde_json::Map<String, serde_json::Value> = bands
+            .iter()
+            .map(|&(lo, hi)| {
+                let inside: Vec<usize> = (0..items.len())
+                    .filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi))
+                    .collect();
+                (format!("{lo:.0}-{hi:.0}m"), json!(recall_in(&inside)))
+            })
+            .collect();
         let mut scenes: Vec<&str> = items.iter().map(|i| i.scene.as_str()).collect();
         scenes.sort();
         scenes.dedup();
@@ -273,11 +406,13 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
             "ap50": average_precision(all, positives),
             "precision": if tp + fp > 0.0 { tp / (tp + fp) } else { 0.0 },
             "recall": tp / positives.max(1) as f64,
+            "false_positives_per_image": fp / items.len() as f64,
             "fps": fps,
             "gate": gate,
             "images": items.len(),
             "boxes": positives,
             "ap50_by_distance": by_band,
+            "recall_by_distance": recall_by_band,
             "ap50_by_scene": by_scene,
         }));
     }
@@ -303,6 +438,15 @@ mod tests {
             (average_precision(vec![(0.9, true)], 2) - 0.5).abs() < 1e-12,
             "a missed box caps recall"
         );
+    }
+
+    #[test]
+    fn failures_at_the_gate_are_the_unmatched_boxes_either_way() {
+        let t = BBox { u0: 0.0, v0: 0.0, u1: 10.0, v1: 10.0 };
+        let far = BBox { u0: 50.0, v0: 50.0, u1: 60.0, v1: 60.0 };
+        let (fp, missed) = failures(&[(0.95, far), (0.5, t)], &[t], 0.9);
+        assert_eq!((fp, missed), (vec![(0.95, far)], vec![t]), "the hit is below the gate");
+        assert_eq!(failures(&[(0.95, t)], &[t], 0.9), (vec![], vec![]));
     }
 
     #[test]

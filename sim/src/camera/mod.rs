@@ -23,7 +23,7 @@ use crate::clock::ClockSpec;
 use crate::error::Result;
 use crate::world::World;
 pub use blur::Motion;
-pub use render::Renderer;
+pub use render::{Renderer, SceneState};
 pub use stereo::{ActiveStereo, StereoOutput, StereoShot, StereoSpec};
 
 /// How the depth image is made: the scenario's `camera.depth.model`.
@@ -357,6 +357,20 @@ impl D435i {
         ))
     }
 
+    /// The colour image and camera z of the world now with its scene restyled by `style` first
+    /// (a dataset's per-image materials and light), without blur or depth.
+    pub fn capture_styled(
+        &mut self,
+        world: &World,
+        t_world_cam: &Isometry3<f64>,
+        style: impl FnOnce(&mut SceneState),
+    ) -> Result<(Vec<u8>, Vec<f32>)> {
+        let mut state = self.renderer.scene_state(world);
+        style(&mut state);
+        let frame = self.renderer.render_state(&state, t_world_cam)?;
+        Ok((frame.rgb, frame.z_m))
+    }
+
     /// The whole colour image as a region.
     pub fn full_frame(&self) -> BBox {
         let k = &self.spec.intrinsics;
@@ -404,10 +418,14 @@ pub struct BodyOutline {
 
 impl BodyOutline {
     pub fn new(world: &World, body: usize) -> Self {
-        let parts = world
-            .sensed_geoms()
+        let geoms = world.sensed_geoms().into_iter().filter(|&g| world.geom_body(g) == body);
+        Self::of_geoms(world, geoms)
+    }
+
+    /// The outline of some geoms (a scene thing the oracle mistakes for a drone).
+    pub fn of_geoms(world: &World, geoms: impl IntoIterator<Item = usize>) -> Self {
+        let parts = geoms
             .into_iter()
-            .filter(|&g| world.geom_body(g) == body)
             .filter_map(|g| {
                 mesh::Mesh::of_geom(world.model(), g).map(|m| {
                     (

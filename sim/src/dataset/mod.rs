@@ -19,6 +19,10 @@ use rand_chacha::ChaCha8Rng;
 use tracker::detect::BBox;
 use tracker::sensors::{CameraIntrinsics, ColorImage};
 
+mod restyle;
+
+use restyle::Restyle;
+
 use crate::camera::{BodyOutline, CameraSpec, D435i};
 use crate::error::Result;
 use crate::lidar::{RayBackend, RayScene};
@@ -36,6 +40,10 @@ pub struct DatasetSpec {
     pub max_tilt_rad: f64,
     /// Share of images with the scene's distractor in view (where the scene has one).
     pub distractor_fraction: f64,
+    /// Whether each image gets a look of its own (`Restyle`): materials, lights, the drone's
+    /// colours, white balance, noise, blur. Off, only the exposure varies (for scoring a
+    /// detector on the scene as a scenario renders it).
+    pub restyle: bool,
 }
 
 impl Default for DatasetSpec {
@@ -46,6 +54,7 @@ impl Default for DatasetSpec {
             exposure: (0.6, 1.4),
             max_tilt_rad: 0.8,
             distractor_fraction: 0.3,
+            restyle: true,
         }
     }
 }
@@ -191,7 +200,8 @@ impl Generator {
         let background = self.rng.random::<f64>() < self.spec.background_fraction;
         let with_distractor =
             self.distractor.is_some() && self.rng.random::<f64>() < self.spec.distractor_fraction;
-        let mut distance = None;
+        let style = Restyle::draw(&mut self.rng, self.spec.exposure, self.spec.restyle);
+        let mut drone = None;
         let mut t_world_cam = self.camera_pose();
         if let Some(m) = self.distractor {
             self.world.set_mocap_pose(m, &PARKED, &UnitQuaternion::identity());
@@ -215,21 +225,27 @@ impl Generator {
                     r.random_range(-3.2..3.2),
                 );
                 self.place_drone(&p, &q);
-                distance = Some(d);
+                drone = Some((p, d));
             }
         }
-        if let (true, Some(m)) = (with_distractor, self.distractor) {
-            let d = self.rng.random_range(self.spec.distance_m.0..self.spec.distance_m.1);
-            if let Some(p) = self.spot_at(&mut t_world_cam.clone(), d, false) {
-                self.world.set_mocap_pose(m, &p, &UnitQuaternion::identity());
-                self.settle();
-            }
+        if let (true, Some(m)) = (with_distractor, self.distractor)
+            && let Some(p) = self.distractor_spot(&t_world_cam, drone)
+        {
+            let q = UnitQuaternion::from_euler_angles(
+                self.rng.random_range(-0.5..0.5),
+                self.rng.random_range(-0.5..0.5),
+                self.rng.random_range(-3.2..3.2),
+            );
+            self.world.set_mocap_pose(m, &p, &q);
+            self.settle();
         }
-        let frame = self.camera.capture(&self.world, 0.0, &t_world_cam)?;
-        let label = distance.and_then(|_| {
-            self.outline.visible_box(&self.world, &self.k, &t_world_cam, &frame.z_true_m)
-        });
-        let gain = self.rng.random_range(self.spec.exposure.0..self.spec.exposure.1);
+        let uav = self.world.uav_body();
+        let world = &self.world;
+        let (mut rgb, z_m) = self.camera.capture_styled(world, &t_world_cam, |s| {
+            style.scene(s, |g| world.geom_body(g) == uav)
+        })?;
+        let label =
+            drone.and_then(|_| self.outline.visible_box(&self.world, &self.k, &t_world_cam, &z_m));
         // The visible box against the drone's whole one (unclipped, unoccluded).
         if let Some(l) = label {
             let whole =
@@ -238,10 +254,39 @@ impl Generator {
                 return Ok(None);
             }
         }
-        let mut color = frame.color;
-        for c in &mut color.rgb {
-            *c = (*c as f64 * gain).round().clamp(0.0, 255.0) as u8;
+        style.image(&mut rgb, self.k.width as usize, self.k.height as usize);
+        let color = ColorImage { stamp_s: 0.0, width: self.k.width, height: self.k.height, rgb };
+        Ok(Some(Sample { color, label, distance_m: drone.map(|(_, d)| d) }))
+    }
+
+    /// Where the distractor goes: half the time near the drone, beside it or behind it on about
+    /// the same line of sight (the confusions a detector meets while tracking), else anywhere in
+    /// view; always where the camera sees it, above the floor.
+    fn distractor_spot(
+        &mut self,
+        t_world_cam: &Isometry3<f64>,
+        drone: Option<(Vector3<f64>, f64)>,
+    ) -> Option<Vector3<f64>> {
+        let origin = Point3::from(t_world_cam.translation.vector);
+        if let (Some((p, d)), true) = (drone, self.rng.random::<bool>()) {
+            for _ in 0..10 {
+                let dir = (p - origin.coords) / d;
+                let side = dir.cross(&Vector3::z()).try_normalize(1e-9).unwrap_or(Vector3::x());
+                let q = p
+                    + dir * self.rng.random_range(-0.3..4.0)
+                    + side * self.rng.random_range(-1.2..1.2)
+                    + Vector3::z() * self.rng.random_range(-0.6..0.6);
+                let (to, range) = ((q - origin.coords).normalize(), (q - origin.coords).norm());
+                let free = self
+                    .rays
+                    .cast(&self.world, &origin, &to, range)
+                    .map_or(range, |h| h.distance_m);
+                if free >= range - 0.3 && q.z > 0.15 && range > 0.5 {
+                    return Some(q);
+                }
+            }
         }
-        Ok(Some(Sample { color, label, distance_m: distance }))
+        let d = self.rng.random_range(self.spec.distance_m.0..self.spec.distance_m.1);
+        self.spot_at(&mut t_world_cam.clone(), d, false)
     }
 }

@@ -77,6 +77,26 @@ pub struct SceneState {
     lights: [LightGpu; 4],
 }
 
+impl SceneState {
+    /// Each drawn geom's RGBA (multiplying its texture), by geom index: to restyle the scene of
+    /// one image before it is drawn.
+    pub fn colors_mut(&mut self) -> impl Iterator<Item = (usize, &mut [f32; 4])> {
+        self.geoms
+            .iter_mut()
+            .enumerate()
+            .filter(|(_, g)| g.color[3] > 0.0)
+            .map(|(i, g)| (i, &mut g.color))
+    }
+
+    /// The lights' diffuse colours scaled, each by its own RGB gain.
+    pub fn scale_lights(&mut self, gain: impl Fn(usize) -> [f32; 3]) {
+        for (i, l) in self.lights.iter_mut().enumerate() {
+            let g = gain(i);
+            (0..3).for_each(|c| l.diffuse[c] *= g[c]);
+        }
+    }
+}
+
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
