@@ -188,8 +188,9 @@ fn resident_mb() -> Option<f64> {
 
 /// What the tracker was fed, in order.
 enum Input {
-    Box {
-        bbox: tracker::detect::BBox,
+    /// An image's gated boxes.
+    Boxes {
+        boxes: Vec<tracker::detect::BBox>,
         image_stamp_s: f64,
         depth: tracker::sensors::DepthImage,
     },
@@ -222,16 +223,16 @@ impl sim::record::Recorder for Tape {
         self.depth.retain(|(s, _)| *s > stamp_s - 1.0);
         self.depth.push((stamp_s, depth.clone()));
     }
-    fn detection(
+    fn detections(
         &mut self,
         _: f64,
         image_stamp_s: f64,
-        detection: &tracker::detect::Detection,
-        _: &tracker::detect::BBox,
+        detections: &[tracker::detect::Detection],
+        _: &[tracker::detect::BBox],
     ) {
         if let Some((_, depth)) = self.depth.iter().find(|(s, _)| *s == image_stamp_s) {
-            self.inputs.borrow_mut().0.push(Input::Box {
-                bbox: detection.bbox,
+            self.inputs.borrow_mut().0.push(Input::Boxes {
+                boxes: detections.iter().map(|d| d.bbox).collect(),
                 image_stamp_s,
                 depth: depth.clone(),
             });
@@ -274,8 +275,8 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
         .with_lidar_blind_zone(sc.cfg.lidar.blind_zone_m);
         for input in &inputs {
             match input {
-                Input::Box { bbox, image_stamp_s, depth } => {
-                    fusion.on_box(*bbox, *image_stamp_s, Some(depth.clone()))
+                Input::Boxes { boxes, image_stamp_s, depth } => {
+                    fusion.on_boxes(boxes, *image_stamp_s, Some(depth.clone()))
                 }
                 Input::Pose(t, pose) => fusion.on_pose(*t, *pose),
                 Input::Lidar(cloud) => {
@@ -297,7 +298,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let (mut boxed, mut pending) = (Vec::with_capacity(frames), false);
     for input in &inputs {
         match input {
-            Input::Box { .. } => pending = true,
+            Input::Boxes { .. } => pending = true,
             Input::Lidar(_) => boxed.push(std::mem::take(&mut pending)),
             Input::Pose(..) => {}
         }
@@ -317,7 +318,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
     let report = json!({
         "scenario": scenario.display().to_string(),
         "lidar_frames": frames,
-        "boxes": inputs.iter().filter(|i| matches!(i, Input::Box { .. })).count(),
+        "boxes": inputs.iter().filter(|i| matches!(i, Input::Boxes { .. })).count(),
         "points_per_frame": points,
         "repeats": repeats.max(1),
         "update_us_p50": pct(50.0),

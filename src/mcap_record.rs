@@ -313,29 +313,32 @@ impl Recorder for McapRecorder {
         );
     }
 
-    fn detection(&mut self, t: f64, image_stamp_s: f64, d: &Detection, _: &BBox) {
+    fn detections(&mut self, t: f64, image_stamp_s: f64, ds: &[Detection], _: &[BBox]) {
         let h = header(to_ns(image_stamp_s), topic::CAMERA_FRAME);
-        let (cu, cv) = d.bbox.center();
-        let hypothesis = ros2::ObjectHypothesisWithPose {
-            hypothesis: ros2::ObjectHypothesis { class_id: "uav".into(), score: d.confidence },
-            pose: ros2::PoseWithCovariance {
-                pose: ros2::Pose::default(),
-                covariance: [[0.0; 6]; 6],
-            },
-        };
-        let bbox = ros2::BoundingBox2D {
-            center: ros2::Pose2D { position: ros2::Point2D { x: cu, y: cv }, theta: 0.0 },
-            size_x: d.bbox.width(),
-            size_y: d.bbox.height(),
-        };
-        let msg = ros2::Detection2DArray {
-            header: h.clone(),
-            detections: vec![ros2::Detection2D {
-                header: h,
+        let detection = |d: &Detection| {
+            let (cu, cv) = d.bbox.center();
+            let hypothesis = ros2::ObjectHypothesisWithPose {
+                hypothesis: ros2::ObjectHypothesis { class_id: "uav".into(), score: d.confidence },
+                pose: ros2::PoseWithCovariance {
+                    pose: ros2::Pose::default(),
+                    covariance: [[0.0; 6]; 6],
+                },
+            };
+            let bbox = ros2::BoundingBox2D {
+                center: ros2::Pose2D { position: ros2::Point2D { x: cu, y: cv }, theta: 0.0 },
+                size_x: d.bbox.width(),
+                size_y: d.bbox.height(),
+            };
+            ros2::Detection2D {
+                header: h.clone(),
                 results: vec![hypothesis],
                 bbox,
                 id: String::new(),
-            }],
+            }
+        };
+        let msg = ros2::Detection2DArray {
+            header: h.clone(),
+            detections: ds.iter().map(detection).collect(),
         };
         self.write(topic::DETECTIONS, t, &msg);
     }

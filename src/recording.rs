@@ -268,20 +268,23 @@ impl Recorder for RerunRecorder {
         }
     }
 
-    fn detection(&mut self, t: f64, image_stamp_s: f64, detection: &Detection, roi: &BBox) {
+    fn detections(&mut self, t: f64, image_stamp_s: f64, detections: &[Detection], rois: &[BBox]) {
         self.at(t);
-        let bbox = &detection.bbox;
-        let (min, size) = box2d(bbox);
+        let (mins, sizes): (Vec<_>, Vec<_>) = detections.iter().map(|d| box2d(&d.bbox)).unzip();
         self.log(
             "world/camera/image/box",
-            &rerun::Boxes2D::from_mins_and_sizes([min], [size])
-                .with_labels([format!("uav (image at {image_stamp_s:.3} s)")])
+            &rerun::Boxes2D::from_mins_and_sizes(mins, sizes)
+                .with_labels(
+                    detections.iter().map(|d| {
+                        format!("uav {:.3} (image at {image_stamp_s:.3} s)", d.confidence)
+                    }),
+                )
                 .with_colors([rerun::Color::from_rgb(40, 220, 40)]),
         );
-        let (min, size) = box2d(roi);
+        let (mins, sizes): (Vec<_>, Vec<_>) = rois.iter().map(box2d).unzip();
         self.log(
             "world/camera/image/roi",
-            &rerun::Boxes2D::from_mins_and_sizes([min], [size])
+            &rerun::Boxes2D::from_mins_and_sizes(mins, sizes)
                 .with_colors([rerun::Color::from_rgb(255, 160, 0)]),
         );
         self.detections.push_back(t);

@@ -39,8 +39,11 @@ fn changes(v: &toml::Value) -> Vec<toml::Value> {
         }
         Array(_) => vec![scaled(v, 0.3), scaled(v, 3.0)],
         String(s) => {
-            let names: [&[&str]; 2] =
-                [&["fusion", "camera-only", "lidar-only"], &["world", "camera"]];
+            let names: [&[&str]; 3] = [
+                &["fusion", "camera-only", "lidar-only"],
+                &["world", "camera"],
+                &["all", "most-confident"],
+            ];
             let names = names.iter().find(|n| n.contains(&s.as_str()));
             names
                 .unwrap_or_else(|| panic!("no other value for {s}"))
@@ -181,9 +184,11 @@ fn frame(t: f64, i: u64) -> PointCloud {
                 )
         }));
     }
-    if (1.0..1.6).contains(&t) {
-        // A branch a metre in front of the drone, on the line of sight.
-        let nearer = d - (d.coords - camera_at(t).translation.vector).normalize();
+    if (1.0..1.6).contains(&t) || (7.0..7.3).contains(&t) {
+        // A branch a metre in front of the drone, on the line of sight; later a leaf half a
+        // metre in front.
+        let gap = if t < 7.0 { 1.0 } else { 0.5 };
+        let nearer = d - (d.coords - camera_at(t).translation.vector).normalize() * gap;
         world.extend((0..6).map(|k| {
             nearer + Vector3::new(0.0, 0.01 * jitter(i * 5 + k), 0.01 * jitter(i * 3 + k))
         }));
@@ -238,8 +243,17 @@ fn image(k: &CameraIntrinsics, t: f64) -> Option<(BBox, DepthImage)> {
     Some((b, DepthImage { stamp_s: t, width: k.width, height: k.height, depth_mm }))
 }
 
+/// The post's box in the image taken at t.
+fn post_box(t: f64) -> BBox {
+    let k = CameraIntrinsics::D435I_640X480;
+    let post = camera_at(t).inverse() * (post() + Vector3::new(0.0, 0.02, 0.27));
+    let uv = k.project(&post).unwrap();
+    BBox { u0: uv.x - 10.0, v0: uv.y - 20.0, u1: uv.x + 10.0, v1: uv.y + 20.0 }
+}
+
 /// The tracker's estimates over 12 s: poses every frame, a box (60 ms late) every third frame
-/// and once on the post, a LiDAR frame every 20 ms.
+/// and once on the post, for the first second with a more confident box on the post beside it
+/// every time (a static false positive), a LiDAR frame every 20 ms.
 fn track(cfg: &FusionConfig) -> String {
     let k = CameraIntrinsics::D435I_640X480;
     let mut f = Fusion::new(cfg.clone(), k, t_cam_lidar());
@@ -251,16 +265,14 @@ fn track(cfg: &FusionConfig) -> String {
         if i % 3 == 0
             && let Some((b, depth)) = image(&k, t - 0.06)
         {
-            f.on_box(b, t - 0.06, Some(depth));
+            if t < 1.0 {
+                f.on_boxes(&[post_box(t), b], t - 0.06, Some(depth));
+            } else {
+                f.on_box(b, t - 0.06, Some(depth));
+            }
         }
         if i == 150 {
-            let post = camera_at(t).inverse() * (post() + Vector3::new(0.0, 0.02, 0.27));
-            let uv = k.project(&post).unwrap();
-            f.on_box(
-                BBox { u0: uv.x - 10.0, v0: uv.y - 20.0, u1: uv.x + 10.0, v1: uv.y + 20.0 },
-                t,
-                None,
-            );
+            f.on_box(post_box(t), t, None);
         }
         let e = f.on_lidar(&frame(t, i));
         out += &format!("{:?} {:?} {:?}\n", e.step, e.p_cam, e.covariance);

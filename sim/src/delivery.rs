@@ -23,9 +23,9 @@ pub struct BoxDelivery<T> {
     queue: VecDeque<Due<T>>,
     /// Whether the tracker reads depth images (not in LiDAR-only mode).
     reads_depth: bool,
-    /// Boxes handed to the tracker.
+    /// Images whose boxes were handed to the tracker.
     pub delivered: u64,
-    /// Boxes dropped for want of a depth image.
+    /// Images whose boxes were dropped for want of a depth image.
     pub without_depth: u64,
 }
 
@@ -49,13 +49,14 @@ impl<T> BoxDelivery<T> {
         self.queue.pop_front_if(|d| d.at <= now)
     }
 
-    /// Hands a gated box to the tracker with the depth image `depth` makes for it (not asked for
-    /// when the tracker reads none) and counts it; a box for which `depth` has none is dropped.
+    /// Hands an image's gated boxes to the tracker with the depth image `depth` makes for them
+    /// (not asked for when the tracker reads none) and counts the image; boxes for which `depth`
+    /// has none are dropped.
     pub fn hand_over(
         &mut self,
         fusion: &mut Fusion,
         scorer: &mut TrackerScorer,
-        bbox: BBox,
+        boxes: &[BBox],
         image_stamp_s: f64,
         depth: impl FnOnce() -> Result<Option<DepthImage>>,
     ) -> Result<()> {
@@ -68,7 +69,7 @@ impl<T> BoxDelivery<T> {
         } else {
             None
         };
-        fusion.on_box(bbox, image_stamp_s, depth);
+        fusion.on_boxes(boxes, image_stamp_s, depth);
         scorer.detection();
         self.delivered += 1;
         Ok(())

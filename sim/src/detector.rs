@@ -9,11 +9,11 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use tracker::detect::{BBox, Detection, Detector};
+use tracker::detect::{Detection, Detector};
 use tracker::sensors::ColorImage;
 use tracker::yolo::{YoloConfig, YoloDetector};
 
-use crate::oracle::{OracleDetector, OracleSpec};
+use crate::oracle::{OracleDetector, OracleSpec, OracleTruth};
 
 #[derive(
     Debug,
@@ -126,6 +126,7 @@ impl DetectorSpec {
             "oracle.min_size_px",
             "expected a non-negative size",
         )?;
+        o.validate()?;
         check(
             l.input_size >= 32 && l.input_size <= 1280 && l.input_size % 32 == 0,
             "learned.input_size",
@@ -226,12 +227,12 @@ impl SimDetector {
         Ok(SimDetector { kind, ready: VecDeque::new(), busy: Duration::ZERO })
     }
 
-    /// Hands an image over; the oracle is told the drone's true box in it. Its boxes come back
-    /// from `take`, in the order the images were submitted.
-    pub fn submit(&mut self, image: &ColorImage, truth: Option<BBox>) {
+    /// Hands an image over; the oracle is told the truth of it. Its boxes come back from
+    /// `take`, in the order the images were submitted.
+    pub fn submit(&mut self, image: &ColorImage, truth: &OracleTruth) {
         match &mut self.kind {
             Kind::Oracle(o) => {
-                o.truth = truth;
+                o.truth = truth.clone();
                 let start = Instant::now();
                 self.ready.push_back(o.detect(image));
                 self.busy += start.elapsed();
@@ -263,7 +264,7 @@ impl SimDetector {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tracker::detect::Class;
+    use tracker::detect::{BBox, Class};
 
     /// A slow model that answers each image with a box at its stamp.
     struct Slow;
@@ -291,7 +292,7 @@ mod tests {
             busy: Duration::ZERO,
         };
         for t in [0.0, 1.0, 2.0] {
-            d.submit(&image(t), None);
+            d.submit(&image(t), &OracleTruth::default());
         }
         // Taken at once, before the thread could have finished: take waits for each box.
         let got: Vec<f64> = (0..3).map(|_| d.take()[0].bbox.u0).collect();
@@ -302,10 +303,13 @@ mod tests {
     #[test]
     fn the_oracle_answers_from_the_truth_box_in_order() {
         let mut d = SimDetector::new(&DetectorSpec::default(), None, 3).unwrap();
-        let truth = |x: f64| Some(BBox { u0: x, v0: 10.0, u1: x + 20.0, v1: 30.0 });
-        d.submit(&image(0.0), truth(10.0));
-        d.submit(&image(1.0), None);
-        d.submit(&image(2.0), truth(50.0));
+        let truth = |x: f64| OracleTruth {
+            drone: Some((BBox { u0: x, v0: 10.0, u1: x + 20.0, v1: 30.0 }, 3.0)),
+            anchors: Vec::new(),
+        };
+        d.submit(&image(0.0), &truth(10.0));
+        d.submit(&image(1.0), &OracleTruth::default());
+        d.submit(&image(2.0), &truth(50.0));
         assert_eq!(d.take()[0].bbox.u0, 10.0);
         assert!(d.take().is_empty(), "no drone, no box");
         assert_eq!(d.take()[0].bbox.u0, 50.0);

@@ -17,6 +17,7 @@ use crate::detector::DetectorSpec;
 use crate::detector::SimDetector;
 use crate::dropout::{Dropout, Sensor};
 use crate::error::Result;
+use crate::oracle::OracleTruth;
 use crate::pose::PoseSource;
 use crate::pose::PoseSourceSpec;
 use crate::record::{Recorder, Stages, TrackerView};
@@ -93,11 +94,11 @@ pub struct Truth {
     pub ugv: RigidState,
 }
 
-/// An image the camera publishes, with the drone's true box in it (the oracle's input).
+/// An image the camera publishes, with the truth of it (the oracle's input).
 pub struct Image {
     pub color: ColorImage,
     pub depth: PendingDepth,
-    pub truth_box: Option<BBox>,
+    pub truth: OracleTruth,
 }
 
 /// Makes a capture's depth image, valid at least within a region of the colour image: stereo
@@ -108,7 +109,7 @@ struct Captured {
     stamp_s: f64,
     depth: PendingDepth,
     color: ColorImage,
-    truth_box: Option<BBox>,
+    truth: OracleTruth,
 }
 
 #[derive(Default)]
@@ -271,12 +272,8 @@ impl Perception {
                         || r.camera(t, stamp_s, &f.color, depth, t_world_cam),
                     );
                 }
-                self.latest = Some(Captured {
-                    stamp_s,
-                    depth: f.depth,
-                    color: f.color,
-                    truth_box: f.truth_box,
-                });
+                self.latest =
+                    Some(Captured { stamp_s, depth: f.depth, color: f.color, truth: f.truth });
             }
             self.next_frame += 1;
         }
@@ -284,8 +281,7 @@ impl Perception {
             self.next_tick += 1;
             if let Some(img) = &self.latest {
                 let detector = &mut self.detector;
-                self.stages
-                    .time(|s| &mut s.detector, || detector.submit(&img.color, img.truth_box));
+                self.stages.time(|s| &mut s.detector, || detector.submit(&img.color, &img.truth));
                 let jitter = if self.latency_jitter_s > 0.0 {
                     self.latency_jitter_s
                         * crate::hash::gaussian(self.seed ^ 0x1A7E, self.next_tick)
@@ -315,25 +311,36 @@ impl Perception {
         let mut rois = Vec::new();
         while let Some(d) = self.boxes.next_due(t + 1e-9) {
             let (detector, gate_at) = (&mut self.detector, self.confidence_gate);
-            let Some(detection) =
-                self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at))
-            else {
+            let detections =
+                self.stages.time(|s| &mut s.detector, || gate(&detector.take(), gate_at));
+            if detections.is_empty() {
                 continue;
-            };
-            let roi = tracker::roi::roi(&detection.bbox, self.fusion.cfg.roi.tau);
-            if let Some(r) = rec.as_deref_mut() {
-                self.stages
-                    .time(|s| &mut s.logging, || r.detection(t, d.image_stamp_s, &detection, &roi));
             }
-            rois.push(roi);
+            let tau = self.fusion.cfg.roi.tau;
+            let boxes: Vec<BBox> = detections.iter().map(|d| d.bbox).collect();
+            let box_rois: Vec<BBox> = boxes.iter().map(|b| tracker::roi::roi(b, tau)).collect();
+            if let Some(r) = rec.as_deref_mut() {
+                self.stages.time(
+                    |s| &mut s.logging,
+                    || r.detections(t, d.image_stamp_s, &detections, &box_rois),
+                );
+            }
+            // One depth image for every box: over the ROIs' bounding region.
+            let region = box_rois.iter().skip(1).fold(box_rois[0], |a, b| BBox {
+                u0: a.u0.min(b.u0),
+                v0: a.v0.min(b.v0),
+                u1: a.u1.max(b.u1),
+                v1: a.v1.max(b.v1),
+            });
+            rois.extend(box_rois);
             // The tracker's stage is the hand-over less the depth image's stereo matching.
             let (wall, stereo) = (Instant::now(), self.stages.stereo);
             let stages = &mut self.stages;
-            let depth = || stages.time(|s| &mut s.stereo, || resolve(d.item, &roi)).map(Some);
+            let depth = || stages.time(|s| &mut s.stereo, || resolve(d.item, &region)).map(Some);
             self.boxes.hand_over(
                 &mut self.fusion,
                 &mut self.scorer,
-                detection.bbox,
+                &boxes,
                 d.image_stamp_s,
                 depth,
             )?;
@@ -510,9 +517,19 @@ mod tests {
                 stamp_s: t,
                 width: w,
                 height: h,
-                depth_mm: vec![(DRONE.z * 1000.0) as u16; (w * h) as usize],
+                // The drone's depth in its box, a wall 3 m behind it elsewhere.
+                depth_mm: (0..h)
+                    .flat_map(|v| (0..w).map(move |u| (u as f64, v as f64)))
+                    .map(|(u, v)| {
+                        let on = u >= truth_box.u0
+                            && u <= truth_box.u1
+                            && v >= truth_box.v0
+                            && v <= truth_box.v1;
+                        ((DRONE.z + if on { 0.0 } else { 3.0 }) * 1000.0) as u16
+                    })
+                    .collect(),
             }),
-            truth_box: Some(truth_box),
+            truth: OracleTruth { drone: Some((truth_box, DRONE.norm())), anchors: Vec::new() },
         }
     }
 

@@ -48,8 +48,9 @@ pub trait Recorder {
     );
     /// The camera's world pose as the platform's pose source gives it to the world-frame tracker.
     fn tracker_pose(&mut self, _t: f64, _t_world_cam: &Isometry3<f64>) {}
-    /// A gated box reaching the tracker (for the image taken at `image_stamp_s`) and its ROI.
-    fn detection(&mut self, t: f64, image_stamp_s: f64, detection: &Detection, roi: &BBox);
+    /// An image's gated boxes reaching the tracker (for the image taken at `image_stamp_s`),
+    /// the most confident first, and their ROIs.
+    fn detections(&mut self, t: f64, image_stamp_s: f64, detections: &[Detection], rois: &[BBox]);
     fn lidar(&mut self, t: f64, view: &TrackerView);
     /// The follower's waypoint (world, believed pose) and the twist it commands.
     fn command(&mut self, t: f64, waypoint: Option<Vector2<f64>>, twist: &Twist);
@@ -75,8 +76,8 @@ impl Recorder for Vec<Box<dyn Recorder + '_>> {
     fn tracker_pose(&mut self, t: f64, t_world_cam: &Isometry3<f64>) {
         self.iter_mut().for_each(|r| r.tracker_pose(t, t_world_cam));
     }
-    fn detection(&mut self, t: f64, image_stamp_s: f64, detection: &Detection, roi: &BBox) {
-        self.iter_mut().for_each(|r| r.detection(t, image_stamp_s, detection, roi));
+    fn detections(&mut self, t: f64, image_stamp_s: f64, detections: &[Detection], rois: &[BBox]) {
+        self.iter_mut().for_each(|r| r.detections(t, image_stamp_s, detections, rois));
     }
     fn lidar(&mut self, t: f64, view: &TrackerView) {
         self.iter_mut().for_each(|r| r.lidar(t, view));

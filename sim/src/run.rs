@@ -5,14 +5,16 @@
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Rotation3, Translation3, Vector3};
-use rand::SeedableRng;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use tracker::follow::Twist;
+use tracker::sensors::CameraIntrinsics;
 
 use crate::camera::{BodyOutline, D435i, Motion, PendingDepth};
 use crate::error::Result;
 use crate::lidar::{Avia, LidarFrame};
+use crate::oracle::OracleTruth;
 use crate::perception::{Image, Perception, Truth};
 use crate::scorer::TrackSample;
 
@@ -103,13 +105,67 @@ pub struct Simulation<'a> {
     /// The sensor head at the start of the current and of the previous step.
     head: Option<(f64, Isometry3<f64>)>,
     perception: Option<Perception>,
-    /// The D435i and the drone's outline (its true image box), when the tracker runs.
-    camera: Option<(D435i, BodyOutline)>,
+    /// The D435i and the outlines of what the oracle boxes, when the tracker runs.
+    camera: Option<(D435i, Outlines)>,
     recorder: Option<Box<dyn Recorder + 'a>>,
     stages: Stages,
     stats: Stats,
     trace: Vec<Sample>,
     notices: Vec<String>,
+}
+
+/// The outlines whose image boxes the oracle is told: the drone's, and those of the scene things
+/// it mistakes for one (`detector.oracle.false_positive_geoms` and `_clutter`).
+struct Outlines {
+    drone: BodyOutline,
+    anchors: Vec<BodyOutline>,
+}
+
+impl Outlines {
+    fn new(sc: &Scenario, world: &World) -> Result<Outlines> {
+        let o = &sc.cfg.detector.oracle;
+        let mut anchors = Vec::new();
+        if sc.cfg.detector.kind == crate::detector::DetectorKind::Oracle {
+            for name in &o.false_positive_geoms {
+                let g = world
+                    .geom_named(name)
+                    .map_err(|e| sc.err("detector.oracle.false_positive_geoms", e.to_string()))?;
+                anchors.push(BodyOutline::of_geoms(world, [g]));
+            }
+            let mut clutter = world.clutter_geoms();
+            if clutter.len() < o.false_positive_clutter {
+                return Err(sc.err(
+                    "detector.oracle.false_positive_clutter",
+                    format!(
+                        "expected at most the scene's {} things of a drone's size, found {}",
+                        clutter.len(),
+                        o.false_positive_clutter
+                    ),
+                ));
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(sc.cfg.seed ^ 0xC1_7770);
+            for _ in 0..o.false_positive_clutter {
+                let g = clutter.swap_remove(rng.random_range(0..clutter.len()));
+                anchors.push(BodyOutline::of_geoms(world, [g]));
+            }
+        }
+        Ok(Outlines { drone: BodyOutline::new(world, world.uav_body()), anchors })
+    }
+
+    /// The oracle's truth of an image from the camera at `cam` whose true camera z is `z`.
+    fn truth(
+        &self,
+        world: &World,
+        k: &CameraIntrinsics,
+        cam: &Isometry3<f64>,
+        z: &[f32],
+    ) -> OracleTruth {
+        let range = (world.uav_state().p_world - cam.translation.vector).norm();
+        OracleTruth {
+            drone: self.drone.image_box(world, k, cam).map(|b| (b, range)),
+            anchors: self.anchors.iter().filter_map(|a| a.visible_box(world, k, cam, z)).collect(),
+        }
+    }
 }
 
 /// What a step commanded, and the states it commanded from.
@@ -159,7 +215,7 @@ impl<'a> Simulation<'a> {
         let (perception, camera) = if cfg.perception.enabled {
             let camera = (
                 D435i::new(&world, cfg.camera.clone(), cfg.seed ^ 0xD435)?,
-                BodyOutline::new(&world, world.uav_body()),
+                Outlines::new(sc, &world)?,
             );
             (Some(Perception::new(sc.perception_setup()?, world.sensor_mounts()?)), Some(camera))
         } else {
@@ -293,7 +349,6 @@ impl<'a> Simulation<'a> {
             // A recording shows the whole depth image; otherwise stereo depth waits for the box.
             let recording = self.recorder.is_some();
             let mut capture = || {
-                let truth_box = outline.image_box(world, &k, &cam);
                 let (camera_v, camera_w) = match cam_then {
                     Some((t_prev, then)) if t > t_prev => (
                         (cam.translation.vector - then.translation.vector) / (t - t_prev),
@@ -307,13 +362,14 @@ impl<'a> Simulation<'a> {
                     drone: world.uav_state(),
                     drone_radius_m: DRONE_RADIUS_M,
                 };
-                let (color, _, depth) = camera.capture_deferred(world, t, &cam, Some(&motion))?;
+                let (color, z, depth) = camera.capture_deferred(world, t, &cam, Some(&motion))?;
+                let truth = outline.truth(world, &k, &cam, &z);
                 let depth = if recording {
                     PendingDepth::Ready(camera.resolve(depth, &camera.full_frame())?)
                 } else {
                     depth
                 };
-                Ok(Image { color, depth, truth_box })
+                Ok(Image { color, depth, truth })
             };
             p.sense(t, &cam, &mut capture, self.recorder.as_deref_mut())?;
             return Ok(from.elapsed());

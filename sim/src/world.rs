@@ -506,6 +506,27 @@ impl World {
         self.set_mocap_pose(self.head_mocap, p, q);
     }
 
+    /// The geom named `name`.
+    pub fn geom_named(&self, name: &str) -> Result<usize> {
+        self.model().name_to_id(MjtObjBase::mjOBJ_GEOM, name).ok_or_else(|| Error::Model {
+            file: self.file.clone(),
+            msg: format!("the scene has no geom named `{name}`"),
+        })
+    }
+
+    /// The static geoms the sensors see of a drone's size: a bounding radius of 0.08 to 0.35 m
+    /// (clutter a detector may mistake for one), by index.
+    pub fn clutter_geoms(&self) -> Vec<usize> {
+        let m = self.model();
+        self.sensed_geoms()
+            .into_iter()
+            .filter(|&g| {
+                self.is_static_body(self.geom_body(g))
+                    && (0.08..=0.35).contains(&m.geom_rbound()[g])
+            })
+            .collect()
+    }
+
     pub fn has_body(&self, name: &str) -> bool {
         self.model().name_to_id(MjtObjBase::mjOBJ_BODY, name).is_some()
     }

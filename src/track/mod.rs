@@ -129,7 +129,7 @@ struct Replayer<'a> {
     fusion: Fusion,
     scorer: TrackerScorer,
     /// The learned detector's boxes with their images' stamps (ns), due at a log time (ns).
-    boxes: BoxDelivery<(i64, Detection)>,
+    boxes: BoxDelivery<(i64, Vec<Detection>)>,
     /// The depth images of the last two seconds, by stamp (ns).
     depth: VecDeque<(i64, DepthImage)>,
     /// The learned detector, when the bag has no boxes.
@@ -227,9 +227,10 @@ impl<'a> Replayer<'a> {
     /// A gated box of the image stamped `stamp_ns` to the tracker, with the depth image nearest
     /// that stamp (aligned depth may be stamped by the depth sensor, a few ms off the colour
     /// frame).
-    fn hand_over(&mut self, stamp_ns: i64, d: Detection) -> Result<(), CliError> {
+    fn hand_over(&mut self, stamp_ns: i64, ds: &[Detection]) -> Result<(), CliError> {
         let depth = || Ok(nearest(&self.depth, stamp_ns, DEPTH_MATCH_NS).cloned());
-        self.boxes.hand_over(&mut self.fusion, &mut self.scorer, d.bbox, to_s(stamp_ns), depth)?;
+        let boxes: Vec<BBox> = ds.iter().map(|d| d.bbox).collect();
+        self.boxes.hand_over(&mut self.fusion, &mut self.scorer, &boxes, to_s(stamp_ns), depth)?;
         Ok(())
     }
 
@@ -256,25 +257,27 @@ impl<'a> Replayer<'a> {
             self.depth.push_back((stamp, d));
         } else if topic == t.detections && self.present.boxes {
             let a: ros2::Detection2DArray = bag.decode(m)?;
-            if let Some(d) = gate(&detections(&a), self.confidence_gate) {
-                self.hand_over(a.header.stamp.ns(), d)?;
+            let ds = gate(&detections(&a), self.confidence_gate);
+            if !ds.is_empty() {
+                self.hand_over(a.header.stamp.ns(), &ds)?;
             }
         } else if topic == t.color && !self.present.boxes && m.log_time >= self.next_image_ns {
             let image: ros2::Image = bag.decode(m)?;
             let img = color_image(&image).map_err(at)?;
             let yolo = self.detector.as_mut().expect("made when no boxes are recorded");
-            if let Some(d) = gate(&yolo.detect(&img), self.confidence_gate) {
+            let ds = gate(&yolo.detect(&img), self.confidence_gate);
+            if !ds.is_empty() {
                 let due = m.log_time + tracker::stamp::to_ns(self.cfg.detector.latency_s) as u64;
                 let stamp = image.header.stamp.ns();
-                self.boxes.schedule(due as f64, to_s(stamp), (stamp, d));
+                self.boxes.schedule(due as f64, to_s(stamp), (stamp, ds));
             }
             if self.cfg.detector.rate_hz > 0.0 {
                 self.next_image_ns = m.log_time + (1e9 / self.cfg.detector.rate_hz) as u64;
             }
         } else if topic == t.lidar {
             while let Some(due) = self.boxes.next_due(m.log_time as f64) {
-                let (stamp, d) = due.item;
-                self.hand_over(stamp, d)?;
+                let (stamp, ds) = due.item;
+                self.hand_over(stamp, &ds)?;
             }
             let c = cloud(&bag.decode(m)?, 1.0 / self.lidar_hz).map_err(at)?;
             let est = self.fusion.on_lidar(&c);

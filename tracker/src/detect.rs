@@ -69,14 +69,18 @@ pub trait Detector {
     fn detect(&mut self, image: &crate::sensors::ColorImage) -> Vec<Detection>;
 }
 
-/// The paper's gate: the most confident UAV box above the threshold (paper 0.9, code 0.93),
-/// its corners on the grid a recorded detection keeps exactly (`BBox::on_grid`).
-pub fn gate(detections: &[Detection], min_confidence: f64) -> Option<Detection> {
-    detections
+/// The paper's gate: the UAV boxes above the threshold (paper 0.9, code 0.93), the most
+/// confident first, their corners on the grid a recorded detection keeps exactly
+/// (`BBox::on_grid`). The paper's tracker takes the first alone (`tracker.boxes`).
+pub fn gate(detections: &[Detection], min_confidence: f64) -> Vec<Detection> {
+    let mut kept: Vec<Detection> = detections
         .iter()
         .filter(|d| d.class == Class::Uav && d.confidence > min_confidence)
-        .max_by(|a, b| a.confidence.total_cmp(&b.confidence))
         .map(|d| Detection { bbox: d.bbox.on_grid(), ..*d })
+        .collect();
+    // Stable: boxes of equal confidence keep the detector's order.
+    kept.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+    kept
 }
 
 #[cfg(test)]
@@ -88,15 +92,16 @@ mod tests {
     }
 
     #[test]
-    fn the_gate_keeps_the_most_confident_uav_above_the_threshold() {
+    fn the_gate_keeps_the_uavs_above_the_threshold_most_confident_first() {
         let d = [
             det(Class::Uav, 0.95, 0.0),
             det(Class::Ball, 0.99, 50.0),
             det(Class::Uav, 0.97, 100.0),
             det(Class::Uav, 0.5, 200.0),
         ];
-        assert_eq!(gate(&d, 0.93).unwrap().bbox.u0, 100.0);
-        assert!(gate(&d, 0.98).is_none(), "the ball does not count");
+        let u0: Vec<f64> = gate(&d, 0.93).iter().map(|d| d.bbox.u0).collect();
+        assert_eq!(u0, [100.0, 0.0]);
+        assert!(gate(&d, 0.98).is_empty(), "the ball does not count");
     }
 
     #[test]
@@ -110,7 +115,7 @@ mod tests {
             assert_eq!(BBox::from_center_size(cu, cv, g.width(), g.height()), g);
             assert!((g.u0 - b.u0).abs() <= 1.0 / 512.0 && g.on_grid() == g);
         }
-        assert!(gate(&[], 0.9).is_none());
+        assert!(gate(&[], 0.9).is_empty());
     }
 
     #[test]

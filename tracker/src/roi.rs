@@ -307,6 +307,78 @@ pub fn depth_from_lidar(
     foreground_mean(&mut z, |_| cfg.depth_gap_m, cfg.min_lidar_points, cfg.outlier_mads)
 }
 
+/// Whether the surface an ROI's depth `z` came from reaches past the box all round: in a band
+/// about the box (a quarter of its size wide, 3 px at least), on at least three of its four sides
+/// most of the depth image's pixels (or, without it, of the LiDAR points, camera frame) with a
+/// depth lie within the foreground gap of `z` (two samples a side at least). A drone is smaller
+/// than its box's surroundings, and past its outline lies the background, farther; a car or a
+/// wall in front of it fills the band at its own depth. Three sides, not four: the occluder's
+/// edge may cross one; not two: a drone that moved since its late box reaches past one or two.
+pub fn surface_beyond_box(
+    b: &BBox,
+    z: f64,
+    cfg: &RoiConfig,
+    k: &CameraIntrinsics,
+    points_cam: Option<&[Point3<f64>]>,
+    depth: Option<&DepthImage>,
+) -> bool {
+    let (du, dv) = ((b.width() / 4.0).max(3.0), (b.height() / 4.0).max(3.0));
+    let outer = BBox { u0: b.u0 - du, v0: b.v0 - dv, u1: b.u1 + du, v1: b.v1 + dv };
+    // The band's side a pixel is on (left, right, top, bottom), if any.
+    let side = |u: f64, v: f64| {
+        if u < outer.u0 || u > outer.u1 || v < outer.v0 || v > outer.v1 {
+            None
+        } else if u < b.u0 {
+            Some(0)
+        } else if u > b.u1 {
+            Some(1)
+        } else if v < b.v0 {
+            Some(2)
+        } else if v > b.v1 {
+            Some(3)
+        } else {
+            None
+        }
+    };
+    // Per side: samples at the ROI's depth, and samples with a depth.
+    let mut sides = [(0usize, 0usize); 4];
+    let mut count = |s: Option<usize>, same: bool| {
+        if let Some(s) = s {
+            sides[s].0 += usize::from(same);
+            sides[s].1 += 1;
+        }
+    };
+    match depth {
+        Some(d) => {
+            let gap = cfg.image_depth_gap(z);
+            let (u0, v0) = (outer.u0.max(0.0) as u32, outer.v0.max(0.0) as u32);
+            let (u1, v1) = (
+                (outer.u1.max(0.0) as u32).min(d.width - 1),
+                (outer.v1.max(0.0) as u32).min(d.height - 1),
+            );
+            // Every pixel of a small band, a grid of about 2 000 of a large one.
+            let area = (u1.saturating_sub(u0) + 1) * (v1.saturating_sub(v0) + 1);
+            let step = (area as f64 / 2000.0).sqrt().max(1.0) as usize;
+            for v in (v0..=v1).step_by(step) {
+                for u in (u0..=u1).step_by(step) {
+                    let mm = d.at(u, v);
+                    if mm > 0 {
+                        count(side(u as f64, v as f64), (mm as f64 / 1000.0 - z).abs() <= gap);
+                    }
+                }
+            }
+        }
+        None => {
+            for p in points_cam.into_iter().flatten() {
+                if let Some(uv) = k.project(p) {
+                    count(side(uv.x, uv.y), (p.z - z).abs() <= cfg.depth_gap_m);
+                }
+            }
+        }
+    }
+    sides.iter().filter(|&&(same, n)| n >= 2 && 2 * same > n).count() >= 3
+}
+
 /// The measurement for a box: LiDAR first, the depth image when LiDAR has too few points.
 pub fn measure(
     b: &BBox,
@@ -354,6 +426,35 @@ mod tests {
 
     fn k() -> CameraIntrinsics {
         CameraIntrinsics::D435I_640X480
+    }
+
+    /// A box on a drone with the wall 1 m behind it: its surroundings are farther. The same box
+    /// on a car in front of the drone: the car fills them at its own depth.
+    #[test]
+    fn a_surface_that_fills_the_band_round_the_box_is_not_a_drone() {
+        let k = k();
+        let b = BBox { u0: 300.0, v0: 220.0, u1: 340.0, v1: 235.0 };
+        let cfg = RoiConfig::default();
+        let image = |mm: u16| DepthImage {
+            stamp_s: 0.0,
+            width: 640,
+            height: 480,
+            depth_mm: vec![mm; 640 * 480],
+        };
+        assert!(!surface_beyond_box(&b, 5.0, &cfg, &k, None, Some(&image(6000))));
+        assert!(surface_beyond_box(&b, 5.0, &cfg, &k, None, Some(&image(5020))));
+        // Without a depth image, the LiDAR's points in the band.
+        let ring: Vec<Point3<f64>> = (0..40)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 40.0;
+                k.back_project(320.0 + 26.0 * a.cos(), 227.5 + 10.0 * a.sin(), 5.01)
+            })
+            .collect();
+        assert!(surface_beyond_box(&b, 5.0, &cfg, &k, Some(&ring), None));
+        assert!(!surface_beyond_box(&b, 4.0, &cfg, &k, Some(&ring), None));
+        let right: Vec<Point3<f64>> =
+            ring.iter().copied().filter(|p| k.project(p).unwrap().x > b.u1).collect();
+        assert!(!surface_beyond_box(&b, 5.0, &cfg, &k, Some(&right), None), "past one side only");
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //! frames while the track was elsewhere. The drone is what is not in it, so a cluster or an ROI
 //! sample in a static voxel is the wall, the floor or a tree behind the drone, never the drone.
 //! - A voxel counts a frame once, whatever the number of its points.
-//! - Points near the track (within `clear_m` of the estimate) are not counted: the drone's own
-//!   returns never make their voxels static, however long it hovers.
+//! - Points near the track (within `clear_m` of the estimate, or of a rival's: fusion/rivals.rs)
+//!   are not counted: the drone's own returns never make their voxels static, however long it
+//!   hovers, nor do a rival drone's while the track is elsewhere.
 //! - Nothing is counted while searching: without a track the drone could be anywhere. While
 //!   tracking, only the returns the tracker looks at (near the prediction, `look_radius_m`) are
 //!   counted: the map is asked about nowhere else.
@@ -228,13 +229,14 @@ impl StaticMap {
     }
 
     /// Counts one frame's world points (with their places from `classify`, made before this
-    /// frame changed the map) at time `t_s`, except those within `clear_m` of the track; forgets
+    /// frame changed the map) at time `t_s`, except those within `clear_m` of what is tracked
+    /// (the track's estimate, and its rivals'); forgets
     /// the voxels far from the sensor or long without a return now and then.
     pub fn observe(
         &mut self,
         points: &[Point3<f64>],
         places: &[Place],
-        track: &Point3<f64>,
+        tracked: &[Point3<f64>],
         sensor: &Point3<f64>,
         t_s: f64,
     ) {
@@ -244,7 +246,7 @@ impl StaticMap {
         let clear2 = self.cfg.clear_m * self.cfg.clear_m;
         let mut recent = Recent::new();
         for (p, place) in points.iter().zip(places) {
-            if (p - track).norm_squared() < clear2 {
+            if tracked.iter().any(|q| (p - q).norm_squared() < clear2) {
                 continue;
             }
             let block = if place.block != NO_BLOCK {
@@ -328,7 +330,7 @@ mod tests {
             m.observe(
                 &frame,
                 &m.classify(&frame, 0.0).0,
-                &drone,
+                &[drone],
                 &Point3::origin(),
                 f as f64 * 0.02,
             );
@@ -342,7 +344,7 @@ mod tests {
             young.observe(
                 &wall(5.0),
                 &young.classify(&wall(5.0), 0.0).0,
-                &drone,
+                &[drone],
                 &Point3::origin(),
                 f as f64 * 0.02,
             );
@@ -371,7 +373,7 @@ mod tests {
             m.observe(
                 &wall(5.0),
                 &m.classify(&wall(5.0), 0.0).0,
-                &Point3::new(0.0, 0.0, -9.0),
+                &[Point3::new(0.0, 0.0, -9.0)],
                 &Point3::origin(),
                 f as f64 * 0.01,
             );
@@ -381,7 +383,7 @@ mod tests {
             m.observe(
                 &[],
                 &[],
-                &Point3::origin(),
+                &[Point3::origin()],
                 &Point3::new(100.0, 0.0, 0.0),
                 2.56 + f as f64 * 0.01,
             );
@@ -400,7 +402,13 @@ mod tests {
         let at = |f: u32| 5.0 - f as f64 / 3000.0;
         for f in 0..3000 {
             let frame = wall(at(f));
-            m.observe(&frame, &m.classify(&frame, 0.0).0, &far, &Point3::origin(), f as f64 * 0.02);
+            m.observe(
+                &frame,
+                &m.classify(&frame, 0.0).0,
+                &[far],
+                &Point3::origin(),
+                f as f64 * 0.02,
+            );
         }
         let now = 60.0;
         assert!(
@@ -415,7 +423,7 @@ mod tests {
         }
         // Seen again after that long, a voxel needs its frames again.
         let back = wall(5.0);
-        m.observe(&back, &m.classify(&back, 0.0).0, &far, &Point3::origin(), now);
+        m.observe(&back, &m.classify(&back, 0.0).0, &[far], &Point3::origin(), now);
         assert!(!m.is_static(&Point3::new(5.0, 0.7, 1.5), now + 0.02));
     }
 }

@@ -48,6 +48,28 @@ pub enum Frame {
     World,
 }
 
+/// Which of an image's gated boxes the tracker weighs.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    schemars::JsonSchema,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum Boxes {
+    /// Every box: the track takes the one nearest its predicted bearing, the others are rival
+    /// hypotheses (rivals.rs).
+    #[default]
+    All,
+    /// The most confident only, as the paper: one confident false box hides the drone's.
+    MostConfident,
+}
+
 /// The measurement gate: the scenario's `[tracker.gate]`, tagged by `kind`.
 #[derive(
     Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
@@ -257,6 +279,21 @@ pub struct FusionConfig {
     /// A cluster wider than this (its largest distance from its centroid, doubled) is not the
     /// drone, m (default 0.5: the F330's 0.45 m from propeller tip to tip, and a margin).
     pub cluster_max_extent_m: f64,
+    /// Which of an image's gated boxes are weighed: `all` (default) or `most-confident` (the
+    /// paper's).
+    pub boxes: Boxes,
+    /// A track or rival counts as moving once its estimate has been this far from where it
+    /// was, beyond twice its 1σ, m (default 0.15; 0: everything moves, as the paper). Where rivals contest a track,
+    /// or it starts where a thing that never moved was boxed, it is reported only once it
+    /// moves, and a still track yields to a moving rival (rivals.rs): the gated boxes of a static
+    /// thing stay within 5 cm of their first place, a flying drone leaves it within a few boxes.
+    pub still_m: f64,
+    /// Take a box's bearing alone, not its range, when its ROI's range is nearer than the
+    /// prediction's by more than `occlusion_sigmas` of their uncertainty or the box is smaller
+    /// than the airframe at the predicted range (default true; false: the paper, occlusion.rs).
+    pub occlusion: bool,
+    /// (default 3)
+    pub occlusion_sigmas: f64,
     /// Which measurements are taken.
     pub gate: Gate,
     /// The map of static returns (world frame only).
@@ -316,6 +353,10 @@ impl Default for FusionConfig {
             cluster_min_points: 3,
             cluster_max_points: 60,
             cluster_max_extent_m: 0.5,
+            boxes: Boxes::default(),
+            still_m: 0.15,
+            occlusion: true,
+            occlusion_sigmas: 3.0,
             gate: Gate::default(),
             static_map: StaticMapConfig::default(),
             max_failures: 100,
@@ -368,6 +409,18 @@ impl FusionConfig {
             {
                 return Err((key, format!("expected a positive number, found {v}")));
             }
+        }
+        if !(self.still_m.is_finite() && self.still_m >= 0.0) {
+            return Err((
+                "still_m",
+                format!("expected a distance of 0 or more, found {}", self.still_m),
+            ));
+        }
+        if !(self.occlusion_sigmas.is_finite() && self.occlusion_sigmas > 0.0) {
+            return Err((
+                "occlusion_sigmas",
+                format!("expected a positive number, found {}", self.occlusion_sigmas),
+            ));
         }
         if self.look_radius_m <= self.search_radius_m {
             return Err((

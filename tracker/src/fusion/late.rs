@@ -136,6 +136,7 @@ impl Fusion {
             return Late::Refused;
         };
         kf.predict((t - t_before).max(0.0));
+        let m = m.and_then(|m| self.unoccluded(m, b, &kf, t));
         // The cluster of the same instant, to learn its offset from the box.
         let stamp = self.history[nearest].stamp_s;
         let cluster = m
@@ -282,12 +283,7 @@ mod tests {
                 let t = 0.02 * step as f64;
                 if step % 3 == 0 && t >= 0.06 {
                     let image_s = t - 0.06;
-                    let depth = DepthImage {
-                        stamp_s: image_s,
-                        width: 640,
-                        height: 480,
-                        depth_mm: vec![(at(image_s).z * 1000.0).round() as u16; 640 * 480],
-                    };
+                    let depth = depth_of(&k, &at(image_s), image_s);
                     f.on_box(box_around(&k, &at(image_s)), image_s, Some(depth));
                 }
                 let e = f.on_lidar(&frame(t, (step <= 4).then(|| at(t)), 8));

@@ -108,6 +108,8 @@ pub(super) enum Part {
     Range,
     /// Bearing and range both of the image's instant (a depth image's range), taken then.
     AtImage,
+    /// The bearing, its range refused: something hides the drone (occlusion.rs).
+    BearingAlone,
 }
 
 /// The 1σ given to the part of a measurement that is not taken, m: large against any error,
@@ -155,12 +157,12 @@ impl Fusion {
             m.source,
             &m.p_cam,
             &rot,
-            matches!(part, Part::Bearing | Part::AtImage),
+            matches!(part, Part::Bearing | Part::BearingAlone | Part::AtImage),
         );
         let ray = rot * m.p_cam.coords.normalize();
-        if matches!(part, Part::Bearing | Part::Range) {
+        if matches!(part, Part::Bearing | Part::BearingAlone | Part::Range) {
             let along = ray * ray.transpose();
-            let untaken = if part == Part::Bearing { along } else { Matrix3::identity() - along };
+            let untaken = if part == Part::Range { Matrix3::identity() - along } else { along };
             r += untaken * (UNTAKEN_M * UNTAKEN_M);
         }
         Taken { m, z, r, ray }
@@ -346,7 +348,7 @@ mod tests {
     use super::super::testing::*;
     use super::super::*;
     use super::*;
-    use crate::sensors::{CameraIntrinsics, DepthImage};
+    use crate::sensors::CameraIntrinsics;
     use crate::static_map::StaticMapConfig;
     use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -450,8 +452,7 @@ mod tests {
             f.on_lidar(&frame(0.02, Some(Point3::new(2.0, 0.0, 3.0)), 8)).step,
             Step::Predicted
         );
-        let depth =
-            DepthImage { stamp_s: 0.03, width: 640, height: 480, depth_mm: vec![3000; 640 * 480] };
+        let depth = depth_of(&k, &target, 0.03);
         f.on_box(box_around(&k, &target), 0.03, Some(depth.clone()));
         assert_eq!(f.on_lidar(&frame(0.04, None, 0)).step, Step::Updated(Source::DepthImage));
         // Camera-only never initialises from LiDAR and never clusters.

@@ -47,13 +47,16 @@
 //! - a new track is tentative, filtered but not reported, until `confirm_boxes` boxes have been
 //!   taken into it: one false box on a trunk starts a track the other rules drop only later.
 
+mod associate;
 mod config;
 mod late;
 mod measure;
+mod occlusion;
+mod rivals;
 #[cfg(test)]
 mod testing;
 
-pub use config::{Frame, FusionConfig, Gate, MeasurementNoise, Mode};
+pub use config::{Boxes, Frame, FusionConfig, Gate, MeasurementNoise, Mode};
 
 use std::collections::VecDeque;
 
@@ -61,6 +64,7 @@ use nalgebra::{IsometryMatrix3, Matrix3, Point3, Vector3};
 
 use late::{ClusterOffset, HISTORY_S, Record};
 use measure::{Part, PendingBox, Taken};
+use rivals::{Motion, Rival};
 
 use crate::detect::BBox;
 use crate::kalman::KalmanFilter;
@@ -148,6 +152,16 @@ pub struct Fusion {
     cluster_offset: Option<ClusterOffset>,
     /// The LiDAR's blind zone, m: a drone nearer returns nothing.
     lidar_blind_m: f64,
+    /// Whether the track has moved `still_m` (rivals.rs), and whether it is reported.
+    motion: Option<Motion>,
+    confirmed: bool,
+    /// Whether rivals contested the track before it was confirmed: it must move to be.
+    contested: bool,
+    /// The hypotheses of the boxes the track did not take, and this frame's such boxes.
+    rivals: Vec<Rival>,
+    rival_boxes: Vec<PendingBox>,
+    /// Where things that never moved were tracked (filter frame).
+    still_places: Vec<Vector3<f64>>,
 }
 
 /// A LiDAR frame is de-skewed in this many slices of time, each with its own sensor pose.
@@ -188,6 +202,12 @@ impl Fusion {
             unseen_since: None,
             boxes_taken: 0,
             lidar_blind_m: AVIA_BLIND_ZONE_M,
+            motion: None,
+            confirmed: false,
+            contested: false,
+            rivals: Vec::new(),
+            rival_boxes: Vec::new(),
+            still_places: Vec::new(),
         }
     }
 
@@ -219,11 +239,42 @@ impl Fusion {
         }
     }
 
-    /// A gated box for the image taken at `image_stamp_s`, with the depth image aligned to it.
-    pub fn on_box(&mut self, bbox: BBox, image_stamp_s: f64, depth: Option<DepthImage>) {
+    /// An image's gated boxes, the most confident first, for the image taken at
+    /// `image_stamp_s`, with the depth image aligned to it. The track takes the box at its
+    /// predicted bearing (searching, the most confident); the rest go to the rivals
+    /// (`boxes = "all"`) or are dropped (`most-confident`).
+    pub fn on_boxes(&mut self, boxes: &[BBox], image_stamp_s: f64, depth: Option<DepthImage>) {
         let depth = depth.filter(|_| self.cfg.mode != Mode::LidarOnly);
+        let boxes = match self.cfg.boxes {
+            Boxes::All => boxes,
+            Boxes::MostConfident => &boxes[..boxes.len().min(1)],
+        };
+        let Some(first) = boxes.first() else { return };
+        let (chosen, mut bbox) = (0, *first);
+        let chosen = match &self.kf {
+            Some(kf) if boxes.len() > 1 => self.track_box(kf, boxes, image_stamp_s),
+            _ => chosen,
+        };
+        for (i, b) in boxes.iter().enumerate() {
+            if i == chosen {
+                bbox = *b;
+            } else {
+                let part = Part::Whole;
+                self.rival_boxes.push(PendingBox {
+                    image_stamp_s,
+                    bbox: *b,
+                    depth: depth.clone(),
+                    part,
+                });
+            }
+        }
         let b = PendingBox { image_stamp_s, bbox, depth, part: Part::Whole };
         self.pending = if self.cfg.latency_aware { self.late_box(b) } else { Some(b) };
+    }
+
+    /// One gated box (`on_boxes` with one).
+    pub fn on_box(&mut self, bbox: BBox, image_stamp_s: f64, depth: Option<DepthImage>) {
+        self.on_boxes(&[bbox], image_stamp_s, depth);
     }
 
     /// Indices into the last LiDAR frame of the cluster the filter took, if it took one.
@@ -243,10 +294,11 @@ impl Fusion {
             // A track starts from the box's ROI seen from the camera as it was when the image was
             // taken: seen from where it is now, a turning camera puts the ROI beside the drone's
             // returns (at 1 rad/s and 0.1 s latency, by about a box's width at 4 m).
-            return match fresh
-                .and_then(|b| self.box_measurement(b, points, b.image_stamp_s, None))
-                .filter(|t| self.strict(&t.m))
-            {
+            return match fresh.and_then(|b| {
+                self.box_measurement(b, points, b.image_stamp_s, None)
+                    .filter(|t| self.strict(&t.m))
+                    .filter(|t| !self.beyond_box(t, b, points, b.image_stamp_s))
+            }) {
                 Some(t) => {
                     self.kf = Some(KalmanFilter::new(
                         &t.z,
@@ -257,6 +309,9 @@ impl Fusion {
                     self.failures = 0;
                     self.last_box_s = stamp_s;
                     self.boxes_taken = 1;
+                    self.motion = Some(Motion::new(t.z, stamp_s));
+                    self.contested = self.contested_at(&t.z);
+                    self.confirm();
                     (Step::Initialised(t.m.source), Some(t))
                 }
                 None => (Step::Searching, None),
@@ -267,6 +322,7 @@ impl Fusion {
         let mut taken = fresh
             .and_then(|b| {
                 self.box_measurement(b, points, stamp_s, Some(prediction))
+                    .and_then(|t| self.unoccluded(t, b, &kf, stamp_s))
                     .map(|t| self.lagged(t, &b.bbox, &kf, b.image_stamp_s, stamp_s))
             })
             .filter(|t| self.gated(&kf, t));
@@ -316,10 +372,22 @@ impl Fusion {
             self.out_of_view_since = None;
             self.unseen_since = None;
             self.last_cluster.clear();
+            (self.motion, self.confirmed, self.contested) = (None, false, false);
             return (Step::Lost, None);
         }
+        if let Some(m) = self.motion.as_mut() {
+            m.observe(&kf, stamp_s, self.cfg.still_m);
+        }
         self.kf = Some(kf);
+        self.confirm();
         (step, taken)
+    }
+
+    /// The track is reported once `confirm_boxes` boxes have been taken into it and, where it
+    /// was contested (rivals.rs), once it has moved.
+    fn confirm(&mut self) {
+        let moved = self.cfg.still_m == 0.0 || self.motion.is_some_and(|m| m.moved);
+        self.confirmed |= self.boxes_taken >= self.cfg.confirm_boxes && (!self.contested || moved);
     }
 
     /// Whether the LiDAR should have returns from a predicted drone (beyond its blind zone) but
@@ -392,10 +460,12 @@ impl Fusion {
         // places in the frame); searching, the whole frame. Only the mean is needed here: the
         // filter itself is predicted in `advance`.
         let dt = (stamp - self.last_stamp).max(0.0);
-        let near =
-            self.kf.as_ref().filter(|_| self.cfg.look_radius_m.is_finite()).map(|kf| {
-                (Point3::from(kf.position() + kf.velocity() * dt), self.cfg.look_radius_m)
-            });
+        // A rival's box is measured anywhere in the frame.
+        let near = self
+            .kf
+            .as_ref()
+            .filter(|_| self.cfg.look_radius_m.is_finite() && self.rival_boxes.is_empty())
+            .map(|kf| (Point3::from(kf.position() + kf.velocity() * dt), self.cfg.look_radius_m));
         let (index, all) = self.frame_points(cloud, near);
         // With a static map, the admissible points and where each stands in the frame; without
         // one, the frame as it is.
@@ -406,6 +476,8 @@ impl Fusion {
         let fresh = self.pending.take();
         let before = self.kf.clone().map(|k| (self.last_stamp, k));
         let (step, taken) = self.advance(stamp, points, fresh.as_ref());
+        self.step_rivals(stamp, points);
+        let step = self.yield_to_rival(stamp).unwrap_or(step);
         self.last_stamp = stamp;
         // The cluster's members as places in the frame: through the map's kept points, then the
         // returns looked at.
@@ -421,13 +493,11 @@ impl Fusion {
         if let (Some(map), Some(places), Some(kf), Some(sensor)) =
             (self.map.as_mut(), places.as_ref(), self.kf.as_ref(), self.poses.at(stamp))
         {
-            map.observe(
-                &all,
-                places,
-                &Point3::from(kf.position()),
-                &Point3::from(sensor.translation.vector),
-                stamp,
-            );
+            let tracked: Vec<Point3<f64>> = std::iter::once(kf.position())
+                .chain(self.rivals.iter().map(|r| r.position()))
+                .map(Point3::from)
+                .collect();
+            map.observe(&all, places, &tracked, &Point3::from(sensor.translation.vector), stamp);
         }
         if self.cfg.latency_aware {
             self.remember(Record {
@@ -442,7 +512,7 @@ impl Fusion {
 
     fn estimate(&self, stamp_s: f64, step: Step, measurement: Option<Measurement>) -> Estimate {
         let pose = self.t_f_cam(stamp_s);
-        let kf = self.kf.as_ref().filter(|_| self.boxes_taken >= self.cfg.confirm_boxes);
+        let kf = self.kf.as_ref().filter(|_| self.confirmed);
         let step = if self.kf.is_some() && kf.is_none() && !matches!(step, Step::Initialised(_)) {
             Step::Tentative
         } else {

@@ -3,7 +3,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, UnitQuaternion, Vector3};
 
 use super::FusionConfig;
 use crate::detect::BBox;
-use crate::sensors::{CameraIntrinsics, LidarPoint, PointCloud, RigidTransform};
+use crate::sensors::{CameraIntrinsics, DepthImage, LidarPoint, PointCloud, RigidTransform};
 
 /// The camera frame equals the LiDAR frame rotated as on the rig (LiDAR x → camera z).
 pub fn t_cam_lidar() -> RigidTransform {
@@ -59,4 +59,16 @@ pub fn wall_behind(stamp: f64, drone: Option<Point3<f64>>) -> PointCloud {
     );
     c.points.extend(frame(stamp, drone, 8).points);
     c
+}
+
+/// A depth image of a drone at `p` (camera frame) before a wall 4 m behind it: its box (as
+/// `box_around` makes it) at the drone's depth, the rest at the wall's.
+pub fn depth_of(k: &CameraIntrinsics, p: &Point3<f64>, stamp_s: f64) -> DepthImage {
+    let b = box_around(k, p);
+    let (drone, wall) = ((p.z * 1000.0).round() as u16, ((p.z + 4.0) * 1000.0).round() as u16);
+    let depth_mm = (0..k.height)
+        .flat_map(|v| (0..k.width).map(move |u| (u as f64, v as f64)))
+        .map(|(u, v)| if u >= b.u0 && u <= b.u1 && v >= b.v0 && v <= b.v1 { drone } else { wall })
+        .collect();
+    DepthImage { stamp_s, width: k.width, height: k.height, depth_mm }
 }
