@@ -9,6 +9,13 @@
 //!   follows a drone flying waypoints around it, so that trunks, crowns and walls stand along the
 //!   line of sight and behind the drone, while the UGV turns after it.
 //!
+//! Every third flight is flown in a procedural scene instead (`tandem scene`), indoors and
+//! outdoors in turn, of a seed never used for training the shipped detector (10 000 on): in a
+//! room, the head in its clear middle and the drone near the walls' furniture and clutter; on
+//! grounds, the Scout-mini at the clear disc's edge facing out, following a drone among the
+//! trees, vehicles, fences and buildings beyond it, which cross the line of sight. The table
+//! names each flight's scene.
+//!
 //! A drawn flight the scene cannot hold (placement, speed), one that comes within 1.2 m of the
 //! hand-held head (inside the Avia's blind zone), or one the drone cannot fly (more than
 //! `FLYABLE_M` off its reference over the run) is drawn again. The table gives per
@@ -20,6 +27,8 @@ use tracker::sensors::CameraIntrinsics;
 use anyhow::Context;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+use sim::procedural::{GROUNDS_CLEAR_M, Layout, ROOM_BAND_M, SceneKind};
 
 use crate::CliError;
 
@@ -51,6 +60,8 @@ pub struct StressArgs {
 #[derive(serde::Serialize)]
 struct FlightResult {
     name: String,
+    /// The scene: a shipped one's file name, or a procedural one's `generated_KIND_SEED`.
+    scene: String,
     sets: Vec<String>,
     rmse_3d_m: Option<f64>,
     p95_error_m: Option<f64>,
@@ -190,6 +201,72 @@ fn outdoor(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
     )
 }
 
+/// An indoor hand-held flight in a generated room of half sizes `half` and height `height`: the
+/// head in the clear middle, the drone near the far walls' furniture.
+fn generated_room(rng: &mut ChaCha8Rng, half: [f64; 2], height: f64) -> (String, Vec<String>) {
+    let r = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    let clear = [half[0] - ROOM_BAND_M, half[1] - ROOM_BAND_M];
+    let head = [r(rng, -clear[0], 0.0), r(rng, -clear[1], clear[1]), r(rng, 1.0, 1.6)];
+    let top = (height - 0.5).min(2.3);
+    // Waypoints 0.4–1.3 m in from the far wall and along the side walls' far half.
+    let pts: Vec<String> = (0..4)
+        .map(|_| {
+            let (x, y) = if rng.random_bool(0.5) {
+                (half[0] - r(rng, 0.4, ROOM_BAND_M), r(rng, -clear[1], clear[1]))
+            } else {
+                let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                (r(rng, 0.0, clear[0]), side * (half[1] - r(rng, 0.4, ROOM_BAND_M)))
+            };
+            arr(&[x, y, r(rng, 0.5, top)])
+        })
+        .collect();
+    let speed = r(rng, 0.5, 3.0);
+    (
+        "indoor-room".into(),
+        vec![
+            format!(
+                "uav.flight={{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.3,loop=true}}",
+                pts.join(",")
+            ),
+            format!("rig.path=[{}]", arr(&head)),
+            "rig.aim=\"drone\"".into(),
+            "rig.speed_mps=0.4".into(),
+            format!("ugv.start={}", arr(&[-clear[0] + 0.5, -clear[1] + 0.5, 0.0])),
+        ],
+    )
+}
+
+/// An outdoor following flight on generated grounds: the Scout-mini 2–5 m inside the clear
+/// disc's edge facing out, the drone 3–8 m ahead of it, among what stands beyond the clear disc.
+fn generated_grounds(rng: &mut ChaCha8Rng) -> (String, Vec<String>) {
+    let r = |rng: &mut ChaCha8Rng, a: f64, b: f64| rng.random_range(a..b);
+    let (bearing, out) = (r(rng, 0.0, std::f64::consts::TAU), GROUNDS_CLEAR_M - r(rng, 2.0, 5.0));
+    let start = [out * bearing.cos(), out * bearing.sin()];
+    let (c, s) = (bearing.cos(), bearing.sin());
+    let pts: Vec<String> = (0..4)
+        .map(|_| {
+            let (ahead, side) = (r(rng, 3.0, 8.0), r(rng, -3.0, 3.0));
+            arr(&[
+                start[0] + ahead * c - side * s,
+                start[1] + ahead * s + side * c,
+                r(rng, 0.5, 2.5),
+            ])
+        })
+        .collect();
+    let speed = r(rng, 0.5, 3.0);
+    (
+        "outdoor-grounds".into(),
+        vec![
+            format!(
+                "uav.flight={{kind=\"waypoints\",points=[{}],speed_mps={speed:.2},hold_s=0.5,loop=true}}",
+                pts.join(",")
+            ),
+            format!("ugv.start={}", arr(&[start[0], start[1], bearing.to_degrees()])),
+            format!("follow.standoff_m={:.1}", r(rng, 3.0, 6.0)),
+        ],
+    )
+}
+
 fn rmse_within(trace: &[sim::scorer::TrackSample], max_range: f64) -> (Option<f64>, usize) {
     let errs: Vec<f64> = trace
         .iter()
@@ -217,12 +294,13 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let mut results = Vec::new();
     for i in a.start..a.start + a.flights {
-        let (name, sets, out, k) = fly(&a, &repo, i)?;
-        let r = flight_result(i, name, sets, &out, &k)?;
+        let (name, scene, sets, out, k) = fly(&a, &repo, i)?;
+        let r = flight_result(i, name, scene, sets, &out, &k)?;
         let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
         eprintln!(
-            "{:<28} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference",
+            "{:<28} {:<24} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference",
             r.name,
+            r.scene,
             f(r.rmse_3d_m),
             f(r.p95_error_m),
             r.false_lock_fraction,
@@ -251,24 +329,53 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
 }
 
 /// Flight `i` of the suite: drawn (again, until the drone can fly it and the scene hold it) and
-/// run; its name, the keys it set, the run and the camera's intrinsics.
+/// run; its name, its scene, the keys it set, the run and the camera's intrinsics.
 fn fly(
     a: &StressArgs,
     repo: &Path,
     i: usize,
-) -> Result<(String, Vec<String>, sim::run::RunOutput, CameraIntrinsics), CliError> {
+) -> Result<(String, String, Vec<String>, sim::run::RunOutput, CameraIntrinsics), CliError> {
     let mut rng =
         ChaCha8Rng::seed_from_u64(a.seed.wrapping_mul(0x9E37_79B9).wrapping_add(i as u64));
-    let indoor_flight = i.is_multiple_of(2);
+    // Every third flight in a generated scene, indoors and outdoors in turn.
+    let generated = i % 3 == 2;
+    let indoor_flight = if generated { (i / 3).is_multiple_of(2) } else { i.is_multiple_of(2) };
     let base = repo.join(if indoor_flight {
         "scenes/indoor_tracking.toml"
     } else {
         "scenes/outdoor_follow.toml"
     });
+    let scene = generated.then(|| {
+        let kind = if indoor_flight { SceneKind::Indoor } else { SceneKind::Outdoor };
+        sim::procedural::generate(
+            kind,
+            10_000 + a.seed * 100 + i as u64,
+            &repo.join("scenes/models"),
+        )
+    });
+    let scene_file = match &scene {
+        Some(s) => {
+            let dir = std::env::temp_dir().join(format!("tandem-stress-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+            let file = dir.join(format!("{}.xml", s.name));
+            std::fs::write(&file, &s.mjcf)
+                .with_context(|| format!("writing {}", file.display()))?;
+            Some(file)
+        }
+        None => None,
+    };
     let mut attempt = 0;
     loop {
         attempt += 1;
-        let (name, drawn) = if indoor_flight { indoor(&mut rng) } else { outdoor(&mut rng) };
+        let (name, mut drawn) = match scene.as_ref().map(|s| s.layout) {
+            Some(Layout::Room { half, height_m }) => generated_room(&mut rng, half, height_m),
+            Some(Layout::Grounds) => generated_grounds(&mut rng),
+            None if indoor_flight => indoor(&mut rng),
+            None => outdoor(&mut rng),
+        };
+        if let Some(f) = &scene_file {
+            drawn.push(format!("scene={:?}", f.display().to_string()));
+        }
         let mut sets = drawn.clone();
         sets.extend([
             format!("duration_s={}", a.duration_s),
@@ -293,7 +400,17 @@ fn fly(
             // or strikes the wall: a tight figure-eight at 2.5 m/s) is outside what the
             // suite stands for, drones flying at up to 3 m/s: draw another.
             Ok(out) if out.score.uav.reference_rmse_m > FLYABLE_M && attempt < 50 => continue,
-            Ok(out) => return Ok((name, drawn, out, sc.cfg.camera.intrinsics)),
+            Ok(out) => {
+                let scene = scene.as_ref().map_or_else(
+                    || {
+                        sc.scene_path()
+                            .file_stem()
+                            .map_or(String::new(), |n| n.to_string_lossy().into())
+                    },
+                    |s| s.name.clone(),
+                );
+                return Ok((name, scene, drawn, out, sc.cfg.camera.intrinsics));
+            }
             // A flight the scene cannot hold: draw another.
             Err(e) if e.is_bad_input() && attempt < 50 => continue,
             Err(e) => {
@@ -309,6 +426,7 @@ fn fly(
 fn flight_result(
     i: usize,
     name: String,
+    scene: String,
     sets: Vec<String>,
     out: &sim::run::RunOutput,
     k: &CameraIntrinsics,
@@ -325,6 +443,7 @@ fn flight_result(
         / since_lock.len().max(1) as f64;
     Ok(FlightResult {
         name: format!("{i:02} {name}"),
+        scene,
         sets,
         rmse_3d_m: t.rmse_3d_m,
         p95_error_m: t.p95_error_m,
