@@ -10,7 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 out=${1:-runs/performance}
 tandem=${TANDEM:-./target/release/tandem}
-mkdir -p "$out"
+mkdir -p "$out" "$out/scenes"
 cold() { MESA_SHADER_CACHE_DIR=$(mktemp -d) "$@"; }
 want() { [ -z "${AREAS:-}" ] || [[ " $AREAS " == *" $1 "* ]]; }
 timed() { /usr/bin/env time -f "%e %M" -o "$1" "${@:2}"; }
@@ -62,6 +62,19 @@ if want detector; then
   "$tandem" dataset --out "$out/heldout" --n 2000 --seed 101 --scene scenes/indoor_vicon.xml \
     --scene scenes/outdoor_field.xml --scene scenes/warehouse.xml --scene scenes/courtyard.xml > /dev/null 2>&1
   "$tandem" eval-detector --data "$out/heldout" --split all --threads 1 > "$out/detector.json"
+fi
+if want scenes; then
+  # Procedural scenes no training used (seeds from 100 on), dusk and noon, indoors and outdoors,
+  # and the held-out courtyard, each rendered as a scenario does (no restyling).
+  for spec in indoor:101 indoor:107 outdoor:108 outdoor:114; do
+    kind=${spec%%:*}; seed=${spec#*:}
+    "$tandem" scene --kind "$kind" --seed "$seed" --out "$out/scenes/${kind}_$seed.xml" > "$out/scenes/${kind}_$seed.txt"
+    "$tandem" dataset --out "$out/heldout-${kind}_$seed" --scene "$out/scenes/${kind}_$seed.xml" --no-restyle --n 300 --seed 7 > /dev/null 2>&1
+  done
+  "$tandem" dataset --out "$out/heldout-courtyard" --scene scenes/courtyard.xml --no-restyle --n 300 --seed 7 > /dev/null 2>&1
+  for d in "$out"/heldout-*_* "$out/heldout-courtyard"; do
+    "$tandem" eval-detector --data "$d" --split all --threads 1 --sizes 416 > "$out/scene-$(basename "$d").json"
+  done
 fi
 if want bags; then
   timed "$out/bag-run.time" "$tandem" run scenes/outdoor_follow.toml --out "$out/bag-run" --mcap "$out/follow.mcap" > /dev/null

@@ -138,6 +138,20 @@ if d := load("detector.json"):
     table(["input", "AP50", "precision", "recall", "fps (one core)"]
           + sorted(first.get("ap50_by_distance", {}), key=band_start) + sorted(first.get("ap50_by_scene", {})), rows)
 
+scene_runs = sorted(f for f in os.listdir(out) if f.startswith("scene-heldout-") and f.endswith(".json"))
+if scene_runs:
+    print("\n## The learned detector in scenes it was not trained in (416, gate 0.9)")
+    rows = []
+    for f in scene_runs:
+        s = load(f)[0]
+        name = f[len("scene-heldout-"):-len(".json")]
+        about = os.path.join(out, "scenes", name + ".txt")
+        drawn = open(about).read().split(": ", 1)[1].strip() if os.path.exists(about) else "shipped, held out"
+        bands = s["ap50_by_distance"]
+        rows.append([name, drawn, f"{s['ap50']:.3f}", f"{s['precision']:.3f}", f"{s['recall']:.3f}",
+                     f"{s['false_positives_per_image']:.3f}", num(bands["7-12m"]["ap50"], "{:.3f}")])
+    table(["scene", "drawn", "AP50", "precision", "recall", "false positives / image", "AP50 7-12 m"], rows)
+
 if os.path.exists(os.path.join(out, "bag.bytes")):
     print("\n## ROS 2 bags")
     run_t, track_t = (open(os.path.join(out, f)).read().split() for f in ["bag-run.time", "bag-track.time"])

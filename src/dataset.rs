@@ -40,11 +40,15 @@ pub struct DatasetArgs {
     /// The farthest drone, m.
     #[arg(long = "max-distance", default_value_t = 12.0)]
     pub max_distance_m: f64,
-    /// Procedural scenes to draw from as well (`tandem scene`): seeds 1 to N, indoor and outdoor
-    /// in turn, written to OUT/scenes/. The shipped model was trained with 48; seeds above 100
+    /// Procedural scenes to draw from as well as the others (`tandem scene`): seeds 1 to N,
+    /// indoor and outdoor in turn, written to OUT/scenes/. The shipped model was trained with 48; seeds above 100
     /// are never used for training, for scoring on scenes the model has not seen.
     #[arg(long, default_value_t = 0)]
     pub generated: u64,
+    /// The share of the images the procedural scenes take together (the other scenes share the
+    /// rest equally): 0.5 keeps the shipped scenes as well learned as the new ones.
+    #[arg(long = "generated-share", default_value_t = 0.5)]
+    pub generated_share: f64,
     /// Render each scene as a scenario does (only the exposure varies), without the per-image
     /// materials, lights, drone colours, white balance, noise and blur: for scoring sets.
     #[arg(long = "no-restyle")]
@@ -107,6 +111,12 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
             a.background_fraction
         )));
     }
+    if !(a.generated_share > 0.0 && a.generated_share < 1.0) {
+        return Err(bad(format!(
+            "--generated-share: expected a share between 0 and 1 (both excluded), found {}",
+            a.generated_share
+        )));
+    }
     if !(a.min_distance_m >= 0.5 && a.max_distance_m > a.min_distance_m && a.max_distance_m <= 60.0)
     {
         return Err(bad(format!(
@@ -114,7 +124,7 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
             a.min_distance_m, a.max_distance_m
         )));
     }
-    let mut scenes = if a.scenes.is_empty() && a.generated == 0 {
+    let mut scenes: Vec<PathBuf> = if a.scenes.is_empty() {
         TRAINING_SCENES.iter().map(PathBuf::from).collect()
     } else {
         a.scenes.clone()
@@ -151,10 +161,23 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     );
     let mut meta = String::from("file,split,scene,distance_m,u0,v0,u1,v1\n");
     let (mut labelled, mut backgrounds) = (0usize, 0usize);
-    // Each scene renders its share of the images in turn (one GPU context at a time), on this
-    // thread in batches whose PNGs are encoded in parallel.
+    // Each scene's share of the images: the procedural ones `generated_share` together, the
+    // others the rest (all of it without procedural ones), equally within each group.
+    let listed = scenes.len() - a.generated as usize;
+    let weight = |k: usize| match (k < listed, listed, a.generated) {
+        (_, _, 0) => 1.0 / scenes.len() as f64,
+        (_, 0, g) => 1.0 / g as f64,
+        (true, l, _) => (1.0 - a.generated_share) / l as f64,
+        (false, _, g) => a.generated_share / g as f64,
+    };
+    let bounds: Vec<usize> = (0..=scenes.len())
+        .map(|k| ((0..k).map(weight).sum::<f64>() * a.n as f64).round() as usize)
+        .map(|i| i.min(a.n))
+        .collect();
+    // Each scene renders its share in turn (one GPU context at a time), on this thread in
+    // batches whose PNGs are encoded in parallel.
     for (k, file) in scenes.iter().enumerate() {
-        let (first, last) = (a.n * k / scenes.len(), a.n * (k + 1) / scenes.len());
+        let (first, last) = (bounds[k], if k + 1 == scenes.len() { a.n } else { bounds[k + 1] });
         if first == last {
             continue;
         }
@@ -181,10 +204,11 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     let mut yaml = String::new();
     writeln!(
         yaml,
-        "# tandem dataset --n {} --seed {} --generated {}{} ({} with a drone, {} backgrounds)",
+        "# tandem dataset --n {} --seed {} --generated {} --generated-share {}{} ({} with a drone, {} backgrounds)",
         a.n,
         a.seed,
         a.generated,
+        a.generated_share,
         if a.no_restyle { " --no-restyle" } else { "" },
         labelled,
         backgrounds

@@ -326,7 +326,8 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }
     let items = load(data, split)?;
-    let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.0), (10.0, 12.5)];
+    // The far bands also together: the scene goals' 7–12 m.
+    let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.0), (10.0, 12.5), (7.0, 12.5)];
     let mut results = Vec::new();
     for &size in sizes {
         let mut det = YoloDetector::load(
