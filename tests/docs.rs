@@ -1,12 +1,12 @@
 //! Every shell command the README and docs/*.md show runs as written: each ```sh block is run by
-//! bash, in order, from a folder laid out as the checkout's root (its entries linked in, `runs/`
-//! its own), so that what one block writes the next reads. `./target/release/tandem` there is a
-//! wrapper that shortens what would take long (two simulated seconds, one flight, one trial, a
-//! few images; `--set duration_s=2` after the command's own keys) and passes everything else
-//! through, so a documented key that no longer exists is refused as it would be for a reader.
-//! A run that misses its `[expect]` only because it was shortened counts as run. The commands
-//! that need a long run, a display, the network or a cluster are skipped by name, each with its
-//! reason, and listed.
+//! bash, in order, from a folder laid out as the checkout's root (its files linked in, its
+//! folders made there with their entries linked, `runs/` its own), so that what one block writes
+//! the next reads. `./target/release/tandem` there is a wrapper that shortens what would take
+//! long (two simulated seconds, one flight, one trial, a few images; `--set duration_s=2` after
+//! the command's own keys) and passes everything else through, so a documented key that no
+//! longer exists is refused as it would be for a reader. A run that misses its `[expect]` only
+//! because it was shortened counts as run. The commands that need a long run, a display, the
+//! network or a cluster are skipped by name, each with its reason, and listed.
 mod common;
 
 use std::path::{Path, PathBuf};
@@ -109,10 +109,24 @@ fn without_skipped(block: &str) -> (String, Vec<String>) {
 /// A folder laid out as the checkout's root, with the wrapper for the program.
 fn workspace() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
+    // A folder is made there with its entries linked, so that a documented `scenes/../runs/…`
+    // leads to this `runs/`, not the checkout's.
+    let link_entries = |from: &Path, to: &Path| {
+        for entry in std::fs::read_dir(from).unwrap() {
+            let entry = entry.unwrap();
+            std::os::unix::fs::symlink(entry.path(), to.join(entry.file_name())).unwrap();
+        }
+    };
     for entry in std::fs::read_dir(repo()).unwrap() {
         let entry = entry.unwrap();
         let name = entry.file_name();
-        if !["target", "runs", ".git"].contains(&name.to_str().unwrap_or_default()) {
+        if ["target", "runs", ".git"].contains(&name.to_str().unwrap_or_default()) {
+            continue;
+        }
+        if entry.file_type().unwrap().is_dir() {
+            std::fs::create_dir(dir.path().join(&name)).unwrap();
+            link_entries(&entry.path(), &dir.path().join(&name));
+        } else {
             std::os::unix::fs::symlink(entry.path(), dir.path().join(&name)).unwrap();
         }
     }
