@@ -3,7 +3,8 @@
 //! the confidence gate, inference fps (letterbox, ONNX Runtime, decoding, NMS), and AP50 per
 //! distance band of the drone (the images with a drone that far) and per scene (its backgrounds
 //! too, so their false positives count), with the false positives per image and the recall per
-//! band at the gate. The analogues of the paper's Tables 1–3. `--sheet` draws the false positives
+//! band at the gate, and how far the gated boxes' edges lie out of the true ones per band. The
+//! analogues of the paper's Tables 1–3. `--sheet` draws the false positives
 //! and misses at the gate (at the first size) on one contact sheet, to look at.
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -187,27 +188,51 @@ fn match_image(dets: &[(f64, BBox)], truth: &[BBox]) -> Vec<(f64, bool)> {
 }
 
 /// An image's failures at the gate: its false positives (confidence, box) and the true boxes
-/// no gated box matched.
-type Failures = (Vec<(f64, BBox)>, Vec<BBox>);
+/// no gated box matched; and, for the matched ones, how far each edge of the gated box lies
+/// out of the true box (left, top, right, bottom; pixels, positive outwards).
+#[derive(Debug, PartialEq)]
+struct Failures {
+    false_positives: Vec<(f64, BBox)>,
+    misses: Vec<BBox>,
+    edges_out: Vec<[f64; 4]>,
+}
 
 fn failures(dets: &[(f64, BBox)], truth: &[BBox], gate: f64) -> Failures {
     let gated: Vec<(f64, BBox)> = dets.iter().copied().filter(|(s, _)| *s > gate).collect();
     let mut order: Vec<usize> = (0..gated.len()).collect();
     order.sort_by(|&a, &b| gated[b].0.total_cmp(&gated[a].0));
     let mut used = vec![false; truth.len()];
-    let mut false_positives = Vec::new();
+    let (mut false_positives, mut edges_out) = (Vec::new(), Vec::new());
     for i in order {
         let best = (0..truth.len())
             .filter(|&j| !used[j])
             .map(|j| (j, gated[i].1.iou(&truth[j])))
             .max_by(|a, b| a.1.total_cmp(&b.1));
         match best {
-            Some((j, iou)) if iou >= 0.5 => used[j] = true,
+            Some((j, iou)) if iou >= 0.5 => {
+                used[j] = true;
+                let (d, t) = (gated[i].1, truth[j]);
+                edges_out.push([t.u0 - d.u0, t.v0 - d.v0, d.u1 - t.u1, d.v1 - t.v1]);
+            }
             _ => false_positives.push(gated[i]),
         }
     }
     let misses = (0..truth.len()).filter(|&j| !used[j]).map(|j| truth[j]).collect();
-    (false_positives, misses)
+    Failures { false_positives, misses, edges_out }
+}
+
+/// The gated boxes' edges over some images: the mean distance out of the true box and the
+/// spread about it (pixels), the oracle's `loosen_per_m_px` and `pixel_noise_per_m` by band.
+fn edge_stats(failed: &[Failures], inside: &[usize]) -> serde_json::Value {
+    let e: Vec<f64> =
+        inside.iter().flat_map(|&i| failed[i].edges_out.iter().flatten()).copied().collect();
+    if e.is_empty() {
+        return serde_json::Value::Null;
+    }
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    json!({ "boxes": e.len() / 4, "mean_out_px": mean, "sd_px": sd })
 }
 
 /// Tiles on a contact sheet, and their size.
@@ -226,14 +251,14 @@ fn write_sheet(
     let mut fps: Vec<(f64, usize, BBox)> = failures
         .iter()
         .enumerate()
-        .flat_map(|(i, (f, _))| f.iter().map(move |(s, b)| (*s, i, *b)))
+        .flat_map(|(i, f)| f.false_positives.iter().map(move |(s, b)| (*s, i, *b)))
         .collect();
     fps.sort_by(|a, b| b.0.total_cmp(&a.0));
     tiles.extend(fps.iter().map(|&(_, i, b)| (i, b, [230, 30, 30])));
     let misses: Vec<(usize, BBox)> = failures
         .iter()
         .enumerate()
-        .flat_map(|(i, (_, m))| m.iter().map(move |b| (i, *b)))
+        .flat_map(|(i, f)| f.misses.iter().map(move |b| (i, *b)))
         .collect();
     // A share of the sheet for each kind, when both have more than their half.
     let half = SHEET_TILES / 2;
@@ -360,7 +385,7 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
         // Recall at the gate per band: the oracle's `miss_by_range` is one minus it.
         let recall_in = |inside: &[usize]| {
             let boxes: usize = inside.iter().map(|&i| items[i].truth.len()).sum();
-            let missed: usize = inside.iter().map(|&i| failed[i].1.len()).sum();
+            let missed: usize = inside.iter().map(|&i| failed[i].misses.len()).sum();
             (boxes > 0).then(|| 1.0 - missed as f64 / boxes as f64)
         };
         // AP50 over a subset of the images (its backgrounds' false positives included).
@@ -384,15 +409,15 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
                 )
             })
             .collect();
-        let recall_by_band: serde_json::Map<String, serde_json::Value> = bands
-            .iter()
-            .map(|&(lo, hi)| {
-                let inside: Vec<usize> = (0..items.len())
-                    .filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi))
-                    .collect();
-                (format!("{lo:.0}-{hi:.0}m"), json!(recall_in(&inside)))
-            })
-            .collect();
+        let (mut recall_by_band, mut edges_by_band) =
+            (serde_json::Map::new(), serde_json::Map::new());
+        for &(lo, hi) in &bands {
+            let inside: Vec<usize> = (0..items.len())
+                .filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi))
+                .collect();
+            recall_by_band.insert(format!("{lo:.0}-{hi:.0}m"), json!(recall_in(&inside)));
+            edges_by_band.insert(format!("{lo:.0}-{hi:.0}m"), edge_stats(&failed, &inside));
+        }
         let mut scenes: Vec<&str> = items.iter().map(|i| i.scene.as_str()).collect();
         scenes.sort();
         scenes.dedup();
@@ -414,6 +439,7 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
             "boxes": positives,
             "ap50_by_distance": by_band,
             "recall_by_distance": recall_by_band,
+            "box_edges_by_distance": edges_by_band,
             "ap50_by_scene": by_scene,
         }));
     }
@@ -445,9 +471,16 @@ mod tests {
     fn failures_at_the_gate_are_the_unmatched_boxes_either_way() {
         let t = BBox { u0: 0.0, v0: 0.0, u1: 10.0, v1: 10.0 };
         let far = BBox { u0: 50.0, v0: 50.0, u1: 60.0, v1: 60.0 };
-        let (fp, missed) = failures(&[(0.95, far), (0.5, t)], &[t], 0.9);
-        assert_eq!((fp, missed), (vec![(0.95, far)], vec![t]), "the hit is below the gate");
-        assert_eq!(failures(&[(0.95, t)], &[t], 0.9), (vec![], vec![]));
+        let f = failures(&[(0.95, far), (0.5, t)], &[t], 0.9);
+        assert_eq!((f.false_positives, f.misses), (vec![(0.95, far)], vec![t]), "below the gate");
+        let loose = BBox { u0: -1.0, v0: -1.0, u1: 11.0, v1: 10.5 };
+        let f = failures(&[(0.95, loose)], &[t], 0.9);
+        assert_eq!((f.false_positives, f.misses), (vec![], vec![]));
+        assert_eq!(
+            f.edges_out,
+            vec![[1.0, 1.0, 1.0, 0.5]],
+            "each edge's distance out of the truth"
+        );
     }
 
     #[test]
