@@ -59,7 +59,7 @@ if want stress; then
     > "$out/stress-paper.json" 2> "$out/stress-paper.log"
 fi
 if want detector; then
-  "$tandem" dataset --out "$out/heldout" --n 2000 --seed 101 --scene scenes/indoor_vicon.xml \
+  "$tandem" dataset --out "$out/heldout" --n 2000 --seed 101 --no-restyle --scene scenes/indoor_vicon.xml \
     --scene scenes/outdoor_field.xml --scene scenes/warehouse.xml --scene scenes/courtyard.xml > /dev/null 2>&1
   "$tandem" eval-detector --data "$out/heldout" --split all --threads 1 > "$out/detector.json"
 fi
@@ -72,8 +72,11 @@ if want scenes; then
     "$tandem" dataset --out "$out/heldout-${kind}_$seed" --scene "$out/scenes/${kind}_$seed.xml" --no-restyle --n 300 --seed 7 > /dev/null 2>&1
   done
   "$tandem" dataset --out "$out/heldout-courtyard" --scene scenes/courtyard.xml --no-restyle --n 300 --seed 7 > /dev/null 2>&1
-  for d in "$out"/heldout-*_* "$out/heldout-courtyard"; do
-    "$tandem" eval-detector --data "$d" --split all --threads 1 --sizes 416 > "$out/scene-$(basename "$d").json"
+  for model in uav_detector uav_detector_scenes; do
+    for d in "$out"/heldout-*_* "$out/heldout-courtyard"; do
+      "$tandem" eval-detector --data "$d" --model "models/$model.onnx" --split all --threads 1 --sizes 416 \
+        > "$out/scene-$model-$(basename "$d").json"
+    done
   done
 fi
 if want bags; then

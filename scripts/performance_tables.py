@@ -138,19 +138,21 @@ if d := load("detector.json"):
     table(["input", "AP50", "precision", "recall", "fps (one core)"]
           + sorted(first.get("ap50_by_distance", {}), key=band_start) + sorted(first.get("ap50_by_scene", {})), rows)
 
-scene_runs = sorted(f for f in os.listdir(out) if f.startswith("scene-heldout-") and f.endswith(".json"))
+# scene-MODEL-heldout-NAME.json: each shipped model in each held-out scene.
+scene_runs = sorted((m.group(2), m.group(1), m.group(0)) for f in os.listdir(out)
+                    if (m := re.fullmatch(r"scene-(uav_detector(?:_scenes)?)-heldout-(.+)\.json", f)))
 if scene_runs:
     print("\n## The learned detector in scenes it was not trained in (416, gate 0.9)")
     rows = []
-    for f in scene_runs:
+    for name, model, f in scene_runs:
         s = load(f)[0]
-        name = f[len("scene-heldout-"):-len(".json")]
         about = os.path.join(out, "scenes", name + ".txt")
         drawn = open(about).read().split(": ", 1)[1].strip() if os.path.exists(about) else "shipped, held out"
         bands = s["ap50_by_distance"]
-        rows.append([name, drawn, f"{s['ap50']:.3f}", f"{s['precision']:.3f}", f"{s['recall']:.3f}",
-                     f"{s['false_positives_per_image']:.3f}", num(bands["7-12m"]["ap50"], "{:.3f}")])
-    table(["scene", "drawn", "AP50", "precision", "recall", "false positives / image", "AP50 7-12 m"], rows)
+        rows.append([name, drawn, model, f"{s['ap50']:.3f}", f"{s['precision']:.3f}", f"{s['recall']:.3f}",
+                     f"{s['false_positives_per_image']:.3f}", num(bands["7-12m"]["ap50"], "{:.3f}"), f"{s['fps']:.0f}"])
+    table(["scene", "drawn", "model", "AP50", "precision", "recall", "false positives / image", "AP50 7-12 m",
+           "fps (one core)"], rows)
 
 if os.path.exists(os.path.join(out, "bag.bytes")):
     print("\n## ROS 2 bags")

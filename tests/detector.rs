@@ -8,10 +8,6 @@ use sim::camera::{BodyOutline, CameraSpec, D435i};
 use sim::world::World;
 use tracker::yolo::{YoloConfig, YoloDetector};
 
-fn model() -> std::path::PathBuf {
-    repo().join("models/uav_detector.onnx")
-}
-
 /// The camera at the room's west side looking +x (optical z forward, x right, y down).
 fn camera() -> Isometry3<f64> {
     let optical = Rotation3::from_matrix_unchecked(Matrix3::new(
@@ -57,10 +53,17 @@ fn a_drone_at_a_known_pose_gets_the_box_its_projection_implies() {
     assert!(outline.visible_box(&w, &k, &t, &f.z_true_m).is_none());
 }
 
+/// Each shipped model: the default and the one trained across procedural scenes.
 #[test]
 fn onnx_runtime_matches_pytorch_on_the_reference_input() {
+    for name in ["uav_detector", "uav_detector_scenes"] {
+        matches_pytorch(name);
+    }
+}
+
+fn matches_pytorch(name: &str) {
     let meta: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(repo().join("models/uav_detector.json")).unwrap(),
+        &std::fs::read_to_string(repo().join(format!("models/{name}.json"))).unwrap(),
     )
     .unwrap();
     let probe = &meta["probe"];
@@ -71,7 +74,7 @@ fn onnx_runtime_matches_pytorch_on_the_reference_input() {
         .map(|i| ((7 * (i % n) + 13 * ((i / n) % n) + 29 * (i / (n * n))) % 255) as f32 / 255.0)
         .collect();
     let mut det = YoloDetector::load(
-        &model(),
+        &repo().join(format!("models/{name}.onnx")),
         &sim::detector::ort_library(),
         YoloConfig { input_size: size, threads: 1, ..Default::default() },
     )
@@ -85,13 +88,13 @@ fn onnx_runtime_matches_pytorch_on_the_reference_input() {
             let w = w.as_f64().unwrap();
             assert!(
                 (*g as f64 - w).abs() <= 1e-4 * w.abs().max(1.0),
-                "cell {cell}: ort {got:?} vs PyTorch {want}"
+                "{name}: cell {cell}: ort {got:?} vs PyTorch {want}"
             );
         }
     }
     let sum: f64 = rows.iter().flatten().map(|&v| v as f64).sum();
     let want = probe["checksum"].as_f64().unwrap();
-    assert!((sum - want).abs() <= 1e-4 * want.abs(), "checksum {sum} vs {want}");
+    assert!((sum - want).abs() <= 1e-4 * want.abs(), "{name}: checksum {sum} vs {want}");
 }
 
 #[test]
