@@ -373,10 +373,13 @@ fn fly(
             None if indoor_flight => indoor(&mut rng),
             None => outdoor(&mut rng),
         };
-        if let Some(f) = &scene_file {
-            drawn.push(format!("scene={:?}", f.display().to_string()));
-        }
+        // The table names the scene by its file (`tandem scene` writes it again from the seed);
+        // the run reads it where it was written, a folder of this process's own.
         let mut sets = drawn.clone();
+        if let (Some(f), Some(s)) = (&scene_file, &scene) {
+            drawn.push(format!("scene=\"{}.xml\"", s.name));
+            sets.push(format!("scene={:?}", f.display().to_string()));
+        }
         sets.extend([
             format!("duration_s={}", a.duration_s),
             format!("seed={}", a.seed * 1000 + i as u64),
