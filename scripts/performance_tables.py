@@ -140,7 +140,7 @@ if d := load("detector.json"):
 
 # scene-MODEL-heldout-NAME.json: each shipped model in each held-out scene.
 scene_runs = sorted((m.group(2), m.group(1), m.group(0)) for f in os.listdir(out)
-                    if (m := re.fullmatch(r"scene-(uav_detector(?:_scenes)?)-heldout-(.+)\.json", f)))
+                    if (m := re.fullmatch(r"scene-([^-]+)-heldout-(.+)\.json", f)))
 if scene_runs:
     print("\n## The learned detector in scenes it was not trained in (416, gate 0.9)")
     rows = []

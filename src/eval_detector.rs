@@ -4,8 +4,8 @@
 //! distance band of the drone (the images with a drone that far) and per scene (its backgrounds
 //! too, so their false positives count), with the false positives per image and the recall per
 //! band at the gate, and how far the gated boxes' edges lie out of the true ones per band. The
-//! analogues of the paper's Tables 1–3. `--sheet` draws the false positives
-//! and misses at the gate (at the first size) on one contact sheet, to look at.
+//! analogues of the paper's Tables 1–3. `--sheet` draws the false positives and misses at the
+//! gate (at the first size) on one contact sheet, to look at.
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -396,27 +396,17 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
             let ap = average_precision(scored, pos);
             json!({ "images": inside.len(), "boxes": pos, "ap50": if ap.is_nan() { serde_json::Value::Null } else { json!(ap) } })
         };
-        let by_band: serde_json::Map<String, serde_json::Value> = bands
-            .iter()
-            .map(|&(lo, hi)| {
-                (
-                    format!("{lo:.0}-{hi:.0}m"),
-                    subset(
-                        (0..items.len())
-                            .filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi))
-                            .collect(),
-                    ),
-                )
-            })
-            .collect();
-        let (mut recall_by_band, mut edges_by_band) =
-            (serde_json::Map::new(), serde_json::Map::new());
+        // Per band the images with a drone that far, each figure over them.
+        let (mut by_band, mut recall_by_band, mut edges_by_band) =
+            (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
         for &(lo, hi) in &bands {
             let inside: Vec<usize> = (0..items.len())
                 .filter(|&i| items[i].distance_m.is_some_and(|d| d >= lo && d < hi))
                 .collect();
-            recall_by_band.insert(format!("{lo:.0}-{hi:.0}m"), json!(recall_in(&inside)));
-            edges_by_band.insert(format!("{lo:.0}-{hi:.0}m"), edge_stats(&failed, &inside));
+            let band = format!("{lo:.0}-{hi:.0}m");
+            recall_by_band.insert(band.clone(), json!(recall_in(&inside)));
+            edges_by_band.insert(band.clone(), edge_stats(&failed, &inside));
+            by_band.insert(band, subset(inside));
         }
         let mut scenes: Vec<&str> = items.iter().map(|i| i.scene.as_str()).collect();
         scenes.sort();
