@@ -89,7 +89,10 @@ pub fn run(b: Bench) -> Result<(), CliError> {
             } else {
                 closed_loop(&scenario, seconds, seed, None)?
             };
-            println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
+            crate::console::say!(
+                "{}",
+                serde_json::to_string_pretty(&report).context("serialising")?
+            )?;
             Ok(())
         }
         Bench::Tracker { scenario, seconds, repeats } => tracker_alone(&scenario, seconds, repeats),
@@ -330,7 +333,7 @@ fn tracker_alone(scenario: &std::path::Path, seconds: f64, repeats: usize) -> Re
         "box_frames_best_us_p50": sim::score::percentile(&best_where(true), 50.0),
         "other_frames_best_us_p50": sim::score::percentile(&best_where(false), 50.0),
     });
-    println!("{}", serde_json::to_string_pretty(&report).context("serialising")?);
+    crate::console::say!("{}", serde_json::to_string_pretty(&report).context("serialising")?)?;
     Ok(())
 }
 
@@ -466,7 +469,7 @@ fn sensors(scenes: Vec<PathBuf>, rays: u64) -> Result<(), CliError> {
         entry.insert("threads".into(), json!(rayon::current_num_threads()));
         out.insert(scene_name(&scene), serde_json::Value::Object(entry));
     }
-    println!("{}", serde_json::to_string_pretty(&out).context("serialising")?);
+    crate::console::say!("{}", serde_json::to_string_pretty(&out).context("serialising")?)?;
     Ok(())
 }
 
@@ -518,6 +521,6 @@ fn physics(scenes: Vec<PathBuf>, seconds: f64) -> Result<(), CliError> {
             }),
         );
     }
-    println!("{}", serde_json::to_string_pretty(&out).context("serialising")?);
+    crate::console::say!("{}", serde_json::to_string_pretty(&out).context("serialising")?)?;
     Ok(())
 }

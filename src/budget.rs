@@ -128,13 +128,21 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
     }
     let base = rows[0]["rmse_3d_m"].as_f64();
     let f = |v: Option<f64>| v.map_or("    –".to_string(), |v| format!("{v:.4}"));
-    println!(
+    crate::console::say!(
         "error budget of {} (seed {}, {} s): tracker RMSE, m",
         a.scenario.display(),
         sc.cfg.seed,
         sc.cfg.duration_s
-    );
-    println!("{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  ", "variant", "3D", "x", "y", "z", "vs all on");
+    )?;
+    crate::console::say!(
+        "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  ",
+        "variant",
+        "3D",
+        "x",
+        "y",
+        "z",
+        "vs all on"
+    )?;
     for r in &rows {
         let r3 = r["rmse_3d_m"].as_f64();
         let share = match (r3, base) {
@@ -142,7 +150,7 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
             _ => "–".into(),
         };
         let xyz: Vec<String> = (0..3).map(|i| f(r["rmse_xyz_m"][i].as_f64())).collect();
-        println!(
+        crate::console::say!(
             "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}",
             r["variant"].as_str().unwrap_or(""),
             f(r3),
@@ -151,7 +159,7 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
             xyz[2],
             share,
             r["what"].as_str().unwrap_or("")
-        );
+        )?;
     }
     let out = a.out.unwrap_or_else(|| {
         PathBuf::from("runs/budget").join(format!(
@@ -165,6 +173,6 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
     let report = json!({ "scenario": a.scenario.display().to_string(), "seed": sc.cfg.seed, "sim_seconds": sc.cfg.duration_s, "config": a.config, "set": a.set, "variants": rows });
     std::fs::write(&out, serde_json::to_string_pretty(&report).context("serialising")? + "\n")
         .with_context(|| format!("writing {}", out.display()))?;
-    println!("wrote {}", out.display());
+    crate::console::say!("wrote {}", out.display())?;
     Ok(())
 }

@@ -44,10 +44,17 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), CliError> {
     let out = file.path().to_path_buf();
     file.commit()?;
     for p in report.poses.iter().filter(|p| !p.used) {
-        eprintln!("pose {} rejected: {}", p.index, p.rejected.as_deref().unwrap_or("unknown"));
+        crate::console::note!(
+            "pose {} rejected: {}",
+            p.index,
+            p.rejected.as_deref().unwrap_or("unknown")
+        );
     }
     let mut json = serde_json::to_value(&report).context("serialising the report")?;
     json["extrinsic_file"] = out.display().to_string().into();
-    println!("{}", serde_json::to_string_pretty(&json).context("serialising the report")?);
+    crate::console::say!(
+        "{}",
+        serde_json::to_string_pretty(&json).context("serialising the report")?
+    )?;
     Ok(())
 }

@@ -221,10 +221,10 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     )
     .ok();
     std::fs::write(a.out.join("data.yaml"), yaml).context("writing data.yaml")?;
-    println!(
+    crate::console::say!(
         "wrote {} images to {} ({labelled} with a drone, {backgrounds} without; 4:1 train/val)",
         a.n,
         a.out.display()
-    );
+    )?;
     Ok(())
 }

@@ -380,7 +380,10 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
             items.iter().zip(&per_image).map(|(it, d)| failures(d, &it.truth, gate)).collect();
         if let (Some(file), true) = (&sheet, results.is_empty()) {
             let (f, m) = write_sheet(file, &items, &failed)?;
-            eprintln!("wrote {}: {f} false positives, {m} misses at the gate", file.display());
+            crate::console::note!(
+                "wrote {}: {f} false positives, {m} misses at the gate",
+                file.display()
+            );
         }
         // Recall at the gate per band: the oracle's `miss_by_range` is one minus it.
         let recall_in = |inside: &[usize]| {
@@ -433,7 +436,7 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
             "ap50_by_scene": by_scene,
         }));
     }
-    println!("{}", serde_json::to_string_pretty(&results).context("serialising")?);
+    crate::console::say!("{}", serde_json::to_string_pretty(&results).context("serialising")?)?;
     Ok(())
 }
 

@@ -9,6 +9,7 @@ mod bench;
 mod budget;
 mod calibrate;
 mod cli;
+mod console;
 mod dataset;
 mod eval_detector;
 mod mcap_record;
@@ -37,6 +38,12 @@ impl From<sim::Error> for CliError {
     }
 }
 
+impl From<console::StdoutError> for CliError {
+    fn from(e: console::StdoutError) -> Self {
+        CliError::Failed(e.into())
+    }
+}
+
 impl From<anyhow::Error> for CliError {
     fn from(e: anyhow::Error) -> Self {
         CliError::Failed(e)
@@ -62,11 +69,11 @@ fn ensure_runtime_dir() {
 }
 
 fn schema() -> Result<(), CliError> {
-    println!(
+    crate::console::say!(
         "{}",
         serde_json::to_string_pretty(&sim::scenario::json_schema())
             .context("serialising the schema")?
-    );
+    )?;
     Ok(())
 }
 
@@ -89,12 +96,23 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(CliError::Failed(e) | CliError::BadInput(e))
+            if e.downcast_ref::<console::StdoutError>().is_some_and(|e| e.closed()) =>
+        {
+            // The reader is gone (`| head`): end as the shell expects of a closed pipe, silently.
+            // SAFETY: restores the default action of a signal and raises it; no handler runs.
+            unsafe {
+                libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+                libc::raise(libc::SIGPIPE);
+            }
+            ExitCode::from(141)
+        }
         Err(CliError::BadInput(e)) => {
-            eprintln!("error: {e:#}");
+            console::note!("error: {e:#}");
             ExitCode::from(2)
         }
         Err(CliError::Failed(e)) => {
-            eprintln!("error: {e:#}");
+            console::note!("error: {e:#}");
             ExitCode::from(1)
         }
     }

@@ -105,34 +105,47 @@ pub(crate) fn write_tracker_trace(
 }
 
 /// The tracker's headline numbers, as `run` and `track` print them.
-pub(crate) fn print_tracker(t: &sim::score::TrackerScore) {
+/// A value the run could not give (no lock, say) is `none`, as it is null in score.json.
+pub(crate) fn print_tracker(
+    t: &sim::score::TrackerScore,
+) -> Result<(), crate::console::StdoutError> {
     let rows = [
-        ("tracker.rmse_3d_m", t.rmse_3d_m.unwrap_or(f64::NAN)),
-        ("tracker.p95_error_m", t.p95_error_m.unwrap_or(f64::NAN)),
-        ("tracker.false_lock_fraction", t.false_lock_fraction),
-        ("tracker.output_rate_hz", t.output_rate_hz),
-        ("tracker.detection_rate_hz", t.detection_rate_hz),
-        ("tracker.locked_fraction", t.locked_fraction),
-        ("tracker.time_to_lock_s", t.time_to_lock_s.unwrap_or(f64::NAN)),
-        ("tracker.reinit_count", t.reinit_count as f64),
+        ("tracker.rmse_3d_m", t.rmse_3d_m),
+        ("tracker.p95_error_m", t.p95_error_m),
+        ("tracker.false_lock_fraction", Some(t.false_lock_fraction)),
+        ("tracker.output_rate_hz", Some(t.output_rate_hz)),
+        ("tracker.detection_rate_hz", Some(t.detection_rate_hz)),
+        ("tracker.locked_fraction", Some(t.locked_fraction)),
+        ("tracker.time_to_lock_s", t.time_to_lock_s),
+        ("tracker.reinit_count", Some(t.reinit_count as f64)),
     ];
     for (k, v) in rows {
-        println!("  {k:<34} {v:>10.4}");
+        match v {
+            Some(v) => crate::console::say!("  {k:<34} {v:>10.4}")?,
+            None => crate::console::say!("  {k:<34} {:>10}", "none")?,
+        }
     }
+    Ok(())
 }
 
 /// The score on stdout (nothing else there); the `[expect]` lines on stderr, unless `no_expect`.
 pub fn score(a: ScoreArgs) -> Result<(), CliError> {
     let sc = a.scenario.load()?;
     let result = sim::run::run(&sc)?;
-    println!("{}", serde_json::to_string_pretty(&result.score).context("serialising the score")?);
+    crate::console::say!(
+        "{}",
+        serde_json::to_string_pretty(&result.score).context("serialising the score")?
+    )?;
     if a.no_expect {
         return Ok(());
     }
     check_expectations(
         &sc,
         &serde_json::to_value(&result.score).context("serialising the score")?,
-        |l| eprintln!("{l}"),
+        &|l| {
+            crate::console::note!("{l}");
+            Ok(())
+        },
     )
 }
 
@@ -150,19 +163,24 @@ const RUN_FILES: [&str; 7] = [
 pub fn run(a: RunArgs) -> Result<(), CliError> {
     let RunArgs { scenario, out, rerun, spawn, mcap } = a;
     // Some(Some(file)) to write a Rerun file, Some(None) to spawn a viewer.
-    let recording = (rerun.is_some() || spawn).then_some(rerun);
+    let recording = (rerun.is_some() || spawn).then_some(rerun.clone());
     let sc = scenario.load()?;
-    let scenario = scenario.scenario;
+    let ScenarioArgs { scenario, config, .. } = scenario;
     if mcap.is_some() && !sc.cfg.perception.enabled {
         return Err(CliError::BadInput(anyhow::anyhow!(
             "--mcap: {} has no sensors to record (perception.enabled = false)",
             scenario.display()
         )));
     }
-    let out = output::OutDir::prepare(
-        &out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name)),
-        "--out",
-    )?;
+    let out_dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
+    let mut outputs = output::Named::in_dir("--out", &out_dir, &RUN_FILES);
+    outputs.push(output::Named::new("--out", &out_dir));
+    outputs.extend(rerun.iter().map(|f| output::Named::new("--rerun", f)));
+    outputs.extend(mcap.iter().map(|f| output::Named::new("--mcap", f)));
+    let mut inputs = vec![output::Named::new("scenario", &scenario)];
+    inputs.extend(config.iter().map(|f| output::Named::new("--config", f)));
+    output::distinct(&outputs, &inputs)?;
+    let out = output::OutDir::prepare(&out_dir, "--out", &RUN_FILES)?;
     let rrd = match &recording {
         Some(Some(file)) => Some(output::OutFile::prepare(file, "--rerun")?),
         _ => None,
@@ -193,20 +211,20 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     if let Some(bag) = bag {
         let file = bag.path().display().to_string();
         bag.commit()?;
-        println!(
+        crate::console::say!(
             "wrote the ROS 2 bag {file} (open it in Foxglove, or: ros2 bag play {file}; tandem track {file})"
-        );
+        )?;
     }
     if let Some(rrd) = rrd {
         let (chunks, entities) = recording::read_back(rrd.partial())?;
         let file = rrd.path().display().to_string();
         rrd.commit()?;
-        println!(
+        crate::console::say!(
             "wrote the Rerun recording {file} ({chunks} chunks, {entities} entities; open it with: rerun {file})"
-        );
+        )?;
     }
     for n in &result.notices {
-        eprintln!("{n}");
+        crate::console::note!("{n}");
     }
     let staged = out.staging();
     let score =
@@ -226,8 +244,13 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
     let out_dir = out.dir().to_path_buf();
     out.commit(&written, &RUN_FILES)?;
     let s = &result.score;
-    println!("scenario {} (seed {}), {:.1} s simulated", s.scenario, s.seed, s.sim_seconds);
-    println!("  {:<34} {:>10}", "metric", "value");
+    crate::console::say!(
+        "scenario {} (seed {}), {:.1} s simulated",
+        s.scenario,
+        s.seed,
+        s.sim_seconds
+    )?;
+    crate::console::say!("  {:<34} {:>10}", "metric", "value")?;
     let rows = [
         ("uav.reference_rmse_m", s.uav.reference_rmse_m),
         ("uav.max_error_m", s.uav.max_error_m),
@@ -245,25 +268,25 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         ("wall_seconds", result.timing.wall_seconds),
     ];
     for (k, v) in rows {
-        println!("  {k:<34} {v:>10.4}");
+        crate::console::say!("  {k:<34} {v:>10.4}")?;
     }
     if let Some(t) = &s.tracker {
-        print_tracker(t);
+        print_tracker(t)?;
     }
     if let Some(f) = &s.follow {
-        println!(
+        crate::console::say!(
             "  {:<34} {:>10.4}\n  {:<34} {:>10.4}",
             "follow.distance_error_rmse_m",
             f.distance_error_rmse_m,
             "follow.in_fov_fraction",
             f.in_fov_fraction
-        );
+        )?;
     }
-    println!("wrote {}/{{{}}}", out_dir.display(), written.join(","));
+    crate::console::say!("wrote {}/{{{}}}", out_dir.display(), written.join(","))?;
     check_expectations(
         &sc,
         &serde_json::to_value(&result.score).context("serialising the score")?,
-        |l| println!("{l}"),
+        &|l| crate::console::say!("{l}"),
     )
 }
 
@@ -275,7 +298,7 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
 fn check_expectations(
     sc: &sim::scenario::Scenario,
     score: &serde_json::Value,
-    say: fn(&str),
+    say: &dyn Fn(&str) -> Result<(), crate::console::StdoutError>,
 ) -> Result<(), CliError> {
     let (mut failed, mut skipped, mut met) = (Vec::new(), Vec::new(), 0);
     for (key, rule) in &sc.cfg.expect {
@@ -283,7 +306,7 @@ fn check_expectations(
         // Booleans compare as 0 (false) and 1 (true).
         let section = key.split('.').next().unwrap_or_default();
         if key.contains('.') && score.get(section).is_none() {
-            say(&format!("  expect {key} {rule}: skipped, this run has no `{section}` score"));
+            say(&format!("  expect {key} {rule}: skipped, this run has no `{section}` score"))?;
             skipped.push(key.as_str());
             continue;
         }
@@ -298,7 +321,7 @@ fn check_expectations(
             _ => value > limit,
         });
         let shown = value.map_or_else(|| "none".to_string(), |v| format!("{v:.4}"));
-        say(&format!("  expect {key} {rule}: {shown} {}", if ok { "ok" } else { "FAILED" }));
+        say(&format!("  expect {key} {rule}: {shown} {}", if ok { "ok" } else { "FAILED" }))?;
         if ok {
             met += 1;
         } else {
@@ -314,7 +337,7 @@ fn check_expectations(
             "  expect: {met} of {} met, {} failed{skipped}",
             sc.cfg.expect.len(),
             failed.len()
-        ));
+        ))?;
     }
     if failed.is_empty() {
         Ok(())

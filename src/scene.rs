@@ -39,6 +39,6 @@ pub fn scene(a: SceneArgs) -> Result<(), CliError> {
     std::fs::write(file.partial(), &scene.mjcf).context("writing the scene")?;
     let shown = file.path().display().to_string();
     file.commit()?;
-    println!("wrote {shown}: {}", scene.summary);
+    crate::console::say!("wrote {shown}: {}", scene.summary)?;
     Ok(())
 }

@@ -36,7 +36,7 @@ pub fn snapshot(a: SnapshotArgs) -> Result<(), CliError> {
             sc.cfg.duration_s
         )));
     }
-    let out_dir = crate::output::OutDir::prepare(out, "--out")?;
+    let out_dir = crate::output::OutDir::prepare(out, "--out", &FILES)?;
     let out = out_dir.staging();
     let mut sim = Simulation::new(&sc)?;
     let steps = (time_s * sc.cfg.physics_hz).round() as u64;
@@ -129,12 +129,12 @@ pub fn snapshot(a: SnapshotArgs) -> Result<(), CliError> {
     ];
     let dir = out_dir.dir().display().to_string();
     out_dir.commit(&FILES, &FILES)?;
-    println!(
+    crate::console::say!(
         "wrote {dir}/{{{}}} at t = {:.3} s ({} LiDAR points, {drone_points} on the drone; rendered on {})",
         FILES.join(","),
         sim.time(),
         points.len(),
         camera.adapter()
-    );
+    )?;
     Ok(())
 }

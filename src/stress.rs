@@ -297,7 +297,7 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         let (name, scene, sets, out, k) = fly(&a, &repo, i)?;
         let r = flight_result(i, name, scene, sets, &out, &k)?;
         let f = |v: Option<f64>| v.map_or("null".to_string(), |v| format!("{v:.3}"));
-        eprintln!(
+        crate::console::note!(
             "{:<28} {:<24} rmse {} p95 {} false-lock {:.3} locked {:.3} in view {:.3} ≤5 m {} ({:.0} s) range {:.1} m, drone {:.2} m off its reference",
             r.name,
             r.scene,
@@ -324,7 +324,10 @@ pub fn stress(a: StressArgs) -> Result<(), CliError> {
         "worst_false_lock_fraction": results.iter().map(|r| r.false_lock_fraction).fold(0.0, f64::max),
         "results": results,
     });
-    println!("{}", serde_json::to_string_pretty(&summary).context("printing the results")?);
+    crate::console::say!(
+        "{}",
+        serde_json::to_string_pretty(&summary).context("printing the results")?
+    )?;
     Ok(())
 }
 

@@ -350,10 +350,13 @@ const TRACK_FILES: [&str; 5] =
 pub fn command(a: TrackArgs) -> Result<(), CliError> {
     let TrackArgs { file, topics, out } = a;
     let stem = file.file_stem().map_or("mcap".into(), |s| s.to_string_lossy().to_string());
-    let out = output::OutDir::prepare(
-        &out.unwrap_or_else(|| PathBuf::from("runs").join(format!("track-{stem}"))),
-        "--out",
-    )?;
+    let out_dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("track-{stem}")));
+    let mut outputs = output::Named::in_dir("--out", &out_dir, &TRACK_FILES);
+    outputs.push(output::Named::new("--out", &out_dir));
+    let mut inputs = vec![output::Named::new("the MCAP file", &file)];
+    inputs.extend(topics.iter().map(|t| output::Named::new("--topics", t)));
+    output::distinct(&outputs, &inputs)?;
+    let out = output::OutDir::prepare(&out_dir, "--out", &TRACK_FILES)?;
     let r = track(&file, topics.as_deref())?;
     let staged = out.staging();
     let mut written = vec![];
@@ -370,34 +373,51 @@ pub fn command(a: TrackArgs) -> Result<(), CliError> {
     }
     let out_dir = out.dir().to_path_buf();
     out.commit(&written, &TRACK_FILES)?;
-    println!(
+    crate::console::say!(
         "tracked {}: {} LiDAR frames, {} boxes from {}",
         file.display(),
         r.frames,
         r.boxes,
         r.source
-    );
+    )?;
     if r.without_depth > 0 {
-        eprintln!(
+        crate::console::note!(
             "{} boxes dropped: no depth image within 16 ms of their image's stamp",
             r.without_depth
         );
     }
     match &r.score {
         Some(t) => {
-            print_tracker(t);
-            println!("wrote {}/{{{}}}", out_dir.display(), written.join(","));
+            print_tracker(t)?;
+            crate::console::say!("wrote {}/{{{}}}", out_dir.display(), written.join(","))?;
         }
-        None => println!("no truth topics in the file: nothing to score, nothing written"),
+        None => {
+            crate::console::say!("no truth topics in the file: nothing to score, nothing written")?
+        }
     }
     Ok(())
+}
+
+/// The bag's bytes: a regular file that starts as an MCAP file does, before its size is trusted.
+fn read_mcap(file: &Path) -> Result<Vec<u8>, CliError> {
+    use std::io::Read;
+    let fail = |e: String| bad(format!("{}: {e}", file.display()));
+    tracker::file::check_regular(file, "the MCAP file").map_err(fail)?;
+    let mut f =
+        std::fs::File::open(file).map_err(|e| fail(format!("cannot read the MCAP file ({e})")))?;
+    let mut magic = [0u8; 8];
+    if f.read_exact(&mut magic).is_err() || magic[..] != *mcap::MAGIC {
+        return Err(fail("not an MCAP file (it does not start with the MCAP magic)".into()));
+    }
+    let mut bytes = magic.to_vec();
+    f.read_to_end(&mut bytes).map_err(|e| fail(format!("cannot read the MCAP file ({e})")))?;
+    Ok(bytes)
 }
 
 pub fn track(file: &Path, topics_file: Option<&Path>) -> Result<Tracked, CliError> {
     let (cfg, named) = read_topics_file(topics_file)?;
     let base = topics_file.and_then(Path::parent).unwrap_or(Path::new("."));
-    let bytes = std::fs::read(file)
-        .map_err(|e| bad(format!("{}: cannot read the MCAP file ({e})", file.display())))?;
+    let bytes = read_mcap(file)?;
     let t = &cfg.topics;
     let bag =
         Bag::read(file, &bytes, &[&t.camera_info, &t.tf_static, &t.truth_drone, &t.truth_camera])?;

@@ -111,8 +111,8 @@ impl Default for TrackDetector {
 /// The topics file, and the topic keys it names (those topics must be in the bag).
 pub(super) fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<String>), CliError> {
     let Some(p) = path else { return Ok((TopicsFile::default(), vec![])) };
-    let text = std::fs::read_to_string(p)
-        .map_err(|e| bad(format!("{}: cannot read the topics file ({e})", p.display())))?;
+    let text = tracker::file::read_text(p, "the topics file", tracker::file::TEXT_LIMIT)
+        .map_err(|e| bad(format!("{}: {e}; expected a TOML file", p.display())))?;
     let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
     let table: toml::Table =
         toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;

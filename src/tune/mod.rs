@@ -160,7 +160,10 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         search(&a, &params, &mut sweep, &header, &mut resumed, runs_per_setting)?;
     if reused > 0 {
         sweep.bar.suspend(|| {
-            eprintln!("resumed: {reused} of {} trials were already in trials.csv", trials.len())
+            crate::console::note!(
+                "resumed: {reused} of {} trials were already in trials.csv",
+                trials.len()
+            )
         });
     }
 
@@ -201,10 +204,13 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         summary["holdout_best_cost"] = json!(mean(&held[1]));
     }
     sweep.bar.finish_and_clear();
-    println!("{}", serde_json::to_string_pretty(&summary).context("serialising the summary")?);
+    crate::console::say!(
+        "{}",
+        serde_json::to_string_pretty(&summary).context("serialising the summary")?
+    )?;
     if best_i == 0 {
         // A result, not an error: the scenarios' values are the best found.
-        eprintln!("no trial beat the scenarios' own values; best.toml is empty");
+        crate::console::note!("no trial beat the scenarios' own values; best.toml is empty");
     }
     Ok(())
 }

@@ -106,7 +106,9 @@ impl Sweep<'_> {
                         }
                         Err(RunError::BadInput(e)) => return Err(CliError::BadInput(anyhow!(e))),
                         Err(RunError::Failed(e)) => {
-                            self.bar.suspend(|| eprintln!("a run failed, so its trial does: {e}"));
+                            self.bar.suspend(|| {
+                                crate::console::note!("a run failed, so its trial does: {e}")
+                            });
                             found_any = true;
                             per_run = None;
                         }

@@ -25,8 +25,10 @@ impl ExtrinsicFile {
 
     /// Reads and checks a file; the error names the file and what is wrong.
     pub fn load(path: &Path) -> Result<Isometry3<f64>, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("{}: cannot read the extrinsic file: {e}", path.display()))?;
+        let text = crate::file::read_text(path, "the extrinsic file", crate::file::TEXT_LIMIT)
+            .map_err(|e| {
+                format!("{}: {e}; expected the TOML that `tandem calibrate` writes", path.display())
+            })?;
         let f: ExtrinsicFile = toml::from_str(&text).map_err(|e| format!("{}: not an extrinsic file (expected `rotation_wxyz = [w, x, y, z]` and `translation_m = [x, y, z]`): {e}", path.display()))?;
         f.isometry().map_err(|e| format!("{}: {e}", path.display()))
     }

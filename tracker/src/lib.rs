@@ -5,6 +5,7 @@ pub mod calibration;
 pub mod cluster;
 pub mod detect;
 pub mod extrinsic;
+pub mod file;
 pub mod follow;
 pub mod fusion;
 pub mod kalman;

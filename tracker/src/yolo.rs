@@ -135,18 +135,65 @@ pub fn nms(mut dets: Vec<Detection>, iou: f64) -> Vec<Detection> {
     kept
 }
 
+/// That the graph is the detector `models/train.py` exports: one float image input [1, 3, H, W]
+/// and a first output of rows (score, cx, cy, w, h), [1, N, 5]; dimensions may be dynamic (-1).
+fn check_signature(session: &Session) -> Result<(), String> {
+    use ort::value::TensorElementType::Float32;
+    let fits = |shape: &[i64], want: &[i64]| {
+        shape.len() == want.len()
+            && shape.iter().zip(want).all(|(s, w)| *s == -1 || *w == -1 || s == w)
+    };
+    let describe =
+        |o: &ort::value::Outlet| match (o.dtype().tensor_type(), o.dtype().tensor_shape()) {
+            (Some(t), Some(s)) => format!("`{}`: {t:?} {:?}", o.name(), &s[..]),
+            _ => format!("`{}`: not a tensor", o.name()),
+        };
+    let [input] = session.inputs() else {
+        let found: Vec<String> = session.inputs().iter().map(describe).collect();
+        return Err(format!(
+            "expected one input (a float image [1, 3, H, W]), found {}: {}",
+            found.len(),
+            found.join(", ")
+        ));
+    };
+    let image_ok = input.dtype().tensor_type() == Some(Float32)
+        && input.dtype().tensor_shape().is_some_and(|s| fits(s, &[1, 3, -1, -1]));
+    if !image_ok {
+        return Err(format!(
+            "expected a float image input [1, 3, H, W], found {}",
+            describe(input)
+        ));
+    }
+    let Some(output) = session.outputs().first() else {
+        return Err("the graph has no output; expected rows [1, N, 5]".into());
+    };
+    let rows_ok = output.dtype().tensor_type() == Some(Float32)
+        && output.dtype().tensor_shape().is_some_and(|s| fits(s, &[1, -1, 5]));
+    if !rows_ok {
+        return Err(format!(
+            "expected a float output of rows (score, cx, cy, w, h) [1, N, 5], found {}",
+            describe(output)
+        ));
+    }
+    Ok(())
+}
+
 impl YoloDetector {
     /// Opens the model; a missing or malformed file is an error naming it.
     pub fn load(model: &Path, library: &Path, cfg: YoloConfig) -> Result<YoloDetector, String> {
         if cfg.input_size == 0 || !cfg.input_size.is_multiple_of(32) {
             return Err(format!("input size {}: expected a multiple of 32", cfg.input_size));
         }
-        if !model.is_file() {
-            return Err(format!(
-                "{}: detector model not found (an .onnx file from models/train.py)",
-                model.display()
-            ));
-        }
+        // ONNX files are protobufs, which cannot exceed 2 GiB.
+        crate::file::check_regular(model, "the detector model")
+            .and_then(|len| {
+                (len <= 2 << 30).then_some(()).ok_or_else(|| {
+                    format!("the detector model is {len} bytes: no ONNX file is over 2 GiB")
+                })
+            })
+            .map_err(|e| {
+                format!("{}: {e} (an .onnx file from models/train.py)", model.display())
+            })?;
         let env = environment(library)?;
         let session = Session::builder(env)
             .and_then(|b| b.with_intra_threads(cfg.threads.max(1)).map_err(Into::into))
@@ -154,6 +201,8 @@ impl YoloDetector {
             .and_then(|b| b.with_intra_op_spinning(false).map_err(Into::into))
             .and_then(|mut b| b.commit_from_file(model))
             .map_err(|e| format!("{}: not a usable ONNX detector: {e}", model.display()))?;
+        check_signature(&session)
+            .map_err(|e| format!("{}: not a detector of this kind: {e}", model.display()))?;
         Ok(YoloDetector { session, cfg })
     }
 

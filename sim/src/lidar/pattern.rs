@@ -89,8 +89,8 @@ impl ScanPattern {
 /// Reads the recorded pattern: a NumPy `.npy` of little-endian float32, shape (N, 2).
 pub fn read_npy_pattern(file: &Path) -> Result<Vec<[f32; 2]>> {
     let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
-    let bytes =
-        std::fs::read(file).map_err(|e| fail(format!("cannot read the scan pattern: {e}")))?;
+    // The recorded Avia pattern is 7.7 MB; ten times that is no scan pattern.
+    let bytes = tracker::file::read_bounded(file, "the scan pattern", 80 << 20).map_err(fail)?;
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
         return Err(fail("not a NumPy .npy file".into()));
     }

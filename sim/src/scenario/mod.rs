@@ -275,20 +275,38 @@ impl Scenario {
         }
     }
 
-    /// That a file the scenario names at `key` is there; a missing `data:` file says where the
-    /// data directory is and how to fill it.
-    fn check_file(&self, rel: &str, key: &str) -> Result<()> {
+    /// That a file the scenario names at `key` is there and is a regular file; a `data:` path
+    /// stays inside the data directory (no `..`, not absolute, no link out of it), and a missing
+    /// one says where the data directory is and how to fill it.
+    pub(super) fn check_file(&self, rel: &str, key: &str) -> Result<()> {
         let path = self.resolve(rel);
-        if path.is_file() {
-            return Ok(());
+        if let Some(data) = rel.strip_prefix("data:") {
+            let inside = Path::new(data).components().all(|c| {
+                matches!(c, std::path::Component::Normal(_) | std::path::Component::CurDir)
+            });
+            if !inside || data.is_empty() {
+                return Err(self.err(key, format!("{rel}: expected a path inside the reference data directory (relative, without `..`)")));
+            }
+            if !path.exists() {
+                return Err(self.err(key, format!(
+                    "{data} is not in the reference data directory {} (TANDEM_DATA_DIR, default ../shared/reference beside the checkout): tandem does not ship it; the README's \"Reference data\" says where to get it",
+                    crate::data_dir().display()
+                )));
+            }
+            let root = crate::data_dir().canonicalize().ok();
+            if !root.is_some_and(|r| path.canonicalize().is_ok_and(|p| p.starts_with(r))) {
+                return Err(self.err(
+                    key,
+                    format!(
+                        "{rel}: a symbolic link leads out of the reference data directory {}",
+                        crate::data_dir().display()
+                    ),
+                ));
+            }
         }
-        Err(self.err(key, match rel.strip_prefix("data:") {
-            Some(data) => format!(
-                "{data} is not in the reference data directory {} (TANDEM_DATA_DIR, default ../shared/reference beside the checkout): tandem does not ship it; the README's \"Reference data\" says where to get it",
-                crate::data_dir().display()
-            ),
-            None => format!("file not found: {}", path.display()),
-        }))
+        tracker::file::check_regular(&path, &path.display().to_string())
+            .map(|_| ())
+            .map_err(|e| self.err(key, e))
     }
 
     /// The learned detector's model file, resolved against the scenario.

@@ -174,9 +174,10 @@ pub(super) fn layers(
     overrides: &[String],
 ) -> Result<(toml::Table, Vec<(String, PathBuf)>)> {
     let read = |f: &Path, what: &str| -> Result<toml::Table> {
-        let text = std::fs::read_to_string(f).map_err(|e| Error::Input {
+        let text = tracker::file::read_text(f, &format!("the {what}"), tracker::file::TEXT_LIMIT)
+            .map_err(|e| Error::Input {
             file: f.to_path_buf(),
-            msg: format!("cannot read the {what} ({e}); expected a TOML file"),
+            msg: format!("{e}; expected a TOML file"),
         })?;
         text.parse().map_err(|e: toml::de::Error| Error::Input {
             file: f.to_path_buf(),

@@ -30,12 +30,7 @@ impl Scenario {
             "physics_hz",
             &format!("expected a rate between 100 and 10000 Hz, found {}", c.physics_hz),
         )?;
-        self.check(
-            self.scene_path().is_file(),
-            "scene",
-            &format!("scene file not found: {}", self.scene_path().display()),
-        )?;
-        Ok(())
+        self.check_file(&c.scene, "scene")
     }
 
     /// The drone: its start, its flight, the wind and its controller.
@@ -162,12 +157,17 @@ impl Scenario {
         let l = &c.lidar;
         l.validate().map_err(|(key, msg)| self.err(&format!("lidar.{key}"), msg))?;
         if l.pattern == PatternKind::Recorded {
-            let f = self.pattern_file();
-            self.check(
-                f.is_file(),
-                "lidar.pattern_file",
-                &format!("recorded pattern not found: {} (run `make setup`)", f.display()),
-            )?;
+            match &l.pattern_file {
+                Some(f) => self.check_file(f, "lidar.pattern_file")?,
+                None => {
+                    let f = self.pattern_file();
+                    self.check(
+                        f.is_file(),
+                        "lidar.pattern_file",
+                        &format!("recorded pattern not found: {} (run `make setup`)", f.display()),
+                    )?
+                }
+            }
         }
 
         c.camera.validate().map_err(|(key, msg)| self.err(&format!("camera.{key}"), msg))?;
@@ -184,6 +184,8 @@ impl Scenario {
             .validate()
             .map_err(|(key, msg)| self.err(&format!("perception.{key}"), msg))?;
         if let Some(path) = self.extrinsic_file() {
+            let rel = c.perception.extrinsic.as_deref().unwrap_or_default();
+            self.check_file(rel, "perception.extrinsic")?;
             tracker::extrinsic::ExtrinsicFile::load(&path)
                 .map_err(|msg| self.err("perception.extrinsic", msg))?;
         }

@@ -85,17 +85,13 @@ pub struct Replay {
 /// Reads `x,y,z` rows (metres; a trailing comma and one header row are accepted).
 pub fn read_positions(file: &Path) -> Result<Vec<Vector3<f64>>> {
     let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
-    if !file.is_file() {
-        return Err(fail(
-            "recorded path not found (expected a CSV of x,y,z rows in metres)".into(),
-        ));
-    }
+    let bytes = tracker::file::read_bounded(file, "the recorded path", tracker::file::CSV_LIMIT)
+        .map_err(|e| fail(format!("{e} (expected a CSV of x,y,z rows in metres)")))?;
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
         .trim(csv::Trim::All)
-        .from_path(file)
-        .map_err(|e| fail(e.to_string()))?;
+        .from_reader(bytes.as_slice());
     let mut rows = Vec::new();
     for (i, rec) in reader.records().enumerate() {
         let rec = rec.map_err(|e| fail(e.to_string()))?;
