@@ -19,7 +19,7 @@ pub enum Bench {
         #[arg(long = "scene")]
         scenes: Vec<PathBuf>,
         /// Simulated seconds per scene.
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 20.0, value_parser = crate::cli::sim_seconds)]
         seconds: f64,
     },
     /// Sensor speed for each scene: camera frames per second (640×480 colour + depth with
@@ -28,7 +28,7 @@ pub enum Bench {
         #[arg(long = "scene")]
         scenes: Vec<PathBuf>,
         /// Rays cast per measurement.
-        #[arg(long, default_value_t = 1_000_000)]
+        #[arg(long, default_value_t = 1_000_000, value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
         rays: u64,
     },
     /// The closed loop with every sensor at its paper rate: real-time factor and the share of wall
@@ -37,7 +37,7 @@ pub enum Bench {
         #[arg(long, default_value = "scenes/outdoor_follow.toml")]
         scenario: PathBuf,
         /// Simulated seconds.
-        #[arg(long, default_value_t = 20.0)]
+        #[arg(long, default_value_t = 20.0, value_parser = crate::cli::sim_seconds)]
         seconds: f64,
         /// The scenario's seed; default: a new one each run (printed), so no cache has seen it.
         #[arg(long)]
@@ -55,9 +55,9 @@ pub enum Bench {
     Tracker {
         #[arg(long, default_value = "scenes/indoor_tracking.toml")]
         scenario: PathBuf,
-        #[arg(long, default_value_t = 10.0)]
+        #[arg(long, default_value_t = 10.0, value_parser = crate::cli::sim_seconds)]
         seconds: f64,
-        #[arg(long, default_value_t = 5)]
+        #[arg(long, default_value_t = 5, value_parser = crate::cli::count::<1, 1000>)]
         repeats: usize,
     },
 }
@@ -65,12 +65,6 @@ pub enum Bench {
 pub fn run(b: Bench) -> Result<(), CliError> {
     match b {
         Bench::Physics { scenes, seconds } => physics(scenes, seconds),
-        Bench::Sensors { rays: 0, .. } => {
-            Err(CliError::BadInput(anyhow::anyhow!("--rays: expected at least 1 ray")))
-        }
-        Bench::Tracker { repeats: 0, .. } => {
-            Err(CliError::BadInput(anyhow::anyhow!("--repeats: expected at least 1 replay")))
-        }
         Bench::Sensors { scenes, rays } => sensors(scenes, rays),
         Bench::Loop { scenario, seconds, seed, compare_depth } => {
             // A seed never run before unless one is given: the renderer's and the driver's caches
@@ -160,7 +154,9 @@ fn closed_loop(
         "wall_seconds": wall_seconds,
         "realtime_factor": t.realtime_factor,
         "first_second_wall_s": first_wall,
-        "realtime_factor_after_first_second": (steps - first) as f64 * dt / warm_wall.max(1e-9),
+        // A run of a second or less has no steady part: null, not a rate that was never measured.
+        "realtime_factor_after_first_second":
+            (steps > first).then(|| (steps - first) as f64 * dt / warm_wall.max(1e-9)),
         "windows": windows,
         "detector": format!("{:?}", sc.cfg.detector.kind).to_lowercase(),
         "depth_model": format!("{:?}", sc.cfg.camera.depth.model).to_lowercase(),

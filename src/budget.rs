@@ -21,7 +21,7 @@ pub struct BudgetArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// Runs at a time (default: one per CPU).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::cli::threads)]
     jobs: Option<usize>,
     /// The JSON file written (default runs/budget/<scenario>.json).
     #[arg(long)]
@@ -87,11 +87,22 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
             a.scenario.display()
         )));
     }
+    let out = a.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs/budget").join(format!(
+            "{}.json",
+            a.scenario.file_stem().map_or("budget".into(), |s| s.to_string_lossy())
+        ))
+    });
+    // Checked (and its folder made) before the runs, not found unwritable after them.
+    crate::output::distinct(
+        &[crate::output::Named::new("--out", &out)],
+        &std::iter::once(crate::output::Named::new("the scenario", &a.scenario))
+            .chain(a.config.iter().map(|c| crate::output::Named::new("--config", c)))
+            .collect::<Vec<_>>(),
+    )?;
+    let file = crate::output::OutFile::prepare(&out, "--out")?;
     let jobs =
         a.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if jobs == 0 {
-        return Err(CliError::BadInput(anyhow!("--jobs: expected at least 1")));
-    }
     let mut variants: Vec<(String, String, Vec<String>)> =
         vec![("all on".into(), "every error source as the scenario has it".into(), vec![])];
     for (name, what, sets) in SOURCES {
@@ -161,18 +172,13 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
             r["what"].as_str().unwrap_or("")
         )?;
     }
-    let out = a.out.unwrap_or_else(|| {
-        PathBuf::from("runs/budget").join(format!(
-            "{}.json",
-            a.scenario.file_stem().map_or("budget".into(), |s| s.to_string_lossy())
-        ))
-    });
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let report = json!({ "scenario": a.scenario.display().to_string(), "seed": sc.cfg.seed, "sim_seconds": sc.cfg.duration_s, "config": a.config, "set": a.set, "variants": rows });
-    std::fs::write(&out, serde_json::to_string_pretty(&report).context("serialising")? + "\n")
-        .with_context(|| format!("writing {}", out.display()))?;
+    std::fs::write(
+        file.partial(),
+        serde_json::to_string_pretty(&report).context("serialising")? + "\n",
+    )
+    .with_context(|| format!("writing {}", out.display()))?;
+    file.commit()?;
     crate::console::say!("wrote {}", out.display())?;
     Ok(())
 }

@@ -24,10 +24,12 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), CliError> {
     let CalibrateArgs { scenario, set, out } = a;
     let scenario = scenario.as_path();
     let sc = Scenario::load(scenario, &set)?;
-    let file = crate::output::OutFile::prepare(
-        &out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml")),
-        "--out",
+    let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml"));
+    crate::output::distinct(
+        &[crate::output::Named::new("--out", &out)],
+        &[crate::output::Named::new("the scenario", scenario)],
     )?;
+    let file = crate::output::OutFile::prepare(&out, "--out")?;
     let report = sim::calibration::calibrate(&sc)?;
     let comment = format!(
         "Camera–LiDAR extrinsic T_cam_lidar (p_cam = R·p_lidar + t), from `tandem calibrate {}`\n(seed {}): {} of {} board poses, reprojection RMSE {:.3} px; against the simulator's truth\n{:.3}° and {:.4} m.",

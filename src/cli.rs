@@ -85,3 +85,34 @@ pub enum Command {
         what: bench::Bench,
     },
 }
+
+/// A count from `LO` to `HI`, for clap: `value_parser = cli::count::<1, 10000>`.
+pub fn count<const LO: usize, const HI: usize>(s: &str) -> Result<usize, String> {
+    let n: usize = s.parse().map_err(|_| format!("expected a whole number from {LO} to {HI}"))?;
+    if (LO..=HI).contains(&n) { Ok(n) } else { Err(format!("expected {LO} to {HI}, found {n}")) }
+}
+
+fn real(s: &str, ok: impl Fn(f64) -> bool, expected: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("expected a number: {expected}"))?;
+    if ok(v) { Ok(v) } else { Err(format!("expected {expected}, found {v}")) }
+}
+
+/// Simulated seconds of a run: above 0, at most an hour (a scenario's `duration_s` bound).
+pub fn sim_seconds(s: &str) -> Result<f64, String> {
+    real(s, |v| v > 0.0 && v <= 3600.0, "seconds above 0 and at most 3600")
+}
+
+/// A detector's input size: a multiple of 32 from 32 to 1280 (what a YOLO head takes).
+pub fn input_size(s: &str) -> Result<u32, String> {
+    let n: u32 = s.parse().map_err(|_| "expected a whole number of pixels".to_string())?;
+    if (32..=1280).contains(&n) && n.is_multiple_of(32) {
+        Ok(n)
+    } else {
+        Err(format!("expected a multiple of 32 from 32 to 1280, found {n}"))
+    }
+}
+
+/// ONNX Runtime's or a pool's threads: 1 to 256.
+pub fn threads(s: &str) -> Result<usize, String> {
+    count::<1, 256>(s)
+}

@@ -22,7 +22,7 @@ pub struct DatasetArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Images to render.
-    #[arg(long, default_value_t = 12000)]
+    #[arg(long, default_value_t = 12000, value_parser = crate::cli::count::<1, 1_000_000>)]
     pub n: usize,
     /// Seeds the poses, exposures and scenes drawn.
     #[arg(long, default_value_t = 1)]
@@ -43,7 +43,7 @@ pub struct DatasetArgs {
     /// Procedural scenes to draw from as well as the others (`tandem scene`): seeds 1 to N,
     /// indoor and outdoor in turn, written to OUT/scenes/. The shipped model was trained with 48; seeds above 100
     /// are never used for training, for scoring on scenes the model has not seen.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(0..=10_000))]
     pub generated: u64,
     /// The share of the images the procedural scenes take together (the other scenes share the
     /// rest equally): 0.5 keeps the shipped scenes as well learned as the new ones.
@@ -53,7 +53,14 @@ pub struct DatasetArgs {
     /// materials, lights, drone colours, white balance, noise and blur: for scoring sets.
     #[arg(long = "no-restyle")]
     pub no_restyle: bool,
+    /// Replace the dataset already in --out (its images, labels, scenes, meta.csv and data.yaml)
+    /// instead of refusing a folder that is not empty.
+    #[arg(long)]
+    pub replace: bool,
 }
+
+/// What a dataset is made of in its folder.
+const DATASET_ENTRIES: [&str; 5] = ["images", "labels", "scenes", "meta.csv", "data.yaml"];
 
 /// The procedural scene a dataset's `--generated` seed draws: odd seeds indoor, even outdoor.
 pub fn generated_kind(seed: u64) -> sim::procedural::SceneKind {
@@ -124,13 +131,32 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
             a.min_distance_m, a.max_distance_m
         )));
     }
+    let held: Vec<String> = std::fs::read_dir(&a.out)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with(".partial-"))
+        .collect();
+    if !held.is_empty() && !a.replace {
+        return Err(bad(format!(
+            "--out {}: the folder is not empty ({} entries, e.g. {}); a dataset goes into an empty or new folder, or give --replace to replace the one there",
+            a.out.display(),
+            held.len(),
+            held[0]
+        )));
+    }
+    // Rendered into a staging folder and moved into place at the end: a run stopped midway leaves
+    // nothing at the final paths, and no earlier images are mixed in.
+    let out = crate::output::OutDir::prepare(&a.out, "--out", &["meta.csv", "data.yaml"])?;
+    let stage = out.staging();
     let mut scenes: Vec<PathBuf> = if a.scenes.is_empty() {
         TRAINING_SCENES.iter().map(PathBuf::from).collect()
     } else {
         a.scenes.clone()
     };
     if a.generated > 0 {
-        let dir = a.out.join("scenes");
+        let dir = stage.join("scenes");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         let models = std::fs::canonicalize("scenes/models")
             .context("finding scenes/models (run tandem from the checkout's root)")?;
@@ -150,7 +176,7 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
     };
     for split in ["train", "val"] {
         for kind in ["images", "labels"] {
-            let d = a.out.join(kind).join(split);
+            let d = stage.join(kind).join(split);
             std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
         }
     }
@@ -191,7 +217,7 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
                 batch.push((i, g.sample()?));
             }
             let rows: Vec<anyhow::Result<String>> =
-                batch.par_iter().map(|(i, s)| write_sample(&a.out, *i, &scene, s)).collect();
+                batch.par_iter().map(|(i, s)| write_sample(stage, *i, &scene, s)).collect();
             for (row, (_, s)) in rows.into_iter().zip(&batch) {
                 meta += &row?;
                 if s.label.is_some() { labelled += 1 } else { backgrounds += 1 }
@@ -200,7 +226,7 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
         }
     }
     bar.finish_and_clear();
-    std::fs::write(a.out.join("meta.csv"), meta).context("writing meta.csv")?;
+    std::fs::write(stage.join("meta.csv"), meta).context("writing meta.csv")?;
     let mut yaml = String::new();
     writeln!(
         yaml,
@@ -220,7 +246,21 @@ pub fn dataset(a: DatasetArgs) -> Result<(), CliError> {
         std::fs::canonicalize(&a.out).unwrap_or(a.out.clone()).display()
     )
     .ok();
-    std::fs::write(a.out.join("data.yaml"), yaml).context("writing data.yaml")?;
+    std::fs::write(stage.join("data.yaml"), yaml).context("writing data.yaml")?;
+    let written: Vec<&str> =
+        DATASET_ENTRIES.into_iter().filter(|n| stage.join(n).exists()).collect();
+    if a.replace {
+        for name in DATASET_ENTRIES {
+            let p = a.out.join(name);
+            match std::fs::symlink_metadata(&p) {
+                Ok(m) if m.is_dir() => std::fs::remove_dir_all(&p),
+                Ok(_) => std::fs::remove_file(&p),
+                Err(_) => Ok(()),
+            }
+            .with_context(|| format!("removing the earlier dataset's {}", p.display()))?;
+        }
+    }
+    out.commit(&written, &[])?;
     crate::console::say!(
         "wrote {} images to {} ({labelled} with a drone, {backgrounds} without; 4:1 train/val)",
         a.n,

@@ -243,7 +243,7 @@ const TILE: (u32, u32) = (192, 144);
 /// red; then misses, framed yellow), each the failure's surroundings (twice its box, 48 px at
 /// least) scaled to the tile.
 fn write_sheet(
-    file: &Path,
+    file: &crate::output::OutFile,
     items: &[Item],
     failures: &[Failures],
 ) -> Result<(usize, usize), CliError> {
@@ -313,8 +313,8 @@ fn write_sheet(
         image::imageops::replace(&mut sheet, &tile, (col * TILE.0) as i64, (row * TILE.1) as i64);
     }
     sheet
-        .save(file)
-        .map_err(|e| bad(format!("{}: cannot write the sheet: {e}", file.display())))?;
+        .save_with_format(file.partial(), image::ImageFormat::Png)
+        .map_err(|e| bad(format!("{}: cannot write the sheet: {e}", file.path().display())))?;
     Ok((n_fp, tiles.len() - n_fp))
 }
 
@@ -327,10 +327,10 @@ pub struct EvalDetectorArgs {
     #[arg(long, default_value = "models/uav_detector.onnx")]
     model: PathBuf,
     /// Input sizes to score, each a multiple of 32.
-    #[arg(long, value_delimiter = ',', default_value = "320,416,512,608")]
+    #[arg(long, value_delimiter = ',', default_value = "320,416,512,608", value_parser = crate::cli::input_size)]
     sizes: Vec<u32>,
     /// ONNX Runtime's inference threads.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::cli::threads)]
     threads: usize,
     /// The confidence gate for precision and recall (the scenarios' `detector.confidence_gate`).
     #[arg(long, default_value_t = sim::detector::DetectorSpec::default().confidence_gate)]
@@ -351,6 +351,8 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }
     let items = load(data, split)?;
+    let mut sheet =
+        sheet.as_deref().map(|f| crate::output::OutFile::prepare(f, "--sheet")).transpose()?;
     // The far bands also together: the scene goals' 7–12 m.
     let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.0), (10.0, 12.5), (7.0, 12.5)];
     let mut results = Vec::new();
@@ -378,12 +380,11 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
         let fp = all.iter().filter(|(s, hit)| *s > gate && !*hit).count() as f64;
         let failed: Vec<Failures> =
             items.iter().zip(&per_image).map(|(it, d)| failures(d, &it.truth, gate)).collect();
-        if let (Some(file), true) = (&sheet, results.is_empty()) {
-            let (f, m) = write_sheet(file, &items, &failed)?;
-            crate::console::note!(
-                "wrote {}: {f} false positives, {m} misses at the gate",
-                file.display()
-            );
+        if let Some(file) = sheet.take() {
+            let (f, m) = write_sheet(&file, &items, &failed)?;
+            let shown = file.path().display().to_string();
+            file.commit()?;
+            crate::console::note!("wrote {shown}: {f} false positives, {m} misses at the gate");
         }
         // Recall at the gate per band: the oracle's `miss_by_range` is one minus it.
         let recall_in = |inside: &[usize]| {

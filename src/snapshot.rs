@@ -86,9 +86,12 @@ pub fn snapshot(a: SnapshotArgs) -> Result<(), CliError> {
     }
 
     let mut ply = String::new();
-    let (stamp, points) =
-        sim.last_lidar().map_or((f64::NAN, vec![]), |f| (f.cloud.stamp_s, f.cloud.points.clone()));
-    write!(ply, "ply\nformat ascii 1.0\ncomment tandem LiDAR frame at {stamp:.3} s, Livox Avia sensor frame (x forward, y left, z up)\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar intensity\nproperty float offset_s\nend_header\n", points.len()).ok();
+    // No frame yet (the LiDAR off, or the snapshot before its first): an empty cloud saying so.
+    let (stamp, points) = sim
+        .last_lidar()
+        .map_or((None, vec![]), |f| (Some(f.cloud.stamp_s), f.cloud.points.clone()));
+    let when = stamp.map_or("no LiDAR frame yet".into(), |s| format!("LiDAR frame at {s:.3} s"));
+    write!(ply, "ply\nformat ascii 1.0\ncomment tandem {when}, Livox Avia sensor frame (x forward, y left, z up)\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar intensity\nproperty float offset_s\nend_header\n", points.len()).ok();
     for p in &points {
         writeln!(ply, "{} {} {} {} {}", p.p.x, p.p.y, p.p.z, p.intensity, p.offset_s).ok();
     }

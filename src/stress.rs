@@ -35,16 +35,16 @@ use crate::CliError;
 #[derive(clap::Args)]
 pub struct StressArgs {
     /// How many flights.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = 40, value_parser = crate::cli::count::<1, 10_000>)]
     flights: usize,
     /// The index of the first flight: `--start 16 --flights 1` runs the suite's flight 16 alone.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, value_parser = crate::cli::count::<0, 1_000_000>)]
     start: usize,
     /// Seeds the generator (and each flight's scenario seed).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Simulated seconds per flight.
-    #[arg(long, default_value_t = 15.0)]
+    #[arg(long, default_value_t = 15.0, value_parser = crate::cli::sim_seconds)]
     duration_s: f64,
     /// `learned` (the shipped model) or `oracle`.
     #[arg(long, default_value = "learned")]

@@ -83,7 +83,7 @@ impl DetectorSpec {
         check(
             self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 90.0,
             "rate_hz",
-            "expected 0 to 90 Hz",
+            "expected a rate above 0 and at most 90 Hz",
         )?;
         check(
             self.latency_s.is_finite() && (0.0..=2.0).contains(&self.latency_s),

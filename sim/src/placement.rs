@@ -3,6 +3,7 @@
 //! UGV's start clear of walls, furniture and trees. Without them MuJoCo runs impossible worlds and
 //! they "succeed": a drone started inside a wall is thrown out of it, one under the floor or 1e9 m
 //! away flies in the void.
+use mujoco_rs::mujoco_c;
 use mujoco_rs::prelude::*;
 use nalgebra::Vector3;
 
@@ -16,6 +17,8 @@ const UNBOUNDED_M: f64 = 10_000.0;
 const SAMPLE_S: f64 = 0.05;
 /// Penetration MuJoCo may report for bodies that merely touch.
 const TOUCH_M: f64 = 1e-3;
+/// How far from z = 0 the ground under the UGV may be (a mat, a rug, a lawn's thickness).
+const GROUND_TOLERANCE_M: f64 = 0.05;
 
 /// The geom the body rooted at `root` penetrates, after a forward pass. With `grounded` (the UGV),
 /// contacts of its wheels (its sphere geoms: they carry it, and a mat under a wheel is no
@@ -42,6 +45,31 @@ fn geom_name(world: &World, g: usize) -> String {
         .model()
         .id_to_name(MjtObjBase::mjOBJ_GEOM, g)
         .map_or_else(|| format!("#{g}"), |n| format!("`{n}`"))
+}
+
+/// The height of the first surface below (x, y, 0.2 m), among the geoms the LiDAR sees (groups
+/// 0–2), with both vehicles moved out of the way; None when there is nothing down there.
+fn ground_under(world: &World, x: f64, y: f64) -> Option<f64> {
+    const FROM_Z: f64 = 0.2;
+    let (pnt, vec) = ([x, y, FROM_Z], [0.0, 0.0, -1.0]);
+    let groups: [u8; 6] = [1, 1, 1, 0, 0, 0];
+    let (mut geom, mut normal) = (-1, [0.0; 3]);
+    // SAFETY: mj_ray only reads the model and data, which outlive the call; the pointers are to
+    // live stack arrays of the sizes it expects.
+    let d = unsafe {
+        mujoco_c::mj_ray(
+            world.model().ffi(),
+            world.data.ffi(),
+            &pnt,
+            &vec,
+            groups.as_ptr(),
+            true,
+            -1,
+            &mut geom,
+            &mut normal,
+        )
+    };
+    (geom >= 0 && d >= 0.0).then_some(FROM_Z - d)
 }
 
 /// Whether `p` is over a floor of half sizes (hx, hy).
@@ -71,15 +99,53 @@ pub fn check(
             ),
         ));
     }
-    world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
     // The drone far away while the UGV is probed, and the reverse.
     world.set_uav_pose(&Vector3::new(0.0, 0.0, 1e4), 0.0);
+    world.set_ugv_pose(1e4, 1e4, 0.0);
+    world.data.forward();
+    match ground_under(world, ugv_at.x, ugv_at.y) {
+        Some(z) if z.abs() <= GROUND_TOLERANCE_M => {}
+        found => {
+            let what =
+                found.map_or("nothing".to_string(), |z| format!("a surface at z = {z:.2} m"));
+            return Err(sc.err(
+                "scene",
+                format!(
+                    "the scene has {what} under the UGV's start ({:.1}, {:.1}); expected ground at z = 0 (a geom `floor`) for it to stand on",
+                    ugv_at.x, ugv_at.y
+                ),
+            ));
+        }
+    }
+    world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
     world.data.forward();
     if let Some(g) = collision(world, ugv, true) {
         return Err(sc.err("ugv.start", format!("the UGV at ({:.2}, {:.2}) m is inside the scene's geom {}; expected a free spot on the floor", ugv_at.x, ugv_at.y, geom_name(world, g))));
     }
-    world.set_ugv_pose(1e4, 1e4, 0.0);
     let uav = world.uav_body();
+    let start_key = match (&c.uav.start, &c.uav.flight) {
+        (Some(_), _) => "uav.start",
+        (None, crate::scenario::Flight::Replay(_)) => "uav.flight.file",
+        _ => "uav.flight",
+    };
+    let at_start = format!("({:.2}, {:.2}, {:.2}) m", uav_start.x, uav_start.y, uav_start.z);
+    // Both at their starts: the drone must not start inside (or touching) the UGV.
+    world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
+    world.set_uav_pose(uav_start, c.uav.yaw_deg.to_radians());
+    world.data.forward();
+    if let Some(g) =
+        collision(world, uav, false).filter(|&g| world.root_body(world.geom_body(g)) == ugv)
+    {
+        return Err(sc.err(
+            start_key,
+            format!(
+                "the drone's start {} is inside the UGV at ugv.start (its geom {}); expected the two apart",
+                at_start,
+                geom_name(world, g)
+            ),
+        ));
+    }
+    world.set_ugv_pose(1e4, 1e4, 0.0);
     let mut probe = |p: &Vector3<f64>, yaw: f64| -> std::result::Result<(), String> {
         if !over_floor(floor, p) {
             return Err(format!("is off the scene's floor (|x| <= {hx} m, |y| <= {hy} m)"));
@@ -99,7 +165,6 @@ pub fn check(
         crate::scenario::Flight::Replay(_) => "uav.flight.file",
         _ => "uav.flight",
     };
-    let start_key = if c.uav.start.is_some() { "uav.start" } else { key };
     probe(uav_start, c.uav.yaw_deg.to_radians())
         .map_err(|msg| sc.err(start_key, format!("the drone's start {} {msg}", at(uav_start))))?;
     let samples = (c.duration_s / SAMPLE_S).ceil() as usize;

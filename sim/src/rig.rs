@@ -6,14 +6,20 @@ use tracker::follow::wrap;
 use crate::uav::spline::Piecewise;
 
 /// Where the sensor head rides: the scenario's `[rig]`, tagged by `kind` (default: on the UGV).
-#[derive(Debug, Clone, Default, serde::Deserialize, schemars::JsonSchema)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Rig {
     /// On the Scout-mini's mast, as on the robot.
-    #[default]
-    Ugv,
+    // A variant without fields, not a unit one: serde lets any key past a unit variant.
+    Ugv {},
     /// Carried by hand along a path (the authors' indoor experiment), aimed at the drone or fixed.
     Handheld(HandheldSpec),
+}
+
+impl Default for Rig {
+    fn default() -> Self {
+        Rig::Ugv {}
+    }
 }
 
 #[derive(Debug, Clone, Copy, serde::Deserialize, PartialEq, Eq, schemars::JsonSchema)]

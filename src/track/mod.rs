@@ -105,7 +105,9 @@ fn check_topics(
         optional("truth_drone", &t.truth_drone)? & optional("truth_camera", &t.truth_camera)?;
     let tracker_cfg =
         tracker_settings(bag.path, bag.metadata.get("tracker"), cfg.tracker.as_ref(), topics_file)?;
-    tracker_cfg.validate().map_err(|(key, msg)| bad(format!("tracker.{key}: {msg}")))?;
+    tracker_cfg
+        .validate()
+        .map_err(|(key, msg)| bad(format!("tracker.{}: {msg}", key.replace('/', ", tracker."))))?;
     if tracker_cfg.mode != Mode::LidarOnly {
         bag.topic("depth", &t.depth, &ros2::IMAGE, true, true)?;
     }

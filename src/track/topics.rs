@@ -35,6 +35,55 @@ pub struct TopicsFile {
     pub false_lock_m: Option<f64>,
 }
 
+impl TopicsFile {
+    /// The first value out of range, as (key, what is expected).
+    fn validate(&self) -> Result<(), (&'static str, String)> {
+        let check = |ok: bool, key: &'static str, msg: &str, v: f64| {
+            if ok { Ok(()) } else { Err((key, format!("{msg}, found {v}"))) }
+        };
+        if let Some(v) = self.lidar_hz {
+            check(
+                v.is_finite() && v > 0.0 && v <= 100.0,
+                "lidar_hz",
+                "expected a frame rate above 0 and at most 100 Hz",
+                v,
+            )?;
+        }
+        if let Some(v) = self.false_lock_m {
+            check(v.is_finite() && v > 0.0, "false_lock_m", "expected a positive distance", v)?;
+        }
+        let d = &self.detector;
+        check(
+            d.rate_hz.is_finite() && (0.0..=90.0).contains(&d.rate_hz),
+            "detector.rate_hz",
+            "expected 0 (every image) to 90 Hz",
+            d.rate_hz,
+        )?;
+        check(
+            d.latency_s.is_finite() && (0.0..=2.0).contains(&d.latency_s),
+            "detector.latency_s",
+            "expected 0 to 2 s",
+            d.latency_s,
+        )?;
+        if let Some(v) = d.confidence_gate {
+            check(
+                (0.0..1.0).contains(&v),
+                "detector.confidence_gate",
+                "expected at least 0 and below 1",
+                v,
+            )?;
+        }
+        let l = &d.learned;
+        check(
+            l.input_size >= 32 && l.input_size <= 1280 && l.input_size.is_multiple_of(32),
+            "detector.learned.input_size",
+            "expected a multiple of 32 from 32 to 1280",
+            l.input_size as f64,
+        )?;
+        Ok(())
+    }
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Topics {
@@ -113,7 +162,9 @@ pub(super) fn read_topics_file(path: Option<&Path>) -> Result<(TopicsFile, Vec<S
     let Some(p) = path else { return Ok((TopicsFile::default(), vec![])) };
     let text = tracker::file::read_text(p, "the topics file", tracker::file::TEXT_LIMIT)
         .map_err(|e| bad(format!("{}: {e}; expected a TOML file", p.display())))?;
-    let cfg = toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    let cfg: TopicsFile =
+        toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    cfg.validate().map_err(|(key, msg)| bad(format!("{}: key `{key}`: {msg}", p.display())))?;
     let table: toml::Table =
         toml::from_str(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?;
     Ok((
@@ -170,4 +221,38 @@ pub(super) fn tracker_settings(
             (None, _) => in_metadata(format!("tracker.{key}: {msg}")),
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The README's topics file, as a user would copy it, is taken whole.
+    #[test]
+    fn the_readme_example_is_a_valid_topics_file() {
+        let readme = include_str!("../../README.md");
+        let block = readme
+            .split("```toml\n")
+            .skip(1)
+            .filter_map(|b| b.split("```").next())
+            .find(|b| b.contains("[topics]"))
+            .expect("the README shows a topics file");
+        let cfg: TopicsFile = toml::from_str(block).unwrap();
+        cfg.validate().unwrap();
+        assert_eq!(cfg.lidar_hz, Some(10.0));
+    }
+
+    #[test]
+    fn values_out_of_range_are_refused() {
+        for (text, key) in [
+            ("false_lock_m = -1", "false_lock_m"),
+            ("lidar_hz = 0", "lidar_hz"),
+            ("[detector]\nlatency_s = -1", "detector.latency_s"),
+            ("[detector]\nrate_hz = -5", "detector.rate_hz"),
+            ("[detector]\nconfidence_gate = 1.5", "detector.confidence_gate"),
+        ] {
+            let cfg: TopicsFile = toml::from_str(text).unwrap();
+            assert_eq!(cfg.validate().unwrap_err().0, key, "{text}");
+        }
+    }
 }

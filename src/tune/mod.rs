@@ -44,23 +44,23 @@ pub struct TuneArgs {
     #[arg(long = "param", required = true)]
     pub params: Vec<String>,
     /// Trials besides the scenarios' own values.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = crate::cli::count::<1, 100_000>)]
     pub trials: usize,
     /// lhs: Latin hypercube (stratified random); tpe: Tree-structured Parzen Estimator.
     #[arg(long, value_enum, default_value = "lhs")]
     pub optimizer: OptimizerKind,
     /// TPE: the Latin-hypercube trials it starts from.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = crate::cli::count::<1, 100_000>)]
     pub startup: usize,
     /// Trials proposed at a time; TPE learns from whole rounds, so the trials depend on it and
     /// the seed, not on --jobs or the executor.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = crate::cli::count::<1, 1024>)]
     pub batch: usize,
     /// local: --jobs runs at a time on this machine; ray: each run a task on a Ray cluster.
     #[arg(long, value_enum, default_value = "local")]
     pub executor: ExecutorKind,
     /// Runs in parallel (local executor).
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = crate::cli::threads)]
     pub jobs: usize,
     /// The Ray cluster (ray executor): auto (the one `ray start` made here, or RAY_ADDRESS) or
     /// HOST:PORT.
@@ -116,11 +116,22 @@ fn sweep_record(a: &TuneArgs, files: &[PathBuf]) -> serde_json::Value {
     })
 }
 
+/// What a sweep writes into its folder (ray.log too, with the Ray executor).
+const TUNE_FILES: [&str; 6] =
+    ["sweep.json", "trials.csv", "best.toml", "history.png", "params.png", "ray.log"];
+
+/// Written whole under another name and renamed: an interrupted sweep never leaves half a file.
+pub(super) fn write_whole(path: &std::path::Path, text: String) -> Result<(), CliError> {
+    let file = crate::output::OutFile::prepare(path, "--out")?;
+    std::fs::write(file.partial(), text)
+        .with_context(|| format!("writing {}", file.partial().display()))?;
+    Ok(file.commit()?)
+}
+
 pub fn tune(a: TuneArgs) -> Result<(), CliError> {
-    let bad = |e: String| CliError::BadInput(anyhow!(e));
     let (params, weights, files, config) = checked(&a)?;
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| bad(format!("--out {}: cannot create the folder ({e})", a.out.display())))?;
+    // Locked for the sweep: a second sweep into the folder is refused, not interleaved.
+    let out = crate::output::OutDir::prepare(&a.out, "--out", &TUNE_FILES)?;
     let record = sweep_record(&a, &files);
     let header = csv_header(&params, &files, &a.seeds);
     let mut resumed = if a.resume {
@@ -128,11 +139,10 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
     } else {
         Vec::new().into_iter()
     };
-    std::fs::write(
-        a.out.join("sweep.json"),
+    write_whole(
+        &a.out.join("sweep.json"),
         serde_json::to_string_pretty(&record).expect("JSON") + "\n",
-    )
-    .context("writing sweep.json")?;
+    )?;
 
     let runs_per_setting = (files.len() * a.seeds.len()) as u64;
     let holdout_runs = if a.holdout_seeds.is_empty() {
@@ -174,13 +184,17 @@ pub fn tune(a: TuneArgs) -> Result<(), CliError> {
         .min_by(|x, y| x.1.cost().total_cmp(&y.1.cost()))
         .map(|(i, _)| i);
     let Some(best_i) = best else {
-        return Err(CliError::Failed(anyhow!("every trial failed; see the messages above")));
+        return Err(CliError::Failed(anyhow!(
+            "no trial has a cost: in each, a run failed (said above, as it happened) or a weighted key had no value (null, e.g. tracker.rmse_3d_m of a run that never locked); {} holds every trial",
+            a.out.join("trials.csv").display()
+        )));
     };
 
     let overlay = write_best(&a, &params, &trials, best_i, &files)?;
     let curves: Vec<(Option<Vec<f64>>, f64)> =
         trials.iter().map(|t| (t.u.is_some().then(|| t.values.clone()), t.cost())).collect();
-    let plotted = plots::write(&a.out, &params, &curves).map_err(CliError::Failed)?;
+    let plotted = plots::write(out.staging(), &params, &curves).map_err(CliError::Failed)?;
+    out.commit(&plotted, &["history.png", "params.png"])?;
 
     let mut summary = json!({
         "optimizer": a.optimizer.name(),
@@ -228,15 +242,8 @@ fn checked(
     if params.is_empty() {
         return Err(bad("expected at least one --param KEY=RANGE".into()));
     }
-    if a.trials == 0
-        || a.batch == 0
-        || a.startup == 0
-        || a.seeds.is_empty()
-        || (matches!(a.executor, ExecutorKind::Local) && a.jobs == 0)
-    {
-        return Err(bad(
-            "--trials, --batch, --startup, --jobs and --seeds need at least one".into()
-        ));
+    if a.seeds.is_empty() {
+        return Err(bad("--seeds: expected at least one seed".into()));
     }
     let cpus_per_run = a.ray_cpus_per_run;
     if matches!(a.executor, ExecutorKind::Ray) && !(cpus_per_run > 0.0 && cpus_per_run.is_finite())
@@ -368,10 +375,9 @@ fn write_best(
         files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>().join(", "),
         a.out.join("best.toml").display()
     );
-    std::fs::write(
-        a.out.join("best.toml"),
+    write_whole(
+        &a.out.join("best.toml"),
         header + &toml::to_string(&overlay).context("serialising the overlay")?,
-    )
-    .context("writing best.toml")?;
+    )?;
     Ok(overlay)
 }

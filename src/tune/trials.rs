@@ -2,7 +2,7 @@
 //! executor, and trials.csv written after each round and read back by `--resume`.
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use indicatif::ProgressBar;
 
 use super::executor::{Executor, Job, RunError};
@@ -155,11 +155,7 @@ pub(super) fn write_csv(path: &Path, header: &[String], trials: &[Trial]) -> Res
             t.per_run.iter().map(|c| format!(",{c}")).collect::<String>()
         );
     }
-    // Written whole under another name and renamed: an interrupted sweep never leaves half a file.
-    let file = crate::output::OutFile::prepare(path, "--out")?;
-    std::fs::write(file.partial(), csv)
-        .with_context(|| format!("writing {}", file.partial().display()))?;
-    Ok(file.commit()?)
+    super::write_whole(path, csv)
 }
 
 /// A trial an interrupted sweep recorded: its values as written, its cost per run (empty if it failed).

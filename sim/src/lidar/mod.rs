@@ -132,8 +132,11 @@ impl LidarSpec {
         )?;
         check(
             self.max_range_m.is_finite() && self.max_range_m > self.blind_zone_m,
-            "max_range_m",
-            "expected a range beyond the blind zone".into(),
+            "max_range_m/blind_zone_m",
+            format!(
+                "expected max_range_m beyond blind_zone_m, found max_range_m = {} and blind_zone_m = {}",
+                self.max_range_m, self.blind_zone_m
+            ),
         )?;
         self.beam.validate()?;
         self.clock.validate()

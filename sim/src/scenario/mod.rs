@@ -258,10 +258,24 @@ impl Scenario {
     }
 
     /// An error at `key`, blamed on where its value came from: the file, an overlay or `--set`.
+    /// A check between keys of one table is written `table.a/b`: it is blamed on the key whose
+    /// value was laid on last (`--set` over an overlay over the file), `a` when both are the file's.
     pub fn err(&self, key: &str, msg: impl Into<String>) -> Error {
+        let key = match key.split_once('/') {
+            Some((first, others)) => {
+                let table = first.rsplit_once('.').map_or("", |(t, _)| t);
+                let keys = std::iter::once(first.to_string()).chain(others.split('/').map(|k| {
+                    if table.is_empty() { k.to_string() } else { format!("{table}.{k}") }
+                }));
+                keys.rev()
+                    .max_by_key(|k| overlay::origin_rank(&self.origins, k))
+                    .unwrap_or_else(|| first.to_string())
+            }
+            None => key.to_string(),
+        };
         Error::Scenario {
-            file: overlay::origin(&self.origins, key).unwrap_or(&self.file).to_path_buf(),
-            key: key.into(),
+            file: overlay::origin(&self.origins, &key).unwrap_or(&self.file).to_path_buf(),
+            key,
             msg: msg.into(),
         }
     }
@@ -444,7 +458,7 @@ impl Scenario {
     pub fn handheld(&self) -> Option<Handheld> {
         match &self.cfg.rig {
             Rig::Handheld(h) => Some(Handheld::new(h)),
-            Rig::Ugv => None,
+            Rig::Ugv {} => None,
         }
     }
 }

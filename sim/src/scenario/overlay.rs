@@ -221,6 +221,12 @@ pub(super) fn origin<'a>(origins: &'a [(String, PathBuf)], key: &str) -> Option<
         .map(|(_, f)| f.as_path())
 }
 
+/// How late `key` was laid on: 0 for the file's own value, else one more than the index of the
+/// last overlay or `--set` that set it.
+pub(super) fn origin_rank(origins: &[(String, PathBuf)], key: &str) -> usize {
+    origins.iter().rposition(|(k, _)| key_covers(k, key) || key_covers(key, k)).map_or(0, |i| i + 1)
+}
+
 /// Whether key `a` is `b` or holds it (`tracker` holds `tracker.r`, not `tracker.roi`).
 fn key_covers(a: &str, b: &str) -> bool {
     b.strip_prefix(a)

@@ -424,16 +424,27 @@ impl FusionConfig {
         }
         if self.look_radius_m <= self.search_radius_m {
             return Err((
-                "look_radius_m",
+                "look_radius_m/search_radius_m",
                 format!(
-                    "expected more than search_radius_m ({}), found {}",
-                    self.search_radius_m, self.look_radius_m
+                    "expected look_radius_m above search_radius_m, found look_radius_m = {} and search_radius_m = {}",
+                    self.look_radius_m, self.search_radius_m
+                ),
+            ));
+        }
+        // A new track starts with σ = √p0_pos: a loss radius within it drops every track at once.
+        if self.lost_sigma_m <= self.p0_pos.sqrt() {
+            return Err((
+                "lost_sigma_m/p0_pos",
+                format!(
+                    "expected lost_sigma_m above √p0_pos (a new track's 1σ), found lost_sigma_m = {} and √p0_pos = {:.4}",
+                    self.lost_sigma_m,
+                    self.p0_pos.sqrt()
                 ),
             ));
         }
         if self.cluster_min_points < 1 || self.cluster_max_points < self.cluster_min_points {
             return Err((
-                "cluster_max_points",
+                "cluster_max_points/cluster_min_points",
                 format!(
                     "expected at least cluster_min_points (≥ 1), found {} and {}",
                     self.cluster_max_points, self.cluster_min_points
@@ -457,7 +468,7 @@ mod tests {
     #[test]
     fn a_look_radius_within_the_search_radius_is_refused() {
         let bad = FusionConfig { look_radius_m: 0.3, ..Default::default() };
-        assert_eq!(bad.validate().unwrap_err().0, "look_radius_m");
+        assert_eq!(bad.validate().unwrap_err().0, "look_radius_m/search_radius_m");
         assert!(
             FusionConfig { look_radius_m: f64::INFINITY, ..Default::default() }.validate().is_ok()
         );
