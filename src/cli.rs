@@ -102,6 +102,11 @@ pub fn sim_seconds(s: &str) -> Result<f64, String> {
     real(s, |v| v > 0.0 && v <= 3600.0, "seconds above 0 and at most 3600")
 }
 
+/// CPUs a task reserves: above 0 (Ray takes fractions) and at most 256.
+pub fn cpus(s: &str) -> Result<f64, String> {
+    real(s, |v| v > 0.0 && v <= 256.0, "CPUs above 0 and at most 256")
+}
+
 /// A detector's input size: a multiple of 32 from 32 to 1280 (what a YOLO head takes).
 pub fn input_size(s: &str) -> Result<u32, String> {
     let n: u32 = s.parse().map_err(|_| "expected a whole number of pixels".to_string())?;

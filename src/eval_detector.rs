@@ -350,9 +350,9 @@ pub fn eval_detector(a: EvalDetectorArgs) -> Result<(), CliError> {
     if !(0.0..1.0).contains(&gate) {
         return Err(bad(format!("--gate: expected a confidence in [0, 1), found {gate}")));
     }
-    let items = load(data, split)?;
     let mut sheet =
         sheet.as_deref().map(|f| crate::output::OutFile::prepare(f, "--sheet")).transpose()?;
+    let items = load(data, split)?;
     // The far bands also together: the scene goals' 7–12 m.
     let bands = [(1.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 10.0), (10.0, 12.5), (7.0, 12.5)];
     let mut results = Vec::new();

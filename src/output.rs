@@ -17,10 +17,12 @@ fn bad(msg: String) -> CliError {
     CliError::BadInput(anyhow!(msg))
 }
 
-/// What is at a path, in words, for a path that is not a regular file.
+/// What is at a path, in words.
 fn kind(m: &Metadata) -> &'static str {
     let t = m.file_type();
-    if t.is_dir() {
+    if t.is_file() {
+        "a file"
+    } else if t.is_dir() {
         "a folder"
     } else if t.is_symlink() {
         "a symbolic link"
@@ -31,7 +33,7 @@ fn kind(m: &Metadata) -> &'static str {
     } else if t.is_socket() {
         "a socket"
     } else {
-        "not a regular file"
+        "neither a file nor a folder"
     }
 }
 
@@ -39,7 +41,7 @@ fn kind(m: &Metadata) -> &'static str {
 fn check_replaceable(path: &Path, flag: &str) -> Result<(), CliError> {
     match std::fs::symlink_metadata(path) {
         Ok(m) if !m.file_type().is_file() => Err(bad(format!(
-            "{flag} {}: there is {} at this path; tandem replaces only regular files",
+            "{flag} {}: there is {} at this path; expected a file name (tandem replaces only regular files)",
             path.display(),
             kind(&m)
         ))),
@@ -96,10 +98,10 @@ fn create_dirs(dir: &Path, flag: &str, shown: &Path) -> Result<Vec<PathBuf>, Cli
             Ok(m) if m.is_dir() => break,
             Ok(m) => {
                 return Err(bad(format!(
-                    "{flag} {}: {} is {}, not a folder",
+                    "{flag} {}: {} is {}; expected a folder",
                     shown.display(),
                     d.display(),
-                    kind(&m).replace("not a regular file", "a file")
+                    kind(&m)
                 )));
             }
             Err(_) => missing.push(d.to_path_buf()),

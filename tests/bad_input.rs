@@ -287,7 +287,8 @@ fn outputs_are_checked_first_and_never_mix_two_runs() {
         &["--out", "expected a file name"],
     );
 
-    // A run refused after its folders were prepared (the drone in a wall) leaves nothing there.
+    // A run refused after its folders were prepared (the drone in a wall) leaves nothing: not
+    // even the folders it made.
     let refused = dir.path().join("refused");
     let rrd_refused = refused.join("run.rrd");
     let res = tandem(&[
@@ -301,9 +302,7 @@ fn outputs_are_checked_first_and_never_mix_two_runs() {
         "uav.flight.position=[0,3.45,1]",
     ]);
     assert_exit(&res, 2, &["wall_north"]);
-    let left: Vec<_> =
-        std::fs::read_dir(&refused).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert!(left.is_empty(), "a refused run left {left:?}");
+    assert!(!refused.exists(), "a refused run left its folder");
 
     // --rerun into a folder that does not exist yet: made.
     let rrd = dir.path().join("new/folder/run.rrd");
@@ -467,4 +466,262 @@ fn a_successful_run_prints_no_error_line_and_reference_data_is_found_or_explaine
             "Reference data",
         ],
     );
+}
+
+#[test]
+fn two_runs_into_one_folder_one_is_refused_and_nothing_is_corrupt() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("shared");
+    let bag = out.join("run.mcap");
+    let args = [
+        "run",
+        "scenes/indoor_tracking.toml",
+        "--set",
+        "duration_s=2",
+        "--out",
+        out.to_str().unwrap(),
+        "--mcap",
+        bag.to_str().unwrap(),
+    ];
+    let spawn = || {
+        std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+            .args(args)
+            .current_dir(repo())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let first = spawn();
+    // The first holds the folder's lock once its staging folder is there.
+    let started = std::time::Instant::now();
+    while !std::fs::read_dir(&out)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .any(|e| e.file_name().to_string_lossy().starts_with(".partial-"))
+    {
+        assert!(started.elapsed().as_secs() < 60, "the first run never started writing");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let second = spawn().wait_with_output().unwrap();
+    let first = first.wait_with_output().unwrap();
+    assert!(first.status.success(), "{}", stderr(&first));
+    let pid = "pid ";
+    assert_exit(
+        &second,
+        2,
+        &["--out", "another tandem process", pid, "is writing into this folder"],
+    );
+    // The bag is whole: `tandem track` reads it to the end and scores it.
+    let tracked =
+        tandem(&["track", bag.to_str().unwrap(), "--out", dir.path().join("t").to_str().unwrap()]);
+    assert!(tracked.status.success(), "{}", stderr(&tracked));
+    let left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(left.is_empty(), "partial files left: {left:?}");
+}
+
+#[test]
+fn partial_files_of_a_killed_run_are_removed_by_the_next() {
+    let dir = tempfile::tempdir().unwrap();
+    let ok = write(dir.path(), "ok.toml", &base());
+    let out = dir.path().join("out");
+    // What a run killed mid-way leaves: its staging folder and a partial recording (pid 2^31-1
+    // is above Linux's pid limit, so no process has it).
+    std::fs::create_dir_all(out.join(".partial-2147483647-0123abcd")).unwrap();
+    std::fs::write(out.join(".score.json.2147483647-0123abcd.partial"), "{").unwrap();
+    std::fs::write(dir.path().join(".run.rrd.2147483647-0123abcd.partial"), "x").unwrap();
+    let rrd = dir.path().join("run.rrd");
+    let res =
+        tandem(&["run", &ok, "--out", out.to_str().unwrap(), "--rerun", rrd.to_str().unwrap()]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    for d in [&out, &dir.path().to_path_buf()] {
+        let hidden: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with('.'))
+            .collect();
+        assert!(hidden.is_empty(), "left in {}: {hidden:?}", d.display());
+    }
+}
+
+#[test]
+fn no_output_replaces_a_device_a_folder_or_a_link() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let ok = write(dir.path(), "ok.toml", &base());
+    let folder = dir.path().join("a_folder");
+    std::fs::create_dir(&folder).unwrap();
+    std::os::unix::fs::symlink(dir.path().join("target.txt"), dir.path().join("link")).unwrap();
+    let link = dir.path().join("link");
+    let out = dir.path().join("o");
+    for (args, flag) in [
+        (vec!["calibrate", "scenes/calibrate.toml", "--out", "/dev/null"], "--out"),
+        (vec!["run", &ok, "--out", out.to_str().unwrap(), "--rerun", "/dev/null"], "--rerun"),
+        (
+            vec![
+                "run",
+                "scenes/indoor_tracking.toml",
+                "--out",
+                out.to_str().unwrap(),
+                "--mcap",
+                "/dev/null",
+            ],
+            "--mcap",
+        ),
+        (
+            vec!["run", &ok, "--out", out.to_str().unwrap(), "--rerun", folder.to_str().unwrap()],
+            "--rerun",
+        ),
+        (
+            vec!["run", &ok, "--out", out.to_str().unwrap(), "--rerun", link.to_str().unwrap()],
+            "a symbolic link",
+        ),
+        (vec!["scene", "--kind", "indoor", "--seed", "1", "--out", "/dev/null"], "a device"),
+    ] {
+        assert_exit(&tandem(&args), 2, &[flag, "tandem replaces only regular files"]);
+    }
+    assert!(std::fs::metadata("/dev/null").unwrap().file_type().is_char_device());
+    assert!(folder.is_dir() && std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink());
+    assert!(!out.exists(), "a refused run made its --out folder");
+}
+
+#[test]
+fn a_dataset_never_mixes_with_another_nor_leaves_part_of_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("ds");
+    let make = |extra: &[&str]| {
+        let mut args = vec!["dataset", "--out", data.to_str().unwrap(), "--n", "2", "--seed", "4"];
+        args.extend(extra);
+        tandem(&args)
+    };
+    let first = make(&[]);
+    assert!(first.status.success(), "{}", stderr(&first));
+    assert_exit(&make(&[]), 2, &["--out", "not empty", "--replace"]);
+    std::fs::write(data.join("images/train/stray.png"), "x").unwrap();
+    let replaced = make(&["--replace"]);
+    assert!(replaced.status.success(), "{}", stderr(&replaced));
+    assert!(!data.join("images/train/stray.png").exists(), "the earlier dataset's file was kept");
+
+    // Stopped part-way: nothing at the final paths, only its hidden staging folder.
+    let stopped = dir.path().join("stopped");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_tandem"))
+        .args(["dataset", "--out", stopped.to_str().unwrap(), "--n", "5000"])
+        .current_dir(repo())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(5));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let visible: Vec<String> = std::fs::read_dir(&stopped)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.starts_with(".partial-"))
+        .collect();
+    assert!(visible.is_empty(), "a stopped dataset left {visible:?}");
+}
+
+#[test]
+fn files_that_cannot_be_read_are_named_for_what_they_are() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("path.csv");
+    std::fs::create_dir(&folder).unwrap();
+    let set = format!("uav.flight={{kind=\"replay\",file=\"{}\",rate_hz=30.0}}", folder.display());
+    assert_exit(
+        &tandem(&["score", "scenes/indoor_hover.toml", "--set", &set]),
+        2,
+        &["uav.flight.file", "is a folder, not a file"],
+    );
+    let set = "uav.flight={kind=\"replay\",file=\"/dev/null\",rate_hz=30.0}";
+    assert_exit(
+        &tandem(&["score", "scenes/indoor_hover.toml", "--set", set]),
+        2,
+        &["uav.flight.file", "/dev/null is not a regular file"],
+    );
+    assert_exit(&tandem(&["run", "/dev/zero"]), 2, &["/dev/zero", "not a regular file"]);
+    assert_exit(&tandem(&["track", "/dev/zero"]), 2, &["/dev/zero", "not a regular file"]);
+    let text = write(dir.path(), "not.mcap", "not a bag at all");
+    assert_exit(&tandem(&["track", &text]), 2, &["not.mcap", "not an MCAP file"]);
+}
+
+#[test]
+fn a_scene_without_a_floor_is_refused_by_placement() {
+    let dir = tempfile::tempdir().unwrap();
+    let models = repo().join("scenes/models");
+    let xml = std::fs::read_to_string(repo().join("scenes/indoor_vicon.xml"))
+        .unwrap()
+        .replace("file=\"models/", &format!("file=\"{}/", models.display()))
+        .replace("<geom name=\"floor\"", "<geom name=\"was_floor\" pos=\"0 0 -50\"");
+    let scene = write(dir.path(), "no_floor.xml", &xml);
+    let set = format!("scene=\"{scene}\"");
+    assert_exit(
+        &tandem(&["score", "scenes/indoor_hover.toml", "--set", &set]),
+        2,
+        &["--set", "scene", "under the UGV's start", "expected ground at z = 0"],
+    );
+}
+
+#[test]
+fn nothing_is_written_as_measured_where_nothing_was() {
+    let dir = tempfile::tempdir().unwrap();
+    // Half a second: no steady part after the first second to give a rate of.
+    let bench =
+        tandem(&["bench", "loop", "--scenario", "scenes/indoor_hover.toml", "--seconds", "0.5"]);
+    assert!(bench.status.success(), "{}", stderr(&bench));
+    let report: serde_json::Value = serde_json::from_slice(&bench.stdout).unwrap();
+    assert!(report["realtime_factor_after_first_second"].is_null(), "{report}");
+    let out = dir.path().join("snap");
+    let snap = tandem(&[
+        "snapshot",
+        "scenes/indoor_hover.toml",
+        "--time",
+        "0.2",
+        "--set",
+        "lidar.enabled=false",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(snap.status.success(), "{}", stderr(&snap));
+    let ply = std::fs::read_to_string(out.join("cloud.ply")).unwrap();
+    assert!(!ply.contains("NaN") && ply.contains("element vertex 0"), "{ply}");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("truth.json")).unwrap()).unwrap();
+    assert!(truth["lidar_frame"]["stamp_s"].is_null());
+}
+
+#[test]
+fn a_sweep_without_a_cost_says_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("tune");
+    // Every box missed: the tracker never locks, so no run has an RMSE to weigh.
+    let res = tandem(&[
+        "tune",
+        "--scenarios",
+        "scenes/indoor_tracking.toml",
+        "--param",
+        "tracker.gate.chi2=8..60",
+        "--set",
+        "duration_s=1",
+        "--set",
+        "detector.kind=\"oracle\"",
+        "--set",
+        "detector.oracle.miss_probability=1",
+        "--trials",
+        "1",
+        "--startup",
+        "1",
+        "--batch",
+        "1",
+        "--seeds",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_exit(&res, 1, &["no trial has a cost", "never locked", "trials.csv"]);
+    assert!(out.join("trials.csv").is_file());
 }

@@ -102,9 +102,8 @@ impl World {
     /// Loads an MJCF scene holding the F330, the Scout-mini and the sensor head.
     pub fn load(file: &Path) -> Result<World> {
         let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
-        if !file.is_file() {
-            return Err(fail("scene file not found (expected an MJCF .xml file)".into()));
-        }
+        tracker::file::check_regular(file, "the scene")
+            .map_err(|e| fail(format!("{e} (expected an MJCF .xml file)")))?;
         let model = MjModel::from_xml(file)
             .map_err(|e| fail(format!("MuJoCo could not load the scene: {e}")))?;
         let model = Box::new(model);

@@ -223,21 +223,61 @@ pub(super) fn tracker_settings(
     })
 }
 
+/// The mutations tests/loaders.rs makes of scenarios, made here of topics files.
+#[cfg(test)]
+#[path = "../../tests/common/mutate.rs"]
+mod mutate;
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The README's topics file, as a user would copy it, is taken whole.
-    #[test]
-    fn the_readme_example_is_a_valid_topics_file() {
-        let readme = include_str!("../../README.md");
-        let block = readme
+    fn readme_topics_file() -> &'static str {
+        include_str!("../../README.md")
             .split("```toml\n")
             .skip(1)
             .filter_map(|b| b.split("```").next())
             .find(|b| b.contains("[topics]"))
-            .expect("the README shows a topics file");
-        let cfg: TopicsFile = toml::from_str(block).unwrap();
+            .expect("the README shows a topics file")
+    }
+
+    /// Seeded mutations of the README's topics file never panic, and each refusal is bad input
+    /// naming the file.
+    #[test]
+    fn mutated_topics_files_never_panic_and_are_refused_by_name() {
+        use proptest::test_runner::{Config, RngAlgorithm, TestCaseError, TestRng, TestRunner};
+        let dir = tempfile::tempdir().unwrap();
+        let table: toml::Table = readme_topics_file().parse().unwrap();
+        let config = Config { cases: 300, failure_persistence: None, ..Config::default() };
+        let rng = TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]);
+        TestRunner::new_with_rng(config, rng)
+            .run(&proptest::prelude::any::<u64>(), |seed| {
+                let file = dir.path().join(format!("topics-{seed}.toml"));
+                let text = super::mutate::mutate(table.clone(), seed);
+                std::fs::write(&file, &text).unwrap();
+                let outcome = std::panic::catch_unwind(|| read_topics_file(Some(&file)));
+                match outcome {
+                    Err(_) => return Err(TestCaseError::fail(format!("panicked on:\n{text}"))),
+                    Ok(Err(CliError::Failed(e))) => {
+                        return Err(TestCaseError::fail(format!("not bad input: {e}\n{text}")));
+                    }
+                    Ok(Err(CliError::BadInput(e)))
+                        if !e.to_string().contains(&*file.to_string_lossy()) =>
+                    {
+                        return Err(TestCaseError::fail(format!("names no file: {e}\n{text}")));
+                    }
+                    Ok(_) => {}
+                }
+                std::fs::remove_file(&file).unwrap();
+                Ok(())
+            })
+            .unwrap();
+    }
+
+    /// The README's topics file, as a user would copy it, is taken whole.
+    #[test]
+    fn the_readme_example_is_a_valid_topics_file() {
+        let cfg: TopicsFile = toml::from_str(readme_topics_file()).unwrap();
         cfg.validate().unwrap();
         assert_eq!(cfg.lidar_hz, Some(10.0));
     }

@@ -70,7 +70,7 @@ pub struct TuneArgs {
     #[arg(long = "ray-python", default_value = ".venv-ray/bin/python")]
     pub ray_python: PathBuf,
     /// CPUs a run reserves on the Ray cluster.
-    #[arg(long = "ray-cpus-per-run", default_value_t = 1.0)]
+    #[arg(long = "ray-cpus-per-run", default_value_t = 1.0, value_parser = crate::cli::cpus)]
     pub ray_cpus_per_run: f64,
     /// Scenario seeds each trial is scored on.
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
@@ -244,11 +244,6 @@ fn checked(
     }
     if a.seeds.is_empty() {
         return Err(bad("--seeds: expected at least one seed".into()));
-    }
-    let cpus_per_run = a.ray_cpus_per_run;
-    if matches!(a.executor, ExecutorKind::Ray) && !(cpus_per_run > 0.0 && cpus_per_run.is_finite())
-    {
-        return Err(bad(format!("--ray-cpus-per-run {cpus_per_run}: expected a positive number")));
     }
     let weights = parse_weights(&a.weights).map_err(bad)?;
     let files: Vec<PathBuf> = expand(&a.scenarios)

@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+pub mod mutate;
+
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use sim::run::{RunOutput, run};
 use sim::scenario::Scenario;

@@ -247,9 +247,16 @@ impl Scenario {
         let (table, origins) = overlay::layers(file, overlays, overrides)?;
         let cfg: ScenarioConfig = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| {
-                let key = e.path().to_string();
+                let msg = e.inner().to_string();
+                // A missing key is named itself, not by the table that lacks it (`.` at the top).
+                let missing = msg.strip_prefix("missing field `").and_then(|m| m.split('`').next());
+                let key = match (e.path().to_string(), missing) {
+                    (at, Some(k)) if at == "." => k.to_string(),
+                    (at, Some(k)) => format!("{at}.{k}"),
+                    (at, None) => at,
+                };
                 let file = overlay::origin(&origins, &key).unwrap_or(file).to_path_buf();
-                Error::Scenario { file, key, msg: e.into_inner().to_string() }
+                Error::Scenario { file, key, msg }
             })?;
         let name = file.file_stem().map_or("scenario".into(), |s| s.to_string_lossy().into_owned());
         let s = Scenario { file: file.to_path_buf(), name, cfg, origins };

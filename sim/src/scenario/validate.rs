@@ -156,18 +156,23 @@ impl Scenario {
         let c = &self.cfg;
         let l = &c.lidar;
         l.validate().map_err(|(key, msg)| self.err(&format!("lidar.{key}"), msg))?;
-        if l.pattern == PatternKind::Recorded {
-            match &l.pattern_file {
-                Some(f) => self.check_file(f, "lidar.pattern_file")?,
-                None => {
-                    let f = self.pattern_file();
-                    self.check(
-                        f.is_file(),
-                        "lidar.pattern_file",
-                        &format!("recorded pattern not found: {} (run `make setup`)", f.display()),
-                    )?
-                }
+        // A file named is checked where it will be read: always when recorded, when it is there
+        // (or in the data directory) for auto, which falls back to the parametric pattern.
+        let read = |f: &str| {
+            l.pattern == PatternKind::Recorded || f.starts_with("data:") || self.resolve(f).exists()
+        };
+        match &l.pattern_file {
+            Some(f) if read(f) => self.check_file(f, "lidar.pattern_file")?,
+            Some(_) => {}
+            None if l.pattern == PatternKind::Recorded => {
+                let f = self.pattern_file();
+                self.check(
+                    f.is_file(),
+                    "lidar.pattern_file",
+                    &format!("recorded pattern not found: {} (run `make setup`)", f.display()),
+                )?
             }
+            None => {}
         }
 
         c.camera.validate().map_err(|(key, msg)| self.err(&format!("camera.{key}"), msg))?;
