@@ -59,7 +59,7 @@ if want stress; then
     > "$out/stress-paper.json" 2> "$out/stress-paper.log"
 fi
 if want detector; then
-  "$tandem" dataset --out "$out/heldout" --n 2000 --seed 101 --no-restyle --scene scenes/indoor_vicon.xml \
+  "$tandem" dataset --replace --out "$out/heldout" --n 2000 --seed 101 --no-restyle --scene scenes/indoor_vicon.xml \
     --scene scenes/outdoor_field.xml --scene scenes/warehouse.xml --scene scenes/courtyard.xml > /dev/null 2>&1
   "$tandem" eval-detector --data "$out/heldout" --split all --threads 1 > "$out/detector.json"
 fi
@@ -69,9 +69,9 @@ if want scenes; then
   for spec in indoor:101 indoor:107 outdoor:108 outdoor:114; do
     kind=${spec%%:*}; seed=${spec#*:}
     "$tandem" scene --kind "$kind" --seed "$seed" --out "$out/scenes/${kind}_$seed.xml" > "$out/scenes/${kind}_$seed.txt"
-    "$tandem" dataset --out "$out/heldout-${kind}_$seed" --scene "$out/scenes/${kind}_$seed.xml" --no-restyle --n 300 --seed 7 > /dev/null 2>&1
+    "$tandem" dataset --replace --out "$out/heldout-${kind}_$seed" --scene "$out/scenes/${kind}_$seed.xml" --no-restyle --n 300 --seed 7 > /dev/null 2>&1
   done
-  "$tandem" dataset --out "$out/heldout-courtyard" --scene scenes/courtyard.xml --no-restyle --n 300 --seed 7 > /dev/null 2>&1
+  "$tandem" dataset --replace --out "$out/heldout-courtyard" --scene scenes/courtyard.xml --no-restyle --n 300 --seed 7 > /dev/null 2>&1
   for model in uav_detector uav_detector_scenes; do
     for d in "$out"/heldout-*_* "$out/heldout-courtyard"; do
       "$tandem" eval-detector --data "$d" --model "models/$model.onnx" --split all --threads 1 --sizes 416 \

@@ -30,8 +30,8 @@ fn bad(msg: String) -> CliError {
 
 /// A YOLO label file: `class cx cy w h` lines, normalised, into pixel-centre boxes.
 fn read_labels(path: &Path, w: f64, h: f64) -> Result<Vec<BBox>, CliError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad(format!("{}: cannot read the label file: {e}", path.display())))?;
+    let text = tracker::file::read_text(path, "the label file", tracker::file::TEXT_LIMIT)
+        .map_err(|e| bad(format!("{}: {e}", path.display())))?;
     let mut out = Vec::new();
     for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let v: Vec<f64> =
@@ -93,7 +93,7 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
     // Each image's drone distance and scene, for the bands and the per-scene figures: meta.csv
     // (file,split,scene,distance_m,...).
     let meta_file = data.join("meta.csv");
-    let meta = std::fs::read_to_string(&meta_file).map_err(|e| bad(format!("{}: cannot read it ({e}); expected the `tandem dataset` metadata (file,split,scene,distance_m,...), which the distance bands need", meta_file.display())))?;
+    let meta = tracker::file::read_text(&meta_file, "meta.csv", tracker::file::CSV_LIMIT).map_err(|e| bad(format!("{}: {e}; expected the `tandem dataset` metadata (file,split,scene,distance_m,...), which the distance bands need", meta_file.display())))?;
     let mut rows = std::collections::HashMap::new();
     for (n, line) in meta.lines().enumerate().skip(1).filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = line.split(',').collect();
@@ -112,6 +112,8 @@ fn load(data: &Path, split: &str) -> Result<Vec<Item>, CliError> {
     names
         .iter()
         .map(|p| {
+            tracker::file::check_regular(p, "the image")
+                .map_err(|e| bad(format!("{}: {e}", p.display())))?;
             let img = image::open(p)
                 .map_err(|e| bad(format!("{}: not a readable image: {e}", p.display())))?
                 .to_rgb8();

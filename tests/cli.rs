@@ -314,7 +314,7 @@ fn a_missing_or_malformed_extrinsic_file_is_a_clear_error() {
     let missing = format!("perception.extrinsic={}", dir.path().join("none.toml").display());
     assert_bad_input(
         &tandem(&["run", "scenes/indoor_tracking.toml", "--set", &missing]),
-        &["perception.extrinsic", "none.toml", "cannot read"],
+        &["perception.extrinsic", "none.toml", "not found"],
     );
     let bad = write(
         dir.path(),

@@ -2,7 +2,7 @@
 //! the wrong type, NaN, ±inf and huge numbers, missing and extra keys, other `kind`s, truncated
 //! and corrupted text. It never panics, and every refusal is bad input naming the file it read
 //! and, for a value, its key. Seeded: the same cases each run. `TANDEM_FUZZ_CASES=20000 cargo
-//! test --release --test loaders` runs a longer search by hand (docs/TESTING.md).
+//! test --release --test loaders` runs a longer search by hand (the README says so too).
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -236,6 +236,6 @@ fn truncated_files_wrong_schemas_and_missing_topics_are_bad_input() {
 
     let o = track(dir.path(), &dir.path().join("absent.mcap"), None);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("absent.mcap: cannot read the MCAP file"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("absent.mcap: the MCAP file was not found"), "{}", stderr(&o));
     assert!(!dir.path().join("track/score.json").exists(), "no output from a failed track");
 }

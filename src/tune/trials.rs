@@ -169,13 +169,14 @@ pub(super) fn recorded(
 ) -> Result<Vec<Recorded>, CliError> {
     let bad = |e: String| CliError::BadInput(anyhow!(e));
     let sweep_json = out.join("sweep.json");
-    let text = std::fs::read_to_string(&sweep_json).map_err(|e| {
-        bad(format!(
-            "--resume: cannot read {} ({e}); is {} a sweep's folder?",
-            sweep_json.display(),
-            out.display()
-        ))
-    })?;
+    let text = tracker::file::read_text(&sweep_json, "sweep.json", tracker::file::TEXT_LIMIT)
+        .map_err(|e| {
+            bad(format!(
+                "--resume: {} ({e}); is {} a sweep's folder?",
+                sweep_json.display(),
+                out.display()
+            ))
+        })?;
     let was: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| bad(format!("--resume: {} is not JSON ({e})", sweep_json.display())))?;
     let differ: Vec<String> = record
@@ -198,10 +199,9 @@ pub(super) fn recorded(
         )));
     }
     let path = out.join("trials.csv");
-    let mut reader = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_path(&path)
-        .map_err(|e| bad(format!("--resume: cannot read {} ({e})", path.display())))?;
+    let bytes = tracker::file::read_bounded(&path, "trials.csv", tracker::file::CSV_LIMIT)
+        .map_err(|e| bad(format!("--resume: {} ({e})", path.display())))?;
+    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(bytes.as_slice());
     let got: Vec<String> = reader
         .headers()
         .map_err(|e| bad(format!("--resume: {}: {e}", path.display())))?

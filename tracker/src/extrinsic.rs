@@ -81,9 +81,7 @@ mod tests {
         assert!(ExtrinsicFile::load(&bad).unwrap_err().contains("unit quaternion"));
         std::fs::write(&bad, "translation_m = [0, 0, 0]\n").unwrap();
         assert!(ExtrinsicFile::load(&bad).unwrap_err().contains("bad.toml: not an extrinsic file"));
-        assert!(
-            ExtrinsicFile::load(&dir.join("missing.toml")).unwrap_err().contains("cannot read")
-        );
+        assert!(ExtrinsicFile::load(&dir.join("missing.toml")).unwrap_err().contains("not found"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

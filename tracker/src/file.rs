@@ -16,7 +16,7 @@ fn mib(bytes: u64) -> String {
 /// That `path` is a regular file (after links), in words of `what` (e.g. "the scenario").
 pub fn check_regular(path: &Path, what: &str) -> Result<u64, String> {
     let m = std::fs::metadata(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => format!("{what} not found"),
+        std::io::ErrorKind::NotFound => format!("{what} was not found"),
         _ => format!("cannot read {what} ({e})"),
     })?;
     if m.is_dir() {
