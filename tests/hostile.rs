@@ -97,7 +97,8 @@ fn cases(dir: &Path) -> Vec<Case> {
     let follow = "scenes/outdoor_follow.toml";
     let mut v = Vec::new();
 
-    // Input files, at every place a command reads one.
+    // Input files, at every place a command reads one (the topics file is read before the bag).
+    let no_bag = t("in/absent.mcap");
     for f in hostile_inputs(&dir.join("in")) {
         let f = f.as_str();
         // An empty overlay is a valid one (it changes nothing).
@@ -113,6 +114,7 @@ fn cases(dir: &Path) -> Vec<Case> {
             vec!["budget", follow, "--config", f, "--out", &t("fresh_budget/b.json")],
             vec!["stress", "--flights", "1", "--config", f],
             vec!["track", f, "--out", &fresh],
+            vec!["track", &no_bag, "--topics", f, "--out", &fresh],
             vec!["bench", "physics", "--scene", f, "--seconds", "0.1"],
             vec!["bench", "sensors", "--scene", f, "--rays", "10"],
             vec!["bench", "loop", "--scenario", f, "--seconds", "0.1"],
@@ -149,6 +151,25 @@ fn cases(dir: &Path) -> Vec<Case> {
             let set = format!("{key}=\"{path}\"");
             v.push(case(&["score", follow, "--set", &set], 2, key));
         }
+    }
+    // Scenes naming files MuJoCo must not read: a FIFO (it would wait forever), a device, a
+    // folder, and an include of itself.
+    let vicon = std::fs::read_to_string(repo().join("scenes/indoor_vicon.xml"))
+        .unwrap()
+        .replace("file=\"models/", &format!("file=\"{}/", repo().join("scenes/models").display()));
+    let f330 = format!("<include file=\"{}/f330.xml\"/>", repo().join("scenes/models").display());
+    assert!(vicon.contains(&f330), "the VICON room includes the F330");
+    for (name, extra) in [
+        ("includes_fifo.xml", format!("<include file=\"{}\"/>", t("in/a_fifo"))),
+        ("includes_zero.xml", "<include file=\"/dev/zero\"/>".to_string()),
+        ("includes_folder.xml", format!("<include file=\"{}\"/>", t("in/a_folder"))),
+        ("includes_itself.xml", format!("<include file=\"{}\"/>", t("in/includes_itself.xml"))),
+    ] {
+        let scene = t(&format!("in/{name}"));
+        std::fs::write(&scene, vicon.replace(&f330, &format!("{f330}{extra}"))).unwrap();
+        let set = format!("scene=\"{scene}\"");
+        v.push(case(&["score", follow, "--set", &set], 2, name));
+        v.push(case(&["bench", "physics", "--scene", &scene, "--seconds", "0.1"], 2, name));
     }
     // Models that are ONNX but not a detector.
     for m in ["identity", "int_input", "two_inputs"] {
@@ -250,6 +271,11 @@ fn cases(dir: &Path) -> Vec<Case> {
             v.push(case(&args, 2, if n == "-1" { "'-1'" } else { flag }));
         }
     }
+    // Arguments a command does not take.
+    v.push(case(&["schema", "extra"], 2, "unexpected argument"));
+    v.push(case(&["schema", "--out", "x"], 2, "unexpected argument"));
+    v.push(case(&["run"], 2, "SCENARIO"));
+    v.push(case(&["nonsense"], 2, "unrecognized subcommand"));
     // Counts that would overflow or mean nothing.
     v.push(case(&["stress", "--start", "18446744073709551615"], 2, "--start"));
     v.push(case(&["stress", "--flights", "0"], 2, "--flights"));

@@ -98,12 +98,50 @@ pub struct World {
     head_mocap: usize,
 }
 
+/// MJCF text is read whole; a scene with its includes is well under this.
+const MJCF_LIMIT: u64 = 64 << 20;
+
+/// That every `file="..."` an MJCF file (and the files it includes) names is a regular file where
+/// it is there: MuJoCo would wait forever on a FIFO. Paths are tried against the including file's
+/// folder and the scene's; one found at neither is left to MuJoCo, which knows its asset folders.
+fn check_named_files(
+    xml: &Path,
+    scene_dir: &Path,
+    depth: usize,
+) -> std::result::Result<(), String> {
+    if depth > 16 {
+        return Err("includes nested more than 16 deep (an include loop?)".into());
+    }
+    let text = tracker::file::read_text(xml, &xml.display().to_string(), MJCF_LIMIT)?;
+    let dir = xml.parent().unwrap_or(Path::new("."));
+    for quote in ['"', '\''] {
+        for rest in text.split(&format!("file={quote}")).skip(1) {
+            let Some(name) = rest.split(quote).next() else { continue };
+            for at in [dir.join(name), scene_dir.join(name)] {
+                let Ok(meta) = std::fs::metadata(&at) else { continue };
+                if !meta.is_file() {
+                    return Err(format!(
+                        "{} names file=\"{name}\", which is not a regular file (a folder, device or FIFO)",
+                        xml.display()
+                    ));
+                }
+                if at.extension().is_some_and(|e| e == "xml") {
+                    check_named_files(&at, scene_dir, depth + 1)?;
+                }
+                break;
+            }
+        }
+    }
+    Ok(())
+}
+
 impl World {
     /// Loads an MJCF scene holding the F330, the Scout-mini and the sensor head.
     pub fn load(file: &Path) -> Result<World> {
         let fail = |msg: String| Error::Input { file: file.to_path_buf(), msg };
         tracker::file::check_regular(file, "the scene")
             .map_err(|e| fail(format!("{e} (expected an MJCF .xml file)")))?;
+        check_named_files(file, file.parent().unwrap_or(Path::new(".")), 0).map_err(fail)?;
         let model = MjModel::from_xml(file)
             .map_err(|e| fail(format!("MuJoCo could not load the scene: {e}")))?;
         let model = Box::new(model);
