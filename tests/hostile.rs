@@ -283,10 +283,7 @@ fn cases(dir: &Path) -> Vec<Case> {
     v.push(case(&["eval-detector", "--data", "tests/fixtures", "--sizes", "33"], 2, "--sizes"));
     v.push(case(&["bench", "loop", "--seconds", "1e9"], 2, "--seconds"));
 
-    // Scenario values: wrong types and NaN at every numeric key of a shipped scenario.
-    let text = std::fs::read_to_string(repo().join(follow)).unwrap();
-    let table: toml::Table = text.parse().unwrap();
-    let mut numeric_keys = Vec::new();
+    // Scenario values: wrong types and NaN at every numeric key of shipped scenarios.
     fn walk(t: &toml::Table, at: &str, out: &mut Vec<String>) {
         for (k, v) in t {
             let key = if at.is_empty() { k.clone() } else { format!("{at}.{k}") };
@@ -297,16 +294,36 @@ fn cases(dir: &Path) -> Vec<Case> {
             }
         }
     }
-    walk(&table, "", &mut numeric_keys);
-    assert!(numeric_keys.len() >= 10, "{numeric_keys:?}");
-    for key in &numeric_keys {
-        for value in ["nan", "\"x\"", "{a=1}", "[]", "true"] {
-            let set = format!("{key}={value}");
-            // Within a table tagged by `kind` serde names the table, not the key in it.
-            let named: String = key.split('.').take(2).collect::<Vec<_>>().join(".");
-            v.push(case(&["score", follow, "--set", "duration_s=0.2", "--set", &set], 2, &named));
+    let mut keyed = 0;
+    for scenario in [follow, "scenes/indoor_tracking.toml", "scenes/ci/indoor_handheld.toml"] {
+        let table: toml::Table =
+            std::fs::read_to_string(repo().join(scenario)).unwrap().parse().unwrap();
+        let mut numeric_keys = Vec::new();
+        walk(&table, "", &mut numeric_keys);
+        keyed += numeric_keys.len();
+        // Within a table tagged by `kind` serde names the table, not the key in it.
+        let tagged = |key: &str| {
+            let parts: Vec<&str> = key.split('.').collect();
+            (1..parts.len())
+                .find(|&n| {
+                    let mut t = Some(&table);
+                    for p in &parts[..n] {
+                        t = t.and_then(|t| t.get(*p)).and_then(toml::Value::as_table);
+                    }
+                    t.is_some_and(|t| t.contains_key("kind"))
+                })
+                .map_or(key.to_string(), |n| parts[..n].join("."))
+        };
+        for key in &numeric_keys {
+            for value in ["nan", "\"x\"", "{a=1}", "[]", "true"] {
+                let set = format!("{key}={value}");
+                let named = tagged(key);
+                let args = ["score", scenario, "--set", "duration_s=0.2", "--set", &set];
+                v.push(case(&args, 2, &named));
+            }
         }
     }
+    assert!(keyed >= 20, "only {keyed} numeric keys");
     // Keys a tagged table does not have.
     for set in [
         "rig={kind=\"ugv\",speed=3}",
