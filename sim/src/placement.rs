@@ -3,7 +3,6 @@
 //! UGV's start clear of walls, furniture and trees. Without them MuJoCo runs impossible worlds and
 //! they "succeed": a drone started inside a wall is thrown out of it, one under the floor or 1e9 m
 //! away flies in the void.
-use mujoco_rs::mujoco_c;
 use mujoco_rs::prelude::*;
 use nalgebra::Vector3;
 
@@ -51,25 +50,8 @@ fn geom_name(world: &World, g: usize) -> String {
 /// 0–2), with both vehicles moved out of the way; None when there is nothing down there.
 fn ground_under(world: &World, x: f64, y: f64) -> Option<f64> {
     const FROM_Z: f64 = 0.2;
-    let (pnt, vec) = ([x, y, FROM_Z], [0.0, 0.0, -1.0]);
     let groups: [u8; 6] = [1, 1, 1, 0, 0, 0];
-    let (mut geom, mut normal) = (-1, [0.0; 3]);
-    // SAFETY: mj_ray only reads the model and data, which outlive the call; the pointers are to
-    // live stack arrays of the sizes it expects.
-    let d = unsafe {
-        mujoco_c::mj_ray(
-            world.model().ffi(),
-            world.data.ffi(),
-            &pnt,
-            &vec,
-            groups.as_ptr(),
-            true,
-            -1,
-            &mut geom,
-            &mut normal,
-        )
-    };
-    (geom >= 0 && d >= 0.0).then_some(FROM_Z - d)
+    world.ray([x, y, FROM_Z], [0.0, 0.0, -1.0], &groups, None).map(|(d, _, _)| FROM_Z - d)
 }
 
 /// Whether `p` is over a floor of half sizes (hx, hy).

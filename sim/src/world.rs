@@ -292,6 +292,35 @@ impl World {
     }
 
     /// Half sizes of the plane geom named `floor`, when it is bounded.
+    /// MuJoCo's own ray (`mj_ray`) from `pnt` along the unit `vec` against the geoms of the
+    /// `groups` marked 1, static ones included, skipping the body `exclude`: the first hit's
+    /// distance, geom and surface normal.
+    pub fn ray(
+        &self,
+        pnt: [f64; 3],
+        vec: [f64; 3],
+        groups: &[u8; 6],
+        exclude: Option<usize>,
+    ) -> Option<(f64, usize, [f64; 3])> {
+        let (mut geom, mut normal) = (-1, [0.0; 3]);
+        // SAFETY: mj_ray only reads the model and data, which outlive the call; the pointers are
+        // to live stack arrays of the sizes it expects.
+        let d = unsafe {
+            mujoco_rs::mujoco_c::mj_ray(
+                self.model().ffi(),
+                self.data.ffi(),
+                &pnt,
+                &vec,
+                groups.as_ptr(),
+                true,
+                exclude.map_or(-1, |b| b as i32),
+                &mut geom,
+                &mut normal,
+            )
+        };
+        (geom >= 0 && d >= 0.0).then_some((d, geom as usize, normal))
+    }
+
     pub fn floor_half_size(&self) -> Option<(f64, f64)> {
         let m = self.model();
         let g = m.name_to_id(MjtObjBase::mjOBJ_GEOM, "floor")?;

@@ -5,7 +5,6 @@
 //! poses, each primitive intersected analytically in its own frame (meshes through parry's
 //! triangle mesh). `bvh` is the default: it is the faster one (docs/notes/2026-12-15-lidar-rays-the-bvh-against-mj-ray.md; parry's own
 //! shape casts were measured too, at mj_ray's speed, and dropped).
-use mujoco_rs::mujoco_c;
 use mujoco_rs::prelude::*;
 use nalgebra::{Matrix3, Point3, Vector3};
 use parry3d::bounding_volume::Aabb;
@@ -425,28 +424,8 @@ impl RayScene {
         max_m: f64,
     ) -> Option<Hit> {
         let (pnt, vec) = ([origin.x, origin.y, origin.z], [dir.x, dir.y, dir.z]);
-        let mut geom = -1;
-        let mut normal = [0.0; 3];
-        // SAFETY: mj_ray only reads the model and data, which outlive the call; the pointers are
-        // to live stack arrays of the sizes it expects.
-        let d = unsafe {
-            mujoco_c::mj_ray(
-                world.model().ffi(),
-                world.data.ffi(),
-                &pnt,
-                &vec,
-                self.geomgroup.as_ptr(),
-                true,
-                self.exclude_body as i32,
-                &mut geom,
-                &mut normal,
-            )
-        };
-        (geom >= 0 && d >= 0.0 && d <= max_m).then(|| Hit {
-            distance_m: d,
-            geom: geom as usize,
-            normal: Vector3::from(normal),
-        })
+        let (d, geom, normal) = world.ray(pnt, vec, &self.geomgroup, Some(self.exclude_body))?;
+        (d <= max_m).then(|| Hit { distance_m: d, geom, normal: Vector3::from(normal) })
     }
 
     /// The geom's NIR reflectivity (`World::geom_reflectivity`).
