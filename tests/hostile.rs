@@ -83,7 +83,7 @@ fn hostile_outputs(dir: &Path) -> Vec<String> {
     assert_eq!(unsafe { libc::mkfifo(fifo.as_ptr(), 0o644) }, 0);
     vec![
         "/dev/null".into(),
-        "/dev/full".into(),
+        "/dev/zero".into(),
         p("out_fifo"),
         p("link_to_null"),
         p("out_file") + "/under_a_file",
@@ -403,7 +403,7 @@ fn hostile_inputs_and_outputs_are_refused_without_a_crash() {
     // Nothing hostile at an output path was replaced, and no refused run left its folder.
     use std::os::unix::fs::FileTypeExt;
     let meta = |p: &str| std::fs::symlink_metadata(p).unwrap().file_type();
-    assert!(meta("/dev/null").is_char_device() && meta("/dev/full").is_char_device());
+    assert!(meta("/dev/null").is_char_device() && meta("/dev/zero").is_char_device());
     let outs = dir.path().join("outs");
     assert!(meta(outs.join("out_fifo").to_str().unwrap()).is_fifo());
     assert!(meta(outs.join("link_to_null").to_str().unwrap()).is_symlink());
@@ -427,16 +427,25 @@ fn a_closed_or_full_stdout_ends_quietly_or_with_an_error_line() {
         &["scene", "--kind", "indoor", "--seed", "2", "--out", &scene],
         &["score", "scenes/indoor_hover.toml", "--set", "duration_s=0.2", "--no-expect"],
     ];
+    // Containers without /dev/full cannot show a full disk this way (opening it would make a file).
+    use std::os::unix::fs::FileTypeExt;
+    let full_device = std::fs::metadata("/dev/full").is_ok_and(|m| m.file_type().is_char_device());
+    if !full_device {
+        println!("no /dev/full device here: the full-disk half is not run");
+    }
     for args in commands {
-        let full = Command::new(env!("CARGO_BIN_EXE_tandem"))
-            .args(args)
-            .current_dir(repo())
-            .stdout(std::fs::File::create("/dev/full").unwrap())
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&full.stderr);
-        assert_eq!(full.status.code(), Some(1), "{args:?} to /dev/full: {err}");
-        assert!(err.contains("writing to standard output") && !err.contains("panicked"), "{err}");
+        if full_device {
+            let full = Command::new(env!("CARGO_BIN_EXE_tandem"))
+                .args(args)
+                .current_dir(repo())
+                .stdout(std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap())
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&full.stderr);
+            assert_eq!(full.status.code(), Some(1), "{args:?} to /dev/full: {err}");
+            let quiet = !err.contains("panicked");
+            assert!(err.contains("writing to standard output") && quiet, "{err}");
+        }
 
         let mut child = Command::new(env!("CARGO_BIN_EXE_tandem"))
             .args(args)
