@@ -96,9 +96,7 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
     // Checked (and its folder made) before the runs, not found unwritable after them.
     crate::output::distinct(
         &[crate::output::Named::new("--out", &out)],
-        &std::iter::once(crate::output::Named::new("the scenario", &a.scenario))
-            .chain(a.config.iter().map(|c| crate::output::Named::new("--config", c)))
-            .collect::<Vec<_>>(),
+        &crate::output::Named::scenario(&a.scenario, &a.config),
     )?;
     let file = crate::output::OutFile::prepare(&out, "--out")?;
     let jobs =
@@ -173,12 +171,7 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
         )?;
     }
     let report = json!({ "scenario": a.scenario.display().to_string(), "seed": sc.cfg.seed, "sim_seconds": sc.cfg.duration_s, "config": a.config, "set": a.set, "variants": rows });
-    std::fs::write(
-        file.partial(),
-        serde_json::to_string_pretty(&report).context("serialising")? + "\n",
-    )
-    .with_context(|| format!("writing {}", out.display()))?;
-    file.commit()?;
+    file.write(serde_json::to_string_pretty(&report).context("serialising")? + "\n")?;
     crate::console::say!("wrote {}", out.display())?;
     Ok(())
 }

@@ -27,7 +27,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), CliError> {
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name).join("extrinsic.toml"));
     crate::output::distinct(
         &[crate::output::Named::new("--out", &out)],
-        &[crate::output::Named::new("the scenario", scenario)],
+        &crate::output::Named::scenario(scenario, &[]),
     )?;
     let file = crate::output::OutFile::prepare(&out, "--out")?;
     let report = sim::calibration::calibrate(&sc)?;
@@ -41,10 +41,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<(), CliError> {
         report.rotation_error_deg,
         report.translation_error_m
     );
-    std::fs::write(file.partial(), ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment))
-        .with_context(|| format!("writing {}", file.partial().display()))?;
-    let out = file.path().to_path_buf();
-    file.commit()?;
+    file.write(ExtrinsicFile::of(&report.t_cam_lidar).to_toml(&comment))?;
     for p in report.poses.iter().filter(|p| !p.used) {
         crate::console::note!(
             "pose {} rejected: {}",

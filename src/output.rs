@@ -37,14 +37,15 @@ fn kind(m: &Metadata) -> &'static str {
     }
 }
 
-/// That `path` is free for an output file or holds a regular file that may be replaced.
-fn check_replaceable(path: &Path, flag: &str) -> Result<(), CliError> {
+/// That `path` is free for an output file or holds a regular file that may be replaced; else
+/// what is there, after the path.
+fn replaceable(path: &Path) -> Result<(), String> {
     match std::fs::symlink_metadata(path) {
-        Ok(m) if !m.file_type().is_file() => Err(bad(format!(
-            "{flag} {}: there is {} at this path; expected a file name (tandem replaces only regular files)",
+        Ok(m) if !m.file_type().is_file() => Err(format!(
+            "{}: there is {} at this path; expected a file name (tandem replaces only regular files)",
             path.display(),
             kind(&m)
-        ))),
+        )),
         _ => Ok(()),
     }
 }
@@ -162,9 +163,19 @@ impl<'a> Named<'a> {
         Named { flag, path: path.into() }
     }
 
-    /// The files `names` that a command writes into the folder `dir`, named by `flag`.
-    pub fn in_dir(flag: &'a str, dir: &Path, names: &[&str]) -> Vec<Named<'a>> {
-        names.iter().map(|n| Named::new(flag, dir.join(n))).collect()
+    /// The folder `dir` a command writes into and the files `names` it writes there, named by
+    /// `flag`.
+    pub fn folder(flag: &'a str, dir: &Path, names: &[&str]) -> Vec<Named<'a>> {
+        std::iter::once(Named::new(flag, dir))
+            .chain(names.iter().map(|n| Named::new(flag, dir.join(n))))
+            .collect()
+    }
+
+    /// The scenario file and the overlays (`--config`) laid over it, as inputs.
+    pub fn scenario(file: &Path, overlays: &[PathBuf]) -> Vec<Named<'a>> {
+        std::iter::once(Named::new("the scenario", file))
+            .chain(overlays.iter().map(|o| Named::new("--config", o)))
+            .collect()
     }
 }
 
@@ -219,7 +230,7 @@ impl OutDir {
             e
         };
         for n in names {
-            check_replaceable(&dir.join(n), flag).map_err(refuse)?;
+            replaceable(&dir.join(n)).map_err(|e| refuse(bad(format!("{flag} {e}"))))?;
         }
         let lock = File::open(dir)
             .map_err(|e| bad(format!("{flag} {}: cannot open the folder ({e})", dir.display())))
@@ -268,9 +279,7 @@ impl OutDir {
     /// earlier run's plots, say), so the folder holds this run's files only.
     pub fn commit(mut self, written: &[&str], known: &[&str]) -> anyhow::Result<()> {
         for name in written.iter().chain(known) {
-            check_replaceable(&self.dir.join(name), "output").map_err(|e| match e {
-                CliError::BadInput(e) | CliError::Failed(e) => e,
-            })?;
+            replaceable(&self.dir.join(name)).map_err(anyhow::Error::msg)?;
         }
         for name in known.iter().filter(|n| !written.contains(n)) {
             let stale = self.dir.join(name);
@@ -305,7 +314,6 @@ pub struct OutFile {
     path: PathBuf,
     partial: PathBuf,
     created: Vec<PathBuf>,
-    committed: bool,
 }
 
 impl OutFile {
@@ -321,7 +329,7 @@ impl OutFile {
                 )));
             }
         };
-        check_replaceable(path, flag)?;
+        replaceable(path).map_err(|e| bad(format!("{flag} {e}")))?;
         let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
         let created = create_dirs(dir, flag, path)?;
         remove_stale(dir);
@@ -334,7 +342,7 @@ impl OutFile {
                 dir.display()
             )));
         }
-        Ok(OutFile { path: path.to_path_buf(), partial, created, committed: false })
+        Ok(OutFile { path: path.to_path_buf(), partial, created })
     }
 
     pub fn path(&self) -> &Path {
@@ -346,25 +354,27 @@ impl OutFile {
         &self.partial
     }
 
-    pub fn commit(mut self) -> anyhow::Result<()> {
-        check_replaceable(&self.path, "output").map_err(|e| match e {
-            CliError::BadInput(e) | CliError::Failed(e) => e,
-        })?;
+    pub fn commit(self) -> anyhow::Result<()> {
+        replaceable(&self.path).map_err(anyhow::Error::msg)?;
         std::fs::rename(&self.partial, &self.path).with_context(|| {
             format!("moving {} to {}", self.partial.display(), self.path.display())
-        })?;
-        self.committed = true;
-        Ok(())
+        })
+    }
+
+    /// Writes `contents` whole and moves it into place.
+    pub fn write(self, contents: impl AsRef<[u8]>) -> anyhow::Result<()> {
+        std::fs::write(&self.partial, contents)
+            .with_context(|| format!("writing {}", self.partial.display()))?;
+        self.commit()
     }
 }
 
-/// A run that fails before `commit` leaves no partial file, nor the folders it created.
+/// A run that fails before `commit` leaves no partial file, nor the folders it created (after a
+/// commit there is no partial file, and the folders hold the output: both stay).
 impl Drop for OutFile {
     fn drop(&mut self) {
-        if !self.committed {
-            let _ = std::fs::remove_file(&self.partial);
-            remove_dirs(&self.created);
-        }
+        let _ = std::fs::remove_file(&self.partial);
+        remove_dirs(&self.created);
     }
 }
 

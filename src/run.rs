@@ -173,13 +173,10 @@ pub fn run(a: RunArgs) -> Result<(), CliError> {
         )));
     }
     let out_dir = out.unwrap_or_else(|| PathBuf::from("runs").join(&sc.name));
-    let mut outputs = output::Named::in_dir("--out", &out_dir, &RUN_FILES);
-    outputs.push(output::Named::new("--out", &out_dir));
+    let mut outputs = output::Named::folder("--out", &out_dir, &RUN_FILES);
     outputs.extend(rerun.iter().map(|f| output::Named::new("--rerun", f)));
     outputs.extend(mcap.iter().map(|f| output::Named::new("--mcap", f)));
-    let mut inputs = vec![output::Named::new("scenario", &scenario)];
-    inputs.extend(config.iter().map(|f| output::Named::new("--config", f)));
-    output::distinct(&outputs, &inputs)?;
+    output::distinct(&outputs, &output::Named::scenario(&scenario, &config))?;
     let out = output::OutDir::prepare(&out_dir, "--out", &RUN_FILES)?;
     let rrd = match &recording {
         Some(Some(file)) => Some(output::OutFile::prepare(file, "--rerun")?),

@@ -2,7 +2,6 @@
 //! (sim::procedural), written whole.
 use std::path::PathBuf;
 
-use anyhow::Context;
 use sim::procedural::{SceneKind, generate};
 
 use crate::CliError;
@@ -36,9 +35,7 @@ pub fn scene(a: SceneArgs) -> Result<(), CliError> {
     let file = crate::output::OutFile::prepare(&a.out, "--out")?;
     let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/models");
     let scene = generate(kind, a.seed, &models);
-    std::fs::write(file.partial(), &scene.mjcf).context("writing the scene")?;
-    let shown = file.path().display().to_string();
-    file.commit()?;
-    crate::console::say!("wrote {shown}: {}", scene.summary)?;
+    file.write(&scene.mjcf)?;
+    crate::console::say!("wrote {}: {}", a.out.display(), scene.summary)?;
     Ok(())
 }

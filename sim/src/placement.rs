@@ -105,14 +105,13 @@ pub fn check(
         return Err(sc.err("ugv.start", format!("the UGV at ({:.2}, {:.2}) m is inside the scene's geom {}; expected a free spot on the floor", ugv_at.x, ugv_at.y, geom_name(world, g))));
     }
     let uav = world.uav_body();
-    let start_key = match (&c.uav.start, &c.uav.flight) {
-        (Some(_), _) => "uav.start",
-        (None, crate::scenario::Flight::Replay(_)) => "uav.flight.file",
+    let at = |p: &Vector3<f64>| format!("({:.2}, {:.2}, {:.2}) m", p.x, p.y, p.z);
+    let key = match c.uav.flight {
+        crate::scenario::Flight::Replay(_) => "uav.flight.file",
         _ => "uav.flight",
     };
-    let at_start = format!("({:.2}, {:.2}, {:.2}) m", uav_start.x, uav_start.y, uav_start.z);
-    // Both at their starts: the drone must not start inside (or touching) the UGV.
-    world.set_ugv_pose(ugv_at.x, ugv_at.y, c.ugv.start[2].to_radians());
+    let start_key = if c.uav.start.is_some() { "uav.start" } else { key };
+    // The UGV still at its start: the drone must not start inside (or touching) it.
     world.set_uav_pose(uav_start, c.uav.yaw_deg.to_radians());
     world.data.forward();
     if let Some(g) =
@@ -122,7 +121,7 @@ pub fn check(
             start_key,
             format!(
                 "the drone's start {} is inside the UGV at ugv.start (its geom {}); expected the two apart",
-                at_start,
+                at(uav_start),
                 geom_name(world, g)
             ),
         ));
@@ -141,11 +140,6 @@ pub fn check(
             )),
             None => Ok(()),
         }
-    };
-    let at = |p: &Vector3<f64>| format!("({:.2}, {:.2}, {:.2}) m", p.x, p.y, p.z);
-    let key = match c.uav.flight {
-        crate::scenario::Flight::Replay(_) => "uav.flight.file",
-        _ => "uav.flight",
     };
     probe(uav_start, c.uav.yaw_deg.to_radians())
         .map_err(|msg| sc.err(start_key, format!("the drone's start {} {msg}", at(uav_start))))?;

@@ -291,7 +291,6 @@ impl World {
         self.set_free_pose(self.uav, p, q);
     }
 
-    /// Half sizes of the plane geom named `floor`, when it is bounded.
     /// MuJoCo's own ray (`mj_ray`) from `pnt` along the unit `vec` against the geoms of the
     /// `groups` marked 1, static ones included, skipping the body `exclude`: the first hit's
     /// distance, geom and surface normal.
@@ -321,6 +320,7 @@ impl World {
         (geom >= 0 && d >= 0.0).then_some((d, geom as usize, normal))
     }
 
+    /// Half sizes of the plane geom named `floor`, when it is bounded.
     pub fn floor_half_size(&self) -> Option<(f64, f64)> {
         let m = self.model();
         let g = m.name_to_id(MjtObjBase::mjOBJ_GEOM, "floor")?;

@@ -353,8 +353,7 @@ pub fn command(a: TrackArgs) -> Result<(), CliError> {
     let TrackArgs { file, topics, out } = a;
     let stem = file.file_stem().map_or("mcap".into(), |s| s.to_string_lossy().to_string());
     let out_dir = out.unwrap_or_else(|| PathBuf::from("runs").join(format!("track-{stem}")));
-    let mut outputs = output::Named::in_dir("--out", &out_dir, &TRACK_FILES);
-    outputs.push(output::Named::new("--out", &out_dir));
+    let outputs = output::Named::folder("--out", &out_dir, &TRACK_FILES);
     let mut inputs = vec![output::Named::new("the MCAP file", &file)];
     inputs.extend(topics.iter().map(|t| output::Named::new("--topics", t)));
     output::distinct(&outputs, &inputs)?;

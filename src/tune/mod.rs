@@ -122,10 +122,7 @@ const TUNE_FILES: [&str; 6] =
 
 /// Written whole under another name and renamed: an interrupted sweep never leaves half a file.
 pub(super) fn write_whole(path: &std::path::Path, text: String) -> Result<(), CliError> {
-    let file = crate::output::OutFile::prepare(path, "--out")?;
-    std::fs::write(file.partial(), text)
-        .with_context(|| format!("writing {}", file.partial().display()))?;
-    Ok(file.commit()?)
+    Ok(crate::output::OutFile::prepare(path, "--out")?.write(text)?)
 }
 
 pub fn tune(a: TuneArgs) -> Result<(), CliError> {

@@ -275,7 +275,7 @@ impl Scenario {
                     if table.is_empty() { k.to_string() } else { format!("{table}.{k}") }
                 }));
                 keys.rev()
-                    .max_by_key(|k| overlay::origin_rank(&self.origins, k))
+                    .max_by_key(|k| overlay::last_set(&self.origins, k))
                     .unwrap_or_else(|| first.to_string())
             }
             None => key.to_string(),

@@ -214,17 +214,12 @@ pub(super) fn layers(
 
 /// The overlay or `--set` that last set `key` (or a table holding it, or a key inside it).
 pub(super) fn origin<'a>(origins: &'a [(String, PathBuf)], key: &str) -> Option<&'a Path> {
-    origins
-        .iter()
-        .rev()
-        .find(|(k, _)| key_covers(k, key) || key_covers(key, k))
-        .map(|(_, f)| f.as_path())
+    last_set(origins, key).map(|i| origins[i].1.as_path())
 }
 
-/// How late `key` was laid on: 0 for the file's own value, else one more than the index of the
-/// last overlay or `--set` that set it.
-pub(super) fn origin_rank(origins: &[(String, PathBuf)], key: &str) -> usize {
-    origins.iter().rposition(|(k, _)| key_covers(k, key) || key_covers(key, k)).map_or(0, |i| i + 1)
+/// Which of `origins` last set `key` (None: the file's own value); later layers are higher.
+pub(super) fn last_set(origins: &[(String, PathBuf)], key: &str) -> Option<usize> {
+    origins.iter().rposition(|(k, _)| key_covers(k, key) || key_covers(key, k))
 }
 
 /// Whether key `a` is `b` or holds it (`tracker` holds `tracker.r`, not `tracker.roi`).

@@ -163,7 +163,6 @@ impl Scenario {
         };
         match &l.pattern_file {
             Some(f) if read(f) => self.check_file(f, "lidar.pattern_file")?,
-            Some(_) => {}
             None if l.pattern == PatternKind::Recorded => {
                 let f = self.pattern_file();
                 self.check(
@@ -172,7 +171,7 @@ impl Scenario {
                     &format!("recorded pattern not found: {} (run `make setup`)", f.display()),
                 )?
             }
-            None => {}
+            _ => {}
         }
 
         c.camera.validate().map_err(|(key, msg)| self.err(&format!("camera.{key}"), msg))?;
