@@ -79,6 +79,14 @@ pub enum Command {
     /// alone (ideal depth, LiDAR, detector, extrinsic, timing, UGV pose) and with all off, in
     /// parallel processes; prints the 3D and per-axis RMSE of each and writes them as JSON.
     Budget(budget::BudgetArgs),
+    /// A replayed flight's tracking error against the error a real rig logged on the same path
+    /// (default: the authors' indoor log in the reference data directory): RMSE, median, p95 and
+    /// max, per-axis bias and spread, autocorrelation, a lag fitted on the velocity, an affine fit
+    /// on the position, error by range and by position, false locks; a table on stdout and
+    /// OUT/realgap.json, realgap_errors.png, realgap_clouds.png.
+    ///
+    /// Exit status: 0 done, 1 a failed run, 2 bad input (the scenario, the log, a flag).
+    Realgap(crate::realgap::RealgapArgs),
     /// Benchmarks, printed as JSON.
     Bench {
         #[command(subcommand)]

@@ -15,6 +15,7 @@ mod eval_detector;
 mod mcap_record;
 mod output;
 mod plots;
+mod realgap;
 mod recording;
 mod ros2;
 mod run;
@@ -92,6 +93,7 @@ fn main() -> ExitCode {
         Command::Schema => schema(),
         Command::Stress(a) => stress::stress(a),
         Command::Budget(a) => budget::budget(a),
+        Command::Realgap(a) => realgap::realgap(a),
         Command::Bench { what } => bench::run(what),
     };
     match result {

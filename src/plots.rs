@@ -42,7 +42,7 @@ fn lines<'a>(
     })
 }
 
-fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) =
         values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
     let pad = ((hi - lo) * 0.05).max(1e-3);
@@ -202,6 +202,8 @@ mod tests {
             step: if tracked { Step::Predicted } else { Step::Searching },
             estimate: tracked.then(|| Point3::new(t, 0.0, 3.0)),
             truth: Point3::new(t, 0.0, 3.0),
+            estimate_world: None,
+            truth_world: Point3::origin(),
         };
         let samples: Vec<TrackSample> = [false, true, true, false, false, true, false]
             .iter()

@@ -10,18 +10,18 @@ use crate::{CliError, mcap_record, output, plots, recording};
 #[derive(clap::Args)]
 pub struct ScenarioArgs {
     /// Scenario file (TOML), e.g. scenes/indoor_circle.toml.
-    scenario: PathBuf,
+    pub(crate) scenario: PathBuf,
     /// Override a scenario key, validated like the file: --set uav.flight.radius_m=3
     #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
+    pub(crate) set: Vec<String>,
     /// Overlay TOML applied key by key before --set (e.g. best.toml from `tandem tune`); a
     /// table given another `kind` replaces the scenario's whole.
     #[arg(long = "config", value_name = "FILE")]
-    config: Vec<PathBuf>,
+    pub(crate) config: Vec<PathBuf>,
 }
 
 impl ScenarioArgs {
-    fn load(&self) -> Result<sim::scenario::Scenario, CliError> {
+    pub(crate) fn load(&self) -> Result<sim::scenario::Scenario, CliError> {
         Ok(sim::scenario::Scenario::load_with(&self.scenario, &self.config, &self.set)?)
     }
 }

@@ -16,6 +16,9 @@ pub struct TrackSample {
     /// Estimate and truth in the camera frame; the estimate is None while searching.
     pub estimate: Option<Point3<f64>>,
     pub truth: Point3<f64>,
+    /// The same in the world frame, the estimate through the camera's pose.
+    pub estimate_world: Option<Point3<f64>>,
+    pub truth_world: Point3<f64>,
 }
 
 /// One source's measurement errors, summed.
@@ -83,7 +86,14 @@ impl TrackerScorer {
         let truth_cam = t_world_cam.inverse() * Point3::from(*drone);
         let s = self;
         s.lidar_frames += 1;
-        s.samples.push(TrackSample { t, step: est.step, estimate: est.p_cam, truth: truth_cam });
+        s.samples.push(TrackSample {
+            t,
+            step: est.step,
+            estimate: est.p_cam,
+            truth: truth_cam,
+            estimate_world: est.p_cam.map(|p| t_world_cam * p),
+            truth_world: Point3::from(*drone),
+        });
         if est.p_cam.is_some() && s.first_lock_s.is_none() {
             s.first_lock_s = Some(t);
         }
