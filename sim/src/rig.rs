@@ -52,6 +52,21 @@ pub struct HandheldSpec {
     /// The fixed aim's pitch, degrees up (default 0).
     #[serde(default)]
     pub pitch_deg: f64,
+    /// `[rig.follow]`: the holder walks after the drone, from the path's one point, instead of
+    /// along the path.
+    pub follow: Option<FollowSpec>,
+}
+
+/// A holder who walks after the drone to keep it at a distance, as the authors' operator
+/// "manually tracked the flying UAV": toward the point `standoff_m` short of the drone
+/// (horizontally), at most at the walking speed, with the aim's lag, inside `area`.
+#[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FollowSpec {
+    /// The horizontal distance kept to the drone, m.
+    pub standoff_m: f64,
+    /// Where the holder can walk: [x_min, y_min, x_max, y_max], m.
+    pub area: [f64; 4],
 }
 
 fn default_lag() -> f64 {
@@ -70,6 +85,10 @@ pub enum Aim {
 pub struct Handheld {
     pub path: Piecewise,
     pub aim: Aim,
+    /// The walker after the drone and where it is now, when the holder follows.
+    follow: Option<(FollowSpec, Vector3<f64>)>,
+    speed_mps: f64,
+    lag_s: f64,
     yaw: f64,
     pitch: f64,
     started: bool,
@@ -90,7 +109,33 @@ impl Handheld {
                 Aim::Fixed { yaw: spec.yaw_deg.to_radians(), pitch: spec.pitch_deg.to_radians() }
             }
         };
-        Handheld { path, aim, yaw: 0.0, pitch: 0.0, started: false }
+        let follow = spec.follow.clone().map(|f| (f, Vector3::from(spec.path[0])));
+        Handheld {
+            path,
+            aim,
+            follow,
+            speed_mps: spec.speed_mps,
+            lag_s: spec.lag_s,
+            yaw: 0.0,
+            pitch: 0.0,
+            started: false,
+        }
+    }
+
+    /// The holder's position at time t: along the path, or one step after the drone.
+    fn walk(&mut self, t: f64, dt: f64, p_drone: &Vector3<f64>) -> Vector3<f64> {
+        let Some((f, p)) = self.follow.as_mut() else {
+            return self.path.at(t).p.xyz();
+        };
+        let d = (p_drone - *p).xy();
+        let goal = if d.norm() > 1e-9 { d - d.normalize() * f.standoff_m } else { d };
+        let mut v = goal / self.lag_s;
+        if v.norm() > self.speed_mps {
+            v *= self.speed_mps / v.norm();
+        }
+        p.x = (p.x + v.x * dt).clamp(f.area[0], f.area[2]);
+        p.y = (p.y + v.y * dt).clamp(f.area[1], f.area[3]);
+        *p
     }
 
     /// The head's pose at time t, given where the drone is now.
@@ -100,7 +145,7 @@ impl Handheld {
         dt: f64,
         p_drone: &Vector3<f64>,
     ) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        let p = self.path.at(t).p;
+        let p = self.walk(t, dt, p_drone);
         let (yaw, pitch) = match self.aim {
             Aim::Fixed { yaw, pitch } => (yaw, pitch),
             Aim::Drone { lag_s } => {
@@ -121,5 +166,50 @@ impl Handheld {
         let q = UnitQuaternion::from_euler_angles(0.0, 0.0, self.yaw)
             * UnitQuaternion::from_euler_angles(0.0, -self.pitch, 0.0);
         (p, q)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn follower(standoff_m: f64) -> Handheld {
+        Handheld::new(&HandheldSpec {
+            path: vec![[-2.6, 0.0, 1.1]],
+            speed_mps: 1.0,
+            hold_s: 0.0,
+            aim: AimKind::Drone,
+            lag_s: 0.4,
+            yaw_deg: 0.0,
+            pitch_deg: 0.0,
+            follow: Some(FollowSpec { standoff_m, area: [-3.2, -3.2, 3.2, 3.2] }),
+        })
+    }
+
+    #[test]
+    fn the_holder_walks_to_the_standoff_and_no_faster_than_walking() {
+        let mut h = follower(3.0);
+        let (dt, drone) = (0.01, Vector3::new(2.0, 1.0, 0.8));
+        let mut last = Vector3::new(-2.6, 0.0, 1.1);
+        for i in 0..2000 {
+            let (p, _) = h.pose(i as f64 * dt, dt, &drone);
+            assert!((p - last).norm() <= 1.0 * dt + 1e-12, "faster than walking at step {i}");
+            assert_eq!(p.z, 1.1);
+            last = p;
+        }
+        assert!(((drone - last).xy().norm() - 3.0).abs() < 1e-3, "{last}");
+    }
+
+    #[test]
+    fn the_holder_stays_in_the_area() {
+        let mut h = follower(3.0);
+        // The drone near the west wall: the point 3 m short of it lies outside the room.
+        let drone = Vector3::new(-2.1, 0.0, 0.8);
+        let mut p = Vector3::zeros();
+        for i in 0..3000 {
+            p = h.pose(i as f64 * 0.01, 0.01, &drone).0;
+            assert!((-3.2..=3.2).contains(&p.x) && (-3.2..=3.2).contains(&p.y), "{p}");
+        }
+        assert_eq!(p.x, -3.2, "backed up to the wall");
     }
 }

@@ -315,6 +315,32 @@ impl Scenario {
             )?;
             self.check_positive(h.lag_s, "rig.lag_s")?;
             self.check_finite(&[h.yaw_deg, h.pitch_deg, h.hold_s], "rig")?;
+            if let Some(f) = &h.follow {
+                self.check(
+                    h.path.len() == 1,
+                    "rig.path",
+                    "expected one point (where the holder starts) with [rig.follow]",
+                )?;
+                self.check(
+                    f.standoff_m.is_finite() && (0.0..=20.0).contains(&f.standoff_m),
+                    "rig.follow.standoff_m",
+                    &format!("expected 0 to 20 m, found {}", f.standoff_m),
+                )?;
+                let [x0, y0, x1, y1] = f.area;
+                let p = h.path[0];
+                self.check(
+                    f.area.iter().all(|v| v.is_finite())
+                        && x0 < x1
+                        && y0 < y1
+                        && (x0..=x1).contains(&p[0])
+                        && (y0..=y1).contains(&p[1]),
+                    "rig.follow.area",
+                    &format!(
+                        "expected [x_min, y_min, x_max, y_max] holding the path's point ({}, {}), found {:?}",
+                        p[0], p[1], f.area
+                    ),
+                )?;
+            }
         }
         Ok(())
     }
