@@ -1,7 +1,8 @@
 //! `tandem budget SCENARIO`: the tracker's error budget. The scenario runs with every error source
 //! on, then with each source turned off alone, then with all off, each run a `tandem score`
-//! process of its own, `--jobs` at a time. A table of the 3D and per-axis RMSE (stdout) and a JSON
-//! file say at once what limits the accuracy and what a better sensor would buy.
+//! process of its own, `--jobs` at a time. A table of the 3D and per-axis RMSE (stdout; and the
+//! world-frame 3D RMSE, the one a motion-capture log reports) and a JSON file say at once what
+//! limits the accuracy and what a better sensor would buy.
 use std::path::PathBuf;
 
 use anyhow::{Context, anyhow};
@@ -29,7 +30,7 @@ pub struct BudgetArgs {
 }
 
 /// Each error source and the overrides that make it ideal.
-pub const SOURCES: [(&str, &str, &[&str]); 6] = [
+pub const SOURCES: [(&str, &str, &[&str]); 7] = [
     ("depth", "ideal depth image (true z within range)", &["camera.depth.model=\"ideal\""]),
     (
         "lidar",
@@ -71,11 +72,27 @@ pub const SOURCES: [(&str, &str, &[&str]); 6] = [
         "true UGV pose (VICON without noise)",
         &["ugv.pose_source={kind=\"vicon\",noise_m=0,noise_deg=0}"],
     ),
+    (
+        "mocap",
+        "the simulator's truth for the world-frame error (no mocap delay or marker offsets)",
+        &[
+            "mocap.latency_s=0",
+            "mocap.head_offset_m=[0,0,0]",
+            "mocap.head_rpy_deg=[0,0,0]",
+            "mocap.drone_offset_m=[0,0,0]",
+        ],
+    ),
 ];
 
 fn rmse(score: &serde_json::Value) -> (Option<f64>, [Option<f64>; 3]) {
     let t = &score["tracker"];
     (t["rmse_3d_m"].as_f64(), std::array::from_fn(|i| t["rmse_xyz_m"][i].as_f64()))
+}
+
+/// The 3D RMSE of the world-frame error (the one a motion-capture log reports).
+fn world_rmse(score: &serde_json::Value) -> Option<f64> {
+    let w = &score["tracker"]["world_rmse_xyz_m"];
+    (0..3).map(|i| w[i].as_f64().map(|v| v * v)).sum::<Option<f64>>().map(f64::sqrt)
 }
 
 pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
@@ -133,7 +150,7 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
             RunError::Failed(m) => CliError::Failed(anyhow!("budget run `{name}`: {m}")),
         })?;
         let (r3, rxyz) = rmse(&score);
-        rows.push(json!({ "variant": name, "what": what, "sets": sets, "rmse_3d_m": r3, "rmse_xyz_m": rxyz, "false_lock_fraction": score["tracker"]["false_lock_fraction"], "locked_fraction": score["tracker"]["locked_fraction"] }));
+        rows.push(json!({ "variant": name, "what": what, "sets": sets, "rmse_3d_m": r3, "rmse_xyz_m": rxyz, "world_rmse_3d_m": world_rmse(&score), "false_lock_fraction": score["tracker"]["false_lock_fraction"], "locked_fraction": score["tracker"]["locked_fraction"] }));
     }
     let base = rows[0]["rmse_3d_m"].as_f64();
     let f = |v: Option<f64>| v.map_or("    –".to_string(), |v| format!("{v:.4}"));
@@ -144,13 +161,14 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
         sc.cfg.duration_s
     )?;
     crate::console::say!(
-        "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  ",
+        "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9} {:>7}  ",
         "variant",
         "3D",
         "x",
         "y",
         "z",
-        "vs all on"
+        "vs all on",
+        "world"
     )?;
     for r in &rows {
         let r3 = r["rmse_3d_m"].as_f64();
@@ -160,13 +178,14 @@ pub fn budget(a: BudgetArgs) -> Result<(), CliError> {
         };
         let xyz: Vec<String> = (0..3).map(|i| f(r["rmse_xyz_m"][i].as_f64())).collect();
         crate::console::say!(
-            "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9}  {}",
+            "{:<14} {:>7} {:>7} {:>7} {:>7} {:>9} {:>7}  {}",
             r["variant"].as_str().unwrap_or(""),
             f(r3),
             xyz[0],
             xyz[1],
             xyz[2],
             share,
+            f(r["world_rmse_3d_m"].as_f64()),
             r["what"].as_str().unwrap_or("")
         )?;
     }

@@ -76,7 +76,7 @@ pub enum Command {
     /// RMSE, p95, false-lock share and RMSE within 5 m (stderr, as they finish; JSON on stdout).
     Stress(stress::StressArgs),
     /// The tracker's error budget: the scenario with every error source on, with each one off
-    /// alone (ideal depth, LiDAR, detector, extrinsic, timing, UGV pose) and with all off, in
+    /// alone (ideal depth, LiDAR, detector, extrinsic, timing, UGV pose, mocap truth chain) and with all off, in
     /// parallel processes; prints the 3D and per-axis RMSE of each and writes them as JSON.
     Budget(budget::BudgetArgs),
     /// A replayed flight's tracking error against the error a real rig logged on the same path

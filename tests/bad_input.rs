@@ -108,6 +108,37 @@ fn values_no_world_can_hold_are_refused_before_the_run() {
 }
 
 #[test]
+fn a_truth_chain_or_a_walking_holder_out_of_range_is_refused() {
+    let score = |sets: &[&str]| {
+        let mut args = vec!["score", "scenes/ci/indoor_handheld.toml"];
+        args.extend(sets.iter().flat_map(|s| ["--set", *s]));
+        tandem(&args)
+    };
+    assert_exit(&score(&["mocap.latency_s=-0.01"]), 2, &["--set", "mocap.latency_s", "0 to 1 s"]);
+    assert_exit(&score(&["mocap.rate_hz=0"]), 2, &["mocap.rate_hz", "1 to 2000 Hz"]);
+    assert_exit(&score(&["mocap.head_rpy_deg=[0,0,90]"]), 2, &["mocap.head_rpy_deg", "±45"]);
+    assert_exit(&score(&["mocap.drone_offset_m=[0,0,\"x\"]"]), 2, &["mocap.drone_offset_m"]);
+    assert_exit(&score(&["mocap.head_offset_m=[0,0]"]), 2, &["mocap.head_offset_m"]);
+    assert_exit(&score(&["mocap.delay_s=0.1"]), 2, &["delay_s"]);
+    let follow = "rig.follow={standoff_m=3.0,area=[-3.2,-3.2,3.2,3.2]}";
+    // The shipped hand-held CI scenario walks a path of several points: following needs one.
+    assert_exit(&score(&[follow]), 2, &["rig.path", "one point"]);
+    let one = "rig.path=[[-2.0,0.0,1.1]]";
+    assert_exit(
+        &score(&[one, "rig.follow={standoff_m=-1,area=[-3.2,-3.2,3.2,3.2]}"]),
+        2,
+        &["rig.follow.standoff_m", "0 to 20 m"],
+    );
+    assert_exit(
+        &score(&[one, "rig.follow={standoff_m=3,area=[0,0,3,3]}"]),
+        2,
+        &["rig.follow.area", "holding the path's point"],
+    );
+    // serde names the tagged table, not the table inside it.
+    assert_exit(&score(&[one, "rig.follow={standoff_m=3}"]), 2, &["rig", "missing field `area`"]);
+}
+
+#[test]
 fn a_bad_value_is_blamed_on_the_overlay_or_set_that_gave_it() {
     let dir = tempfile::tempdir().unwrap();
     let ok = write(dir.path(), "ok.toml", &base());

@@ -366,6 +366,7 @@ fn the_error_budget_runs_every_source_off_alone_and_all_off() {
             "extrinsic off",
             "timing off",
             "pose off",
+            "mocap off",
             "all off"
         ]
     );

@@ -274,3 +274,34 @@ fn a_run_without_any_estimate_fails_its_thresholds() {
         (Some(0.0), Some(0.0))
     );
 }
+
+/// The motion-capture truth chain changes the world-frame error as the log has it, never the
+/// tracker: zero values are the simulator's truth, bit for bit; a marker frame yawed 2° against
+/// the LiDAR's turns each world-frame estimate about the head by 2°.
+#[test]
+fn the_mocap_chain_moves_the_logged_world_error_only() {
+    let sets = |extra: &'static [&'static str]| [&["duration_s=2"][..], extra].concat();
+    let base = fly("ci/indoor_handheld.toml", &sets(&[]));
+    let zero = fly(
+        "ci/indoor_handheld.toml",
+        &sets(&["mocap.latency_s=0", "mocap.head_rpy_deg=[0,0,0]", "mocap.rate_hz=30"]),
+    );
+    let json = |o: &sim::run::RunOutput| serde_json::to_string(&o.score).unwrap();
+    assert_eq!(json(&base), json(&zero));
+    let yawed = fly("ci/indoor_handheld.toml", &sets(&["mocap.head_rpy_deg=[0,0,2]"]));
+    let (b, y) = (base.score.tracker.unwrap(), yawed.score.tracker.as_ref().unwrap().clone());
+    assert_eq!(b.rmse_3d_m, y.rmse_3d_m, "the camera-frame error is the tracker's own");
+    assert_ne!(b.world_rmse_xyz_m, y.world_rmse_xyz_m);
+    let chord = 2.0 * 1f64.to_radians().sin();
+    let mut compared = 0;
+    for (a, c) in base.tracker_trace.iter().zip(&yawed.tracker_trace) {
+        if let (Some(p), Some(q), Some(cam)) = (a.estimate_world, c.estimate_world, a.estimate) {
+            // About the LiDAR's up (the camera's −y): the part of the ray across it turns.
+            let across = (cam.x * cam.x + cam.z * cam.z).sqrt();
+            let d = (q - p).norm();
+            assert!((d - across * chord).abs() < 1e-6, "{d} against {}", across * chord);
+            compared += 1;
+        }
+    }
+    assert!(compared > 50);
+}

@@ -10,6 +10,7 @@ pub mod dropout;
 pub mod error;
 pub mod hash;
 pub mod lidar;
+pub mod mocap;
 pub mod oracle;
 pub mod perception;
 pub mod placement;

@@ -84,6 +84,7 @@ pub struct PerceptionSetup {
     pub lidar_blind_zone_m: f64,
     /// An estimate farther than this from the drone is a false lock.
     pub false_lock_m: f64,
+    pub mocap: crate::mocap::MocapSpec,
     pub seed: u64,
 }
 
@@ -206,7 +207,8 @@ impl Perception {
             believed: None,
             twist: Twist::default(),
             stats: Stats::default(),
-            scorer: TrackerScorer::new(setup.false_lock_m),
+            scorer: TrackerScorer::new(setup.false_lock_m)
+                .with_mocap(crate::mocap::Mocap::new(&setup.mocap)),
             stages: Stages::default(),
         }
     }
@@ -489,6 +491,7 @@ mod tests {
             lidar_hz: 50.0,
             lidar_blind_zone_m: tracker::sensors::AVIA_BLIND_ZONE_M,
             false_lock_m: 0.5,
+            mocap: Default::default(),
             seed: 7,
         };
         let mounts =

@@ -4,6 +4,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use tracker::fusion::{Estimate, Step};
 use tracker::roi::Source;
 
+use crate::mocap::Mocap;
 use crate::score::{
     MeasurementError, RANGE_BANDS_M, RangeBand, TrackerScore, percentile, range_band_name,
 };
@@ -58,6 +59,8 @@ pub struct TrackerScorer {
     sources: [u64; 3],
     measurement_err: [ErrorSums; 3],
     samples: Vec<TrackSample>,
+    /// The truth chain the world-frame error is logged through; None: the simulator's truth.
+    mocap: Option<Mocap>,
 }
 
 fn source_index(s: Source) -> usize {
@@ -74,6 +77,11 @@ impl TrackerScorer {
         TrackerScorer { false_lock_m, ..Default::default() }
     }
 
+    /// World-frame errors through a motion-capture truth chain.
+    pub fn with_mocap(self, mocap: Option<Mocap>) -> TrackerScorer {
+        TrackerScorer { mocap, ..self }
+    }
+
     /// A LiDAR frame's estimate at time t, against the drone's true centre (world) and the
     /// camera's true pose; returns the drone's true centre in the camera frame.
     pub fn frame(
@@ -85,14 +93,19 @@ impl TrackerScorer {
     ) -> Point3<f64> {
         let truth_cam = t_world_cam.inverse() * Point3::from(*drone);
         let s = self;
+        // The world frame as the log has it: through the mocap's poses where there is a chain.
+        let (cam_w, drone_w) = match s.mocap.as_mut() {
+            Some(m) => m.observe(t, t_world_cam, drone),
+            None => (*t_world_cam, *drone),
+        };
         s.lidar_frames += 1;
         s.samples.push(TrackSample {
             t,
             step: est.step,
             estimate: est.p_cam,
             truth: truth_cam,
-            estimate_world: est.p_cam.map(|p| t_world_cam * p),
-            truth_world: Point3::from(*drone),
+            estimate_world: est.p_cam.map(|p| cam_w * p),
+            truth_world: Point3::from(drone_w),
         });
         if est.p_cam.is_some() && s.first_lock_s.is_none() {
             s.first_lock_s = Some(t);
@@ -143,7 +156,7 @@ impl TrackerScorer {
                 s.outputs += 1;
                 let e = p - truth_cam;
                 s.err_cam.push([e.x, e.y, e.z]);
-                let w = t_world_cam * p - Point3::from(*drone);
+                let w = cam_w * p - Point3::from(drone_w);
                 s.err_world.push([w.x, w.y, w.z]);
             }
         }

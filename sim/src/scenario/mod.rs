@@ -71,6 +71,9 @@ pub struct ScenarioConfig {
     /// How the run is scored.
     #[serde(default)]
     pub score: ScoreConfig,
+    /// `[mocap]`: the motion-capture room's truth chain the world-frame error is logged through.
+    #[serde(default)]
+    pub mocap: crate::mocap::MocapSpec,
     /// Thresholds on score keys, e.g. `"tracker.rmse_3d_m" = "<= 0.03"`; they set the exit code.
     #[serde(default)]
     pub expect: std::collections::BTreeMap<String, String>,
@@ -457,6 +460,7 @@ impl Scenario {
             lidar_hz: c.lidar.frame_hz,
             lidar_blind_zone_m: c.lidar.blind_zone_m,
             false_lock_m: c.score.false_lock_m,
+            mocap: c.mocap.clone(),
             seed: c.seed,
         })
     }

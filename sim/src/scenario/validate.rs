@@ -17,7 +17,35 @@ impl Scenario {
         self.validate_calibration()?;
         self.validate_loop()?;
         self.validate_expect()?;
-        self.validate_rig()
+        self.validate_rig()?;
+        self.validate_mocap()
+    }
+
+    /// The truth chain's errors: offsets within a metre, angles within 45°, a delay within 1 s.
+    fn validate_mocap(&self) -> Result<()> {
+        let m = &self.cfg.mocap;
+        let within = |v: &[f64], lim: f64| v.iter().all(|x| x.is_finite() && x.abs() <= lim);
+        for (key, v, lim, unit) in [
+            ("mocap.head_offset_m", &m.head_offset_m, 1.0, "m"),
+            ("mocap.drone_offset_m", &m.drone_offset_m, 1.0, "m"),
+            ("mocap.head_rpy_deg", &m.head_rpy_deg, 45.0, "degrees"),
+        ] {
+            self.check(
+                within(v, lim),
+                key,
+                &format!("expected [x, y, z] each within ±{lim} {unit}, found {v:?}"),
+            )?;
+        }
+        self.check(
+            m.latency_s.is_finite() && (0.0..=1.0).contains(&m.latency_s),
+            "mocap.latency_s",
+            &format!("expected 0 to 1 s, found {}", m.latency_s),
+        )?;
+        self.check(
+            m.rate_hz.is_finite() && (1.0..=2000.0).contains(&m.rate_hz),
+            "mocap.rate_hz",
+            &format!("expected 1 to 2000 Hz, found {}", m.rate_hz),
+        )
     }
 
     /// The run's length, rate and scene.
