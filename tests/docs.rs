@@ -21,6 +21,7 @@ const SKIPPED: &[(&str, &str)] = &[
     ("make scenarios", "every shipped scenario at full length: minutes"),
     ("make bench", "every benchmark at full length"),
     ("scripts/performance.sh", "every figure of docs/PERFORMANCE.md: half an hour"),
+    ("scripts/realgap_sweep.py", "full replays of the authors' path, two minutes each"),
     ("pip install", "an install from the network"),
     ("python3 -m venv", "an environment installed from the network"),
     ("runs/train/bin/python", "training the detector: 25 minutes on two cores"),
@@ -49,9 +50,11 @@ while (($#)); do
   esac
 done
 case $sub in
-  run|score|snapshot|budget|tune|stress) args+=(--set duration_s=2) ;;
+  run|score|snapshot|budget|tune|stress|realgap) args+=(--set duration_s=2) ;;
   dataset) [[ " ${args[*]} " == *" --n "* ]] || args+=(--n 5) ;;
 esac
+# Two seconds hold no row of the log after lock: compare from its first.
+[ "$sub" = realgap ] && [[ " ${args[*]} " != *" --from-row "* ]] && args+=(--from-row 0)
 [ "$sub" = stress ] && [[ " ${args[*]} " != *" --flights "* ]] && args+=(--flights 1 --duration-s 2)
 err=$(mktemp)
 "$real" "$sub" "${args[@]}" 2> >(tee "$err" >&2)
