@@ -59,7 +59,8 @@ pub struct HandheldSpec {
 
 /// A holder who walks after the drone to keep it at a distance, as the authors' operator
 /// "manually tracked the flying UAV": toward the point `standoff_m` short of the drone
-/// (horizontally), at most at the walking speed, with the aim's lag, inside `area`.
+/// (horizontally), at most at the walking speed, with the aim's lag, inside `area`; the holder
+/// stops short of anything in the way rather than walk through it.
 #[derive(Debug, Clone, serde::Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FollowSpec {
@@ -80,6 +81,9 @@ pub enum Aim {
     /// Turn toward the drone like a person would, lagging by a first-order time constant.
     Drone { lag_s: f64 },
 }
+
+/// Whether a holder can step from the first point to the second.
+pub type Clear<'a> = &'a dyn Fn(&Vector3<f64>, &Vector3<f64>) -> bool;
 
 #[derive(Clone, Debug)]
 pub struct Handheld {
@@ -122,8 +126,9 @@ impl Handheld {
         }
     }
 
-    /// The holder's position at time t: along the path, or one step after the drone.
-    fn walk(&mut self, t: f64, dt: f64, p_drone: &Vector3<f64>) -> Vector3<f64> {
+    /// The holder's position at time t: along the path, or one step after the drone where
+    /// `clear` says nothing stands in the way of the step.
+    fn walk(&mut self, t: f64, dt: f64, p_drone: &Vector3<f64>, clear: Clear) -> Vector3<f64> {
         let Some((f, p)) = self.follow.as_mut() else {
             return self.path.at(t).p.xyz();
         };
@@ -133,19 +138,25 @@ impl Handheld {
         if v.norm() > self.speed_mps {
             v *= self.speed_mps / v.norm();
         }
-        p.x = (p.x + v.x * dt).clamp(f.area[0], f.area[2]);
-        p.y = (p.y + v.y * dt).clamp(f.area[1], f.area[3]);
+        let mut next = *p;
+        next.x = (p.x + v.x * dt).clamp(f.area[0], f.area[2]);
+        next.y = (p.y + v.y * dt).clamp(f.area[1], f.area[3]);
+        if clear(p, &next) {
+            *p = next;
+        }
         *p
     }
 
-    /// The head's pose at time t, given where the drone is now.
+    /// The head's pose at time t, given where the drone is now and what stands in a walking
+    /// holder's way.
     pub fn pose(
         &mut self,
         t: f64,
         dt: f64,
         p_drone: &Vector3<f64>,
+        clear: Clear,
     ) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        let p = self.walk(t, dt, p_drone);
+        let p = self.walk(t, dt, p_drone, clear);
         let (yaw, pitch) = match self.aim {
             Aim::Fixed { yaw, pitch } => (yaw, pitch),
             Aim::Drone { lag_s } => {
@@ -192,7 +203,7 @@ mod tests {
         let (dt, drone) = (0.01, Vector3::new(2.0, 1.0, 0.8));
         let mut last = Vector3::new(-2.6, 0.0, 1.1);
         for i in 0..2000 {
-            let (p, _) = h.pose(i as f64 * dt, dt, &drone);
+            let (p, _) = h.pose(i as f64 * dt, dt, &drone, &|_, _| true);
             assert!((p - last).norm() <= 1.0 * dt + 1e-12, "faster than walking at step {i}");
             assert_eq!(p.z, 1.1);
             last = p;
@@ -207,9 +218,21 @@ mod tests {
         let drone = Vector3::new(-2.1, 0.0, 0.8);
         let mut p = Vector3::zeros();
         for i in 0..3000 {
-            p = h.pose(i as f64 * 0.01, 0.01, &drone).0;
+            p = h.pose(i as f64 * 0.01, 0.01, &drone, &|_, _| true).0;
             assert!((-3.2..=3.2).contains(&p.x) && (-3.2..=3.2).contains(&p.y), "{p}");
         }
         assert_eq!(p.x, -3.2, "backed up to the wall");
+    }
+
+    #[test]
+    fn the_holder_stops_short_of_what_is_in_the_way() {
+        let mut h = follower(1.0);
+        // A wall across x = 0: the drone beyond it.
+        let clear = |_: &Vector3<f64>, b: &Vector3<f64>| b.x < -0.3;
+        let mut p = Vector3::zeros();
+        for i in 0..3000 {
+            p = h.pose(i as f64 * 0.01, 0.01, &Vector3::new(3.0, 0.0, 0.8), &clear).0;
+        }
+        assert!(p.x < -0.3 && p.x > -0.32, "{p}");
     }
 }

@@ -178,6 +178,23 @@ struct Controls {
     limited: Twist,
 }
 
+/// A holder's step from a to b is clear when nothing the LiDAR sees (groups 0–2, the head
+/// excluded) stands within 0.3 m beyond it, at the head's height or at 0.5 m (knees: tables,
+/// crates).
+fn holder_can_step(world: &World, a: &Vector3<f64>, b: &Vector3<f64>) -> bool {
+    let d = (b - a).xy();
+    let n = d.norm();
+    if n < 1e-12 {
+        return true;
+    }
+    let dir = [d.x / n, d.y / n, 0.0];
+    [a.z, 0.5].iter().all(|&z| {
+        world
+            .ray([a.x, a.y, z], dir, &[1, 1, 1, 0, 0, 0], Some(world.sensor_head_body()))
+            .is_none_or(|(dist, _, _)| dist > n + 0.3)
+    })
+}
+
 impl<'a> Simulation<'a> {
     pub fn new(sc: &'a Scenario) -> Result<Simulation<'a>> {
         let cfg = &sc.cfg;
@@ -273,9 +290,10 @@ impl<'a> Simulation<'a> {
         self.world.begin_step();
         let t = self.time();
         let p_drone = self.world.uav_state().p_world;
+        let world = &self.world;
         let (p, q) = match self.handheld.as_mut() {
-            Some(h) => h.pose(t, self.dt, &p_drone),
-            None => self.world.ugv_mount_pose(),
+            Some(h) => h.pose(t, self.dt, &p_drone, &|a, b| holder_can_step(world, a, b)),
+            None => world.ugv_mount_pose(),
         };
         self.world.set_sensor_head_pose(&p, &q);
         Isometry3::from_parts(Translation3::from(p), q)
