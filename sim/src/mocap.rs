@@ -28,7 +28,8 @@ pub struct MocapSpec {
     pub drone_offset_m: [f64; 3],
     /// The poses' delay behind the sensors' stamps, s.
     pub latency_s: f64,
-    /// The mocap client's rate, Hz: each pose is the latest sample (default 100).
+    /// The mocap client's rate, Hz: each pose is the latest sample (default 100). Unused while
+    /// the four keys above are zero: the chain is then off.
     pub rate_hz: f64,
 }
 

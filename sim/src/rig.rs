@@ -85,14 +85,41 @@ pub enum Aim {
 /// Whether a holder can step from the first point to the second.
 pub type Clear<'a> = &'a dyn Fn(&Vector3<f64>, &Vector3<f64>) -> bool;
 
+/// A holder walking after the drone: the spec, the pace and where the holder is now.
+#[derive(Clone, Debug)]
+struct Walker {
+    spec: FollowSpec,
+    speed_mps: f64,
+    lag_s: f64,
+    p: Vector3<f64>,
+}
+
+impl Walker {
+    /// One step of `dt` toward the standoff, taken where `clear` says nothing is in the way.
+    fn step(&mut self, dt: f64, p_drone: &Vector3<f64>, clear: Clear) -> Vector3<f64> {
+        let (f, p) = (&self.spec, self.p);
+        let d = (p_drone - p).xy();
+        let goal = if d.norm() > 1e-9 { d - d.normalize() * f.standoff_m } else { d };
+        let mut v = goal / self.lag_s;
+        if v.norm() > self.speed_mps {
+            v *= self.speed_mps / v.norm();
+        }
+        let mut next = p;
+        next.x = (p.x + v.x * dt).clamp(f.area[0], f.area[2]);
+        next.y = (p.y + v.y * dt).clamp(f.area[1], f.area[3]);
+        if clear(&p, &next) {
+            self.p = next;
+        }
+        self.p
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Handheld {
     pub path: Piecewise,
     pub aim: Aim,
-    /// The walker after the drone and where it is now, when the holder follows.
-    follow: Option<(FollowSpec, Vector3<f64>)>,
-    speed_mps: f64,
-    lag_s: f64,
+    /// When the holder follows the drone instead of walking the path.
+    walker: Option<Walker>,
     yaw: f64,
     pitch: f64,
     started: bool,
@@ -113,38 +140,13 @@ impl Handheld {
                 Aim::Fixed { yaw: spec.yaw_deg.to_radians(), pitch: spec.pitch_deg.to_radians() }
             }
         };
-        let follow = spec.follow.clone().map(|f| (f, Vector3::from(spec.path[0])));
-        Handheld {
-            path,
-            aim,
-            follow,
+        let walker = spec.follow.clone().map(|f| Walker {
+            spec: f,
             speed_mps: spec.speed_mps,
             lag_s: spec.lag_s,
-            yaw: 0.0,
-            pitch: 0.0,
-            started: false,
-        }
-    }
-
-    /// The holder's position at time t: along the path, or one step after the drone where
-    /// `clear` says nothing stands in the way of the step.
-    fn walk(&mut self, t: f64, dt: f64, p_drone: &Vector3<f64>, clear: Clear) -> Vector3<f64> {
-        let Some((f, p)) = self.follow.as_mut() else {
-            return self.path.at(t).p.xyz();
-        };
-        let d = (p_drone - *p).xy();
-        let goal = if d.norm() > 1e-9 { d - d.normalize() * f.standoff_m } else { d };
-        let mut v = goal / self.lag_s;
-        if v.norm() > self.speed_mps {
-            v *= self.speed_mps / v.norm();
-        }
-        let mut next = *p;
-        next.x = (p.x + v.x * dt).clamp(f.area[0], f.area[2]);
-        next.y = (p.y + v.y * dt).clamp(f.area[1], f.area[3]);
-        if clear(p, &next) {
-            *p = next;
-        }
-        *p
+            p: Vector3::from(spec.path[0]),
+        });
+        Handheld { path, aim, walker, yaw: 0.0, pitch: 0.0, started: false }
     }
 
     /// The head's pose at time t, given where the drone is now and what stands in a walking
@@ -156,7 +158,10 @@ impl Handheld {
         p_drone: &Vector3<f64>,
         clear: Clear,
     ) -> (Vector3<f64>, UnitQuaternion<f64>) {
-        let p = self.walk(t, dt, p_drone, clear);
+        let p = match self.walker.as_mut() {
+            Some(w) => w.step(dt, p_drone, clear),
+            None => self.path.at(t).p,
+        };
         let (yaw, pitch) = match self.aim {
             Aim::Fixed { yaw, pitch } => (yaw, pitch),
             Aim::Drone { lag_s } => {

@@ -39,8 +39,6 @@ struct ErrorSums {
 #[derive(Default)]
 pub struct TrackerScorer {
     false_lock_m: f64,
-    err_cam: Vec<[f64; 3]>,
-    err_world: Vec<[f64; 3]>,
     /// Per range band: LiDAR frames, and the squared 3D errors' sum and count.
     band_frames: [u64; RANGE_BANDS_M.len()],
     band_err: [(f64, u64); RANGE_BANDS_M.len()],
@@ -145,19 +143,15 @@ impl TrackerScorer {
                 s.true_locks += 1;
             }
         }
-        // The outputs and their errors count from the first lock on.
+        // The outputs count from the first lock on.
         if s.first_lock_s.is_some() {
             s.frames_after_lock += 1;
             s.locked_now = est.p_cam.is_some();
-            if let Some(p) = est.p_cam {
+            if s.locked_now {
                 let since = s.last_output_s.unwrap_or(t);
                 s.longest_outage_s = s.longest_outage_s.max(t - since);
                 s.last_output_s = Some(t);
                 s.outputs += 1;
-                let e = p - truth_cam;
-                s.err_cam.push([e.x, e.y, e.z]);
-                let w = cam_w * p - Point3::from(drone_w);
-                s.err_world.push([w.x, w.y, w.z]);
             }
         }
         truth_cam
@@ -198,16 +192,22 @@ impl TrackerScorer {
         let tracked_s = s.first_lock_s.map_or(0.0, |t0| (sim_seconds - t0).max(1e-9));
         let updates = s.sources.iter().sum::<u64>().max(1) as f64;
         let frames = s.lidar_frames.max(1) as f64;
-        let rx = per_axis(&s.err_cam, &rmse);
+        // The outputs' errors (every frame with an estimate is after the first lock).
+        let errors = |e: &dyn Fn(&TrackSample) -> Option<Vector3<f64>>| -> Vec<[f64; 3]> {
+            s.samples.iter().filter_map(e).map(|e| [e.x, e.y, e.z]).collect()
+        };
+        let err_cam = errors(&|x| x.estimate.map(|p| p - x.truth));
+        let err_world = errors(&|x| x.estimate_world.map(|p| p - x.truth_world));
+        let rx = per_axis(&err_cam, &rmse);
         let errors_3d: Vec<f64> =
-            s.err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
+            err_cam.iter().map(|e| (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()).collect();
         TrackerScore {
             mode: mode.into(),
             rmse_3d_m: rx.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt()),
             rmse_xyz_m: rx,
-            median_abs_xyz_m: per_axis(&s.err_cam, &median_abs),
-            world_rmse_xyz_m: per_axis(&s.err_world, &rmse),
-            world_median_abs_xyz_m: per_axis(&s.err_world, &median_abs),
+            median_abs_xyz_m: per_axis(&err_cam, &median_abs),
+            world_rmse_xyz_m: per_axis(&err_world, &rmse),
+            world_median_abs_xyz_m: per_axis(&err_world, &median_abs),
             p95_error_m: (!errors_3d.is_empty()).then(|| percentile(&errors_3d, 95.0)),
             output_rate_hz: if tracked_s > 0.0 { s.outputs as f64 / tracked_s } else { 0.0 },
             lidar_rate_hz: s.lidar_frames as f64 / sim_seconds.max(1e-9),
